@@ -1,0 +1,2 @@
+//! The `crawler` command line: topologies, runners, analysis, outputs, benchmarks.
+#![warn(missing_docs)]

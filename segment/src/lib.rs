@@ -1,0 +1,16 @@
+//! One soft segment of the excitable crawler and the stiff integrators that advance it.
+//!
+//! After "Excitable crawling" (Arbelaiz, Franci, Leonard, Sepulchre, Bamieh): two masses,
+//! a spring, a damper and anisotropic friction, driven by a FitzHugh-Nagumo flip-flop with
+//! proprioceptive strain feedback.
+//!
+//! - [`model`]: parameters, friction, the FHN flip-flop, the N-segment chain ODE and its
+//!   analytic Jacobian.
+//! - [`solver`]: an adaptive Rosenbrock method (RODAS) with dense output, in-place linear
+//!   algebra, and sign-change location on the dense output.
+//!
+//! The numerical core never imports IPC.
+#![warn(missing_docs)]
+
+pub mod model;
+pub mod solver;

@@ -1,0 +1,11 @@
+//! The physics of the excitable crawler (MODEL.md sections 1 and 2). Nothing here knows
+//! about processes or IPC.
+
+pub mod chain;
+pub mod fhn;
+pub mod friction;
+pub mod params;
+
+pub use chain::{paper_rhs, Chain, Edge, Layout, Signal, Stimulus};
+pub use friction::Friction;
+pub use params::{ConvertError, Dimensional, Params, Scales};

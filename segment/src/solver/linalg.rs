@@ -1,0 +1,276 @@
+//! In-place factorisation of the Rosenbrock iteration matrix `E = fac I - J`
+//! (`fac = 1 / (h gamma)`), allocated once and reused for every step.
+//!
+//! nalgebra's `LU` allocates its permutation for dynamically sized matrices on every
+//! factorisation; the step of the integrator must not allocate, so the factorisations
+//! here work on storage owned by the solver (their results are checked against nalgebra in
+//! the tests).
+
+use super::JacobianWriter;
+
+/// The iteration matrix was singular to working precision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Singular;
+
+/// A linear solver for `(fac I - J) x = b` that owns the Jacobian storage.
+pub trait LinearSolver {
+    /// The Jacobian storage the system writes into.
+    type Jacobian: JacobianWriter;
+    /// Zero the Jacobian storage and hand it out for filling.
+    fn jacobian_mut(&mut self) -> &mut Self::Jacobian;
+    /// Factor `fac I - J` with the Jacobian as last filled.
+    fn factor(&mut self, fac: f64) -> Result<(), Singular>;
+    /// Solve in place with the last factorisation.
+    fn solve(&self, b: &mut [f64]);
+}
+
+/// Dense LU with partial pivoting (row-major, for small systems).
+#[derive(Clone, Debug)]
+pub struct DenseLu {
+    n: usize,
+    jac: super::DenseMatrix,
+    lu: Vec<f64>,
+    piv: Vec<usize>,
+}
+
+impl DenseLu {
+    /// Storage for an `n x n` system.
+    pub fn new(n: usize) -> Self {
+        DenseLu {
+            n,
+            jac: super::DenseMatrix::zeros(n),
+            lu: vec![0.0; n * n],
+            piv: vec![0; n],
+        }
+    }
+}
+
+impl LinearSolver for DenseLu {
+    type Jacobian = super::DenseMatrix;
+
+    fn jacobian_mut(&mut self) -> &mut Self::Jacobian {
+        self.jac.data.fill(0.0);
+        &mut self.jac
+    }
+
+    fn factor(&mut self, fac: f64) -> Result<(), Singular> {
+        let n = self.n;
+        let a = &mut self.lu;
+        for (dst, &src) in a.iter_mut().zip(&self.jac.data) {
+            *dst = -src;
+        }
+        for i in 0..n {
+            a[i * n + i] += fac;
+        }
+        for k in 0..n {
+            let mut p = k;
+            let mut best = a[k * n + k].abs();
+            for r in k + 1..n {
+                let v = a[r * n + k].abs();
+                if v > best {
+                    best = v;
+                    p = r;
+                }
+            }
+            if best == 0.0 || !best.is_finite() {
+                return Err(Singular);
+            }
+            self.piv[k] = p;
+            if p != k {
+                for c in 0..n {
+                    a.swap(k * n + c, p * n + c);
+                }
+            }
+            let inv = 1.0 / a[k * n + k];
+            for r in k + 1..n {
+                let m = a[r * n + k] * inv;
+                a[r * n + k] = m;
+                if m != 0.0 {
+                    for c in k + 1..n {
+                        a[r * n + c] -= m * a[k * n + c];
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn solve(&self, b: &mut [f64]) {
+        let n = self.n;
+        let a = &self.lu;
+        for k in 0..n {
+            b.swap(k, self.piv[k]);
+        }
+        for r in 1..n {
+            let mut s = b[r];
+            for c in 0..r {
+                s -= a[r * n + c] * b[c];
+            }
+            b[r] = s;
+        }
+        for r in (0..n).rev() {
+            let mut s = b[r];
+            for c in r + 1..n {
+                s -= a[r * n + c] * b[c];
+            }
+            b[r] = s / a[r * n + r];
+        }
+    }
+}
+
+/// Dense LU with partial pivoting for a compile-time size `D` (the paper's single
+/// segment has `D = 5`): the loops unroll and the storage lives inline.
+#[derive(Clone, Debug)]
+pub struct FixedLu<const D: usize> {
+    jac: FixedMatrix<D>,
+    lu: [[f64; D]; D],
+    inv_diag: [f64; D],
+    piv: [usize; D],
+}
+
+/// A `D x D` row-major matrix on the stack, as a [`JacobianWriter`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct FixedMatrix<const D: usize>(pub [[f64; D]; D]);
+
+impl<const D: usize> JacobianWriter for FixedMatrix<D> {
+    #[inline]
+    fn add(&mut self, row: usize, col: usize, value: f64) {
+        self.0[row][col] += value;
+    }
+}
+
+impl<const D: usize> Default for FixedLu<D> {
+    fn default() -> Self {
+        FixedLu {
+            jac: FixedMatrix([[0.0; D]; D]),
+            lu: [[0.0; D]; D],
+            inv_diag: [0.0; D],
+            piv: [0; D],
+        }
+    }
+}
+
+impl<const D: usize> LinearSolver for FixedLu<D> {
+    type Jacobian = FixedMatrix<D>;
+
+    fn jacobian_mut(&mut self) -> &mut Self::Jacobian {
+        self.jac.0 = [[0.0; D]; D];
+        &mut self.jac
+    }
+
+    fn factor(&mut self, fac: f64) -> Result<(), Singular> {
+        let a = &mut self.lu;
+        for r in 0..D {
+            for c in 0..D {
+                a[r][c] = -self.jac.0[r][c];
+            }
+            a[r][r] += fac;
+        }
+        for k in 0..D {
+            let mut p = k;
+            let mut best = a[k][k].abs();
+            for (r, row) in a.iter().enumerate().skip(k + 1) {
+                if row[k].abs() > best {
+                    best = row[k].abs();
+                    p = r;
+                }
+            }
+            if best == 0.0 || !best.is_finite() {
+                return Err(Singular);
+            }
+            self.piv[k] = p;
+            a.swap(k, p);
+            let pivot_row = a[k];
+            let inv = 1.0 / pivot_row[k];
+            self.inv_diag[k] = inv;
+            for row in a.iter_mut().skip(k + 1) {
+                let m = row[k] * inv;
+                row[k] = m;
+                for c in k + 1..D {
+                    row[c] -= m * pivot_row[c];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn solve(&self, b: &mut [f64]) {
+        let b: &mut [f64; D] = b.try_into().expect("right-hand side of the solver's size");
+        let a = &self.lu;
+        for k in 0..D {
+            b.swap(k, self.piv[k]);
+        }
+        for r in 1..D {
+            let mut s = b[r];
+            for c in 0..r {
+                s -= a[r][c] * b[c];
+            }
+            b[r] = s;
+        }
+        for r in (0..D).rev() {
+            let mut s = b[r];
+            for c in r + 1..D {
+                s -= a[r][c] * b[c];
+            }
+            b[r] = s * self.inv_diag[r];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pseudo_random(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    #[test]
+    fn dense_lu_solves_like_nalgebra() {
+        let mut seed = 7;
+        for n in [1usize, 2, 5, 11, 26] {
+            let mut lu = DenseLu::new(n);
+            let jac = lu.jacobian_mut();
+            for r in 0..n {
+                for c in 0..n {
+                    jac.add(r, c, pseudo_random(&mut seed) * 10.0);
+                }
+            }
+            let fac = 0.7;
+            let mut e = nalgebra::DMatrix::<f64>::zeros(n, n);
+            for r in 0..n {
+                for c in 0..n {
+                    e[(r, c)] = if r == c { fac } else { 0.0 } - lu.jac.get(r, c);
+                }
+            }
+            let b: Vec<f64> = (0..n).map(|_| pseudo_random(&mut seed)).collect();
+            let expected = e
+                .lu()
+                .solve(&nalgebra::DVector::from_vec(b.clone()))
+                .unwrap();
+            lu.factor(fac).unwrap();
+            let mut x = b;
+            lu.solve(&mut x);
+            for i in 0..n {
+                assert!(
+                    (x[i] - expected[i]).abs() <= 1e-10 * expected[i].abs().max(1.0),
+                    "n={n} i={i}: {} vs {}",
+                    x[i],
+                    expected[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn singular_matrix_is_reported() {
+        let mut lu = DenseLu::new(2);
+        let j = lu.jacobian_mut();
+        j.add(0, 0, 1.0);
+        j.add(1, 1, 1.0);
+        assert_eq!(lu.factor(1.0), Err(Singular));
+    }
+}

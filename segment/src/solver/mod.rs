@@ -1,0 +1,64 @@
+//! Stiff integrators for the crawler's ODEs.
+//!
+//! - [`rodas`]: the adaptive Rosenbrock method RODAS (Hairer & Wanner, *Solving ODEs II*,
+//!   section IV.7): order 4 with an embedded order-3 error estimate, L-stable and stiffly
+//!   accurate, with a continuous (dense) output of order 3.
+//! - [`linalg`]: the in-place factorisations of `I/(h gamma) - J` it needs.
+//! - [`roots`]: locating sign changes of a component on the dense output.
+//!
+//! Systems are autonomous: time-dependent inputs are piecewise constant and the driver
+//! integrates piece by piece, stopping exactly at every piece edge.
+
+pub mod linalg;
+pub mod rodas;
+pub mod roots;
+
+pub use linalg::{DenseLu, FixedLu, LinearSolver};
+pub use rodas::{DenseStep, Flow, Options, Rodas, SolveError, Stats, Tableau, RODAS4, RODAS5P};
+pub use roots::find_root;
+
+/// Receives the nonzero entries of a Jacobian. Entries are *added*: the solver zeroes the
+/// storage before asking the system to fill it.
+pub trait JacobianWriter {
+    /// Add `value` to entry (`row`, `col`).
+    fn add(&mut self, row: usize, col: usize, value: f64);
+}
+
+/// An autonomous ODE `y' = f(y)` with an analytic Jacobian.
+pub trait OdeSystem {
+    /// State dimension.
+    fn dim(&self) -> usize;
+    /// Evaluate `f(y)` into `dy` (no allocation).
+    fn rhs(&self, y: &[f64], dy: &mut [f64]);
+    /// Add the nonzero entries of `df/dy` at `y` into `jac`.
+    fn jacobian<J: JacobianWriter>(&self, y: &[f64], jac: &mut J);
+}
+
+/// A dense row-major matrix used as a [`JacobianWriter`] (tests, finite-difference checks).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DenseMatrix {
+    /// Number of rows and columns.
+    pub n: usize,
+    /// Row-major entries.
+    pub data: Vec<f64>,
+}
+
+impl DenseMatrix {
+    /// An `n x n` zero matrix.
+    pub fn zeros(n: usize) -> Self {
+        DenseMatrix {
+            n,
+            data: vec![0.0; n * n],
+        }
+    }
+    /// Entry (`row`, `col`).
+    pub fn get(&self, row: usize, col: usize) -> f64 {
+        self.data[row * self.n + col]
+    }
+}
+
+impl JacobianWriter for DenseMatrix {
+    fn add(&mut self, row: usize, col: usize, value: f64) {
+        self.data[row * self.n + col] += value;
+    }
+}

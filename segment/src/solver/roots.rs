@@ -1,0 +1,83 @@
+//! Locating a sign change of a scalar function on a bracket (used on the dense output to
+//! find the switch times of the voltages exactly, not at the nearest sample).
+
+/// A root of `f` in `[a, b]` where `fa = f(a)` and `fb = f(b)` have opposite signs (or one
+/// is zero), to an absolute tolerance `tol` in the argument.
+///
+/// Anderson-Bjoerck regula falsi with a bisection safeguard: superlinear on the smooth
+/// cubic pieces of the dense output, never slower than bisection.
+pub fn find_root<F: Fn(f64) -> f64>(f: F, mut a: f64, mut b: f64, tol: f64) -> f64 {
+    let mut fa = f(a);
+    let mut fb = f(b);
+    if fa == 0.0 {
+        return a;
+    }
+    if fb == 0.0 {
+        return b;
+    }
+    debug_assert!(fa.signum() != fb.signum(), "no sign change in [{a}, {b}]");
+    let mut side = 0i8;
+    for iter in 0..200 {
+        if (b - a).abs() <= tol {
+            break;
+        }
+        // Every fourth iteration bisects, which bounds the worst case.
+        let c = if iter % 4 == 3 {
+            0.5 * (a + b)
+        } else {
+            let c = (a * fb - b * fa) / (fb - fa);
+            if c > a.min(b) && c < a.max(b) {
+                c
+            } else {
+                0.5 * (a + b)
+            }
+        };
+        let fc = f(c);
+        if fc == 0.0 {
+            return c;
+        }
+        if fc.signum() == fb.signum() {
+            // The root is in [a, c]: move b; if b moved last time too, scale fa down.
+            let m = 1.0 - fc / fb;
+            b = c;
+            fb = fc;
+            if side == 1 {
+                fa *= if m > 0.0 { m } else { 0.5 };
+            }
+            side = 1;
+        } else {
+            let m = 1.0 - fc / fa;
+            a = c;
+            fa = fc;
+            if side == -1 {
+                fb *= if m > 0.0 { m } else { 0.5 };
+            }
+            side = -1;
+        }
+    }
+    // The end with the smaller residual.
+    if fa.abs() < fb.abs() {
+        a
+    } else {
+        b
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finds_roots_of_steep_and_flat_cubics() {
+        let cases: [(fn(f64) -> f64, f64, f64, f64); 3] = [
+            (|x| x * x * x - 0.3, 0.0, 1.0, 0.3f64.cbrt()),
+            (|x| (x - 0.7) * 1e6, 0.0, 1.0, 0.7),
+            (|x| -(x - 0.25).powi(3), 0.0, 1.0, 0.25),
+        ];
+        for (f, a, b, root) in cases {
+            let r = find_root(f, a, b, 1e-15);
+            assert!((r - root).abs() < 1e-5, "{r} vs {root}");
+            assert!(f(r).abs() <= 1e-9, "residual {}", f(r));
+        }
+    }
+}
