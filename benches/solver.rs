@@ -1,0 +1,2 @@
+//! Criterion benchmarks of the numerical core.
+fn main() {}
