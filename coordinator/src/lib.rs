@@ -1,2 +1,18 @@
 //! The `crawler` command line: topologies, runners, analysis, outputs, benchmarks.
+//!
+//! - [`topology`]: topology files (TOML), strictly parsed, then validated into a checked
+//!   [`topology::Topology`] with located errors.
+//! - [`run`]: the runners (the coupled stiff solver in this process).
+//! - [`analysis`]: switch events and gait measures (MODEL.md section 4).
+//! - [`output`]: `summary.json`, `trajectory.csv`, `events.csv`.
+//! - [`bench`]: `crawler bench`.
+//! - [`cli`], [`command`]: the command line, one module per subcommand.
 #![warn(missing_docs)]
+
+pub mod analysis;
+pub mod bench;
+pub mod cli;
+pub mod command;
+pub mod output;
+pub mod run;
+pub mod topology;

@@ -1,1 +1,5 @@
-fn main() {}
+//! The `crawler` binary: all logic lives in the `coordinator` library.
+
+fn main() -> std::process::ExitCode {
+    coordinator::cli::main()
+}

@@ -11,6 +11,8 @@
 //!
 //! The numerical core never imports IPC.
 #![warn(missing_docs)]
+// Index loops mirror the equations (rows, columns, stages) in the numerical code.
+#![allow(clippy::needless_range_loop)]
 
 pub mod model;
 pub mod solver;

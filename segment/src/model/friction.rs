@@ -68,7 +68,7 @@ mod tests {
         assert!((f.sigma(-1.0) + 1.0).abs() < 1e-12);
         let forward = (1.0 - 1.5f64.tanh()) / (1.0 + 1.5f64.tanh());
         assert!((f.sigma(1.0) - forward).abs() < 1e-12);
-        assert!((forward - 0.0474).abs() < 1e-3, "forward limit {forward}");
+        assert!((forward - 0.0498).abs() < 1e-4, "forward limit {forward}");
     }
 
     #[test]

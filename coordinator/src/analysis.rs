@@ -1,0 +1,428 @@
+//! Gait measures (MODEL.md section 4), computed online from the solver's dense output.
+//!
+//! - Switch events: sign changes of every `V_i`, located by root-finding on the dense
+//!   output of the step in which they happen.
+//! - Window: from segment 1's 4th upward switch to its last upward switch (whole periods;
+//!   the first 3 periods are transient).
+//! - Period: mean time between successive upward switches of a segment inside the window.
+//! - Crawl speed: displacement of `x_com = mean_j x_j` over the window divided by its
+//!   length; stride = displacement per period.
+//! - max |V_i|, max |S_i| over the window: the dense output is sampled at
+//!   [`SAMPLES_PER_STEP`] points of every step and at every upward switch of segment 1, so
+//!   that each sample is credited to the right period.
+//! - Phase lag of segment i+1 behind i: `(t_up(i+1) - t_up(i)) / period` wrapped to
+//!   `[-0.5, 0.5)` (circular mean over the window); wave speed: `1 / mean time lag`,
+//!   positive when the wave runs tail to head.
+
+use serde::Serialize;
+
+use segment::model::Layout;
+use segment::solver::{find_root, DenseStep};
+
+/// Interior points of every step at which the extrema are sampled.
+pub const SAMPLES_PER_STEP: usize = 8;
+
+/// Direction of a switch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Direction {
+    /// `V` goes from negative to positive.
+    Up,
+    /// `V` goes from positive to negative.
+    Down,
+}
+
+impl Direction {
+    /// `up` or `down`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Direction::Up => "up",
+            Direction::Down => "down",
+        }
+    }
+}
+
+/// A switch of segment `segment` (1-based) at time `t`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Event {
+    /// Segment id.
+    pub segment: usize,
+    /// Switch time.
+    pub t: f64,
+    /// Direction of the switch.
+    pub direction: Direction,
+}
+
+/// Extrema of one period of segment 1 (between two of its upward switches).
+#[derive(Clone, Debug, PartialEq)]
+struct Bin {
+    max_v: Vec<f64>,
+    max_s: Vec<f64>,
+}
+
+impl Bin {
+    fn new(n: usize) -> Self {
+        Bin {
+            max_v: vec![0.0; n],
+            max_s: vec![0.0; n],
+        }
+    }
+}
+
+/// Collects events, per-period extrema and trajectory samples from accepted steps.
+#[derive(Clone, Debug)]
+pub struct Recorder {
+    layout: Layout,
+    sample_every: Option<f64>,
+    t_end: f64,
+    next_sample: u64,
+    /// Trajectory rows `t, x0..xN, v0..vN, V1..VN`, flattened.
+    rows: Vec<f64>,
+    events: Vec<Event>,
+    /// `(t, x_com)` at every upward switch of segment 1.
+    seg1_up: Vec<(f64, f64)>,
+    bins: Vec<Bin>,
+    sign: Vec<f64>,
+    scratch: Vec<f64>,
+    pending: Vec<(f64, usize, Direction)>,
+}
+
+impl Recorder {
+    /// A recorder for a chain with layout `layout` starting at state `y0` at `t = 0`.
+    /// `sample_every = None` keeps no trajectory (sweeps).
+    pub fn new(layout: Layout, y0: &[f64], t_end: f64, sample_every: Option<f64>) -> Self {
+        let n = layout.segments;
+        let mut r = Recorder {
+            layout,
+            sample_every,
+            t_end,
+            next_sample: 0,
+            rows: Vec::new(),
+            events: Vec::new(),
+            seg1_up: Vec::new(),
+            bins: vec![Bin::new(n)],
+            sign: (1..=n)
+                .map(|i| {
+                    if y0[layout.voltage(i)] < 0.0 {
+                        -1.0
+                    } else {
+                        1.0
+                    }
+                })
+                .collect(),
+            scratch: vec![0.0; layout.dim()],
+            pending: Vec::new(),
+        };
+        r.credit(y0);
+        if r.sample_every.is_some() {
+            r.push_row(0.0, y0);
+            r.next_sample = 1;
+        }
+        r
+    }
+
+    /// Number of columns of a trajectory row.
+    pub fn columns(&self) -> usize {
+        1 + 2 * (self.layout.segments + 1) + self.layout.segments
+    }
+
+    fn push_row(&mut self, t: f64, y: &[f64]) {
+        let l = self.layout;
+        self.rows.push(t);
+        self.rows.extend((0..=l.segments).map(|j| y[l.x(j)]));
+        self.rows.extend((0..=l.segments).map(|j| y[l.v(j)]));
+        self.rows.extend((1..=l.segments).map(|i| y[l.voltage(i)]));
+    }
+
+    /// Credit state `y` to the extrema of the current period.
+    fn credit(&mut self, y: &[f64]) {
+        let l = self.layout;
+        let bin = self.bins.last_mut().expect("there is always an open bin");
+        for i in 1..=l.segments {
+            let v = y[l.voltage(i)].abs();
+            let s = l.strain(y, i).abs();
+            if v > bin.max_v[i - 1] {
+                bin.max_v[i - 1] = v;
+            }
+            if s > bin.max_s[i - 1] {
+                bin.max_s[i - 1] = s;
+            }
+        }
+    }
+
+    /// Take in one accepted step.
+    pub fn on_step(&mut self, step: &DenseStep<'_>) {
+        let l = self.layout;
+        let (t0, t1) = (step.t0, step.t1);
+        // 1. Switch events of every segment in this step.
+        self.pending.clear();
+        for i in 1..=l.segments {
+            let k = l.voltage(i);
+            let v1 = step.y1[k];
+            let new_sign = if v1 > 0.0 {
+                1.0
+            } else if v1 < 0.0 {
+                -1.0
+            } else {
+                self.sign[i - 1]
+            };
+            if new_sign != self.sign[i - 1] {
+                let tol = (t1 - t0) * 1e-13;
+                let t = find_root(|t| step.eval(k, t), t0, t1, tol);
+                let dir = if new_sign > 0.0 {
+                    Direction::Up
+                } else {
+                    Direction::Down
+                };
+                self.pending.push((t, i, dir));
+                self.sign[i - 1] = new_sign;
+            }
+        }
+        self.pending
+            .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        // 2. Extrema at interior samples and at segment 1's upward switches, in time order.
+        let mut next_event = 0;
+        for s in 1..=SAMPLES_PER_STEP {
+            let ts = t0 + (t1 - t0) * s as f64 / SAMPLES_PER_STEP as f64;
+            while next_event < self.pending.len() && self.pending[next_event].0 <= ts {
+                let (te, seg, dir) = self.pending[next_event];
+                next_event += 1;
+                self.events.push(Event {
+                    segment: seg,
+                    t: te,
+                    direction: dir,
+                });
+                if seg == 1 && dir == Direction::Up {
+                    let mut y = std::mem::take(&mut self.scratch);
+                    step.eval_into(te, &mut y);
+                    self.credit(&y);
+                    self.seg1_up.push((te, l.x_com(&y)));
+                    self.bins.push(Bin::new(l.segments));
+                    self.credit(&y);
+                    self.scratch = y;
+                }
+            }
+            if s == SAMPLES_PER_STEP {
+                self.credit(step.y1);
+            } else {
+                let mut y = std::mem::take(&mut self.scratch);
+                step.eval_into(ts, &mut y);
+                self.credit(&y);
+                self.scratch = y;
+            }
+        }
+        // 3. Trajectory samples at multiples of sample_every in (t0, t1].
+        if let Some(every) = self.sample_every {
+            loop {
+                let ts = self.next_sample as f64 * every;
+                if ts > t1 || ts > self.t_end * (1.0 + 1e-12) {
+                    break;
+                }
+                let mut y = std::mem::take(&mut self.scratch);
+                if ts >= t1 {
+                    y.copy_from_slice(step.y1);
+                } else {
+                    step.eval_into(ts, &mut y);
+                }
+                self.push_row(ts, &y);
+                self.scratch = y;
+                self.next_sample += 1;
+            }
+        }
+    }
+
+    /// The switch events so far, in time order.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// Trajectory rows so far (flattened, [`Recorder::columns`] per row).
+    pub fn rows(&self) -> &[f64] {
+        &self.rows
+    }
+
+    /// The layout recorded.
+    pub fn layout(&self) -> Layout {
+        self.layout
+    }
+
+    /// The gait measures of what was recorded.
+    pub fn metrics(&self) -> Metrics {
+        metrics(self)
+    }
+}
+
+/// Per-segment measures.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SegmentMetrics {
+    /// Segment id.
+    pub id: usize,
+    /// Mean period inside the window.
+    pub period: Option<f64>,
+    /// All upward switch times.
+    pub up_switches: Vec<f64>,
+    /// All downward switch times.
+    pub down_switches: Vec<f64>,
+    /// max |V_i| inside the window.
+    pub max_abs_voltage: Option<f64>,
+    /// max |S_i| inside the window.
+    pub max_abs_strain: Option<f64>,
+}
+
+/// The gait measures of MODEL.md section 4.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Whether a measuring window exists (segment 1 has at least 5 upward switches).
+    pub oscillating: bool,
+    /// The measuring window `[t0, t1]`.
+    pub window: Option<[f64; 2]>,
+    /// Period of segment 1.
+    pub period: Option<f64>,
+    /// Centre-of-mass speed over the window.
+    pub crawl_speed: Option<f64>,
+    /// Displacement per period.
+    pub stride: Option<f64>,
+    /// max |V_i| over segments, inside the window.
+    pub max_abs_voltage: Option<f64>,
+    /// max |S_i| over segments, inside the window.
+    pub max_abs_strain: Option<f64>,
+    /// Phase lag of segment i+1 behind segment i, in periods, `[-0.5, 0.5)`.
+    pub phase_lags: Vec<Option<f64>>,
+    /// Segment length over the mean time lag; positive tail to head.
+    pub wave_speed: Option<f64>,
+    /// All segments oscillate with one period (within 1e-3 relative).
+    pub locked: Option<bool>,
+    /// Per-segment measures.
+    pub per_segment: Vec<SegmentMetrics>,
+}
+
+fn wrap_half(x: f64) -> f64 {
+    let w = x - x.round();
+    if w >= 0.5 {
+        w - 1.0
+    } else if w < -0.5 {
+        w + 1.0
+    } else {
+        w
+    }
+}
+
+fn metrics(r: &Recorder) -> Metrics {
+    let n = r.layout.segments;
+    let ups_of = |i: usize| -> Vec<f64> {
+        r.events
+            .iter()
+            .filter(|e| e.segment == i && e.direction == Direction::Up)
+            .map(|e| e.t)
+            .collect()
+    };
+    let downs_of = |i: usize| -> Vec<f64> {
+        r.events
+            .iter()
+            .filter(|e| e.segment == i && e.direction == Direction::Down)
+            .map(|e| e.t)
+            .collect()
+    };
+    let m = r.seg1_up.len();
+    let window = (m >= 5).then(|| [r.seg1_up[3].0, r.seg1_up[m - 1].0]);
+    let in_window = |t: f64, w: [f64; 2]| {
+        let eps = 1e-9 * w[1].abs().max(1.0);
+        t >= w[0] - eps && t <= w[1] + eps
+    };
+    let ups: Vec<Vec<f64>> = (1..=n).map(ups_of).collect();
+    let periods: Vec<Option<f64>> = ups
+        .iter()
+        .map(|u| {
+            let w = window?;
+            let inside: Vec<f64> = u.iter().copied().filter(|&t| in_window(t, w)).collect();
+            (inside.len() >= 2)
+                .then(|| (inside[inside.len() - 1] - inside[0]) / (inside.len() - 1) as f64)
+        })
+        .collect();
+    // Bins 4..=m-1 (bin b starts at segment 1's b-th upward switch) make up the window.
+    let window_bins = if m >= 5 { &r.bins[4..m] } else { &r.bins[0..0] };
+    let max_in = |f: &dyn Fn(&Bin) -> f64| -> Option<f64> {
+        (!window_bins.is_empty()).then(|| window_bins.iter().map(f).fold(0.0, f64::max))
+    };
+    let per_segment: Vec<SegmentMetrics> = (1..=n)
+        .map(|i| SegmentMetrics {
+            id: i,
+            period: periods[i - 1],
+            up_switches: ups[i - 1].clone(),
+            down_switches: downs_of(i),
+            max_abs_voltage: max_in(&|b: &Bin| b.max_v[i - 1]),
+            max_abs_strain: max_in(&|b: &Bin| b.max_s[i - 1]),
+        })
+        .collect();
+    let period = periods[0];
+    let crawl_speed = window.map(|w| (r.seg1_up[m - 1].1 - r.seg1_up[3].1) / (w[1] - w[0]));
+    let stride = crawl_speed.zip(period).map(|(c, p)| c * p);
+    let phase_lags: Vec<Option<f64>> = (1..n)
+        .map(|i| {
+            let w = window?;
+            let p = periods[i - 1]?;
+            let next = &ups[i];
+            if next.is_empty() {
+                return None;
+            }
+            let (mut sin, mut cos, mut count) = (0.0, 0.0, 0usize);
+            for &t in ups[i - 1].iter().filter(|&&t| in_window(t, w)) {
+                let nearest = next
+                    .iter()
+                    .copied()
+                    .min_by(|a, b| (a - t).abs().total_cmp(&(b - t).abs()))?;
+                let phase = 2.0 * std::f64::consts::PI * (nearest - t) / p;
+                sin += phase.sin();
+                cos += phase.cos();
+                count += 1;
+            }
+            (count > 0).then(|| wrap_half(sin.atan2(cos) / (2.0 * std::f64::consts::PI)))
+        })
+        .collect();
+    let wave_speed = {
+        let lags: Option<Vec<f64>> = phase_lags
+            .iter()
+            .zip(&periods)
+            .map(|(lag, p)| Some((*lag)? * (*p)?))
+            .collect();
+        match lags {
+            Some(l) if !l.is_empty() => {
+                let mean = l.iter().sum::<f64>() / l.len() as f64;
+                (mean.abs() > 1e-9).then(|| 1.0 / mean)
+            }
+            _ => None,
+        }
+    };
+    let locked = period.map(|p0| {
+        periods
+            .iter()
+            .all(|p| p.is_some_and(|p| (p - p0).abs() <= 1e-3 * p0))
+    });
+    Metrics {
+        oscillating: window.is_some(),
+        window,
+        period,
+        crawl_speed,
+        stride,
+        max_abs_voltage: max_in(&|b: &Bin| b.max_v.iter().copied().fold(0.0, f64::max)),
+        max_abs_strain: max_in(&|b: &Bin| b.max_s.iter().copied().fold(0.0, f64::max)),
+        phase_lags,
+        wave_speed,
+        locked,
+        per_segment,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wrap_half;
+
+    #[test]
+    fn lags_wrap_into_the_half_open_interval() {
+        assert_eq!(wrap_half(0.25), 0.25);
+        assert_eq!(wrap_half(0.75), -0.25);
+        assert_eq!(wrap_half(0.5), -0.5);
+        assert_eq!(wrap_half(-0.5), -0.5);
+        assert_eq!(wrap_half(1.1).to_bits(), (1.1f64 - 1.0).to_bits());
+    }
+}

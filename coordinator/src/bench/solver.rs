@@ -1,0 +1,150 @@
+//! `crawler bench solver`: the coupled solver on the paper's Fig. 2 case over
+//! `t in [0, 100]`: median wall time of one solve, cost counters, and the max state
+//! error at `t = 100` against the project's own tight-tolerance solution.
+
+use serde::Serialize;
+
+use segment::model::{Chain, Params};
+use segment::solver::{FixedLu, Flow, OdeSystem, Options, Rodas, Stats, Tableau, RODAS4, RODAS5P};
+
+use super::{median, time_runs};
+
+/// End of the benchmark interval.
+pub const T_END: f64 = 100.0;
+/// Tolerances of the reference solution.
+pub const REFERENCE: (f64, f64) = (1e-11, 1e-14);
+
+/// The paper case solved once: final state and counters.
+pub fn solve_paper(params: &Params, v0: f64, opts: Options) -> (Vec<f64>, Stats) {
+    let chain = Chain::new(vec![*params], Vec::new());
+    let mut y = chain.layout().initial_state(&[v0]);
+    let mut s = Rodas::new(chain.dim(), opts, FixedLu::<5>::default());
+    let mut t = 0.0;
+    s.integrate(&chain, &mut t, &mut y, T_END, |_| Flow::Continue)
+        .expect("the paper case integrates");
+    (y, s.stats())
+}
+
+/// One measured configuration.
+#[derive(Debug, Clone, Serialize)]
+pub struct Point {
+    /// Rosenbrock method.
+    pub method: &'static str,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance.
+    pub atol: f64,
+    /// Median wall time of one solve over [0, 100].
+    pub median_seconds: f64,
+    /// Timed runs.
+    pub runs: usize,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Rejected steps.
+    pub rejected: u64,
+    /// Right-hand-side evaluations.
+    pub rhs_evals: u64,
+    /// Jacobian evaluations.
+    pub jacobian_evals: u64,
+    /// Max abs state difference at t = 100 from the reference.
+    pub max_state_error: f64,
+}
+
+/// The benchmark's JSON object.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// `solver`.
+    pub bench: &'static str,
+    /// What was solved.
+    pub problem: &'static str,
+    /// The configuration of the topology's tolerances.
+    #[serde(flatten)]
+    pub main: Point,
+    /// The reference solution's settings and cost.
+    pub reference: Point,
+    /// Work-precision sweep over tolerances for both methods.
+    pub work_precision: Vec<Point>,
+}
+
+fn measure(
+    params: &Params,
+    v0: f64,
+    method: &'static Tableau,
+    rtol: f64,
+    atol: f64,
+    reference: &[f64],
+    min_seconds: f64,
+) -> Point {
+    let opts = Options {
+        rtol,
+        atol,
+        method,
+        ..Options::default()
+    };
+    let (y, stats) = solve_paper(params, v0, opts);
+    let times = time_runs(5, min_seconds, || {
+        std::hint::black_box(solve_paper(params, v0, opts));
+    });
+    Point {
+        method: method.name,
+        rtol,
+        atol,
+        median_seconds: median(&times),
+        runs: times.len(),
+        steps: stats.steps,
+        rejected: stats.rejected,
+        rhs_evals: stats.rhs_evals,
+        jacobian_evals: stats.jacobian_evals,
+        max_state_error: y
+            .iter()
+            .zip(reference)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max),
+    }
+}
+
+/// Run the benchmark at the given tolerances and method (the topology's), plus a
+/// work-precision sweep when `sweep` is set.
+pub fn run(
+    params: &Params,
+    v0: f64,
+    method: &'static Tableau,
+    rtol: f64,
+    atol: f64,
+    sweep: bool,
+) -> Report {
+    let ref_opts = Options {
+        rtol: REFERENCE.0,
+        atol: REFERENCE.1,
+        ..Options::default()
+    };
+    let (reference, ref_stats) = solve_paper(params, v0, ref_opts);
+    let main = measure(params, v0, method, rtol, atol, &reference, 1.0);
+    let mut work_precision = Vec::new();
+    if sweep {
+        for m in [&RODAS4, &RODAS5P] {
+            for k in 4..=8 {
+                let rtol = 10f64.powi(-k);
+                work_precision.push(measure(params, v0, m, rtol, rtol * 1e-3, &reference, 0.3));
+            }
+        }
+    }
+    Report {
+        bench: "solver",
+        problem: "paper Fig. 2 case (single segment, V(0) = 2), t in [0, 100]",
+        main,
+        reference: Point {
+            method: RODAS4.name,
+            rtol: REFERENCE.0,
+            atol: REFERENCE.1,
+            median_seconds: f64::NAN,
+            runs: 1,
+            steps: ref_stats.steps,
+            rejected: ref_stats.rejected,
+            rhs_evals: ref_stats.rhs_evals,
+            jacobian_evals: ref_stats.jacobian_evals,
+            max_state_error: 0.0,
+        },
+        work_precision,
+    }
+}

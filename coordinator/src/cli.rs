@@ -1,0 +1,53 @@
+//! The `crawler` command line (clap derive; the doc comments are the help text).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::command::{self, CommandError};
+
+/// Soft robotic crawlers driven by excitable (FitzHugh-Nagumo) controllers.
+///
+/// After "Excitable crawling" (Arbelaiz, Franci, Leonard, Sepulchre, Bamieh).
+#[derive(Debug, Parser)]
+#[command(name = "crawler", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Integrate a topology in this process and write summary.json, trajectory.csv and
+    /// events.csv.
+    Simulate(command::simulate::Args),
+    /// Check topology files; print every problem with its location.
+    Validate(command::validate::Args),
+    /// Convert the [dimensional] table of a file to the eight dimensionless groups.
+    Groups(command::groups::Args),
+    /// Run a benchmark and print its figures.
+    Bench(command::bench::Args),
+}
+
+/// Parse the command line, run the command, print errors, and return the exit code:
+/// 0 success, 1 the run failed, 2 usage or configuration error.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Simulate(a) => command::simulate::run(a),
+        Command::Validate(a) => command::validate::run(a),
+        Command::Groups(a) => command::groups::run(a),
+        Command::Bench(a) => command::bench::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let code = match &e {
+                CommandError::Config(_) => 2,
+                CommandError::Failed(_) => 1,
+            };
+            eprintln!("{}", command::error_chain(e.inner()));
+            ExitCode::from(code)
+        }
+    }
+}

@@ -1,0 +1,92 @@
+//! `crawler bench solver [--json]`: benchmarks (more kinds arrive with the distributed
+//! runner).
+
+use std::path::PathBuf;
+
+use super::{config, CommandError};
+use crate::bench;
+use crate::topology;
+
+/// Which benchmark.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Kind {
+    /// The coupled stiff solver on the paper's case over t in [0, 100].
+    Solver,
+}
+
+/// Arguments of `crawler bench`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Which benchmark.
+    #[arg(value_enum)]
+    kind: Kind,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Topology whose segment-1 parameters, initial voltage and tolerances are used
+    /// (default: the paper's Fig. 2 case at rtol 1e-6, atol 1e-9).
+    #[arg(long)]
+    topology: Option<PathBuf>,
+    /// Also sweep the tolerances of both Rosenbrock methods (work-precision table).
+    #[arg(long)]
+    sweep: bool,
+}
+
+/// Run and print.
+pub fn run(args: Args) -> Result<(), CommandError> {
+    match args.kind {
+        Kind::Solver => {
+            let (params, v0, rtol, atol, method) = match &args.topology {
+                Some(p) => {
+                    let t = topology::load(p).map_err(config)?;
+                    (
+                        t.params[0],
+                        t.v0[0],
+                        t.solver.rtol,
+                        t.solver.atol,
+                        t.solver.method.tableau(),
+                    )
+                }
+                None => (
+                    segment::model::Params::PAPER_FIG2,
+                    2.0,
+                    1e-6,
+                    1e-9,
+                    &segment::solver::RODAS4,
+                ),
+            };
+            let r = bench::solver::run(&params, v0, method, rtol, atol, args.sweep);
+            if args.json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&r).expect("plain data serialises")
+                );
+            } else {
+                println!("{}", r.problem);
+                let head = format!(
+                    "{:>8} {:>8} {:>8} {:>11} {:>7} {:>6} {:>8} {:>10}",
+                    "method", "rtol", "atol", "median ms", "steps", "rej", "rhs", "max err"
+                );
+                println!("{head}");
+                for p in std::iter::once(&r.main).chain(&r.work_precision) {
+                    println!(
+                        "{:>8} {:>8.0e} {:>8.0e} {:>11.4} {:>7} {:>6} {:>8} {:>10.2e}",
+                        p.method,
+                        p.rtol,
+                        p.atol,
+                        p.median_seconds * 1e3,
+                        p.steps,
+                        p.rejected,
+                        p.rhs_evals,
+                        p.max_state_error
+                    );
+                }
+                println!(
+                    "reference: {} rtol {:e} atol {:e}, {} steps",
+                    r.reference.method, r.reference.rtol, r.reference.atol, r.reference.steps
+                );
+            }
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,55 @@
+//! `crawler groups FILE [--json]`: the [dimensional] table of a file as the eight
+//! dimensionless groups, with the scales t*, V*, l*.
+
+use std::path::PathBuf;
+
+use super::{config, CommandError};
+use crate::topology;
+
+/// Arguments of `crawler groups`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A file with a [dimensional] table (a topology works).
+    file: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Print the groups.
+pub fn run(args: Args) -> Result<(), CommandError> {
+    let spec = topology::load_dimensional(&args.file).map_err(config)?;
+    let g = &spec.groups;
+    let sc = &spec.scales;
+    if args.json {
+        let v = serde_json::json!({
+            "groups": g,
+            "scales": sc,
+            "closed_form": {
+                "v_fold": g.v_fold(),
+                "v_switch_plus": g.v_landing(),
+                "s_switch": g.s_switch(),
+            },
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("plain data serialises")
+        );
+        return Ok(());
+    }
+    println!("{}:", args.file.display());
+    println!(
+        "  scales   l* = {:.6e} m   t* = {:.6e} s   V* = {:.6e} V",
+        sc.l_star, sc.t_star, sc.v_star
+    );
+    for name in segment::model::Params::NAMES {
+        println!("  {name:<8} = {:.6e}", g.get(name).expect("a known name"));
+    }
+    println!(
+        "  closed forms: V_switch- = {:.6}  V_switch+ = {:.6}  s_switch = {:.6}",
+        g.v_fold(),
+        g.v_landing(),
+        g.s_switch()
+    );
+    Ok(())
+}

@@ -1,0 +1,47 @@
+//! One module per subcommand.
+
+pub mod bench;
+pub mod groups;
+pub mod simulate;
+pub mod validate;
+
+use std::fmt::Write as _;
+
+/// A failed command, classified by exit code.
+#[derive(Debug, thiserror::Error)]
+pub enum CommandError {
+    /// Usage or configuration error (exit code 2).
+    #[error(transparent)]
+    Config(anyhow::Error),
+    /// The run failed (exit code 1).
+    #[error(transparent)]
+    Failed(anyhow::Error),
+}
+
+impl CommandError {
+    /// The underlying error.
+    pub fn inner(&self) -> &anyhow::Error {
+        match self {
+            CommandError::Config(e) | CommandError::Failed(e) => e,
+        }
+    }
+}
+
+/// `error: top`, then one `  caused by: ...` line per source.
+pub fn error_chain(e: &anyhow::Error) -> String {
+    let mut s = format!("error: {e}");
+    for cause in e.chain().skip(1) {
+        let _ = write!(s, "\n  caused by: {cause}");
+    }
+    s
+}
+
+/// Wrap a configuration error.
+pub fn config(e: impl Into<anyhow::Error>) -> CommandError {
+    CommandError::Config(e.into())
+}
+
+/// Wrap a run failure.
+pub fn failed(e: impl Into<anyhow::Error>) -> CommandError {
+    CommandError::Failed(e.into())
+}

@@ -1,0 +1,150 @@
+//! `crawler simulate TOPOLOGY [--out DIR] [--method coupled]`: integrate in this process.
+
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+
+use super::{config, failed, CommandError};
+use crate::output::{self, Summary};
+use crate::run::{self, RunResult};
+use crate::topology::{self, Topology};
+
+/// Which scheme integrates the chain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Method {
+    /// The fully coupled ODE with one adaptive stiff solver.
+    Coupled,
+}
+
+/// Arguments of `crawler simulate`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The topology file.
+    topology: PathBuf,
+    /// Output directory (default out/<topology name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Integration scheme.
+    #[arg(long, value_enum, default_value = "coupled")]
+    method: Method,
+}
+
+/// Load, integrate, write, report. A run that fails part-way still writes what it
+/// computed (marked `complete: false`) and exits with code 1.
+pub fn run(args: Args) -> Result<(), CommandError> {
+    let topo = topology::load(&args.topology).map_err(config)?;
+    let result = match args.method {
+        Method::Coupled => run::coupled::simulate(&topo, true),
+    };
+    let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
+    let summary = Summary::new(&topo, &result);
+    output::write_run(&dir, &summary, &result)
+        .with_context(|| format!("cannot write the outputs to {}", dir.display()))
+        .map_err(failed)?;
+    print!("{}", report(&topo, &summary, &result));
+    println!(
+        "wrote {}/{{summary.json,trajectory.csv,events.csv}}",
+        dir.display()
+    );
+    match &result.failure {
+        None => Ok(()),
+        Some(why) => Err(failed(anyhow::anyhow!(
+            "{why}; the outputs hold what was computed up to t = {} (complete: false)",
+            result.t
+        ))),
+    }
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "-".to_string(), |v| format!("{v:.digits$}"))
+}
+
+/// The human-readable summary printed on stdout.
+pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
+    use std::fmt::Write as _;
+    let m = &s.metrics;
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "{}: {} segment{}, {} ({} rtol {:e} atol {:e}), t in [0, {}]",
+        topo.name,
+        topo.segments,
+        if topo.segments == 1 { "" } else { "s" },
+        s.method,
+        s.solver.method,
+        s.solver.rtol,
+        s.solver.atol,
+        topo.time.t_end
+    );
+    match m.window {
+        Some([a, b]) => {
+            let periods = m.period.map_or(0.0, |p| ((b - a) / p).round());
+            let _ = writeln!(
+                o,
+                "  oscillating: yes; window [{a:.4}, {b:.4}] ({periods} periods after a 3-period transient)"
+            );
+        }
+        None => {
+            let _ = writeln!(
+                o,
+                "  oscillating: no (segment 1 switched up {} times; a window needs 5)",
+                m.per_segment[0].up_switches.len()
+            );
+        }
+    }
+    let _ = writeln!(
+        o,
+        "  period {}   crawl speed {}   stride {}",
+        opt(m.period, 6),
+        opt(m.crawl_speed, 6),
+        opt(m.stride, 6)
+    );
+    let _ = writeln!(
+        o,
+        "  max |V| {} (closed form V_switch+ {:.6})   max |S| {} (closed form s_switch {:.6})",
+        opt(m.max_abs_voltage, 6),
+        s.closed_form.v_switch_plus,
+        opt(m.max_abs_strain, 6),
+        s.closed_form.s_switch
+    );
+    if topo.segments > 1 {
+        let _ = writeln!(
+            o,
+            "  wave speed {}   locked {}",
+            opt(m.wave_speed, 4),
+            m.locked.map_or("-", |l| if l { "yes" } else { "no" })
+        );
+        let _ = writeln!(
+            o,
+            "  {:>4} {:>10} {:>4} {:>9} {:>9} {:>9}",
+            "seg", "period", "ups", "max|V|", "max|S|", "lag"
+        );
+        for (k, p) in m.per_segment.iter().enumerate() {
+            let lag = m.phase_lags.get(k).copied().flatten();
+            let _ = writeln!(
+                o,
+                "  {:>4} {:>10} {:>4} {:>9} {:>9} {:>9}",
+                p.id,
+                opt(p.period, 5),
+                p.up_switches.len(),
+                opt(p.max_abs_voltage, 4),
+                opt(p.max_abs_strain, 4),
+                opt(lag, 4)
+            );
+        }
+    }
+    let st = &run.stats;
+    let _ = writeln!(
+        o,
+        "  {} steps ({} rejected), {} rhs evals, {} jacobians, {:.3} ms",
+        st.steps,
+        st.rejected,
+        st.rhs_evals,
+        st.jacobian_evals,
+        run.wall_seconds * 1e3
+    );
+    if !run.complete() {
+        let _ = writeln!(o, "  INCOMPLETE: stopped at t = {}", run.t);
+    }
+    o
+}

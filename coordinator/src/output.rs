@@ -1,0 +1,218 @@
+//! The output directory of a run (INTERFACE.md): `summary.json`, `trajectory.csv`,
+//! `events.csv`. Numbers are written in Rust's shortest round-trip form, so equal results
+//! give byte-identical files.
+
+use std::fmt::Write as _;
+use std::fs;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use segment::solver::Stats;
+
+use crate::analysis::Metrics;
+use crate::run::RunResult;
+use crate::topology::Topology;
+
+/// The final state, in the trajectory's order.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FinalState {
+    /// Time reached.
+    pub t: f64,
+    /// Positions `x_0..x_N`.
+    pub x: Vec<f64>,
+    /// Velocities `v_0..v_N`.
+    pub v: Vec<f64>,
+    /// Voltages `V_1..V_N`.
+    pub voltage: Vec<f64>,
+}
+
+/// Cost counters and wall time.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StatsOut {
+    /// Accepted steps.
+    pub steps: u64,
+    /// Rejected steps.
+    pub rejected_steps: u64,
+    /// Right-hand-side evaluations.
+    pub rhs_evals: u64,
+    /// Jacobian evaluations.
+    pub jacobian_evals: u64,
+    /// LU factorisations.
+    pub factorizations: u64,
+    /// Wall-clock seconds of the integration.
+    pub wall_seconds: f64,
+}
+
+impl StatsOut {
+    fn new(s: &Stats, wall_seconds: f64) -> Self {
+        StatsOut {
+            steps: s.steps,
+            rejected_steps: s.rejected,
+            rhs_evals: s.rhs_evals,
+            jacobian_evals: s.jacobian_evals,
+            factorizations: s.factorizations,
+            wall_seconds,
+        }
+    }
+}
+
+/// The singular-perturbation predictions for segment 1's parameters (MODEL.md section 1).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ClosedForm {
+    /// Fold of the slow manifold `sqrt(pi_l / (3 pi_c))`.
+    pub v_fold: f64,
+    /// Landing voltage after the jump, `V_switch+`.
+    pub v_switch_plus: f64,
+    /// Switching strain `s_switch`.
+    pub s_switch: f64,
+}
+
+/// Solver settings used.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SolverOut {
+    /// Rosenbrock method.
+    pub method: &'static str,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance.
+    pub atol: f64,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// Topology name.
+    pub topology: String,
+    /// The file it came from.
+    pub source: String,
+    /// Number of segments N.
+    pub segments: usize,
+    /// `coupled`, `lockstep` or `distributed`.
+    pub method: &'static str,
+    /// End time asked for.
+    pub t_end: f64,
+    /// Communication step of the lockstep scheme.
+    pub h: f64,
+    /// Trajectory sampling interval.
+    pub sample_every: f64,
+    /// The gait measures.
+    #[serde(flatten)]
+    pub metrics: Metrics,
+    /// The state at the end.
+    #[serde(rename = "final")]
+    pub final_state: FinalState,
+    /// Cost counters.
+    pub stats: StatsOut,
+    /// Solver settings.
+    pub solver: SolverOut,
+    /// Closed-form predictions for segment 1.
+    pub closed_form: ClosedForm,
+    /// Whether the run reached `t_end`.
+    pub complete: bool,
+    /// Why it did not, when it did not.
+    pub failure: Option<String>,
+}
+
+impl Summary {
+    /// The summary of a run of `topo`.
+    pub fn new(topo: &Topology, run: &RunResult) -> Self {
+        let l = run.recorder.layout();
+        let y = &run.state;
+        let p = &topo.params[0];
+        Summary {
+            topology: topo.name.clone(),
+            source: topo.source.clone(),
+            segments: topo.segments,
+            method: run.method,
+            t_end: topo.time.t_end,
+            h: topo.time.h,
+            sample_every: topo.time.sample_every,
+            metrics: run.recorder.metrics(),
+            final_state: FinalState {
+                t: run.t,
+                x: (0..=l.segments).map(|j| y[l.x(j)]).collect(),
+                v: (0..=l.segments).map(|j| y[l.v(j)]).collect(),
+                voltage: (1..=l.segments).map(|i| y[l.voltage(i)]).collect(),
+            },
+            stats: StatsOut::new(&run.stats, run.wall_seconds),
+            solver: SolverOut {
+                method: topo.solver.method.tableau().name,
+                rtol: topo.solver.rtol,
+                atol: topo.solver.atol,
+            },
+            closed_form: ClosedForm {
+                v_fold: p.v_fold(),
+                v_switch_plus: p.v_landing(),
+                s_switch: p.s_switch(),
+            },
+            complete: run.complete(),
+            failure: run.failure.clone(),
+        }
+    }
+}
+
+/// A float in the shortest form that reads back to the same bits.
+pub fn num(out: &mut String, v: f64) {
+    let a = v.abs();
+    if v == 0.0 || (1e-4..1e15).contains(&a) || !v.is_finite() {
+        let _ = write!(out, "{v}");
+    } else {
+        let _ = write!(out, "{v:e}");
+    }
+}
+
+/// The default output directory of a topology, `out/<name>`.
+pub fn default_dir(topo: &Topology) -> PathBuf {
+    Path::new("out").join(&topo.name)
+}
+
+fn create(dir: &Path, name: &str) -> io::Result<BufWriter<fs::File>> {
+    Ok(BufWriter::new(fs::File::create(dir.join(name))?))
+}
+
+/// Write `summary.json`, `trajectory.csv` and `events.csv` of a run into `dir`.
+pub fn write_run(dir: &Path, summary: &Summary, run: &RunResult) -> io::Result<()> {
+    fs::create_dir_all(dir)?;
+    let rec = &run.recorder;
+    let n = rec.layout().segments;
+
+    let mut w = create(dir, "trajectory.csv")?;
+    let mut line = String::from("t");
+    for j in 0..=n {
+        let _ = write!(line, ",x{j}");
+    }
+    for j in 0..=n {
+        let _ = write!(line, ",v{j}");
+    }
+    for i in 1..=n {
+        let _ = write!(line, ",V{i}");
+    }
+    writeln!(w, "{line}")?;
+    for row in rec.rows().chunks(rec.columns()) {
+        line.clear();
+        for (k, &v) in row.iter().enumerate() {
+            if k > 0 {
+                line.push(',');
+            }
+            num(&mut line, v);
+        }
+        writeln!(w, "{line}")?;
+    }
+    w.flush()?;
+
+    let mut w = create(dir, "events.csv")?;
+    writeln!(w, "segment,t,direction")?;
+    for e in rec.events() {
+        line.clear();
+        num(&mut line, e.t);
+        writeln!(w, "{},{line},{}", e.segment, e.direction.name())?;
+    }
+    w.flush()?;
+
+    let mut w = create(dir, "summary.json")?;
+    serde_json::to_writer_pretty(&mut w, summary).map_err(io::Error::other)?;
+    writeln!(w)?;
+    w.flush()
+}

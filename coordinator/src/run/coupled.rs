@@ -1,0 +1,101 @@
+//! The fully coupled chain ODE of MODEL.md section 2, integrated by one adaptive
+//! Rosenbrock solver with the analytic Jacobian. External stimuli are piecewise constant:
+//! the integration is split at every pulse edge, so no step straddles one.
+
+use std::time::Instant;
+
+use segment::model::{Chain, Stimulus};
+use segment::solver::{DenseLu, FixedLu, Flow, LinearSolver, OdeSystem, Options, Rodas};
+
+use super::RunResult;
+use crate::analysis::Recorder;
+use crate::topology::Topology;
+
+/// The chain ODE of a topology (parameters and edges; currents start at zero).
+pub fn chain_of(topo: &Topology) -> Chain {
+    Chain::new(topo.params.clone(), topo.edges.clone())
+}
+
+/// The solver options of a topology.
+pub fn options_of(topo: &Topology) -> Options {
+    Options {
+        rtol: topo.solver.rtol,
+        atol: topo.solver.atol,
+        method: topo.solver.method.tableau(),
+        ..Options::default()
+    }
+}
+
+/// The times in `(0, t_end)` at which some stimulus switches on or off, sorted, unique,
+/// followed by `t_end`.
+pub fn piece_ends(stimuli: &[Stimulus], t_end: f64) -> Vec<f64> {
+    let mut ends: Vec<f64> = stimuli
+        .iter()
+        .flat_map(|s| [s.start, s.end])
+        .filter(|&t| t > 0.0 && t < t_end)
+        .collect();
+    ends.push(t_end);
+    ends.sort_by(f64::total_cmp);
+    ends.dedup();
+    ends
+}
+
+/// The external current of every segment (index `i - 1`) on the piece containing `t`.
+pub fn currents_at(stimuli: &[Stimulus], segments: usize, t: f64, out: &mut [f64]) {
+    out[..segments].fill(0.0);
+    for s in stimuli {
+        if s.start <= t && t < s.end {
+            out[s.segment - 1] += s.current;
+        }
+    }
+}
+
+/// Integrate a topology with the coupled solver. `keep_trajectory = false` records events
+/// and metrics only (sweeps).
+pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
+    let chain = chain_of(topo);
+    let n = chain.dim();
+    match topo.segments {
+        1 => simulate_with(topo, chain, FixedLu::<5>::default(), keep_trajectory),
+        _ => simulate_with(topo, chain, DenseLu::new(n), keep_trajectory),
+    }
+}
+
+fn simulate_with<L: LinearSolver>(
+    topo: &Topology,
+    mut chain: Chain,
+    lin: L,
+    keep_trajectory: bool,
+) -> RunResult {
+    let layout = chain.layout();
+    let mut y = layout.initial_state(&topo.v0);
+    let t_end = topo.time.t_end;
+    let sample = keep_trajectory.then_some(topo.time.sample_every);
+    let mut recorder = Recorder::new(layout, &y, t_end, sample);
+    let mut solver = Rodas::new(chain.dim(), options_of(topo), lin);
+    let mut currents = vec![0.0; topo.segments];
+    let mut t = 0.0;
+    let mut failure = None;
+    let start = Instant::now();
+    for end in piece_ends(&topo.stimuli, t_end) {
+        currents_at(&topo.stimuli, topo.segments, 0.5 * (t + end), &mut currents);
+        chain.set_currents(&currents);
+        let res = solver.integrate(&chain, &mut t, &mut y, end, |step| {
+            recorder.on_step(step);
+            Flow::Continue
+        });
+        if let Err(e) = res {
+            failure = Some(format!("the coupled solver failed: {e}"));
+            break;
+        }
+    }
+    RunResult {
+        method: "coupled",
+        recorder,
+        t,
+        state: y,
+        stats: solver.stats(),
+        wall_seconds: start.elapsed().as_secs_f64(),
+        failure,
+    }
+}

@@ -1,0 +1,36 @@
+//! The runners: each integrates a topology and fills a [`crate::analysis::Recorder`].
+//!
+//! - [`coupled`]: the fully coupled chain ODE (MODEL.md section 2) with one adaptive stiff
+//!   solver, in this process.
+
+pub mod coupled;
+
+use segment::solver::Stats;
+
+use crate::analysis::Recorder;
+
+/// What a runner hands back, complete or not.
+#[derive(Clone, Debug)]
+pub struct RunResult {
+    /// `coupled`, `lockstep` or `distributed`.
+    pub method: &'static str,
+    /// Everything recorded up to where the run got.
+    pub recorder: Recorder,
+    /// Time reached.
+    pub t: f64,
+    /// State reached (interleaved layout).
+    pub state: Vec<f64>,
+    /// Solver cost counters.
+    pub stats: Stats,
+    /// Wall-clock time of the integration.
+    pub wall_seconds: f64,
+    /// Why the run stopped before `t_end`; `None` when it completed.
+    pub failure: Option<String>,
+}
+
+impl RunResult {
+    /// Whether the run reached `t_end`.
+    pub fn complete(&self) -> bool {
+        self.failure.is_none()
+    }
+}
