@@ -1,2 +1,47 @@
-//! Criterion benchmarks of the numerical core.
-fn main() {}
+//! Criterion benchmarks of the numerical core on the fixtures the tests use: the paper's
+//! single segment over t in [0, 100] with both Rosenbrock methods, and the chain's
+//! right-hand side and Jacobian.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+
+use coordinator::bench::solver::solve_paper;
+use segment::model::{Chain, Params};
+use segment::solver::{DenseMatrix, OdeSystem, Options, RODAS4, RODAS5P};
+
+fn paper_case(c: &mut Criterion) {
+    let mut g = c.benchmark_group("paper_t100");
+    for (name, method, rtol, atol) in [
+        ("rodas4_rtol1e-6_atol1e-9", &RODAS4, 1e-6, 1e-9),
+        ("rodas4_rtol1e-6_atol1e-6", &RODAS4, 1e-6, 1e-6),
+        ("rodas5p_rtol1e-6_atol1e-9", &RODAS5P, 1e-6, 1e-9),
+    ] {
+        let opts = Options {
+            rtol,
+            atol,
+            method,
+            ..Options::default()
+        };
+        g.bench_function(name, |b| {
+            b.iter(|| solve_paper(black_box(&Params::PAPER_FIG2), 2.0, opts))
+        });
+    }
+    g.finish();
+}
+
+fn chain_terms(c: &mut Criterion) {
+    let mut g = c.benchmark_group("chain");
+    for n in [1usize, 8, 64] {
+        let chain = Chain::new(vec![Params::PAPER_FIG2; n], vec![]);
+        let y: Vec<f64> = (0..chain.dim()).map(|k| 1e-3 * (k as f64).sin()).collect();
+        let mut dy = vec![0.0; chain.dim()];
+        g.bench_function(format!("rhs_n{n}"), |b| b.iter(|| chain.rhs(black_box(&y), &mut dy)));
+        let mut j = DenseMatrix::zeros(chain.dim());
+        g.bench_function(format!("jacobian_n{n}"), |b| {
+            b.iter(|| chain.jacobian(black_box(&y), &mut j))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, paper_case, chain_terms);
+criterion_main!(benches);

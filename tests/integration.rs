@@ -1,1 +1,231 @@
-//! End-to-end tests of the `crawler` binary.
+//! End-to-end tests of the `crawler` binary: every test spawns the real CLI in its own
+//! temporary directory and checks the files and exit codes of INTERFACE.md. On failure the
+//! command, its exit status, stdout and stderr are printed.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A finished command with everything needed to explain a failure.
+struct Run {
+    what: String,
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+}
+
+impl Run {
+    fn explain(&self) -> String {
+        format!(
+            "command: {}\nstatus: {:?}\n--- stdout\n{}\n--- stderr\n{}",
+            self.what, self.code, self.stdout, self.stderr
+        )
+    }
+    fn expect_code(&self, code: i32) -> &Self {
+        assert_eq!(self.code, Some(code), "{}", self.explain());
+        assert!(!self.stderr.contains("panicked"), "{}", self.explain());
+        self
+    }
+}
+
+fn crawler(dir: &Path, args: &[&str]) -> Run {
+    let out = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the crawler binary runs");
+    Run {
+        what: format!("crawler {}", args.join(" ")),
+        code: out.status.code(),
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn topology(name: &str) -> String {
+    repo().join("topologies").join(name).display().to_string()
+}
+
+#[test]
+fn simulate_single_writes_the_interface_outputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let run = crawler(tmp.path(), &["simulate", &topology("single.toml"), "--out", out.to_str().unwrap()]);
+    run.expect_code(0);
+    assert!(run.stdout.contains("period"), "{}", run.explain());
+
+    let summary: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+    for key in [
+        "topology", "segments", "method", "t_end", "h", "oscillating", "window", "period",
+        "crawl_speed", "stride", "max_abs_voltage", "max_abs_strain", "phase_lags",
+        "wave_speed", "per_segment", "final", "stats", "complete",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}: {summary}");
+    }
+    for key in ["steps", "rhs_evals", "jacobian_evals", "wall_seconds"] {
+        assert!(summary["stats"].get(key).is_some(), "stats lacks {key}");
+    }
+    assert_eq!(summary["complete"], true);
+    assert_eq!(summary["method"], "coupled");
+    assert_eq!(summary["oscillating"], true);
+    assert_eq!(summary["phase_lags"].as_array().unwrap().len(), 0);
+    assert_eq!(summary["final"]["x"].as_array().unwrap().len(), 2);
+    assert_eq!(summary["final"]["t"], 200.0);
+
+    let traj = read(&out.join("trajectory.csv"));
+    let mut lines = traj.lines();
+    assert_eq!(lines.next(), Some("t,x0,x1,v0,v1,V1"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 4001, "one row per sample_every = 0.05 over [0, 200]");
+    assert_eq!(rows[0], vec![0.0, 0.0, 0.0, 0.0, 0.0, 2.0]);
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r.len(), 6);
+        assert!((r[0] - 0.05 * k as f64).abs() < 1e-9, "row {k} at t = {}", r[0]);
+    }
+
+    // events.csv lists exactly the switches of summary.json's per_segment record.
+    let events = read(&out.join("events.csv"));
+    let mut lines = events.lines();
+    assert_eq!(lines.next(), Some("segment,t,direction"));
+    let (mut ups, mut downs) = (Vec::new(), Vec::new());
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f[0], "1");
+        let t: f64 = f[1].parse().unwrap();
+        match f[2] {
+            "up" => ups.push(t),
+            "down" => downs.push(t),
+            other => panic!("direction {other}"),
+        }
+    }
+    let seg = &summary["per_segment"][0];
+    let as_vec = |v: &Value| -> Vec<f64> {
+        v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    };
+    assert_eq!(ups, as_vec(&seg["up_switches"]));
+    assert_eq!(downs, as_vec(&seg["down_switches"]));
+    assert!(ups.len() >= 7 && downs.len() >= 7, "{ups:?} {downs:?}");
+}
+
+#[test]
+fn every_bundled_topology_validates() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut files: Vec<String> = std::fs::read_dir(repo().join("topologies"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .map(|p| p.display().to_string())
+        .collect();
+    files.sort();
+    assert!(!files.is_empty());
+    let mut args = vec!["validate"];
+    args.extend(files.iter().map(String::as_str));
+    let run = crawler(tmp.path(), &args);
+    run.expect_code(0);
+    assert_eq!(run.stdout.lines().filter(|l| l.starts_with("ok: ")).count(), files.len(), "{}", run.explain());
+}
+
+/// Every file of the malformed corpus fails `validate` and `simulate` with exit code 2 and
+/// an error that names the file and the `# expect:` substring of its first line.
+#[test]
+fn malformed_topologies_give_located_errors_and_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = repo().join("tests/data/bad");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 15, "the corpus has {} files", files.len());
+    for f in &files {
+        let text = read(f);
+        let expect = text
+            .lines()
+            .next()
+            .and_then(|l| l.strip_prefix("# expect:"))
+            .unwrap_or_else(|| panic!("{} has no '# expect:' first line", f.display()))
+            .trim()
+            .to_string();
+        let path = f.display().to_string();
+        let name = f.file_name().unwrap().to_str().unwrap();
+        for cmd in ["validate", "simulate"] {
+            let out = tmp.path().join(name);
+            let run = crawler(tmp.path(), &[cmd, &path, "--out", out.to_str().unwrap()][..if cmd == "validate" { 2 } else { 4 }]);
+            run.expect_code(2);
+            assert!(run.stderr.contains(name), "the error must name the file\n{}", run.explain());
+            assert!(run.stderr.contains(&expect), "the error must say '{expect}'\n{}", run.explain());
+            assert!(!out.exists(), "no output for a bad topology\n{}", run.explain());
+        }
+    }
+}
+
+#[test]
+fn missing_file_is_a_configuration_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    for cmd in ["simulate", "validate", "groups"] {
+        let run = crawler(tmp.path(), &[cmd, "no/such/topology.toml"]);
+        run.expect_code(2);
+        assert!(run.stderr.contains("no/such/topology.toml"), "{}", run.explain());
+    }
+    let run = crawler(tmp.path(), &["simulate"]);
+    run.expect_code(2);
+}
+
+#[test]
+fn groups_converts_the_dimensional_paper_case() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = crawler(tmp.path(), &["groups", &topology("single_dimensional.toml"), "--json"]);
+    run.expect_code(0);
+    let v: Value = serde_json::from_str(&run.stdout).unwrap_or_else(|e| panic!("{e}\n{}", run.explain()));
+    let paper = segment::model::Params::PAPER_FIG2;
+    for name in segment::model::Params::NAMES {
+        let got = v["groups"][name].as_f64().unwrap();
+        let want = paper.get(name).unwrap();
+        assert!((got / want - 1.0).abs() < 1e-9, "{name}: {got} vs {want}");
+    }
+    assert!((v["scales"]["t_star"].as_f64().unwrap() - 0.1).abs() < 1e-12);
+    assert!((v["scales"]["v_star"].as_f64().unwrap() - 0.1).abs() < 1e-12);
+    let table = crawler(tmp.path(), &["groups", &topology("single_dimensional.toml")]);
+    table.expect_code(0);
+    assert!(table.stdout.contains("pi_s"), "{}", table.explain());
+    // A topology given in dimensionless groups has no [dimensional] table.
+    crawler(tmp.path(), &["groups", &topology("single.toml")]).expect_code(2);
+}
+
+#[test]
+fn dimensional_and_dimensionless_single_give_the_same_gait() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut periods = Vec::new();
+    for f in ["single.toml", "single_dimensional.toml"] {
+        let out = tmp.path().join(f);
+        crawler(tmp.path(), &["simulate", &topology(f), "--out", out.to_str().unwrap()]).expect_code(0);
+        let s: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+        periods.push(s["period"].as_f64().unwrap());
+    }
+    assert!((periods[0] / periods[1] - 1.0).abs() < 1e-6, "{periods:?}");
+}
+
+#[test]
+fn solver_benchmark_meets_its_accuracy_at_default_tolerances() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = crawler(tmp.path(), &["bench", "solver", "--json"]);
+    run.expect_code(0);
+    let v: Value = serde_json::from_str(&run.stdout).unwrap_or_else(|e| panic!("{e}\n{}", run.explain()));
+    for key in ["median_seconds", "runs", "steps", "rhs_evals", "max_state_error"] {
+        assert!(v.get(key).is_some(), "bench solver JSON lacks {key}: {v}");
+    }
+    let err = v["max_state_error"].as_f64().unwrap();
+    assert!(err > 0.0 && err <= 1e-6, "max state error {err:e}");
+}
