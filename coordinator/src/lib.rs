@@ -1,2 +1,3 @@
 //! The `crawler` command line: topologies, runners, analysis, outputs, benchmarks.
 #![warn(missing_docs)]
+pub mod topology;
