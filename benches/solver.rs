@@ -34,7 +34,9 @@ fn chain_terms(c: &mut Criterion) {
         let chain = Chain::new(vec![Params::PAPER_FIG2; n], vec![]);
         let y: Vec<f64> = (0..chain.dim()).map(|k| 1e-3 * (k as f64).sin()).collect();
         let mut dy = vec![0.0; chain.dim()];
-        g.bench_function(format!("rhs_n{n}"), |b| b.iter(|| chain.rhs(black_box(&y), &mut dy)));
+        g.bench_function(format!("rhs_n{n}"), |b| {
+            b.iter(|| chain.rhs(black_box(&y), &mut dy))
+        });
         let mut j = DenseMatrix::zeros(chain.dim());
         g.bench_function(format!("jacobian_n{n}"), |b| {
             b.iter(|| chain.jacobian(black_box(&y), &mut j))

@@ -59,17 +59,43 @@ fn topology(name: &str) -> String {
 fn simulate_single_writes_the_interface_outputs() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
-    let run = crawler(tmp.path(), &["simulate", &topology("single.toml"), "--out", out.to_str().unwrap()]);
+    let run = crawler(
+        tmp.path(),
+        &[
+            "simulate",
+            &topology("single.toml"),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
     run.expect_code(0);
     assert!(run.stdout.contains("period"), "{}", run.explain());
 
     let summary: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
     for key in [
-        "topology", "segments", "method", "t_end", "h", "oscillating", "window", "period",
-        "crawl_speed", "stride", "max_abs_voltage", "max_abs_strain", "phase_lags",
-        "wave_speed", "per_segment", "final", "stats", "complete",
+        "topology",
+        "segments",
+        "method",
+        "t_end",
+        "h",
+        "oscillating",
+        "window",
+        "period",
+        "crawl_speed",
+        "stride",
+        "max_abs_voltage",
+        "max_abs_strain",
+        "phase_lags",
+        "wave_speed",
+        "per_segment",
+        "final",
+        "stats",
+        "complete",
     ] {
-        assert!(summary.get(key).is_some(), "summary.json lacks {key}: {summary}");
+        assert!(
+            summary.get(key).is_some(),
+            "summary.json lacks {key}: {summary}"
+        );
     }
     for key in ["steps", "rhs_evals", "jacobian_evals", "wall_seconds"] {
         assert!(summary["stats"].get(key).is_some(), "stats lacks {key}");
@@ -87,11 +113,19 @@ fn simulate_single_writes_the_interface_outputs() {
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
-    assert_eq!(rows.len(), 4001, "one row per sample_every = 0.05 over [0, 200]");
+    assert_eq!(
+        rows.len(),
+        4001,
+        "one row per sample_every = 0.05 over [0, 200]"
+    );
     assert_eq!(rows[0], vec![0.0, 0.0, 0.0, 0.0, 0.0, 2.0]);
     for (k, r) in rows.iter().enumerate() {
         assert_eq!(r.len(), 6);
-        assert!((r[0] - 0.05 * k as f64).abs() < 1e-9, "row {k} at t = {}", r[0]);
+        assert!(
+            (r[0] - 0.05 * k as f64).abs() < 1e-9,
+            "row {k} at t = {}",
+            r[0]
+        );
     }
 
     // events.csv lists exactly the switches of summary.json's per_segment record.
@@ -111,7 +145,11 @@ fn simulate_single_writes_the_interface_outputs() {
     }
     let seg = &summary["per_segment"][0];
     let as_vec = |v: &Value| -> Vec<f64> {
-        v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
     };
     assert_eq!(ups, as_vec(&seg["up_switches"]));
     assert_eq!(downs, as_vec(&seg["down_switches"]));
@@ -133,11 +171,16 @@ fn every_bundled_topology_validates() {
     args.extend(files.iter().map(String::as_str));
     let run = crawler(tmp.path(), &args);
     run.expect_code(0);
-    assert_eq!(run.stdout.lines().filter(|l| l.starts_with("ok: ")).count(), files.len(), "{}", run.explain());
+    assert_eq!(
+        run.stdout.lines().filter(|l| l.starts_with("ok: ")).count(),
+        files.len(),
+        "{}",
+        run.explain()
+    );
 }
 
 /// Every file of the malformed corpus fails `validate` and `simulate` with exit code 2 and
-/// an error that names the file and the `# expect:` substring of its first line.
+/// an error that names the file and every `# expect:` substring the file lists.
 #[test]
 fn malformed_topologies_give_located_errors_and_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
@@ -151,22 +194,43 @@ fn malformed_topologies_give_located_errors_and_exit_2() {
     assert!(files.len() >= 15, "the corpus has {} files", files.len());
     for f in &files {
         let text = read(f);
-        let expect = text
+        let expects: Vec<String> = text
             .lines()
-            .next()
-            .and_then(|l| l.strip_prefix("# expect:"))
-            .unwrap_or_else(|| panic!("{} has no '# expect:' first line", f.display()))
-            .trim()
-            .to_string();
+            .filter_map(|l| l.strip_prefix("# expect:"))
+            .map(|e| e.trim().to_string())
+            .collect();
+        assert!(
+            !expects.is_empty(),
+            "{} has no '# expect:' line",
+            f.display()
+        );
         let path = f.display().to_string();
         let name = f.file_name().unwrap().to_str().unwrap();
         for cmd in ["validate", "simulate"] {
             let out = tmp.path().join(name);
-            let run = crawler(tmp.path(), &[cmd, &path, "--out", out.to_str().unwrap()][..if cmd == "validate" { 2 } else { 4 }]);
+            let run = crawler(
+                tmp.path(),
+                &[cmd, &path, "--out", out.to_str().unwrap()]
+                    [..if cmd == "validate" { 2 } else { 4 }],
+            );
             run.expect_code(2);
-            assert!(run.stderr.contains(name), "the error must name the file\n{}", run.explain());
-            assert!(run.stderr.contains(&expect), "the error must say '{expect}'\n{}", run.explain());
-            assert!(!out.exists(), "no output for a bad topology\n{}", run.explain());
+            assert!(
+                run.stderr.contains(name),
+                "the error must name the file\n{}",
+                run.explain()
+            );
+            for expect in &expects {
+                assert!(
+                    run.stderr.contains(expect),
+                    "the error must say '{expect}'\n{}",
+                    run.explain()
+                );
+            }
+            assert!(
+                !out.exists(),
+                "no output for a bad topology\n{}",
+                run.explain()
+            );
         }
     }
 }
@@ -177,7 +241,11 @@ fn missing_file_is_a_configuration_error() {
     for cmd in ["simulate", "validate", "groups"] {
         let run = crawler(tmp.path(), &[cmd, "no/such/topology.toml"]);
         run.expect_code(2);
-        assert!(run.stderr.contains("no/such/topology.toml"), "{}", run.explain());
+        assert!(
+            run.stderr.contains("no/such/topology.toml"),
+            "{}",
+            run.explain()
+        );
     }
     let run = crawler(tmp.path(), &["simulate"]);
     run.expect_code(2);
@@ -186,9 +254,13 @@ fn missing_file_is_a_configuration_error() {
 #[test]
 fn groups_converts_the_dimensional_paper_case() {
     let tmp = tempfile::tempdir().unwrap();
-    let run = crawler(tmp.path(), &["groups", &topology("single_dimensional.toml"), "--json"]);
+    let run = crawler(
+        tmp.path(),
+        &["groups", &topology("single_dimensional.toml"), "--json"],
+    );
     run.expect_code(0);
-    let v: Value = serde_json::from_str(&run.stdout).unwrap_or_else(|e| panic!("{e}\n{}", run.explain()));
+    let v: Value =
+        serde_json::from_str(&run.stdout).unwrap_or_else(|e| panic!("{e}\n{}", run.explain()));
     let paper = segment::model::Params::PAPER_FIG2;
     for name in segment::model::Params::NAMES {
         let got = v["groups"][name].as_f64().unwrap();
@@ -197,7 +269,10 @@ fn groups_converts_the_dimensional_paper_case() {
     }
     assert!((v["scales"]["t_star"].as_f64().unwrap() - 0.1).abs() < 1e-12);
     assert!((v["scales"]["v_star"].as_f64().unwrap() - 0.1).abs() < 1e-12);
-    let table = crawler(tmp.path(), &["groups", &topology("single_dimensional.toml")]);
+    let table = crawler(
+        tmp.path(),
+        &["groups", &topology("single_dimensional.toml")],
+    );
     table.expect_code(0);
     assert!(table.stdout.contains("pi_s"), "{}", table.explain());
     // A topology given in dimensionless groups has no [dimensional] table.
@@ -210,7 +285,11 @@ fn dimensional_and_dimensionless_single_give_the_same_gait() {
     let mut periods = Vec::new();
     for f in ["single.toml", "single_dimensional.toml"] {
         let out = tmp.path().join(f);
-        crawler(tmp.path(), &["simulate", &topology(f), "--out", out.to_str().unwrap()]).expect_code(0);
+        crawler(
+            tmp.path(),
+            &["simulate", &topology(f), "--out", out.to_str().unwrap()],
+        )
+        .expect_code(0);
         let s: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
         periods.push(s["period"].as_f64().unwrap());
     }
@@ -222,8 +301,15 @@ fn solver_benchmark_meets_its_accuracy_at_default_tolerances() {
     let tmp = tempfile::tempdir().unwrap();
     let run = crawler(tmp.path(), &["bench", "solver", "--json"]);
     run.expect_code(0);
-    let v: Value = serde_json::from_str(&run.stdout).unwrap_or_else(|e| panic!("{e}\n{}", run.explain()));
-    for key in ["median_seconds", "runs", "steps", "rhs_evals", "max_state_error"] {
+    let v: Value =
+        serde_json::from_str(&run.stdout).unwrap_or_else(|e| panic!("{e}\n{}", run.explain()));
+    for key in [
+        "median_seconds",
+        "runs",
+        "steps",
+        "rhs_evals",
+        "max_state_error",
+    ] {
         assert!(v.get(key).is_some(), "bench solver JSON lacks {key}: {v}");
     }
     let err = v["max_state_error"].as_f64().unwrap();

@@ -32,9 +32,21 @@ fn limit_cycle_amplitudes_match_the_closed_forms() {
     let p = segment::model::Params::PAPER_FIG2;
     assert!(m.oscillating, "the paper case must oscillate: {m:?}");
     let (v, s) = (m.max_abs_voltage.unwrap(), m.max_abs_strain.unwrap());
-    println!("max |V| = {v} (closed form {}), max |S| = {s} (closed form {})", p.v_landing(), p.s_switch());
-    assert!((v / p.v_landing() - 1.0).abs() < 1e-3, "max |V| = {v}, V_switch+ = {}", p.v_landing());
-    assert!((s / p.s_switch() - 1.0).abs() < 1e-3, "max |S| = {s}, s_switch = {}", p.s_switch());
+    println!(
+        "max |V| = {v} (closed form {}), max |S| = {s} (closed form {})",
+        p.v_landing(),
+        p.s_switch()
+    );
+    assert!(
+        (v / p.v_landing() - 1.0).abs() < 1e-3,
+        "max |V| = {v}, V_switch+ = {}",
+        p.v_landing()
+    );
+    assert!(
+        (s / p.s_switch() - 1.0).abs() < 1e-3,
+        "max |S| = {s}, s_switch = {}",
+        p.s_switch()
+    );
 }
 
 #[test]
@@ -47,7 +59,11 @@ fn half_periods_are_equal_by_symmetry() {
         .iter()
         .filter(|e| e.segment == 1 && e.t >= t0 - 1e-9 && e.t <= t1 + 1e-9)
         .collect();
-    assert!(ev.len() >= 5, "need several switches in the window, got {}", ev.len());
+    assert!(
+        ev.len() >= 5,
+        "need several switches in the window, got {}",
+        ev.len()
+    );
     let (mut up_down, mut down_up) = (Vec::new(), Vec::new());
     for w in ev.windows(2) {
         assert_ne!(w[0].direction, w[1].direction, "switches must alternate");
@@ -59,7 +75,10 @@ fn half_periods_are_equal_by_symmetry() {
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let (a, b) = (mean(&up_down), mean(&down_up));
-    println!("up->down {a}, down->up {b}, relative difference {:e}", (a / b - 1.0).abs());
+    println!(
+        "up->down {a}, down->up {b}, relative difference {:e}",
+        (a / b - 1.0).abs()
+    );
     assert!((a / b - 1.0).abs() < 1e-6, "half-periods {a} vs {b}");
 }
 
@@ -93,9 +112,15 @@ fn refining_the_tolerance_converges() {
         "switch times {worst_switch:e}, period {pc} vs {pf} ({:e} rel), state at t = 100 {worst_state:e}",
         (pc / pf - 1.0).abs()
     );
-    assert!(worst_switch <= 1e-5, "switch times differ by {worst_switch:e}");
+    assert!(
+        worst_switch <= 1e-5,
+        "switch times differ by {worst_switch:e}"
+    );
     assert!((pc / pf - 1.0).abs() <= 1e-6, "periods {pc} vs {pf}");
-    assert!(worst_state <= 1e-6, "state at t = 100 differs by {worst_state:e}");
+    assert!(
+        worst_state <= 1e-6,
+        "state at t = 100 differs by {worst_state:e}"
+    );
 }
 
 #[test]
@@ -106,7 +131,16 @@ fn cost_of_the_paper_case_stays_within_budget() {
     let s = r.stats;
     println!("{s:?}");
     assert!(s.steps <= 2_200, "{} steps", s.steps);
-    assert!(s.rejected * 10 <= s.steps, "{} rejected of {}", s.rejected, s.steps);
+    assert!(
+        s.rejected * 10 <= s.steps,
+        "{} rejected of {}",
+        s.rejected,
+        s.steps
+    );
     assert_eq!(s.jacobian_evals, s.steps, "one Jacobian per accepted step");
-    assert_eq!(s.rhs_evals, 6 * s.steps + 5 * s.rejected, "6 rhs per step, 5 per retry");
+    assert_eq!(
+        s.rhs_evals,
+        6 * s.steps + 5 * s.rejected,
+        "6 rhs per step, 5 per retry"
+    );
 }

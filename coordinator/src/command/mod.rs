@@ -27,11 +27,17 @@ impl CommandError {
     }
 }
 
-/// `error: top`, then one `  caused by: ...` line per source.
+/// `error: top`, then one `  caused by: ...` line per source (a cause whose text the
+/// message before it already shows is not repeated).
 pub fn error_chain(e: &anyhow::Error) -> String {
     let mut s = format!("error: {e}");
+    let mut previous = e.to_string();
     for cause in e.chain().skip(1) {
-        let _ = write!(s, "\n  caused by: {cause}");
+        let text = cause.to_string();
+        if !previous.contains(&text) {
+            let _ = write!(s, "\n  caused by: {text}");
+        }
+        previous = text;
     }
     s
 }

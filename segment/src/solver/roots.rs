@@ -69,7 +69,8 @@ mod tests {
 
     #[test]
     fn finds_roots_of_steep_and_flat_cubics() {
-        let cases: [(fn(f64) -> f64, f64, f64, f64); 3] = [
+        type Case = (fn(f64) -> f64, f64, f64, f64);
+        let cases: [Case; 3] = [
             (|x| x * x * x - 0.3, 0.0, 1.0, 0.3f64.cbrt()),
             (|x| (x - 0.7) * 1e6, 0.0, 1.0, 0.7),
             (|x| -(x - 0.25).powi(3), 0.0, 1.0, 0.25),
