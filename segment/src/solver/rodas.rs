@@ -223,6 +223,16 @@ const SAFE: f64 = 0.9;
 const FAC_MAX: f64 = 5.0;
 const FAC_MIN: f64 = 1.0 / 6.0;
 
+/// `x^(1/order)`, with the common order 4 as two square roots.
+#[inline]
+fn root(x: f64, order: u32) -> f64 {
+    if order == 4 {
+        x.sqrt().sqrt()
+    } else {
+        x.powf(1.0 / order as f64)
+    }
+}
+
 /// Tolerances and limits of one integration.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Options {
@@ -432,7 +442,6 @@ impl<L: LinearSolver> Rodas<L> {
     {
         debug_assert_eq!(y.len(), sys.dim());
         let tab = self.opts.method;
-        let exponent = 1.0 / tab.order as f64;
         let mut fresh = true; // f(y) and J(y) must be (re)computed
         let mut rejected_last = false;
         let mut singular_tries = 0;
@@ -480,7 +489,7 @@ impl<L: LinearSolver> Rodas<L> {
                 rejected_last = true;
                 continue;
             }
-            let mut fac = (err.powf(exponent) / SAFE).clamp(FAC_MIN, FAC_MAX);
+            let mut fac = (root(err, tab.order) / SAFE).clamp(FAC_MIN, FAC_MAX);
             if err > 1.0 {
                 self.stats.rejected += 1;
                 self.h = h / fac;
@@ -490,7 +499,7 @@ impl<L: LinearSolver> Rodas<L> {
             self.stats.steps += 1;
             if self.stats.steps > 1 {
                 // Gustafsson's predictive controller.
-                let gus = (self.h_acc / h) * (err * err / self.err_acc).powf(exponent) / SAFE;
+                let gus = (self.h_acc / h) * root(err * err / self.err_acc, tab.order) / SAFE;
                 fac = fac.max(gus.clamp(FAC_MIN, FAC_MAX));
             }
             self.h_acc = h;
