@@ -78,6 +78,8 @@ pub struct SolverOut {
     pub rtol: f64,
     /// Absolute tolerance.
     pub atol: f64,
+    /// The factorisation of the iteration matrix.
+    pub linear: String,
 }
 
 /// `summary.json`.
@@ -141,6 +143,7 @@ impl Summary {
                 method: topo.solver.method.tableau().name,
                 rtol: topo.solver.rtol,
                 atol: topo.solver.atol,
+                linear: run.linear_solver.clone(),
             },
             closed_form: ClosedForm {
                 v_fold: p.v_fold(),

@@ -66,7 +66,7 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "{}: {} segment{}, {} ({} rtol {:e} atol {:e}), t in [0, {}]",
+        "{}: {} segment{}, {} ({} rtol {:e} atol {:e}, {}), t in [0, {}]",
         topo.name,
         topo.segments,
         if topo.segments == 1 { "" } else { "s" },
@@ -74,6 +74,7 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
         s.solver.method,
         s.solver.rtol,
         s.solver.atol,
+        s.solver.linear,
         topo.time.t_end
     );
     match m.window {

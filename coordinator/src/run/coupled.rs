@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use segment::model::{Chain, Stimulus};
-use segment::solver::{DenseLu, FixedLu, Flow, LinearSolver, OdeSystem, Options, Rodas};
+use segment::solver::{BandedLu, DenseLu, FixedLu, Flow, LinearSolver, OdeSystem, Options, Rodas};
 
 use super::RunResult;
 use crate::analysis::Recorder;
@@ -52,12 +52,54 @@ pub fn currents_at(stimuli: &[Stimulus], segments: usize, t: f64, out: &mut [f64
 
 /// Integrate a topology with the coupled solver. `keep_trajectory = false` records events
 /// and metrics only (sweeps).
+///
+/// The linear algebra follows the Jacobian's structure: a fixed-size LU for one segment,
+/// a banded LU while the coupling edges keep the band narrow, a dense LU when they do not
+/// (see [`LinearAlgebra::choose`]; the choice is reported in the summary).
 pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
     let chain = chain_of(topo);
     let n = chain.dim();
-    match topo.segments {
-        1 => simulate_with(topo, chain, FixedLu::<5>::default(), keep_trajectory),
-        _ => simulate_with(topo, chain, DenseLu::new(n), keep_trajectory),
+    match LinearAlgebra::choose(&chain) {
+        LinearAlgebra::Fixed5 => {
+            simulate_with(topo, chain, FixedLu::<5>::default(), keep_trajectory)
+        }
+        LinearAlgebra::Banded { kl, ku } => {
+            simulate_with(topo, chain, BandedLu::new(n, kl, ku), keep_trajectory)
+        }
+        LinearAlgebra::Dense => simulate_with(topo, chain, DenseLu::new(n), keep_trajectory),
+    }
+}
+
+/// Which factorisation the coupled solver uses for a chain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinearAlgebra {
+    /// One segment: a 5 x 5 LU on the stack.
+    Fixed5,
+    /// A banded LU with `kl` sub- and `ku` super-diagonals.
+    Banded {
+        /// Sub-diagonals.
+        kl: usize,
+        /// Super-diagonals.
+        ku: usize,
+    },
+    /// A dense LU (edges between distant segments make the band too wide).
+    Dense,
+}
+
+impl LinearAlgebra {
+    /// The cheaper of banded (`n kl (2 kl + ku)` per factorisation) and dense (`n^3 / 3`)
+    /// for the chain's Jacobian bandwidth.
+    pub fn choose(chain: &Chain) -> Self {
+        if chain.segments() == 1 {
+            return LinearAlgebra::Fixed5;
+        }
+        let n = chain.dim();
+        let (kl, ku) = chain.bandwidth();
+        if 3 * kl * (2 * kl + ku) < n * n {
+            LinearAlgebra::Banded { kl, ku }
+        } else {
+            LinearAlgebra::Dense
+        }
     }
 }
 
@@ -91,6 +133,7 @@ fn simulate_with<L: LinearSolver>(
     }
     RunResult {
         method: "coupled",
+        linear_solver: solver.linear_solver().describe(),
         recorder,
         t,
         state: y,

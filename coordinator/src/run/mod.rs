@@ -14,6 +14,8 @@ use crate::analysis::Recorder;
 pub struct RunResult {
     /// `coupled`, `lockstep` or `distributed`.
     pub method: &'static str,
+    /// The factorisation used (for reports).
+    pub linear_solver: String,
     /// Everything recorded up to where the run got.
     pub recorder: Recorder,
     /// Time reached.

@@ -194,18 +194,18 @@ impl Chain {
         self.currents.copy_from_slice(currents);
     }
 
-    /// Lower and upper bandwidth of the Jacobian in the interleaved layout.
+    /// Lower and upper bandwidth of the Jacobian in the interleaved layout. Edges of gain
+    /// zero add only structural zeros and do not widen the band.
     pub fn bandwidth(&self) -> (usize, usize) {
         let l = self.layout;
         // Local physics: v_j' reaches x_(j-1) .. V_(j+1); V_i' reaches x_(i-1).
         let (mut lo, mut hi) = (5usize, 4usize);
-        for e in &self.edges {
+        for e in self.edges.iter().filter(|e| e.gain != 0.0) {
             let row = l.voltage(e.to);
-            let mut cols = vec![l.voltage(e.from)];
-            if e.signal == Signal::Strain {
-                cols.push(l.x(e.from));
-                cols.push(l.x(e.from - 1));
-            }
+            let cols = match e.signal {
+                Signal::Strain => [l.x(e.from), l.x(e.from - 1)],
+                Signal::Voltage | Signal::Diffusive => [l.voltage(e.from); 2],
+            };
             for c in cols {
                 if c < row {
                     lo = lo.max(row - c);
@@ -295,7 +295,8 @@ impl OdeSystem for Chain {
             jac.add(vi, l.x(head), -p.pi_s);
             jac.add(vi, l.x(tail), p.pi_s);
         }
-        for e in &self.edges {
+        // Zero-gain edges are structural zeros (outside the band they do not widen).
+        for e in self.edges.iter().filter(|e| e.gain != 0.0) {
             let row = l.voltage(e.to);
             match e.signal {
                 Signal::Strain => {

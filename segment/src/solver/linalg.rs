@@ -22,6 +22,8 @@ pub trait LinearSolver {
     fn factor(&mut self, fac: f64) -> Result<(), Singular>;
     /// Solve in place with the last factorisation.
     fn solve(&self, b: &mut [f64]);
+    /// A short description for reports (`dense`, `banded (kl = 5, ku = 4)`, ...).
+    fn describe(&self) -> String;
 }
 
 /// Dense LU with partial pivoting (row-major, for small systems).
@@ -115,6 +117,10 @@ impl LinearSolver for DenseLu {
             }
             b[r] = s / a[r * n + r];
         }
+    }
+
+    fn describe(&self) -> String {
+        format!("dense LU ({0} x {0})", self.n)
     }
 }
 
@@ -215,6 +221,183 @@ impl<const D: usize> LinearSolver for FixedLu<D> {
             b[r] = s * self.inv_diag[r];
         }
     }
+
+    fn describe(&self) -> String {
+        format!("fixed-size LU ({D} x {D})")
+    }
+}
+
+/// A band matrix with `kl` sub- and `ku` super-diagonals, row-major: row `r` stores
+/// columns `r - kl ..= r + ku` (as a [`JacobianWriter`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BandMatrix {
+    n: usize,
+    kl: usize,
+    ku: usize,
+    data: Vec<f64>,
+}
+
+impl BandMatrix {
+    /// An `n x n` zero band matrix.
+    pub fn zeros(n: usize, kl: usize, ku: usize) -> Self {
+        BandMatrix {
+            n,
+            kl,
+            ku,
+            data: vec![0.0; n * (kl + ku + 1)],
+        }
+    }
+    /// Entry (`row`, `col`) (zero outside the band).
+    pub fn get(&self, row: usize, col: usize) -> f64 {
+        if col + self.kl < row || col > row + self.ku {
+            0.0
+        } else {
+            self.data[row * (self.kl + self.ku + 1) + col + self.kl - row]
+        }
+    }
+}
+
+impl JacobianWriter for BandMatrix {
+    #[inline]
+    fn add(&mut self, row: usize, col: usize, value: f64) {
+        // A hard check: an entry outside the band would silently land in another row.
+        assert!(
+            col + self.kl >= row && col <= row + self.ku,
+            "entry ({row}, {col}) outside the band ({}, {})",
+            self.kl,
+            self.ku
+        );
+        self.data[row * (self.kl + self.ku + 1) + col + self.kl - row] += value;
+    }
+}
+
+/// Banded LU with partial pivoting (the scheme of LAPACK's `dgbtrf`/`dgbtrs`: row swaps
+/// touch only the columns not yet eliminated, so the solve interleaves swaps and
+/// elimination). Cost `O(n kl (kl + ku))` per factorisation, `O(n (2 kl + ku))` per solve.
+#[derive(Clone, Debug)]
+pub struct BandedLu {
+    n: usize,
+    kl: usize,
+    ku: usize,
+    /// Row `r` stores columns `r - kl ..= r + ku + kl` (room for the fill-in of pivoting).
+    width: usize,
+    jac: BandMatrix,
+    lu: Vec<f64>,
+    inv_diag: Vec<f64>,
+    piv: Vec<usize>,
+}
+
+impl BandedLu {
+    /// Storage for an `n x n` system with `kl` sub- and `ku` super-diagonals.
+    pub fn new(n: usize, kl: usize, ku: usize) -> Self {
+        let width = 2 * kl + ku + 1;
+        BandedLu {
+            n,
+            kl,
+            ku,
+            width,
+            jac: BandMatrix::zeros(n, kl, ku),
+            lu: vec![0.0; n * width],
+            inv_diag: vec![0.0; n],
+            piv: vec![0; n],
+        }
+    }
+
+    #[inline]
+    fn at(&self, r: usize, c: usize) -> usize {
+        r * self.width + c + self.kl - r
+    }
+}
+
+impl LinearSolver for BandedLu {
+    type Jacobian = BandMatrix;
+
+    fn jacobian_mut(&mut self) -> &mut Self::Jacobian {
+        self.jac.data.fill(0.0);
+        &mut self.jac
+    }
+
+    fn factor(&mut self, fac: f64) -> Result<(), Singular> {
+        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        let jw = kl + ku + 1;
+        self.lu.fill(0.0);
+        for r in 0..n {
+            let lo = r.saturating_sub(kl);
+            let hi = (r + ku).min(n - 1);
+            for c in lo..=hi {
+                let dst = self.at(r, c);
+                self.lu[dst] = -self.jac.data[r * jw + c + kl - r];
+            }
+            let d = self.at(r, r);
+            self.lu[d] += fac;
+        }
+        for k in 0..n {
+            let last_row = (k + kl).min(n - 1);
+            let last_col = (k + ku + kl).min(n - 1);
+            let mut p = k;
+            let mut best = self.lu[self.at(k, k)].abs();
+            for r in k + 1..=last_row {
+                let v = self.lu[self.at(r, k)].abs();
+                if v > best {
+                    best = v;
+                    p = r;
+                }
+            }
+            if best == 0.0 || !best.is_finite() {
+                return Err(Singular);
+            }
+            self.piv[k] = p;
+            if p != k {
+                for c in k..=last_col {
+                    let (a, b) = (self.at(k, c), self.at(p, c));
+                    self.lu.swap(a, b);
+                }
+            }
+            let inv = 1.0 / self.lu[self.at(k, k)];
+            self.inv_diag[k] = inv;
+            for r in k + 1..=last_row {
+                let ir = self.at(r, k);
+                let m = self.lu[ir] * inv;
+                self.lu[ir] = m;
+                if m != 0.0 {
+                    let (rk, rr) = (self.at(k, 0), self.at(r, 0));
+                    for c in k + 1..=last_col {
+                        // Row offsets are affine in c: at(r, c) = rr + c.
+                        self.lu[rr + c] -= m * self.lu[rk + c];
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn solve(&self, b: &mut [f64]) {
+        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        for k in 0..n {
+            b.swap(k, self.piv[k]);
+            let bk = b[k];
+            if bk != 0.0 {
+                for r in k + 1..=(k + kl).min(n - 1) {
+                    b[r] -= self.lu[self.at(r, k)] * bk;
+                }
+            }
+        }
+        for r in (0..n).rev() {
+            let mut s = b[r];
+            let base = self.at(r, 0);
+            for c in r + 1..=(r + ku + kl).min(n - 1) {
+                s -= self.lu[base + c] * b[c];
+            }
+            b[r] = s * self.inv_diag[r];
+        }
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "banded LU ({0} x {0}, kl = {1}, ku = {2})",
+            self.n, self.kl, self.ku
+        )
+    }
 }
 
 #[cfg(test)]
@@ -260,6 +443,45 @@ mod tests {
                     "n={n} i={i}: {} vs {}",
                     x[i],
                     expected[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn banded_lu_solves_like_dense_lu() {
+        let mut seed = 11;
+        for (n, kl, ku) in [
+            (1usize, 0usize, 0usize),
+            (5, 4, 4),
+            (26, 5, 4),
+            (40, 8, 3),
+            (77, 2, 7),
+        ] {
+            let mut band = BandedLu::new(n, kl, ku);
+            let mut dense = DenseLu::new(n);
+            let (jb, jd) = (band.jacobian_mut(), dense.jacobian_mut());
+            for r in 0..n {
+                for c in r.saturating_sub(kl)..=(r + ku).min(n - 1) {
+                    // Weak diagonal, so that partial pivoting really swaps rows.
+                    let v = pseudo_random(&mut seed) * if r == c { 0.1 } else { 10.0 };
+                    jb.add(r, c, v);
+                    jd.add(r, c, v);
+                }
+            }
+            let fac = 0.3;
+            band.factor(fac).unwrap();
+            dense.factor(fac).unwrap();
+            let b: Vec<f64> = (0..n).map(|_| pseudo_random(&mut seed)).collect();
+            let (mut xb, mut xd) = (b.clone(), b);
+            band.solve(&mut xb);
+            dense.solve(&mut xd);
+            for i in 0..n {
+                assert!(
+                    (xb[i] - xd[i]).abs() <= 1e-9 * xd[i].abs().max(1.0),
+                    "n={n} kl={kl} ku={ku} i={i}: banded {} vs dense {}",
+                    xb[i],
+                    xd[i]
                 );
             }
         }

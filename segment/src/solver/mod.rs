@@ -13,7 +13,7 @@ pub mod linalg;
 pub mod rodas;
 pub mod roots;
 
-pub use linalg::{DenseLu, FixedLu, LinearSolver};
+pub use linalg::{BandMatrix, BandedLu, DenseLu, FixedLu, LinearSolver};
 pub use rodas::{DenseStep, Flow, Options, Rodas, SolveError, Stats, Tableau, RODAS4, RODAS5P};
 pub use roots::find_root;
 

@@ -415,6 +415,11 @@ impl<L: LinearSolver> Rodas<L> {
         self.stats
     }
 
+    /// The linear solver.
+    pub fn linear_solver(&self) -> &L {
+        &self.lin
+    }
+
     /// The options in use.
     pub fn options(&self) -> &Options {
         &self.opts
