@@ -101,14 +101,9 @@ impl Recorder {
             events: Vec::new(),
             seg1_up: Vec::new(),
             bins: vec![Bin::new(n)],
+            // A voltage that starts at exactly 0 has no sign yet: leaving 0 is not a switch.
             sign: (1..=n)
-                .map(|i| {
-                    if y0[layout.voltage(i)] < 0.0 {
-                        -1.0
-                    } else {
-                        1.0
-                    }
-                })
+                .map(|i| sign_of(y0[layout.voltage(i)], 0.0))
                 .collect(),
             scratch: vec![0.0; layout.dim()],
             pending: Vec::new(),
@@ -158,15 +153,11 @@ impl Recorder {
         self.pending.clear();
         for i in 1..=l.segments {
             let k = l.voltage(i);
-            let v1 = step.y1[k];
-            let new_sign = if v1 > 0.0 {
-                1.0
-            } else if v1 < 0.0 {
-                -1.0
-            } else {
-                self.sign[i - 1]
-            };
-            if new_sign != self.sign[i - 1] {
+            let old_sign = self.sign[i - 1];
+            let new_sign = sign_of(step.y1[k], old_sign);
+            if old_sign == 0.0 {
+                self.sign[i - 1] = new_sign;
+            } else if new_sign != old_sign {
                 let tol = (t1 - t0) * 1e-13;
                 let t = find_root(|t| step.eval(k, t), t0, t1, tol);
                 let dir = if new_sign > 0.0 {
@@ -294,6 +285,17 @@ pub struct Metrics {
     pub locked: Option<bool>,
     /// Per-segment measures.
     pub per_segment: Vec<SegmentMetrics>,
+}
+
+/// `+1` or `-1` by the sign of `v`; `keep` when `v` is exactly zero.
+fn sign_of(v: f64, keep: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        keep
+    }
 }
 
 fn wrap_half(x: f64) -> f64 {

@@ -1,7 +1,9 @@
 //! The benchmark suite behind `crawler bench`.
 //!
 //! - [`solver`]: the coupled stiff solver on the paper's case (work, time, accuracy).
+//! - [`scaling`]: the coupled solver's cost per segment-period as chains grow.
 
+pub mod scaling;
 pub mod solver;
 
 use std::time::Instant;

@@ -12,6 +12,8 @@ use crate::topology;
 pub enum Kind {
     /// The coupled stiff solver on the paper's case over t in [0, 100].
     Solver,
+    /// The coupled solver's cost per segment-period for N = 1, 4, 16, 64, 256.
+    Scaling,
 }
 
 /// Arguments of `crawler bench`.
@@ -30,6 +32,15 @@ pub struct Args {
     /// Also sweep the tolerances of both Rosenbrock methods (work-precision table).
     #[arg(long)]
     sweep: bool,
+    /// Chain sizes for `scaling`.
+    #[arg(long, value_delimiter = ',', default_values_t = [1usize, 4, 16, 64, 256])]
+    sizes: Vec<usize>,
+    /// Neighbour strain gain for `scaling`.
+    #[arg(long, default_value_t = -5000.0, allow_negative_numbers = true)]
+    gain: f64,
+    /// Integrated time for `scaling`.
+    #[arg(long, default_value_t = 80.0)]
+    t_end: f64,
 }
 
 /// Run and print.
@@ -85,6 +96,43 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                     "reference: {} rtol {:e} atol {:e}, {} steps",
                     r.reference.method, r.reference.rtol, r.reference.atol, r.reference.steps
                 );
+            }
+            Ok(())
+        }
+        Kind::Scaling => {
+            let points = bench::scaling::run(&args.sizes, args.gain, args.t_end);
+            if args.json {
+                let v = serde_json::json!({ "bench": "scaling", "points": points });
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&v).expect("plain data serialises")
+                );
+            } else {
+                println!(
+                    "{:>13} {:>5} {:>9} {:>9} {:>8} {:>12} {:>10} {:>9}  linear solver",
+                    "family",
+                    "N",
+                    "wall s",
+                    "steps",
+                    "seg-per",
+                    "us/seg-per",
+                    "steps/s-p",
+                    "us/step"
+                );
+                for p in &points {
+                    println!(
+                        "{:>13} {:>5} {:>9.3} {:>9} {:>8} {:>12.1} {:>10.1} {:>9.2}  {}",
+                        p.family,
+                        p.segments,
+                        p.wall_seconds,
+                        p.steps,
+                        p.segment_periods,
+                        p.us_per_segment_period,
+                        p.steps_per_segment_period,
+                        p.us_per_step,
+                        p.linear_solver
+                    );
+                }
             }
             Ok(())
         }

@@ -58,8 +58,15 @@ pub fn currents_at(stimuli: &[Stimulus], segments: usize, t: f64, out: &mut [f64
 /// (see [`LinearAlgebra::choose`]; the choice is reported in the summary).
 pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
     let chain = chain_of(topo);
+    let algebra = LinearAlgebra::choose(&chain);
+    simulate_using(topo, algebra, keep_trajectory)
+}
+
+/// [`simulate`] with a given factorisation (tests compare them).
+pub fn simulate_using(topo: &Topology, algebra: LinearAlgebra, keep_trajectory: bool) -> RunResult {
+    let chain = chain_of(topo);
     let n = chain.dim();
-    match LinearAlgebra::choose(&chain) {
+    match algebra {
         LinearAlgebra::Fixed5 => {
             simulate_with(topo, chain, FixedLu::<5>::default(), keep_trajectory)
         }
@@ -140,5 +147,30 @@ fn simulate_with<L: LinearSolver>(
         stats: solver.stats(),
         wall_seconds: start.elapsed().as_secs_f64(),
         failure,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pulse(segment: usize, start: f64, end: f64) -> Stimulus {
+        Stimulus {
+            segment,
+            start,
+            end,
+            current: 1.0,
+        }
+    }
+
+    #[test]
+    fn pieces_end_at_every_pulse_edge_inside_the_run() {
+        let s = [pulse(1, 0.0, 2.0), pulse(2, 1.5, 3.0), pulse(1, 5.0, 20.0)];
+        assert_eq!(piece_ends(&s, 10.0), vec![1.5, 2.0, 3.0, 5.0, 10.0]);
+        let mut c = [0.0; 2];
+        currents_at(&s, 2, 1.75, &mut c);
+        assert_eq!(c, [1.0, 1.0]);
+        currents_at(&s, 2, 2.0, &mut c);
+        assert_eq!(c, [0.0, 1.0], "windows are half-open");
     }
 }

@@ -283,6 +283,8 @@ pub struct BandedLu {
     width: usize,
     jac: BandMatrix,
     lu: Vec<f64>,
+    /// The multipliers of column `k` (rows `k + 1 ..= k + kl`), contiguous per column.
+    lower: Vec<f64>,
     inv_diag: Vec<f64>,
     piv: Vec<usize>,
 }
@@ -298,6 +300,7 @@ impl BandedLu {
             width,
             jac: BandMatrix::zeros(n, kl, ku),
             lu: vec![0.0; n * width],
+            lower: vec![0.0; n * kl],
             inv_diag: vec![0.0; n],
             piv: vec![0; n],
         }
@@ -355,15 +358,21 @@ impl LinearSolver for BandedLu {
             }
             let inv = 1.0 / self.lu[self.at(k, k)];
             self.inv_diag[k] = inv;
+            let rk = self.at(k, 0);
             for r in k + 1..=last_row {
                 let ir = self.at(r, k);
                 let m = self.lu[ir] * inv;
                 self.lu[ir] = m;
+                self.lower[k * kl + (r - k - 1)] = m;
                 if m != 0.0 {
-                    let (rk, rr) = (self.at(k, 0), self.at(r, 0));
-                    for c in k + 1..=last_col {
-                        // Row offsets are affine in c: at(r, c) = rr + c.
-                        self.lu[rr + c] -= m * self.lu[rk + c];
+                    // Row offsets are affine in the column: at(r, c) = at(r, 0) + c, and row
+                    // k lies before row r in storage.
+                    let rr = self.at(r, 0);
+                    let (head, tail) = self.lu.split_at_mut(rr + k + 1);
+                    let pivot_row = &head[rk + k + 1..=rk + last_col];
+                    let row = &mut tail[..last_col - k];
+                    for (a, p) in row.iter_mut().zip(pivot_row) {
+                        *a -= m * p;
                     }
                 }
             }
@@ -376,19 +385,20 @@ impl LinearSolver for BandedLu {
         for k in 0..n {
             b.swap(k, self.piv[k]);
             let bk = b[k];
-            if bk != 0.0 {
-                for r in k + 1..=(k + kl).min(n - 1) {
-                    b[r] -= self.lu[self.at(r, k)] * bk;
+            let end = (k + kl).min(n - 1);
+            if bk != 0.0 && end > k {
+                let l = &self.lower[k * kl..k * kl + (end - k)];
+                for (x, m) in b[k + 1..=end].iter_mut().zip(l) {
+                    *x -= m * bk;
                 }
             }
         }
         for r in (0..n).rev() {
-            let mut s = b[r];
+            let end = (r + ku + kl).min(n - 1);
             let base = self.at(r, 0);
-            for c in r + 1..=(r + ku + kl).min(n - 1) {
-                s -= self.lu[base + c] * b[c];
-            }
-            b[r] = s * self.inv_diag[r];
+            let u = &self.lu[base + r + 1..=base + end];
+            let s: f64 = u.iter().zip(&b[r + 1..=end]).map(|(a, x)| a * x).sum();
+            b[r] = (b[r] - s) * self.inv_diag[r];
         }
     }
 

@@ -1,0 +1,102 @@
+//! `crawler bench scaling`: cost of the coupled solver per segment-period as the chain
+//! grows (N = 1, 4, 16, 64, 256), for a chain coupled by neighbour strain edges and for an
+//! uncoupled chain started in phase. A segment-period is one upward switch of one segment.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use segment::model::{Edge, Params, Signal};
+
+use crate::run::coupled;
+use crate::topology::{SolverSpec, TimeSpec, Topology};
+
+/// One chain size of one family.
+#[derive(Debug, Clone, Serialize)]
+pub struct Point {
+    /// `strain_chain` or `in_phase`.
+    pub family: &'static str,
+    /// Number of segments.
+    pub segments: usize,
+    /// Integrated time.
+    pub t_end: f64,
+    /// Wall seconds of the run.
+    pub wall_seconds: f64,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Upward switches over all segments (segment-periods).
+    pub segment_periods: usize,
+    /// Microseconds per segment-period.
+    pub us_per_segment_period: f64,
+    /// Accepted steps per segment-period.
+    pub steps_per_segment_period: f64,
+    /// Microseconds per step.
+    pub us_per_step: f64,
+    /// The factorisation used.
+    pub linear_solver: String,
+}
+
+/// A chain of `n` segments: neighbour strain edges `i -> i+1` of `gain` (none when
+/// `gain` is `None`), initial voltages `v0`.
+pub fn chain(n: usize, gain: Option<f64>, v0: Vec<f64>, t_end: f64) -> Topology {
+    Topology {
+        name: format!("chain{n}"),
+        source: "<bench>".into(),
+        segments: n,
+        time: TimeSpec {
+            t_end,
+            ..TimeSpec::default()
+        },
+        params: vec![Params::PAPER_FIG2; n],
+        v0,
+        edges: gain.map_or_else(Vec::new, |g| {
+            (1..n)
+                .map(|i| Edge {
+                    from: i,
+                    to: i + 1,
+                    signal: Signal::Strain,
+                    gain: g,
+                })
+                .collect()
+        }),
+        stimuli: Vec::new(),
+        solver: SolverSpec::default(),
+        dimensional: None,
+    }
+}
+
+fn measure(family: &'static str, topo: &Topology) -> Point {
+    let start = Instant::now();
+    let r = coupled::simulate(topo, false);
+    let wall = start.elapsed().as_secs_f64();
+    let ups = r
+        .recorder
+        .events()
+        .iter()
+        .filter(|e| e.direction == crate::analysis::Direction::Up)
+        .count();
+    Point {
+        family,
+        segments: topo.segments,
+        t_end: topo.time.t_end,
+        wall_seconds: wall,
+        steps: r.stats.steps,
+        segment_periods: ups,
+        us_per_segment_period: wall * 1e6 / ups.max(1) as f64,
+        steps_per_segment_period: r.stats.steps as f64 / ups.max(1) as f64,
+        us_per_step: wall * 1e6 / r.stats.steps.max(1) as f64,
+        linear_solver: r.linear_solver,
+    }
+}
+
+/// Run both families for every size in `sizes` over `t_end`.
+pub fn run(sizes: &[usize], gain: f64, t_end: f64) -> Vec<Point> {
+    let mut out = Vec::new();
+    for &n in sizes {
+        let mut v0 = vec![0.0; n];
+        v0[0] = 2.0;
+        out.push(measure("strain_chain", &chain(n, Some(gain), v0, t_end)));
+        out.push(measure("in_phase", &chain(n, None, vec![2.0; n], t_end)));
+    }
+    out
+}
