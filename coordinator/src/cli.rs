@@ -10,7 +10,7 @@ use crate::command::{self, CommandError};
 ///
 /// After "Excitable crawling" (Arbelaiz, Franci, Leonard, Sepulchre, Bamieh).
 #[derive(Debug, Parser)]
-#[command(name = "crawler", version, about, long_about = None)]
+#[command(name = "crawler", version)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,

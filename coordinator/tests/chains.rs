@@ -203,3 +203,46 @@ fn a_chain_and_its_mirror_image_crawl_alike() {
     println!("mirror's down switches vs original's up switches: within {worst:e}");
     assert!(worst < 1e-5, "{worst:e}");
 }
+
+/// The bundled chains show the patterns their comments and the README claim.
+#[test]
+fn bundled_chains_show_their_patterns() {
+    for n in [4, 8] {
+        for (kind, sign) in [("retrograde", -1.0), ("direct", 1.0)] {
+            let name = format!("chain{n}_{kind}.toml");
+            let (_, m) = run(&bundled(&name));
+            assert_eq!(m.locked, Some(true), "{name}: {m:?}");
+            assert!(m.crawl_speed.unwrap() > 0.0, "{name}: must crawl forward");
+            let w = m.wave_speed.unwrap();
+            assert!(w * sign > 0.0, "{name}: wave speed {w}");
+            for lag in &m.phase_lags {
+                let lag = lag.unwrap();
+                assert!(lag * sign > 0.1 && lag.abs() < 0.4, "{name}: lags {:?}", m.phase_lags);
+            }
+        }
+        let name = format!("chain{n}_antiphase.toml");
+        let (_, m) = run(&bundled(&name));
+        assert_eq!(m.locked, Some(true), "{name}");
+        for lag in &m.phase_lags {
+            assert!(lag.unwrap().abs() > 0.45, "{name}: lags {:?}", m.phase_lags);
+        }
+    }
+}
+
+#[test]
+fn a_chain_of_eight_converges_under_tolerance_refinement() {
+    let coarse = bundled("chain8_direct.toml");
+    let mut fine = coarse.clone();
+    fine.solver.rtol = 1e-9;
+    fine.solver.atol = 1e-12;
+    let (_, a) = run(&coarse);
+    let (_, b) = run(&fine);
+    let (pa, pb) = (a.period.unwrap(), b.period.unwrap());
+    assert!((pa / pb - 1.0).abs() < 1e-5, "period {pa} vs {pb}");
+    let mut worst = 0.0f64;
+    for (x, y) in a.phase_lags.iter().zip(&b.phase_lags) {
+        worst = worst.max((x.unwrap() - y.unwrap()).abs());
+    }
+    println!("period {pa} vs {pb} ({:e} rel); lags within {worst:e}", (pa / pb - 1.0).abs());
+    assert!(worst < 1e-5, "lags {:?} vs {:?}", a.phase_lags, b.phase_lags);
+}

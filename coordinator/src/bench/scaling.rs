@@ -1,6 +1,9 @@
 //! `crawler bench scaling`: cost of the coupled solver per segment-period as the chain
-//! grows (N = 1, 4, 16, 64, 256), for a chain coupled by neighbour strain edges and for an
-//! uncoupled chain started in phase. A segment-period is one upward switch of one segment.
+//! grows (N = 1, 4, 16, 64, 256), for two families: `wave`, the coupling of the bundled
+//! travelling-wave chains (neighbour strain edges `i -> i+1` of gain `-g` and `i+1 -> i` of
+//! gain `+g`), and `mechanical`, no edges (the shared masses alone lock the segments nearly
+//! in phase). Both start from alternating voltages +-2. A segment-period is one upward
+//! switch of one segment.
 
 use std::time::Instant;
 
@@ -14,7 +17,7 @@ use crate::topology::{SolverSpec, TimeSpec, Topology};
 /// One chain size of one family.
 #[derive(Debug, Clone, Serialize)]
 pub struct Point {
-    /// `strain_chain` or `in_phase`.
+    /// `wave` or `mechanical`.
     pub family: &'static str,
     /// Number of segments.
     pub segments: usize,
@@ -36,9 +39,15 @@ pub struct Point {
     pub linear_solver: String,
 }
 
-/// A chain of `n` segments: neighbour strain edges `i -> i+1` of `gain` (none when
-/// `gain` is `None`), initial voltages `v0`.
-pub fn chain(n: usize, gain: Option<f64>, v0: Vec<f64>, t_end: f64) -> Topology {
+/// A chain of `n` segments with the wave coupling of gain `g` (none when `None`),
+/// started from alternating voltages +-2.
+pub fn chain(n: usize, gain: Option<f64>, t_end: f64) -> Topology {
+    let edge = |from, to, gain| Edge {
+        from,
+        to,
+        signal: Signal::Strain,
+        gain,
+    };
     Topology {
         name: format!("chain{n}"),
         source: "<bench>".into(),
@@ -48,15 +57,10 @@ pub fn chain(n: usize, gain: Option<f64>, v0: Vec<f64>, t_end: f64) -> Topology 
             ..TimeSpec::default()
         },
         params: vec![Params::PAPER_FIG2; n],
-        v0,
+        v0: (0..n).map(|i| if i % 2 == 0 { 2.0 } else { -2.0 }).collect(),
         edges: gain.map_or_else(Vec::new, |g| {
             (1..n)
-                .map(|i| Edge {
-                    from: i,
-                    to: i + 1,
-                    signal: Signal::Strain,
-                    gain: g,
-                })
+                .flat_map(|i| [edge(i, i + 1, -g), edge(i + 1, i, g)])
                 .collect()
         }),
         stimuli: Vec::new(),
@@ -93,10 +97,8 @@ fn measure(family: &'static str, topo: &Topology) -> Point {
 pub fn run(sizes: &[usize], gain: f64, t_end: f64) -> Vec<Point> {
     let mut out = Vec::new();
     for &n in sizes {
-        let mut v0 = vec![0.0; n];
-        v0[0] = 2.0;
-        out.push(measure("strain_chain", &chain(n, Some(gain), v0, t_end)));
-        out.push(measure("in_phase", &chain(n, None, vec![2.0; n], t_end)));
+        out.push(measure("wave", &chain(n, Some(gain), t_end)));
+        out.push(measure("mechanical", &chain(n, None, t_end)));
     }
     out
 }

@@ -35,11 +35,11 @@ pub struct Args {
     /// Chain sizes for `scaling`.
     #[arg(long, value_delimiter = ',', default_values_t = [1usize, 4, 16, 64, 256])]
     sizes: Vec<usize>,
-    /// Neighbour strain gain for `scaling`.
-    #[arg(long, default_value_t = -5000.0, allow_negative_numbers = true)]
+    /// Neighbour strain gain of the `wave` family of `scaling`.
+    #[arg(long, default_value_t = 20000.0, allow_negative_numbers = true)]
     gain: f64,
     /// Integrated time for `scaling`.
-    #[arg(long, default_value_t = 80.0)]
+    #[arg(long, default_value_t = 100.0)]
     t_end: f64,
 }
 
