@@ -17,7 +17,7 @@
 use serde::Serialize;
 
 use segment::model::Layout;
-use segment::solver::{find_root, DenseStep};
+use segment::solver::{DenseStep, SignTracker};
 
 /// Interior points of every step at which the extrema are sampled.
 pub const SAMPLES_PER_STEP: usize = 8;
@@ -53,15 +53,18 @@ pub struct Event {
     pub direction: Direction,
 }
 
-/// Extrema of one period of segment 1 (between two of its upward switches).
+/// Extrema of one period of segment 1 (between two of its upward switches), per segment.
 #[derive(Clone, Debug, PartialEq)]
-struct Bin {
-    max_v: Vec<f64>,
-    max_s: Vec<f64>,
+pub struct Bin {
+    /// max |V_i|, index `i - 1`.
+    pub max_v: Vec<f64>,
+    /// max |S_i|, index `i - 1`.
+    pub max_s: Vec<f64>,
 }
 
 impl Bin {
-    fn new(n: usize) -> Self {
+    /// Zero extrema for `n` segments.
+    pub fn new(n: usize) -> Self {
         Bin {
             max_v: vec![0.0; n],
             max_s: vec![0.0; n],
@@ -69,20 +72,75 @@ impl Bin {
     }
 }
 
-/// Collects events, per-period extrema and trajectory samples from accepted steps.
-#[derive(Clone, Debug)]
-pub struct Recorder {
+/// What a run recorded: events, per-period extrema, trajectory rows; the gait measures
+/// are computed from it. Built online from a coupled run ([`Recorder`]) or from the
+/// segments' interval reports (`crate::assemble`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Record {
     layout: Layout,
-    sample_every: Option<f64>,
-    t_end: f64,
-    next_sample: u64,
     /// Trajectory rows `t, x0..xN, v0..vN, V1..VN`, flattened.
     rows: Vec<f64>,
     events: Vec<Event>,
     /// `(t, x_com)` at every upward switch of segment 1.
     seg1_up: Vec<(f64, f64)>,
+    /// Bin `b` holds the extrema between segment 1's `b`-th and `b+1`-th upward switch.
     bins: Vec<Bin>,
-    sign: Vec<f64>,
+}
+
+impl Record {
+    /// A record from its parts (events in time order; `bins.len() == seg1_up.len() + 1`).
+    pub fn from_parts(
+        layout: Layout,
+        rows: Vec<f64>,
+        events: Vec<Event>,
+        seg1_up: Vec<(f64, f64)>,
+        bins: Vec<Bin>,
+    ) -> Self {
+        debug_assert_eq!(bins.len(), seg1_up.len() + 1);
+        Record {
+            layout,
+            rows,
+            events,
+            seg1_up,
+            bins,
+        }
+    }
+
+    /// Number of columns of a trajectory row.
+    pub fn columns(&self) -> usize {
+        1 + 2 * (self.layout.segments + 1) + self.layout.segments
+    }
+
+    /// The switch events, in time order.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// Trajectory rows (flattened, [`Record::columns`] per row).
+    pub fn rows(&self) -> &[f64] {
+        &self.rows
+    }
+
+    /// The layout recorded.
+    pub fn layout(&self) -> Layout {
+        self.layout
+    }
+
+    /// The gait measures of what was recorded.
+    pub fn metrics(&self) -> Metrics {
+        metrics(self)
+    }
+}
+
+/// Collects events, per-period extrema and trajectory samples from accepted steps of the
+/// coupled solver.
+#[derive(Clone, Debug)]
+pub struct Recorder {
+    record: Record,
+    sample_every: Option<f64>,
+    t_end: f64,
+    next_sample: u64,
+    trackers: Vec<SignTracker>,
     scratch: Vec<f64>,
     pending: Vec<(f64, usize, Direction)>,
 }
@@ -93,46 +151,48 @@ impl Recorder {
     pub fn new(layout: Layout, y0: &[f64], t_end: f64, sample_every: Option<f64>) -> Self {
         let n = layout.segments;
         let mut r = Recorder {
-            layout,
+            record: Record {
+                layout,
+                rows: Vec::new(),
+                events: Vec::new(),
+                seg1_up: Vec::new(),
+                bins: vec![Bin::new(n)],
+            },
             sample_every,
             t_end,
             next_sample: 0,
-            rows: Vec::new(),
-            events: Vec::new(),
-            seg1_up: Vec::new(),
-            bins: vec![Bin::new(n)],
-            // A voltage that starts at exactly 0 has no sign yet: leaving 0 is not a switch.
-            sign: (1..=n)
-                .map(|i| sign_of(y0[layout.voltage(i)], 0.0))
+            trackers: (1..=n)
+                .map(|i| SignTracker::new(y0[layout.voltage(i)]))
                 .collect(),
             scratch: vec![0.0; layout.dim()],
             pending: Vec::new(),
         };
         r.credit(y0);
         if r.sample_every.is_some() {
-            r.push_row(0.0, y0);
+            push_row(&mut r.record.rows, layout, 0.0, y0);
             r.next_sample = 1;
         }
         r
     }
 
-    /// Number of columns of a trajectory row.
-    pub fn columns(&self) -> usize {
-        1 + 2 * (self.layout.segments + 1) + self.layout.segments
+    /// What was recorded so far.
+    pub fn record(&self) -> &Record {
+        &self.record
     }
 
-    fn push_row(&mut self, t: f64, y: &[f64]) {
-        let l = self.layout;
-        self.rows.push(t);
-        self.rows.extend((0..=l.segments).map(|j| y[l.x(j)]));
-        self.rows.extend((0..=l.segments).map(|j| y[l.v(j)]));
-        self.rows.extend((1..=l.segments).map(|i| y[l.voltage(i)]));
+    /// The finished record.
+    pub fn finish(self) -> Record {
+        self.record
     }
 
     /// Credit state `y` to the extrema of the current period.
     fn credit(&mut self, y: &[f64]) {
-        let l = self.layout;
-        let bin = self.bins.last_mut().expect("there is always an open bin");
+        let l = self.record.layout;
+        let bin = self
+            .record
+            .bins
+            .last_mut()
+            .expect("there is always an open bin");
         for i in 1..=l.segments {
             let v = y[l.voltage(i)].abs();
             let s = l.strain(y, i).abs();
@@ -147,26 +207,14 @@ impl Recorder {
 
     /// Take in one accepted step.
     pub fn on_step(&mut self, step: &DenseStep<'_>) {
-        let l = self.layout;
+        let l = self.record.layout;
         let (t0, t1) = (step.t0, step.t1);
         // 1. Switch events of every segment in this step.
         self.pending.clear();
         for i in 1..=l.segments {
-            let k = l.voltage(i);
-            let old_sign = self.sign[i - 1];
-            let new_sign = sign_of(step.y1[k], old_sign);
-            if old_sign == 0.0 {
-                self.sign[i - 1] = new_sign;
-            } else if new_sign != old_sign {
-                let tol = (t1 - t0) * 1e-13;
-                let t = find_root(|t| step.eval(k, t), t0, t1, tol);
-                let dir = if new_sign > 0.0 {
-                    Direction::Up
-                } else {
-                    Direction::Down
-                };
+            if let Some((t, up)) = self.trackers[i - 1].crossing(step, l.voltage(i)) {
+                let dir = if up { Direction::Up } else { Direction::Down };
                 self.pending.push((t, i, dir));
-                self.sign[i - 1] = new_sign;
             }
         }
         self.pending
@@ -178,7 +226,7 @@ impl Recorder {
             while next_event < self.pending.len() && self.pending[next_event].0 <= ts {
                 let (te, seg, dir) = self.pending[next_event];
                 next_event += 1;
-                self.events.push(Event {
+                self.record.events.push(Event {
                     segment: seg,
                     t: te,
                     direction: dir,
@@ -187,8 +235,8 @@ impl Recorder {
                     let mut y = std::mem::take(&mut self.scratch);
                     step.eval_into(te, &mut y);
                     self.credit(&y);
-                    self.seg1_up.push((te, l.x_com(&y)));
-                    self.bins.push(Bin::new(l.segments));
+                    self.record.seg1_up.push((te, l.x_com(&y)));
+                    self.record.bins.push(Bin::new(l.segments));
                     self.credit(&y);
                     self.scratch = y;
                 }
@@ -215,32 +263,20 @@ impl Recorder {
                 } else {
                     step.eval_into(ts, &mut y);
                 }
-                self.push_row(ts, &y);
+                push_row(&mut self.record.rows, l, ts, &y);
                 self.scratch = y;
                 self.next_sample += 1;
             }
         }
     }
+}
 
-    /// The switch events so far, in time order.
-    pub fn events(&self) -> &[Event] {
-        &self.events
-    }
-
-    /// Trajectory rows so far (flattened, [`Recorder::columns`] per row).
-    pub fn rows(&self) -> &[f64] {
-        &self.rows
-    }
-
-    /// The layout recorded.
-    pub fn layout(&self) -> Layout {
-        self.layout
-    }
-
-    /// The gait measures of what was recorded.
-    pub fn metrics(&self) -> Metrics {
-        metrics(self)
-    }
+/// Append the trajectory row of state `y` at `t`.
+fn push_row(rows: &mut Vec<f64>, l: Layout, t: f64, y: &[f64]) {
+    rows.push(t);
+    rows.extend((0..=l.segments).map(|j| y[l.x(j)]));
+    rows.extend((0..=l.segments).map(|j| y[l.v(j)]));
+    rows.extend((1..=l.segments).map(|i| y[l.voltage(i)]));
 }
 
 /// Per-segment measures.
@@ -287,17 +323,6 @@ pub struct Metrics {
     pub per_segment: Vec<SegmentMetrics>,
 }
 
-/// `+1` or `-1` by the sign of `v`; `keep` when `v` is exactly zero.
-fn sign_of(v: f64, keep: f64) -> f64 {
-    if v > 0.0 {
-        1.0
-    } else if v < 0.0 {
-        -1.0
-    } else {
-        keep
-    }
-}
-
 fn wrap_half(x: f64) -> f64 {
     let w = x - x.round();
     if w >= 0.5 {
@@ -309,7 +334,7 @@ fn wrap_half(x: f64) -> f64 {
     }
 }
 
-fn metrics(r: &Recorder) -> Metrics {
+fn metrics(r: &Record) -> Metrics {
     let n = r.layout.segments;
     let ups_of = |i: usize| -> Vec<f64> {
         r.events

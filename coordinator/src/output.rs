@@ -120,7 +120,7 @@ pub struct Summary {
 impl Summary {
     /// The summary of a run of `topo`.
     pub fn new(topo: &Topology, run: &RunResult) -> Self {
-        let l = run.recorder.layout();
+        let l = run.record.layout();
         let y = &run.state;
         let p = &topo.params[0];
         Summary {
@@ -131,7 +131,7 @@ impl Summary {
             t_end: topo.time.t_end,
             h: topo.time.h,
             sample_every: topo.time.sample_every,
-            metrics: run.recorder.metrics(),
+            metrics: run.record.metrics(),
             final_state: FinalState {
                 t: run.t,
                 x: (0..=l.segments).map(|j| y[l.x(j)]).collect(),
@@ -178,7 +178,7 @@ fn create(dir: &Path, name: &str) -> io::Result<BufWriter<fs::File>> {
 /// Write `summary.json`, `trajectory.csv` and `events.csv` of a run into `dir`.
 pub fn write_run(dir: &Path, summary: &Summary, run: &RunResult) -> io::Result<()> {
     fs::create_dir_all(dir)?;
-    let rec = &run.recorder;
+    let rec = &run.record;
     let n = rec.layout().segments;
 
     let mut w = create(dir, "trajectory.csv")?;

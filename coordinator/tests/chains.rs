@@ -21,7 +21,7 @@ fn parse(text: &str) -> Topology {
 fn run(t: &Topology) -> (RunResult, Metrics) {
     let r = coupled::simulate(t, false);
     assert!(r.complete(), "{:?}", r.failure);
-    let m = r.recorder.metrics();
+    let m = r.record.metrics();
     (r, m)
 }
 
@@ -90,8 +90,8 @@ fn zero_gain_edges_change_nothing() {
     let (a, ma) = run(&plain);
     let (b, mb) = run(&no_edges);
     let (c, mc) = run(&all_kinds);
-    assert_eq!(a.recorder.events(), b.recorder.events());
-    assert_eq!(a.recorder.events(), c.recorder.events());
+    assert_eq!(a.record.events(), b.record.events());
+    assert_eq!(a.record.events(), c.record.events());
     assert_eq!(a.state, b.state);
     assert_eq!(a.state, c.state);
     assert_eq!(ma, mb);
@@ -110,7 +110,7 @@ fn banded_and_dense_factorisations_agree() {
     );
     let banded = coupled::simulate_using(&t, algebra, false);
     let dense = coupled::simulate_using(&t, LinearAlgebra::Dense, false);
-    let (eb, ed) = (banded.recorder.events(), dense.recorder.events());
+    let (eb, ed) = (banded.record.events(), dense.record.events());
     assert_eq!(eb.len(), ed.len());
     let worst = eb
         .iter()
@@ -136,7 +136,7 @@ fn a_stimulus_pulse_starts_a_resting_chain() {
         format!("{text}[[stimulus]]\nsegment = 2\nstart = 1.0\nend = 1.5\ncurrent = 2000.0\n");
     let (r, m) = run(&parse(&kicked));
     assert!(m.oscillating, "{m:?}");
-    let first = r.recorder.events().first().expect("switches").t;
+    let first = r.record.events().first().expect("switches").t;
     assert!(
         first >= 1.0,
         "nothing can switch before the pulse starts (first switch {first})"
@@ -182,14 +182,14 @@ fn a_chain_and_its_mirror_image_crawl_alike() {
     let mut worst = 0.0f64;
     for i in 1..=n {
         let ups: Vec<f64> = a
-            .recorder
+            .record
             .events()
             .iter()
             .filter(|e| e.segment == i && e.direction == Direction::Up)
             .map(|e| e.t)
             .collect();
         let downs: Vec<f64> = b
-            .recorder
+            .record
             .events()
             .iter()
             .filter(|e| e.segment == n + 1 - i && e.direction == Direction::Down)
@@ -217,7 +217,11 @@ fn bundled_chains_show_their_patterns() {
             assert!(w * sign > 0.0, "{name}: wave speed {w}");
             for lag in &m.phase_lags {
                 let lag = lag.unwrap();
-                assert!(lag * sign > 0.1 && lag.abs() < 0.4, "{name}: lags {:?}", m.phase_lags);
+                assert!(
+                    lag * sign > 0.1 && lag.abs() < 0.4,
+                    "{name}: lags {:?}",
+                    m.phase_lags
+                );
             }
         }
         let name = format!("chain{n}_antiphase.toml");
@@ -243,6 +247,14 @@ fn a_chain_of_eight_converges_under_tolerance_refinement() {
     for (x, y) in a.phase_lags.iter().zip(&b.phase_lags) {
         worst = worst.max((x.unwrap() - y.unwrap()).abs());
     }
-    println!("period {pa} vs {pb} ({:e} rel); lags within {worst:e}", (pa / pb - 1.0).abs());
-    assert!(worst < 1e-5, "lags {:?} vs {:?}", a.phase_lags, b.phase_lags);
+    println!(
+        "period {pa} vs {pb} ({:e} rel); lags within {worst:e}",
+        (pa / pb - 1.0).abs()
+    );
+    assert!(
+        worst < 1e-5,
+        "lags {:?} vs {:?}",
+        a.phase_lags,
+        b.phase_lags
+    );
 }

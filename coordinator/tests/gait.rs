@@ -22,7 +22,7 @@ fn paper(t_end: f64, rtol: f64, atol: f64) -> Topology {
 fn run(t_end: f64, rtol: f64, atol: f64) -> (RunResult, Metrics) {
     let r = coupled::simulate(&paper(t_end, rtol, atol), false);
     assert!(r.complete(), "run failed: {:?}", r.failure);
-    let m = r.recorder.metrics();
+    let m = r.record.metrics();
     (r, m)
 }
 
@@ -54,7 +54,7 @@ fn half_periods_are_equal_by_symmetry() {
     let (r, m) = run(200.0, 1e-6, 1e-9);
     let [t0, t1] = m.window.expect("a window");
     let ev: Vec<_> = r
-        .recorder
+        .record
         .events()
         .iter()
         .filter(|e| e.segment == 1 && e.t >= t0 - 1e-9 && e.t <= t1 + 1e-9)
@@ -87,7 +87,7 @@ fn refining_the_tolerance_converges() {
     let (coarse, mc) = run(200.0, 1e-6, 1e-9);
     let (fine, mf) = run(200.0, 1e-11, 1e-14);
     // Switch times.
-    let (ec, ef) = (coarse.recorder.events(), fine.recorder.events());
+    let (ec, ef) = (coarse.record.events(), fine.record.events());
     assert_eq!(ec.len(), ef.len(), "same number of switches");
     let worst_switch = ec
         .iter()

@@ -57,7 +57,9 @@ pub fn chain(n: usize, gain: Option<f64>, t_end: f64) -> Topology {
             ..TimeSpec::default()
         },
         params: vec![Params::PAPER_FIG2; n],
-        v0: (0..n).map(|i| if i % 2 == 0 { 2.0 } else { -2.0 }).collect(),
+        v0: (0..n)
+            .map(|i| if i % 2 == 0 { 2.0 } else { -2.0 })
+            .collect(),
         edges: gain.map_or_else(Vec::new, |g| {
             (1..n)
                 .flat_map(|i| [edge(i, i + 1, -g), edge(i + 1, i, g)])
@@ -74,7 +76,7 @@ fn measure(family: &'static str, topo: &Topology) -> Point {
     let r = coupled::simulate(topo, false);
     let wall = start.elapsed().as_secs_f64();
     let ups = r
-        .recorder
+        .record
         .events()
         .iter()
         .filter(|e| e.direction == crate::analysis::Direction::Up)

@@ -141,7 +141,7 @@ fn simulate_with<L: LinearSolver>(
     RunResult {
         method: "coupled",
         linear_solver: solver.linear_solver().describe(),
-        recorder,
+        record: recorder.finish(),
         t,
         state: y,
         stats: solver.stats(),

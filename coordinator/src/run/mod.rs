@@ -7,7 +7,7 @@ pub mod coupled;
 
 use segment::solver::Stats;
 
-use crate::analysis::Recorder;
+use crate::analysis::Record;
 
 /// What a runner hands back, complete or not.
 #[derive(Clone, Debug)]
@@ -17,7 +17,7 @@ pub struct RunResult {
     /// The factorisation used (for reports).
     pub linear_solver: String,
     /// Everything recorded up to where the run got.
-    pub recorder: Recorder,
+    pub record: Record,
     /// Time reached.
     pub t: f64,
     /// State reached (interleaved layout).

@@ -15,7 +15,7 @@ pub mod roots;
 
 pub use linalg::{BandMatrix, BandedLu, DenseLu, FixedLu, LinearSolver};
 pub use rodas::{DenseStep, Flow, Options, Rodas, SolveError, Stats, Tableau, RODAS4, RODAS5P};
-pub use roots::find_root;
+pub use roots::{find_root, SignTracker};
 
 /// Receives the nonzero entries of a Jacobian. Entries are *added*: the solver zeroes the
 /// storage before asking the system to fill it.

@@ -82,3 +82,45 @@ mod tests {
         }
     }
 }
+
+/// Tracks the sign of one component across accepted steps and reports its crossings.
+///
+/// A component that starts at exactly 0 has no sign yet: leaving 0 is not a crossing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SignTracker {
+    sign: f64,
+}
+
+impl SignTracker {
+    /// A tracker for a component whose value is `v` now.
+    pub fn new(v: f64) -> Self {
+        SignTracker {
+            sign: sign_of(v, 0.0),
+        }
+    }
+
+    /// If component `k` changes sign over `step`, the crossing time (found on the dense
+    /// output) and whether it goes up (negative to positive).
+    pub fn crossing(&mut self, step: &super::DenseStep<'_>, k: usize) -> Option<(f64, bool)> {
+        let old = self.sign;
+        let new = sign_of(step.y1[k], old);
+        self.sign = new;
+        if old == 0.0 || new == old {
+            return None;
+        }
+        let tol = (step.t1 - step.t0) * 1e-13;
+        let t = find_root(|t| step.eval(k, t), step.t0, step.t1, tol);
+        Some((t, new > 0.0))
+    }
+}
+
+/// `+1` or `-1` by the sign of `v`; `keep` when `v` is exactly zero.
+fn sign_of(v: f64, keep: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        keep
+    }
+}

@@ -1,0 +1,905 @@
+//! One segment's own stiff subsystem over one communication interval (MODEL.md section 3).
+//!
+//! Segment `i` owns its head mass `i` and its voltage `V_i` (segment 1 also owns mass 0).
+//! Over `[t_k, t_k + h]` it integrates
+//!
+//! ```text
+//! x_i' = v_i
+//! v_i' = F_i - F_(i+1) - pi_f sigma(v_i)          F_i = -S_i/2 - zeta_i W_i + pi_v,i V_i
+//! V_i' = -pi_c V_i^3 + pi_l V_i - pi_s S_i + C_i + I_i
+//! ```
+//!
+//! with `S_i = x_i - x_(i-1)`, `W_i = v_i - v_(i-1)` and
+//! `F_(i+1) = -(x_(i+1) - x_i)/2 - zeta_(i+1) (v_(i+1) - v_i) + pi_v,(i+1) V_(i+1)`. What
+//! belongs to other segments (`x, v` of mass `i-1`; `x, v, V` of segment `i+1`; the signals
+//! of the in-edges) is *held* over the interval at the values the neighbours published at
+//! `t_k` (a Jacobi scheme), while the spring-damper forces are computed from the segment's
+//! own live state, which keeps that part of the coupling implicit. [`Hold::Linear`]
+//! extrapolates every held value from the neighbour's last two publications instead of
+//! holding it constant (still deterministic). The local integration is adaptive (RODAS
+//! with error control inside the interval), ends exactly on `t_k + h`, stops at the edges
+//! of the segment's own stimulus pulses, and allocates nothing after construction.
+//!
+//! Because every input of a step is fixed by the published messages, running all segments
+//! in one process or one per process gives bit-identical results.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::model::{fhn, Edge, Friction, Params, Signal, Stimulus};
+use crate::solver::{
+    DenseStep, FixedLu, Flow, JacobianWriter, OdeSystem, Options, Rodas, SignTracker, SolveError,
+    Stats, RODAS4, RODAS5P,
+};
+
+/// Switch events one interval can report.
+pub const MAX_EVENTS: usize = 4;
+/// Trajectory samples one interval can report.
+pub const MAX_SAMPLES: usize = 8;
+/// Interior points of every local step at which the extrema are sampled.
+pub const EXTREMA_SAMPLES: usize = 8;
+
+/// How the neighbours' values are held over an interval.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Hold {
+    /// Constant at the value published at `t_k` (zero-order hold).
+    #[default]
+    Zoh,
+    /// Extrapolated linearly from the values published at `t_(k-1)` and `t_k`.
+    Linear,
+}
+
+/// What one segment needs to know to run: its own part of the topology.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SegmentSpec {
+    /// This segment's id, `1..=segments`.
+    pub id: usize,
+    /// Number of segments N.
+    pub segments: usize,
+    /// This segment's parameters.
+    pub params: Params,
+    /// The parameters of segment `id + 1` (its force acts on this segment's head mass).
+    pub ahead_params: Option<Params>,
+    /// The edges into this segment, in topology order.
+    pub edges_in: Vec<Edge>,
+    /// This segment's stimulus pulses.
+    pub stimuli: Vec<Stimulus>,
+    /// Initial voltage.
+    pub v0: f64,
+    /// End time.
+    pub t_end: f64,
+    /// Communication step.
+    pub h: f64,
+    /// Trajectory sampling interval.
+    pub sample_every: f64,
+    /// Relative tolerance of the local integration.
+    pub rtol: f64,
+    /// Absolute tolerance of the local integration.
+    pub atol: f64,
+    /// `rodas4` or `rodas5p`.
+    pub method: String,
+    /// How neighbours' values are held.
+    pub hold: Hold,
+}
+
+impl SegmentSpec {
+    /// Number of communication steps: `ceil(t_end / h)`; the last interval may be shorter.
+    pub fn steps(&self) -> u64 {
+        let k = (self.t_end / self.h).ceil();
+        // t_end / h can land a hair above an integer through rounding.
+        if ((k - 1.0) * self.h - self.t_end).abs() <= 1e-9 * self.t_end {
+            (k - 1.0) as u64
+        } else {
+            k as u64
+        }
+    }
+
+    /// The time of communication point `k`.
+    pub fn time_of(&self, k: u64) -> f64 {
+        if k >= self.steps() {
+            self.t_end
+        } else {
+            k as f64 * self.h
+        }
+    }
+
+    /// The ids of the segments whose boundary messages this segment needs, ascending: its
+    /// neighbours, the sources of its in-edges, and for a strain edge from `j` also the
+    /// owner of mass `j - 1` (the strain `S_j = x_j - x_(j-1)` is formed by the receiver
+    /// from the positions published at `t_k`).
+    pub fn sources(&self) -> Vec<usize> {
+        let mut s: Vec<usize> = Vec::new();
+        for e in &self.edges_in {
+            s.push(e.from);
+            if e.signal == Signal::Strain {
+                s.push(owner_of_mass(e.from - 1));
+            }
+        }
+        if self.id > 1 {
+            s.push(self.id - 1);
+        }
+        if self.id < self.segments {
+            s.push(self.id + 1);
+        }
+        s.sort_unstable();
+        s.dedup();
+        s.retain(|&j| j != self.id);
+        s
+    }
+}
+
+/// The segment that owns mass `j`: segment `max(j, 1)`.
+pub fn owner_of_mass(j: usize) -> usize {
+    j.max(1)
+}
+
+/// What a segment publishes at every communication point `t_k`: the state it owns.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Boundary {
+    /// Communication step `k`.
+    pub step: u64,
+    /// Publishing segment.
+    pub segment: u64,
+    /// `t_k`.
+    pub t: f64,
+    /// Position of the head mass `i`.
+    pub x: f64,
+    /// Velocity of the head mass.
+    pub v: f64,
+    /// Voltage `V_i`.
+    pub voltage: f64,
+    /// Position of mass 0 (segment 1 only, else 0).
+    pub x_tail: f64,
+    /// Velocity of mass 0 (segment 1 only, else 0).
+    pub v_tail: f64,
+}
+
+/// The state a segment owns: head mass, voltage, and (segment 1 only) mass 0.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct OwnState {
+    /// Position of the head mass `i`.
+    pub x: f64,
+    /// Velocity of the head mass.
+    pub v: f64,
+    /// Voltage `V_i`.
+    pub voltage: f64,
+    /// Position of mass 0 (segment 1 only, else 0).
+    pub x_tail: f64,
+    /// Velocity of mass 0 (segment 1 only, else 0).
+    pub v_tail: f64,
+}
+
+/// A switch (sign change of `V_i`) inside an interval.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct SwitchEvent {
+    /// Switch time.
+    pub t: f64,
+    /// 1 for up (negative to positive), 0 for down.
+    pub up: u64,
+}
+
+/// A trajectory sample of the owned state.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct OwnSample {
+    /// Sample index `s` (time `s * sample_every`).
+    pub index: u64,
+    /// The owned state there.
+    pub state: OwnState,
+}
+
+/// Everything one segment reports about one interval (telemetry).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct IntervalReport {
+    /// Communication step `k` of the interval `[t_k, t_(k+1)]`.
+    pub step: u64,
+    /// Reporting segment.
+    pub segment: u64,
+    /// 0 ok; 1 the local solver failed (the report holds what it reached).
+    pub failed: u64,
+    /// Number of valid `events`.
+    pub n_events: u64,
+    /// Number of valid `samples`.
+    pub n_samples: u64,
+    /// Start of the interval.
+    pub t0: f64,
+    /// End of the interval.
+    pub t1: f64,
+    /// Owned state at `t1`.
+    pub end: OwnState,
+    /// max |V_i| over the interval.
+    pub max_abs_voltage: f64,
+    /// max |S_i| over the interval (with the held tail position for `i > 1`).
+    pub max_abs_strain: f64,
+    /// Switches inside the interval, in time order.
+    pub events: [SwitchEvent; MAX_EVENTS],
+    /// Trajectory samples with times in `(t0, t1]`.
+    pub samples: [OwnSample; MAX_SAMPLES],
+    /// Cumulative accepted steps of the local solver.
+    pub steps: u64,
+    /// Cumulative rejected steps.
+    pub rejected: u64,
+    /// Cumulative right-hand-side evaluations.
+    pub rhs_evals: u64,
+    /// Cumulative Jacobian evaluations.
+    pub jacobian_evals: u64,
+}
+
+/// Why a local step failed.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum StepError {
+    /// The local stiff solver failed.
+    #[error("segment {segment}: the local solver failed in step {step}: {source}")]
+    Solver {
+        /// Segment id.
+        segment: usize,
+        /// Communication step.
+        step: u64,
+        /// What the solver said.
+        #[source]
+        source: SolveError,
+    },
+    /// A neighbour's message was not for this step.
+    #[error("segment {segment}: expected the step-{step} message of segment {source_id}, got step {got}")]
+    WrongStep {
+        /// Segment id.
+        segment: usize,
+        /// Expected step.
+        step: u64,
+        /// The source segment.
+        source_id: usize,
+        /// The step received.
+        got: u64,
+    },
+    /// More switches or samples in one interval than a report holds.
+    #[error("segment {segment}: more than {max} {what} in the interval of step {step} (reduce h)")]
+    Overflow {
+        /// Segment id.
+        segment: usize,
+        /// Communication step.
+        step: u64,
+        /// `switch events` or `samples`.
+        what: &'static str,
+        /// The capacity.
+        max: usize,
+    },
+    /// All steps are done.
+    #[error("segment {segment}: the run is already complete")]
+    Finished {
+        /// Segment id.
+        segment: usize,
+    },
+}
+
+/// A held input: `value + slope * tau`, `tau = t - t_k`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Held {
+    value: f64,
+    slope: f64,
+}
+
+impl Held {
+    #[inline]
+    fn at(self, tau: f64) -> f64 {
+        self.value + self.slope * tau
+    }
+}
+
+/// The local ODE of one segment, with its held inputs for the current interval.
+///
+/// State: `[x, v, V, tau]` for `i > 1`, `[x0, v0, x1, v1, V, tau]` for `i = 1`, where
+/// `tau = t - t_k` makes the extrapolated inputs autonomous.
+#[derive(Clone, Debug)]
+struct LocalSystem {
+    first: bool,
+    p: Params,
+    ahead: Option<Params>,
+    fric_head: Friction,
+    fric_tail: Friction,
+    tail_x: Held,
+    tail_v: Held,
+    ahead_x: Held,
+    ahead_v: Held,
+    ahead_volt: Held,
+    /// Coupling input independent of the own voltage.
+    coupling: Held,
+    /// Sum of the diffusive gains: `C_i = coupling - diffusive * V_i`.
+    diffusive: f64,
+    current: f64,
+}
+
+impl LocalSystem {
+    fn dim(&self) -> usize {
+        if self.first {
+            6
+        } else {
+            4
+        }
+    }
+    #[inline]
+    fn idx(&self) -> (usize, usize, usize, usize) {
+        // (x_head, v_head, V, tau)
+        if self.first {
+            (2, 3, 4, 5)
+        } else {
+            (0, 1, 2, 3)
+        }
+    }
+    /// Strain with the live head and the live (segment 1) or held tail.
+    #[inline]
+    fn strain(&self, y: &[f64]) -> f64 {
+        let (xh, _, _, tau) = self.idx();
+        let xt = if self.first {
+            y[0]
+        } else {
+            self.tail_x.at(y[tau])
+        };
+        y[xh] - xt
+    }
+}
+
+impl OdeSystem for LocalSystem {
+    fn dim(&self) -> usize {
+        LocalSystem::dim(self)
+    }
+
+    fn rhs(&self, y: &[f64], dy: &mut [f64]) {
+        let (xh, vh, iv, it) = self.idx();
+        let tau = y[it];
+        let (xt, vt) = if self.first {
+            (y[0], y[1])
+        } else {
+            (self.tail_x.at(tau), self.tail_v.at(tau))
+        };
+        let p = &self.p;
+        let s = y[xh] - xt;
+        let w = y[vh] - vt;
+        let volt = y[iv];
+        let own = -0.5 * s - p.zeta * w + p.pi_v * volt;
+        let ahead = match &self.ahead {
+            Some(q) => {
+                let sa = self.ahead_x.at(tau) - y[xh];
+                let wa = self.ahead_v.at(tau) - y[vh];
+                -0.5 * sa - q.zeta * wa + q.pi_v * self.ahead_volt.at(tau)
+            }
+            None => 0.0,
+        };
+        dy[xh] = y[vh];
+        dy[vh] = own - ahead - self.fric_head.force(y[vh]);
+        if self.first {
+            dy[0] = y[1];
+            dy[1] = -own - self.fric_tail.force(y[1]);
+        }
+        dy[iv] =
+            fhn::current(p, volt, s) + self.coupling.at(tau) - self.diffusive * volt + self.current;
+        dy[it] = 1.0;
+    }
+
+    fn jacobian<J: JacobianWriter>(&self, y: &[f64], jac: &mut J) {
+        let (xh, vh, iv, it) = self.idx();
+        let p = &self.p;
+        // d own force / d (x_head, v_head, V, tau); the tail enters live or through tau.
+        let mut d_own_tau = 0.0;
+        if self.first {
+            jac.add(0, 1, 1.0);
+            let (_, slope) = self.fric_tail.force_and_slope(y[1]);
+            // v0' = -own - fric(v0): own = -(x1 - x0)/2 - zeta (v1 - v0) + pi_v V.
+            jac.add(1, 0, -0.5);
+            jac.add(1, 1, -p.zeta - slope);
+            jac.add(1, xh, 0.5);
+            jac.add(1, vh, p.zeta);
+            jac.add(1, iv, -p.pi_v);
+            jac.add(vh, 0, 0.5);
+            jac.add(vh, 1, p.zeta);
+            jac.add(iv, 0, p.pi_s);
+        } else {
+            d_own_tau = 0.5 * self.tail_x.slope + p.zeta * self.tail_v.slope;
+            jac.add(iv, it, p.pi_s * self.tail_x.slope);
+        }
+        let (_, slope) = self.fric_head.force_and_slope(y[vh]);
+        jac.add(xh, vh, 1.0);
+        let (mut d_x, mut d_v, mut d_tau) = (-0.5, -p.zeta, d_own_tau);
+        if let Some(q) = &self.ahead {
+            d_x -= 0.5;
+            d_v -= q.zeta;
+            d_tau -= -0.5 * self.ahead_x.slope - q.zeta * self.ahead_v.slope
+                + q.pi_v * self.ahead_volt.slope;
+        }
+        jac.add(vh, xh, d_x);
+        jac.add(vh, vh, d_v - slope);
+        jac.add(vh, iv, p.pi_v);
+        jac.add(vh, it, d_tau);
+        jac.add(iv, iv, fhn::d_current_dv(p, y[iv]) - self.diffusive);
+        jac.add(iv, xh, -p.pi_s);
+        jac.add(iv, it, self.coupling.slope);
+    }
+}
+
+/// The local integrator: a fixed-size RODAS for the 4- or 6-dimensional subsystem.
+#[derive(Clone, Debug)]
+enum LocalSolver {
+    Head(Rodas<FixedLu<4>>),
+    First(Rodas<FixedLu<6>>),
+}
+
+/// Online bookkeeping of one interval.
+#[derive(Clone, Debug)]
+struct Probe {
+    tracker: SignTracker,
+    next_sample: u64,
+    sample_every: f64,
+    t_end: f64,
+    overflow: Option<&'static str>,
+}
+
+/// One segment of the co-simulation, stepping one communication interval at a time.
+#[derive(Clone, Debug)]
+pub struct LocalSegment {
+    spec: SegmentSpec,
+    sources: Vec<usize>,
+    sys: LocalSystem,
+    solver: LocalSolver,
+    y: Vec<f64>,
+    y_tmp: Vec<f64>,
+    k: u64,
+    /// The inputs of the previous step (for linear extrapolation), in `sources` order.
+    previous: Vec<Boundary>,
+    /// This segment's own boundary of the previous step.
+    previous_own: Boundary,
+    probe: Probe,
+    pieces: Vec<f64>,
+}
+
+impl LocalSegment {
+    /// A segment at rest with voltage `spec.v0` at `t = 0`.
+    pub fn new(spec: SegmentSpec) -> Self {
+        let first = spec.id == 1;
+        let sys = LocalSystem {
+            first,
+            p: spec.params,
+            ahead: spec.ahead_params,
+            fric_head: Friction::new(&spec.params),
+            fric_tail: Friction::new(&spec.params),
+            tail_x: Held::default(),
+            tail_v: Held::default(),
+            ahead_x: Held::default(),
+            ahead_v: Held::default(),
+            ahead_volt: Held::default(),
+            coupling: Held::default(),
+            diffusive: spec
+                .edges_in
+                .iter()
+                .filter(|e| e.signal == Signal::Diffusive)
+                .map(|e| e.gain)
+                .sum(),
+            current: 0.0,
+        };
+        let opts = Options {
+            rtol: spec.rtol,
+            atol: spec.atol,
+            method: if spec.method == RODAS5P.name {
+                &RODAS5P
+            } else {
+                &RODAS4
+            },
+            ..Options::default()
+        };
+        let n = sys.dim();
+        let solver = if first {
+            LocalSolver::First(Rodas::new(n, opts, FixedLu::default()))
+        } else {
+            LocalSolver::Head(Rodas::new(n, opts, FixedLu::default()))
+        };
+        let mut y = vec![0.0; n];
+        let (_, _, iv, _) = sys.idx();
+        y[iv] = spec.v0;
+        let sources = spec.sources();
+        let probe = Probe {
+            tracker: SignTracker::new(spec.v0),
+            next_sample: 1,
+            sample_every: spec.sample_every,
+            t_end: spec.t_end,
+            overflow: None,
+        };
+        LocalSegment {
+            previous: vec![Boundary::default(); sources.len()],
+            previous_own: Boundary::default(),
+            sources,
+            sys,
+            solver,
+            y_tmp: y.clone(),
+            y,
+            k: 0,
+            probe,
+            pieces: Vec::with_capacity(2 * spec.stimuli.len() + 1),
+            spec,
+        }
+    }
+
+    /// The spec this segment runs.
+    pub fn spec(&self) -> &SegmentSpec {
+        &self.spec
+    }
+
+    /// The ids of the segments whose step-k boundaries [`LocalSegment::step`] takes, in
+    /// the order it takes them.
+    pub fn sources(&self) -> &[usize] {
+        &self.sources
+    }
+
+    /// The next communication step to run (all steps done when it equals `spec.steps()`).
+    pub fn next_step(&self) -> u64 {
+        self.k
+    }
+
+    /// The owned state now.
+    pub fn own_state(&self) -> OwnState {
+        own_state(&self.sys, &self.y)
+    }
+
+    /// The boundary message for the current communication point `t_k`.
+    pub fn boundary(&self) -> Boundary {
+        let o = self.own_state();
+        Boundary {
+            step: self.k,
+            segment: self.spec.id as u64,
+            t: self.spec.time_of(self.k),
+            x: o.x,
+            v: o.v,
+            voltage: o.voltage,
+            x_tail: o.x_tail,
+            v_tail: o.v_tail,
+        }
+    }
+
+    /// Advance over `[t_k, t_(k+1)]` given the step-`k` boundaries of [`LocalSegment::sources`]
+    /// (same order), filling `report`. Deterministic: equal inputs give equal bits.
+    pub fn step(
+        &mut self,
+        inputs: &[Boundary],
+        report: &mut IntervalReport,
+    ) -> Result<(), StepError> {
+        let id = self.spec.id;
+        let k = self.k;
+        if k >= self.spec.steps() {
+            return Err(StepError::Finished { segment: id });
+        }
+        for (src, b) in self.sources.iter().zip(inputs) {
+            if b.step != k || b.segment != *src as u64 {
+                return Err(StepError::WrongStep {
+                    segment: id,
+                    step: k,
+                    source_id: *src,
+                    got: b.step,
+                });
+            }
+        }
+        self.set_inputs(inputs);
+        let (t0, t1) = (self.spec.time_of(k), self.spec.time_of(k + 1));
+        *report = IntervalReport {
+            step: k,
+            segment: id as u64,
+            t0,
+            t1,
+            ..IntervalReport::default()
+        };
+        // Pieces: own stimulus edges inside the interval.
+        self.pieces.clear();
+        for s in &self.spec.stimuli {
+            for e in [s.start, s.end] {
+                if e > t0 && e < t1 {
+                    self.pieces.push(e);
+                }
+            }
+        }
+        self.pieces.push(t1);
+        self.pieces.sort_by(f64::total_cmp);
+        self.pieces.dedup();
+        let mut t = t0;
+        let tau_index = self.sys.idx().3;
+        self.y[tau_index] = 0.0;
+        let mut result = Ok(());
+        for piece in 0..self.pieces.len() {
+            let end = self.pieces[piece];
+            let mid = 0.5 * (t + end);
+            self.sys.current = self
+                .spec
+                .stimuli
+                .iter()
+                .filter(|s| s.start <= mid && mid < s.end)
+                .map(|s| s.current)
+                .sum();
+            let sys = &self.sys;
+            let probe = &mut self.probe;
+            let scratch = &mut self.y_tmp;
+            let observer = |st: &DenseStep<'_>| {
+                observe(sys, probe, scratch, st, t0, report);
+                Flow::Continue
+            };
+            let r = match &mut self.solver {
+                LocalSolver::Head(s) => s.integrate(sys, &mut t, &mut self.y, end, observer),
+                LocalSolver::First(s) => s.integrate(sys, &mut t, &mut self.y, end, observer),
+            };
+            if let Err(source) = r {
+                result = Err(StepError::Solver {
+                    segment: id,
+                    step: k,
+                    source,
+                });
+                report.failed = 1;
+                break;
+            }
+        }
+        let stats = self.stats();
+        report.steps = stats.steps;
+        report.rejected = stats.rejected;
+        report.rhs_evals = stats.rhs_evals;
+        report.jacobian_evals = stats.jacobian_evals;
+        report.end = own_state(&self.sys, &self.y);
+        if result.is_ok() {
+            if let Some(what) = self.probe.overflow.take() {
+                result = Err(StepError::Overflow {
+                    segment: id,
+                    step: k,
+                    what,
+                    max: if what == "samples" {
+                        MAX_SAMPLES
+                    } else {
+                        MAX_EVENTS
+                    },
+                });
+                report.failed = 1;
+            }
+        }
+        self.previous.copy_from_slice(inputs);
+        self.k += 1;
+        result
+    }
+
+    /// The local solver's counters so far.
+    pub fn stats(&self) -> Stats {
+        match &self.solver {
+            LocalSolver::Head(s) => s.stats(),
+            LocalSolver::First(s) => s.stats(),
+        }
+    }
+
+    /// Set the held inputs of interval `k` from the step-`k` boundaries (and, for
+    /// [`Hold::Linear`], the step-`k-1` ones).
+    fn set_inputs(&mut self, inputs: &[Boundary]) {
+        let linear = self.spec.hold == Hold::Linear && self.k > 0;
+        let h = self.spec.h;
+        let held = |now: f64, before: f64| Held {
+            value: now,
+            slope: if linear { (now - before) / h } else { 0.0 },
+        };
+        let own_now = self.boundary();
+        let own_before = self.previous_own;
+        let id = self.spec.id;
+        let sources = &self.sources;
+        // The boundaries of segment `j` now and one step before (own state for `j = id`).
+        let of = |j: usize| -> (Boundary, Boundary) {
+            if j == id {
+                (own_now, own_before)
+            } else {
+                let p = sources
+                    .iter()
+                    .position(|&s| s == j)
+                    .expect("every needed segment is a source");
+                (inputs[p], self.previous[p])
+            }
+        };
+        let position = |m: usize| -> (f64, f64) {
+            let (now, before) = of(owner_of_mass(m));
+            if m == 0 {
+                (now.x_tail, before.x_tail)
+            } else {
+                (now.x, before.x)
+            }
+        };
+        if id > 1 {
+            let (now, before) = of(id - 1);
+            self.sys.tail_x = held(now.x, before.x);
+            self.sys.tail_v = held(now.v, before.v);
+        }
+        if id < self.spec.segments {
+            let (now, before) = of(id + 1);
+            self.sys.ahead_x = held(now.x, before.x);
+            self.sys.ahead_v = held(now.v, before.v);
+            self.sys.ahead_volt = held(now.voltage, before.voltage);
+        }
+        let mut c = Held::default();
+        for e in &self.spec.edges_in {
+            let (now, before) = match e.signal {
+                Signal::Strain => {
+                    let (head, head_before) = position(e.from);
+                    let (tail, tail_before) = position(e.from - 1);
+                    (head - tail, head_before - tail_before)
+                }
+                Signal::Voltage | Signal::Diffusive => {
+                    let (b, bb) = of(e.from);
+                    (b.voltage, bb.voltage)
+                }
+            };
+            let hv = held(now, before);
+            c.value += e.gain * hv.value;
+            c.slope += e.gain * hv.slope;
+        }
+        self.sys.coupling = c;
+        self.previous_own = own_now;
+    }
+}
+
+fn own_state(sys: &LocalSystem, y: &[f64]) -> OwnState {
+    let (xh, vh, iv, _) = sys.idx();
+    let (x_tail, v_tail) = if sys.first { (y[0], y[1]) } else { (0.0, 0.0) };
+    OwnState {
+        x: y[xh],
+        v: y[vh],
+        voltage: y[iv],
+        x_tail,
+        v_tail,
+    }
+}
+
+/// Events, extrema and samples of one accepted local step.
+fn observe(
+    sys: &LocalSystem,
+    probe: &mut Probe,
+    scratch: &mut [f64],
+    st: &DenseStep<'_>,
+    _t0: f64,
+    report: &mut IntervalReport,
+) {
+    let (_, _, iv, _) = sys.idx();
+    if let Some((t, up)) = probe.tracker.crossing(st, iv) {
+        let n = report.n_events as usize;
+        if n < MAX_EVENTS {
+            report.events[n] = SwitchEvent { t, up: up as u64 };
+            report.n_events += 1;
+        } else {
+            probe.overflow = Some("switch events");
+        }
+    }
+    for s in 1..=EXTREMA_SAMPLES {
+        let y: &[f64] = if s == EXTREMA_SAMPLES {
+            st.y1
+        } else {
+            let ts = st.t0 + (st.t1 - st.t0) * s as f64 / EXTREMA_SAMPLES as f64;
+            st.eval_into(ts, scratch);
+            scratch
+        };
+        report.max_abs_voltage = report.max_abs_voltage.max(y[iv].abs());
+        report.max_abs_strain = report.max_abs_strain.max(sys.strain(y).abs());
+    }
+    loop {
+        let ts = probe.next_sample as f64 * probe.sample_every;
+        if ts > st.t1 || ts > probe.t_end * (1.0 + 1e-12) {
+            break;
+        }
+        let n = report.n_samples as usize;
+        if n >= MAX_SAMPLES {
+            probe.overflow = Some("samples");
+            break;
+        }
+        let y: &[f64] = if ts >= st.t1 {
+            st.y1
+        } else {
+            st.eval_into(ts, scratch);
+            scratch
+        };
+        report.samples[n] = OwnSample {
+            index: probe.next_sample,
+            state: own_state(sys, y),
+        };
+        report.n_samples += 1;
+        probe.next_sample += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::DenseMatrix;
+
+    fn system(first: bool, ahead: bool) -> LocalSystem {
+        let p = Params::PAPER_FIG2;
+        let mut q = p;
+        q.zeta = 3.0;
+        q.pi_v = 0.7;
+        LocalSystem {
+            first,
+            p,
+            ahead: ahead.then_some(q),
+            fric_head: Friction::new(&p),
+            fric_tail: Friction::new(&p),
+            tail_x: Held {
+                value: 0.1,
+                slope: 0.3,
+            },
+            tail_v: Held {
+                value: 1e-4,
+                slope: -0.2,
+            },
+            ahead_x: Held {
+                value: 0.7,
+                slope: 0.05,
+            },
+            ahead_v: Held {
+                value: -2e-4,
+                slope: 0.4,
+            },
+            ahead_volt: Held {
+                value: 1.2,
+                slope: -3.0,
+            },
+            coupling: Held {
+                value: 500.0,
+                slope: 80.0,
+            },
+            diffusive: 300.0,
+            current: 20.0,
+        }
+    }
+
+    #[test]
+    fn local_jacobian_matches_finite_differences() {
+        for (first, ahead) in [(true, true), (true, false), (false, true), (false, false)] {
+            let sys = system(first, ahead);
+            let n = sys.dim();
+            let y: Vec<f64> = (0..n)
+                .map(|k| [0.3, 2e-4, 0.8, -1e-4, 1.1, 0.004][k % 6])
+                .collect();
+            let mut an = DenseMatrix::zeros(n);
+            sys.jacobian(&y, &mut an);
+            let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+            for c in 0..n {
+                let h = 1e-7 * y[c].abs().max(1e-2);
+                let (mut yp, mut ym) = (y.clone(), y.clone());
+                yp[c] += h;
+                ym[c] -= h;
+                sys.rhs(&yp, &mut fp);
+                sys.rhs(&ym, &mut fm);
+                for r in 0..n {
+                    let fd = (fp[r] - fm[r]) / (2.0 * h);
+                    let row: f64 = (0..n).map(|cc| an.get(r, cc).abs()).fold(1.0, f64::max);
+                    assert!(
+                        (fd - an.get(r, c)).abs() <= 1e-6 * row,
+                        "first={first} ahead={ahead}: d f{r}/d y{c}: analytic {} fd {fd}",
+                        an.get(r, c)
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn steps_cover_t_end_exactly() {
+        let mut spec = SegmentSpec {
+            id: 1,
+            segments: 1,
+            params: Params::PAPER_FIG2,
+            ahead_params: None,
+            edges_in: vec![],
+            stimuli: vec![],
+            v0: 2.0,
+            t_end: 1.0,
+            h: 0.01,
+            sample_every: 0.05,
+            rtol: 1e-6,
+            atol: 1e-9,
+            method: "rodas4".into(),
+            hold: Hold::Zoh,
+        };
+        assert_eq!(spec.steps(), 100);
+        assert_eq!(spec.time_of(100), 1.0);
+        spec.t_end = 1.005;
+        assert_eq!(spec.steps(), 101);
+        assert_eq!(spec.time_of(101), 1.005);
+    }
+}
