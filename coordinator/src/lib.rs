@@ -4,12 +4,14 @@
 //!   [`topology::Topology`] with located errors.
 //! - [`run`]: the runners (the coupled stiff solver in this process).
 //! - [`analysis`]: switch events and gait measures (MODEL.md section 4).
+//! - [`assemble`]: segment interval reports -> the same record as a coupled run.
 //! - [`output`]: `summary.json`, `trajectory.csv`, `events.csv`.
 //! - [`bench`]: `crawler bench`.
 //! - [`cli`], [`command`]: the command line, one module per subcommand.
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod assemble;
 pub mod bench;
 pub mod cli;
 pub mod command;

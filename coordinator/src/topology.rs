@@ -22,6 +22,7 @@ use std::fmt;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use segment::local::Hold;
 use segment::model::{ConvertError, Dimensional, Edge, Params, Scales, Signal, Stimulus};
 use segment::solver::{Tableau, RODAS4, RODAS5P};
 use serde::{Deserialize, Serialize};
@@ -77,6 +78,9 @@ pub struct TimeSpec {
     pub h: f64,
     /// Sampling interval of `trajectory.csv`, `> 0`. Default 0.05.
     pub sample_every: f64,
+    /// How the lockstep scheme holds neighbours' values over a communication step:
+    /// `"zoh"` (constant) or `"linear"` (extrapolated). Default `"linear"`.
+    pub hold: Hold,
 }
 
 impl Default for TimeSpec {
@@ -85,6 +89,7 @@ impl Default for TimeSpec {
             t_end: 200.0,
             h: 0.01,
             sample_every: 0.05,
+            hold: Hold::Linear,
         }
     }
 }
@@ -338,6 +343,7 @@ struct RawTime {
     t_end: Option<Spanned<f64>>,
     h: Option<Spanned<f64>>,
     sample_every: Option<Spanned<f64>>,
+    hold: Option<Hold>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -719,6 +725,7 @@ impl<'a> Checker<'a> {
             t_end,
             h,
             sample_every,
+            hold: raw.hold.unwrap_or(d.hold),
         }
     }
 
@@ -1084,7 +1091,8 @@ atol = 1.0e-9
             TimeSpec {
                 t_end: 400.0,
                 h: 0.01,
-                sample_every: 0.05
+                sample_every: 0.05,
+                hold: Hold::Linear,
             }
         );
         assert_eq!(t.params.len(), 4);

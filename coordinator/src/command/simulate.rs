@@ -14,6 +14,9 @@ use crate::topology::{self, Topology};
 pub enum Method {
     /// The fully coupled ODE with one adaptive stiff solver.
     Coupled,
+    /// The co-simulation scheme (each segment its own stiff solver between communication
+    /// points of step h), in this process.
+    Lockstep,
 }
 
 /// Arguments of `crawler simulate`.
@@ -33,8 +36,12 @@ pub struct Args {
 /// computed (marked `complete: false`) and exits with code 1.
 pub fn run(args: Args) -> Result<(), CommandError> {
     let topo = topology::load(&args.topology).map_err(config)?;
+    if args.method == Method::Lockstep {
+        run::lockstep::check(&topo).map_err(|e| config(anyhow::anyhow!(e)))?;
+    }
     let result = match args.method {
         Method::Coupled => run::coupled::simulate(&topo, true),
+        Method::Lockstep => run::lockstep::simulate(&topo, true),
     };
     let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
     let summary = Summary::new(&topo, &result);

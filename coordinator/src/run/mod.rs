@@ -2,8 +2,11 @@
 //!
 //! - [`coupled`]: the fully coupled chain ODE (MODEL.md section 2) with one adaptive stiff
 //!   solver, in this process.
+//! - [`lockstep`]: the co-simulation scheme of MODEL.md section 3, every segment its own
+//!   stiff subsystem between communication points, in this process.
 
 pub mod coupled;
+pub mod lockstep;
 
 use segment::solver::Stats;
 

@@ -1,0 +1,279 @@
+//! Turns the segments' interval reports (`segment::local::IntervalReport`) into the same
+//! [`Record`] a coupled run produces, so that `--method lockstep` and `crawler run` write
+//! the same files with the same measures.
+//!
+//! Reports may arrive in any order across segments (in order per segment). Everything is
+//! assembled in a fixed order — samples into fixed columns, sums over masses in mass order,
+//! events sorted by time — so the in-process lockstep and the distributed run, which feed
+//! the same reports in different orders, give bit-identical outputs.
+//!
+//! Differences from the coupled recorder: the extrema of an interval are credited to every
+//! period of segment 1 the interval overlaps; `x_com` at segment 1's upward switches is
+//! the cubic Hermite interpolant of `x_com, v_com` at the ends of the interval.
+
+use std::collections::BTreeMap;
+
+use segment::local::{IntervalReport, OwnState};
+use segment::model::Layout;
+use segment::solver::Stats;
+
+use crate::analysis::{Bin, Direction, Event, Record};
+
+/// Collects interval reports of all segments.
+#[derive(Clone, Debug)]
+pub struct Assembler {
+    layout: Layout,
+    keep_rows: bool,
+    rows: Vec<f64>,
+    events: Vec<Event>,
+    /// Segment 1's upward switches so far: `(t, interval index k)`.
+    seg1_up: Vec<(f64, u64)>,
+    bins: Vec<Bin>,
+    /// Last step of segment 1 whose report was taken in.
+    seg1_done: Option<u64>,
+    /// Reports of other segments waiting for segment 1's report of their step.
+    waiting: Vec<IntervalReport>,
+    /// Owned states at `t_(k+1)` until all segments have reported step `k`.
+    ends: BTreeMap<u64, Vec<Option<OwnState>>>,
+    /// `x_com, v_com` at every communication point `t_k`, and `t_k`.
+    com: Vec<(f64, f64, f64)>,
+    last: Vec<Option<IntervalReport>>,
+}
+
+impl Assembler {
+    /// An assembler for `n` segments starting at rest with voltages `v0`, writing
+    /// trajectory rows every `sample_every` up to `t_end` when `keep_rows`.
+    pub fn new(v0: &[f64], t_end: f64, sample_every: f64, keep_rows: bool) -> Self {
+        let n = v0.len();
+        let layout = Layout { segments: n };
+        let columns = 1 + 2 * (n + 1) + n;
+        let n_rows = (t_end / sample_every * (1.0 + 1e-12)).floor() as usize + 1;
+        let mut rows = Vec::new();
+        if keep_rows {
+            rows = vec![0.0; n_rows * columns];
+            for s in 0..n_rows {
+                rows[s * columns] = s as f64 * sample_every;
+            }
+            for (i, &v) in v0.iter().enumerate() {
+                rows[1 + 2 * (n + 1) + i] = v;
+            }
+        }
+        let mut bin0 = Bin::new(n);
+        for (i, &v) in v0.iter().enumerate() {
+            bin0.max_v[i] = v.abs();
+        }
+        Assembler {
+            layout,
+            keep_rows,
+            rows,
+            events: Vec::new(),
+            seg1_up: Vec::new(),
+            bins: vec![bin0],
+            seg1_done: None,
+            waiting: Vec::new(),
+            ends: BTreeMap::new(),
+            com: vec![(0.0, 0.0, 0.0)],
+            last: vec![None; n],
+        }
+    }
+
+    /// Take in one report.
+    pub fn push(&mut self, r: &IntervalReport) {
+        let i = r.segment as usize;
+        self.last[i - 1] = Some(*r);
+        self.collect_end(r);
+        if i == 1 {
+            self.take(r);
+            self.seg1_done = Some(r.step);
+            let mut waiting = std::mem::take(&mut self.waiting);
+            waiting.retain(|w| {
+                if Some(w.step) <= self.seg1_done {
+                    self.take(w);
+                    false
+                } else {
+                    true
+                }
+            });
+            self.waiting = waiting;
+        } else if self.seg1_done.is_some_and(|d| r.step <= d) {
+            self.take(r);
+        } else {
+            self.waiting.push(*r);
+        }
+    }
+
+    /// Events, extrema and samples of a report whose step segment 1 has reported.
+    fn take(&mut self, r: &IntervalReport) {
+        let n = self.layout.segments;
+        let i = r.segment as usize;
+        for e in &r.events[..r.n_events as usize] {
+            let direction = if e.up == 1 {
+                Direction::Up
+            } else {
+                Direction::Down
+            };
+            self.events.push(Event {
+                segment: i,
+                t: e.t,
+                direction,
+            });
+            if i == 1 && direction == Direction::Up {
+                self.seg1_up.push((e.t, r.step));
+                self.bins.push(Bin::new(n));
+            }
+        }
+        // Credit the interval's extrema to every period of segment 1 it overlaps.
+        let first = self.seg1_up.partition_point(|&(t, _)| t <= r.t0);
+        let last = self.seg1_up.partition_point(|&(t, _)| t <= r.t1);
+        for b in &mut self.bins[first..=last] {
+            b.max_v[i - 1] = b.max_v[i - 1].max(r.max_abs_voltage);
+            b.max_s[i - 1] = b.max_s[i - 1].max(r.max_abs_strain);
+        }
+        if self.keep_rows {
+            let columns = 1 + 2 * (n + 1) + n;
+            for s in &r.samples[..r.n_samples as usize] {
+                let row = s.index as usize * columns;
+                if row + columns > self.rows.len() {
+                    continue;
+                }
+                let o = &s.state;
+                self.rows[row + 1 + i] = o.x;
+                self.rows[row + 1 + (n + 1) + i] = o.v;
+                self.rows[row + 1 + 2 * (n + 1) + i - 1] = o.voltage;
+                if i == 1 {
+                    self.rows[row + 1] = o.x_tail;
+                    self.rows[row + 1 + (n + 1)] = o.v_tail;
+                }
+            }
+        }
+    }
+
+    /// Keep the owned end state; once every segment has reported step `k`, form
+    /// `x_com(t_(k+1))` and `v_com(t_(k+1))` in mass order.
+    fn collect_end(&mut self, r: &IntervalReport) {
+        let n = self.layout.segments;
+        let slot = self.ends.entry(r.step).or_insert_with(|| vec![None; n]);
+        slot[r.segment as usize - 1] = Some(r.end);
+        if slot.iter().all(Option::is_some) {
+            let slot = self.ends.remove(&r.step).expect("just seen");
+            let states: Vec<OwnState> = slot.into_iter().map(|s| s.expect("complete")).collect();
+            let (mut sx, mut sv) = (states[0].x_tail, states[0].v_tail);
+            for s in &states {
+                sx += s.x;
+                sv += s.v;
+            }
+            let m = (n + 1) as f64;
+            // Steps complete in order: a segment reports step k only after its
+            // neighbours' step-k messages, so step k completes before step k + 1.
+            debug_assert_eq!(self.com.len() as u64, r.step + 1);
+            self.com.push((r.t1, sx / m, sv / m));
+        }
+    }
+
+    /// `x_com` at `t` inside interval `k` (cubic Hermite on `x_com`, `v_com`).
+    fn x_com_at(&self, t: f64, k: u64) -> f64 {
+        let (t0, x0, v0) = self.com[k as usize];
+        let (t1, x1, v1) = self.com[k as usize + 1];
+        hermite(t, t0, x0, v0, t1, x1, v1)
+    }
+
+    /// The steps every segment has completed (the smallest over segments).
+    pub fn completed_steps(&self) -> u64 {
+        self.last
+            .iter()
+            .map(|r| r.map_or(0, |r| r.step + 1))
+            .min()
+            .unwrap_or(0)
+    }
+
+    /// Sum of the segments' solver counters.
+    pub fn stats(&self) -> Stats {
+        let mut s = Stats::default();
+        for r in self.last.iter().flatten() {
+            s.steps += r.steps;
+            s.rejected += r.rejected;
+            s.rhs_evals += r.rhs_evals;
+            s.jacobian_evals += r.jacobian_evals;
+        }
+        s
+    }
+
+    /// The state reached (interleaved layout): each segment's last reported end state, or
+    /// the initial state `y0` for a segment that reported nothing.
+    pub fn state(&self, y0: &[f64]) -> Vec<f64> {
+        let l = self.layout;
+        let mut y = y0.to_vec();
+        for (k, r) in self.last.iter().enumerate() {
+            if let Some(r) = r {
+                let i = k + 1;
+                y[l.x(i)] = r.end.x;
+                y[l.v(i)] = r.end.v;
+                y[l.voltage(i)] = r.end.voltage;
+                if i == 1 {
+                    y[l.x(0)] = r.end.x_tail;
+                    y[l.v(0)] = r.end.v_tail;
+                }
+            }
+        }
+        y
+    }
+
+    /// The record of everything assembled. Rows after the completed steps are dropped;
+    /// switches of segment 1 whose interval is not complete do not open a period.
+    pub fn finish(mut self, t_reached: f64) -> Record {
+        // Take what is still waiting (a run that stopped early).
+        let waiting = std::mem::take(&mut self.waiting);
+        for w in &waiting {
+            self.take(w);
+        }
+        let complete = self.com.len() as u64 - 1;
+        let mut events = std::mem::take(&mut self.events);
+        events.sort_by(|a, b| a.t.total_cmp(&b.t).then(a.segment.cmp(&b.segment)));
+        let seg1_up: Vec<(f64, f64)> = self
+            .seg1_up
+            .iter()
+            .filter(|&&(_, k)| k < complete)
+            .map(|&(t, k)| (t, self.x_com_at(t, k)))
+            .collect();
+        let mut bins = self.bins;
+        bins.truncate(seg1_up.len() + 1);
+        let mut rows = self.rows;
+        if self.keep_rows {
+            let n = self.layout.segments;
+            let columns = 1 + 2 * (n + 1) + n;
+            let keep = rows
+                .chunks(columns)
+                .take_while(|r| r[0] <= t_reached * (1.0 + 1e-12))
+                .count();
+            rows.truncate(keep * columns);
+        }
+        Record::from_parts(self.layout, rows, events, seg1_up, bins)
+    }
+}
+
+/// The cubic Hermite interpolant through `(t0, x0, x0' = v0)` and `(t1, x1, v1)` at `t`.
+fn hermite(t: f64, t0: f64, x0: f64, v0: f64, t1: f64, x1: f64, v1: f64) -> f64 {
+    let h = t1 - t0;
+    let s = (t - t0) / h;
+    let (s2, s3) = (s * s, s * s * s);
+    (2.0 * s3 - 3.0 * s2 + 1.0) * x0
+        + (s3 - 2.0 * s2 + s) * h * v0
+        + (-2.0 * s3 + 3.0 * s2) * x1
+        + (s3 - s2) * h * v1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::hermite;
+
+    #[test]
+    fn hermite_is_exact_on_cubics() {
+        let f = |t: f64| 2.0 * t * t * t - t * t + 0.5 * t - 3.0;
+        let df = |t: f64| 6.0 * t * t - 2.0 * t + 0.5;
+        let (a, b) = (0.3, 0.8);
+        for t in [0.3, 0.41, 0.55, 0.8] {
+            let h = hermite(t, a, f(a), df(a), b, f(b), df(b));
+            assert!((h - f(t)).abs() < 1e-13, "{t}: {h} vs {}", f(t));
+        }
+    }
+}

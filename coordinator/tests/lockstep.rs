@@ -1,0 +1,89 @@
+//! The co-simulation scheme (MODEL.md section 3) in one process against the coupled ODE.
+//!
+//! With one segment there are no neighbours, so the scheme differs from the coupled solver
+//! only by the forced step ends at every communication point: the period must agree to
+//! the solver tolerance. With neighbours, holding their values over a step of length h is
+//! an approximation whose error must fall with h.
+
+use coordinator::run::{coupled, lockstep};
+use coordinator::topology::{self, Topology};
+use segment::local::Hold;
+
+fn bundled(name: &str) -> Topology {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../topologies")
+        .join(name);
+    topology::load(&p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn one_segment_lockstep_reproduces_the_coupled_solution() {
+    let t = bundled("single.toml");
+    let c = coupled::simulate(&t, false);
+    let l = lockstep::simulate(&t, false);
+    assert!(
+        c.complete() && l.complete(),
+        "{:?} {:?}",
+        c.failure,
+        l.failure
+    );
+    let (mc, ml) = (c.record.metrics(), l.record.metrics());
+    let (pc, pl) = (mc.period.unwrap(), ml.period.unwrap());
+    println!(
+        "period coupled {pc}, lockstep {pl} ({:e} relative)",
+        (pl / pc - 1.0).abs()
+    );
+    assert!((pl / pc - 1.0).abs() < 1e-6, "{pc} vs {pl}");
+    assert_eq!(c.record.events().len(), l.record.events().len());
+    let (cs, ls) = (mc.crawl_speed.unwrap(), ml.crawl_speed.unwrap());
+    assert!((ls / cs - 1.0).abs() < 1e-6, "crawl speed {cs} vs {ls}");
+}
+
+#[test]
+fn lockstep_runs_are_deterministic() {
+    let t = bundled("chain4_direct.toml");
+    let mut short = t.clone();
+    short.time.t_end = 40.0;
+    let a = lockstep::simulate(&short, true);
+    let b = lockstep::simulate(&short, true);
+    assert_eq!(a.record, b.record);
+    assert_eq!(a.state, b.state);
+}
+
+/// Error in period and crawl speed against the coupled solution for h = 0.02, 0.01,
+/// 0.005 (linear hold): least-squares order >= 1, and <= 0.1% at the default h = 0.01.
+#[test]
+fn lockstep_converges_to_the_coupled_solution_as_h_falls() {
+    let base = bundled("chain4_direct.toml");
+    let reference = coupled::simulate(&base, false).record.metrics();
+    let (p_ref, c_ref) = (reference.period.unwrap(), reference.crawl_speed.unwrap());
+    let hs = [0.02, 0.01, 0.005];
+    let mut period_err = Vec::new();
+    let mut crawl_err = Vec::new();
+    for h in hs {
+        let mut t = base.clone();
+        t.time.h = h;
+        t.time.hold = Hold::Linear;
+        let r = lockstep::simulate(&t, false);
+        assert!(r.complete(), "{:?}", r.failure);
+        let m = r.record.metrics();
+        period_err.push((m.period.unwrap() / p_ref - 1.0).abs());
+        crawl_err.push((m.crawl_speed.unwrap() / c_ref - 1.0).abs());
+    }
+    let order = |e: &[f64]| -> f64 {
+        let xs: Vec<f64> = hs.iter().map(|h| h.ln()).collect();
+        let ys: Vec<f64> = e.iter().map(|e| e.ln()).collect();
+        let (mx, my) = (xs.iter().sum::<f64>() / 3.0, ys.iter().sum::<f64>() / 3.0);
+        let num: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+        let den: f64 = xs.iter().map(|x| (x - mx) * (x - mx)).sum();
+        num / den
+    };
+    let (op, oc) = (order(&period_err), order(&crawl_err));
+    println!("h {hs:?}: period errors {period_err:?} (order {op:.2}), crawl speed errors {crawl_err:?} (order {oc:.2})");
+    assert!(op >= 1.0, "period error order {op}: {period_err:?}");
+    assert!(oc >= 1.0, "crawl speed error order {oc}: {crawl_err:?}");
+    assert!(
+        period_err[1] <= 1e-3 && crawl_err[1] <= 1e-3,
+        "at h = 0.01: {period_err:?} {crawl_err:?}"
+    );
+}
