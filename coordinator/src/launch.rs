@@ -1,0 +1,134 @@
+//! Spawning and supervising the segment processes of one run.
+//!
+//! Every child is the `crawler` binary itself (`current_exe()`) running the hidden
+//! `segment` subcommand, so `crawler run` works straight after `cargo run --release`. The
+//! children's stderr goes to one file each in the run directory, shown when a child fails.
+//! Dropping [`Children`] kills and reaps whatever is still running: no orphan survives the
+//! coordinator's failure paths.
+
+use std::ffi::OsString;
+use std::fs::File;
+use std::io;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// One spawned segment process.
+#[derive(Debug)]
+struct Running {
+    id: usize,
+    child: Child,
+    stderr: PathBuf,
+    status: Option<ExitStatus>,
+}
+
+/// The segment processes of a run.
+#[derive(Debug)]
+pub struct Children {
+    running: Vec<Running>,
+}
+
+impl Children {
+    /// Spawn `exe args(id)` for every id, stderr to `dir/segment-<id>.stderr`.
+    pub fn spawn(
+        exe: &Path,
+        dir: &Path,
+        ids: impl IntoIterator<Item = usize>,
+        args: impl Fn(usize) -> Vec<OsString>,
+    ) -> io::Result<Self> {
+        let mut c = Children {
+            running: Vec::new(),
+        };
+        for id in ids {
+            let stderr = dir.join(format!("segment-{id}.stderr"));
+            let child = Command::new(exe)
+                .args(args(id))
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(File::create(&stderr)?)
+                .spawn()?;
+            c.running.push(Running {
+                id,
+                child,
+                stderr,
+                status: None,
+            });
+        }
+        Ok(c)
+    }
+
+    /// Process ids of the children (for tests that check nothing is left behind).
+    pub fn pids(&self) -> Vec<u32> {
+        self.running.iter().map(|r| r.child.id()).collect()
+    }
+
+    /// The first child found to have exited unsuccessfully: its id, status and stderr.
+    pub fn failed(&mut self) -> Option<(usize, ExitStatus, String)> {
+        for r in &mut self.running {
+            if r.status.is_none() {
+                if let Ok(Some(s)) = r.child.try_wait() {
+                    r.status = Some(s);
+                }
+            }
+            if let Some(s) = r.status {
+                if !s.success() {
+                    let text = std::fs::read_to_string(&r.stderr).unwrap_or_default();
+                    return Some((r.id, s, tail(&text, 20)));
+                }
+            }
+        }
+        None
+    }
+
+    /// Wait until every child has exited, at most `timeout`; true when all exited.
+    pub fn wait_all(&mut self, timeout: Duration) -> bool {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let mut all = true;
+            for r in &mut self.running {
+                if r.status.is_none() {
+                    match r.child.try_wait() {
+                        Ok(Some(s)) => r.status = Some(s),
+                        _ => all = false,
+                    }
+                }
+            }
+            if all {
+                return true;
+            }
+            if Instant::now() >= deadline {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Whether every child exited successfully (after [`Children::wait_all`]).
+    pub fn all_succeeded(&self) -> bool {
+        self.running
+            .iter()
+            .all(|r| r.status.is_some_and(|s| s.success()))
+    }
+
+    /// Kill and reap every child still running.
+    pub fn kill_all(&mut self) {
+        for r in &mut self.running {
+            if r.status.is_none() {
+                let _ = r.child.kill();
+                r.status = r.child.wait().ok();
+            }
+        }
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        self.kill_all();
+    }
+}
+
+/// The last `lines` lines of `text`.
+fn tail(text: &str, lines: usize) -> String {
+    let all: Vec<&str> = text.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}
