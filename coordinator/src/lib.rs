@@ -15,6 +15,7 @@ pub mod assemble;
 pub mod bench;
 pub mod cli;
 pub mod command;
+pub mod launch;
 pub mod output;
 pub mod run;
 pub mod topology;
