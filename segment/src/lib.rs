@@ -14,5 +14,6 @@
 // Index loops mirror the equations (rows, columns, stages) in the numerical code.
 #![allow(clippy::needless_range_loop)]
 
+pub mod ipc;
 pub mod model;
 pub mod solver;
