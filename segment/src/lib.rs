@@ -9,11 +9,15 @@
 //! - [`solver`]: an adaptive Rosenbrock method (RODAS) with dense output, in-place linear
 //!   algebra, and sign-change location on the dense output.
 //!
-//! The numerical core never imports IPC.
+//! - [`local`]: one segment's own subsystem over one communication interval of the
+//!   co-simulation (no IPC).
+//! - [`ipc`]: the iceoryx2 transport and the segment process — the only module that
+//!   imports iceoryx2; `model`, `solver` and `local` never do.
 #![warn(missing_docs)]
 // Index loops mirror the equations (rows, columns, stages) in the numerical code.
 #![allow(clippy::needless_range_loop)]
 
+pub mod ipc;
 pub mod local;
 pub mod model;
 pub mod solver;
