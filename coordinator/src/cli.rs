@@ -21,6 +21,12 @@ enum Command {
     /// Integrate a topology in this process and write summary.json, trajectory.csv and
     /// events.csv.
     Simulate(command::simulate::Args),
+    /// Run the lockstep scheme with one OS process per segment (iceoryx2 shared memory)
+    /// and write the same outputs as simulate.
+    Run(command::run::Args),
+    /// One segment process of a run (started by `crawler run`).
+    #[command(hide = true)]
+    Segment(command::run::SegmentArgs),
     /// Check topology files; print every problem with its location.
     Validate(command::validate::Args),
     /// Convert the [dimensional] table of a file to the eight dimensionless groups.
@@ -35,6 +41,8 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate(a) => command::simulate::run(a),
+        Command::Run(a) => command::run::run(a),
+        Command::Segment(a) => command::run::segment(a),
         Command::Validate(a) => command::validate::run(a),
         Command::Groups(a) => command::groups::run(a),
         Command::Bench(a) => command::bench::run(a),

@@ -115,6 +115,9 @@ pub struct Summary {
     pub complete: bool,
     /// Why it did not, when it did not.
     pub failure: Option<String>,
+    /// Run id, wait strategy, processes and leftovers of a distributed run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub distributed: Option<crate::run::distributed::DistributedInfo>,
 }
 
 impl Summary {
@@ -152,6 +155,7 @@ impl Summary {
             },
             complete: run.complete(),
             failure: run.failure.clone(),
+            distributed: None,
         }
     }
 }

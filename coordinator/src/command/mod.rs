@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod groups;
+pub mod run;
 pub mod simulate;
 pub mod validate;
 

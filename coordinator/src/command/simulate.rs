@@ -45,10 +45,20 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     };
     let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
     let summary = Summary::new(&topo, &result);
-    output::write_run(&dir, &summary, &result)
+    finish(&topo, &dir, &summary, &result)
+}
+
+/// Write the outputs, print the report, and turn an incomplete run into exit code 1.
+pub fn finish(
+    topo: &Topology,
+    dir: &std::path::Path,
+    summary: &Summary,
+    result: &RunResult,
+) -> Result<(), CommandError> {
+    output::write_run(dir, summary, result)
         .with_context(|| format!("cannot write the outputs to {}", dir.display()))
         .map_err(failed)?;
-    print!("{}", report(&topo, &summary, &result));
+    print!("{}", report(topo, summary, result));
     println!(
         "wrote {}/{{summary.json,trajectory.csv,events.csv}}",
         dir.display()

@@ -4,8 +4,10 @@
 //!   solver, in this process.
 //! - [`lockstep`]: the co-simulation scheme of MODEL.md section 3, every segment its own
 //!   stiff subsystem between communication points, in this process.
+//! - [`distributed`]: the same scheme with one OS process per segment over iceoryx2.
 
 pub mod coupled;
+pub mod distributed;
 pub mod lockstep;
 
 use segment::solver::Stats;

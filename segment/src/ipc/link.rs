@@ -11,11 +11,12 @@ use std::sync::Once;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::{NodeCreationFailure, NodeListFailure, NodeView};
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::listener::{Listener, ListenerCreateError, ListenerWaitError};
 use iceoryx2::port::notifier::{Notifier, NotifierCreateError, NotifierNotifyError};
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
-use iceoryx2::port::{ReceiveError, SendError};
+use iceoryx2::port::{BackpressureAction, BackpressureInfo, ReceiveError, SendError};
 use iceoryx2::prelude::{
     set_log_level, set_log_level_from_env_or, CallbackProgression, Config, FileName, LogLevel,
     Node, NodeBuilder, NodeName, NodeState, PortFactory as _, SemanticString as _,
@@ -32,6 +33,12 @@ use super::names::{self, Kind, RunId};
 /// lockstep a source is at most about one step ahead of its receiver, so at most 2 of its
 /// messages are ever unread; 8 leaves room for telemetry readers that lag a little.
 pub const BUFFER: usize = 8;
+
+/// Receive buffer of a telemetry subscriber (the coordinator), per segment.
+pub const TELEMETRY_BUFFER: usize = 256;
+
+/// How long a telemetry send waits for room in the coordinator's buffer before failing.
+pub const TELEMETRY_PATIENCE: Duration = Duration::from_secs(30);
 /// The longest single blocking wait inside [`Peers::recv_step`]. Every wait returns at
 /// least this often and the inboxes are polled after every return, so a lost wake-up
 /// (IPC-NOTES pitfall 1) costs at most this much.
@@ -506,10 +513,16 @@ where
         .max_publishers(1)
         .max_subscribers(MAX_RECEIVERS)
         .max_nodes(MAX_RECEIVERS + 4)
-        .subscriber_max_buffer_size(BUFFER)
+        .subscriber_max_buffer_size(if kind == Kind::Telemetry {
+            TELEMETRY_BUFFER
+        } else {
+            BUFFER
+        })
         .history_size(BUFFER)
         .subscriber_max_borrowed_samples(2)
-        .enable_safe_overflow(true)
+        // Telemetry is lossless (backpressure); boundary messages of a lockstep never
+        // pile up beyond two per source.
+        .enable_safe_overflow(kind != Kind::Telemetry)
         .open_or_create()
         .map_err(|source| LinkCreateError::DataService {
             segment: me,
@@ -570,9 +583,23 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T
         receivers: &[u32],
     ) -> Result<Self, LinkCreateError> {
         let (name, factory) = open_data::<S, T>(node, run, kind, segment, segment)?;
-        let publisher = factory
-            .publisher_builder()
-            .max_loaned_samples(1)
+        let mut builder = factory.publisher_builder().max_loaned_samples(1);
+        if kind == Kind::Telemetry {
+            // Telemetry must not be lost: a full receiver buffer makes the sender wait (a
+            // slow coordinator slows the run down), but never longer than
+            // TELEMETRY_PATIENCE, after which the send fails instead of hanging.
+            builder = builder
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .set_backpressure_handler(|info: &BackpressureInfo| {
+                    if info.elapsed_time > TELEMETRY_PATIENCE {
+                        BackpressureAction::DiscardDataAndFail
+                    } else {
+                        std::thread::sleep(Duration::from_micros(50));
+                        BackpressureAction::Retry
+                    }
+                });
+        }
+        let publisher = builder
             .create()
             .map_err(|source| LinkCreateError::Publisher {
                 segment,
@@ -704,7 +731,11 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + 'static> Inbox<S, T> {
         let (name, factory) = open_data::<S, T>(node, run, kind, source, segment)?;
         let subscriber = factory
             .subscriber_builder()
-            .buffer_size(BUFFER)
+            .buffer_size(if kind == Kind::Telemetry {
+                TELEMETRY_BUFFER
+            } else {
+                BUFFER
+            })
             .create()
             .map_err(|e| LinkCreateError::Subscriber {
                 segment,

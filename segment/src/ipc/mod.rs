@@ -38,10 +38,14 @@
 //! - [`link`]: the generic transport over `S: iceoryx2::service::Service` (`ipc::Service`
 //!   for processes, `local::Service` for threads of one process).
 //! - [`baseline`]: the bare neighbour lockstep used to benchmark the transport.
+//! - [`wire`]: the segment-to-segment and telemetry messages.
+//! - [`process`]: the segment process (config, connection barrier, step loop).
 
 pub mod baseline;
 pub mod link;
 pub mod names;
+pub mod process;
+pub mod wire;
 
 pub use link::{Inbox, LinkCreateError, LinkError, Outbox, Peers, Stepped, WaitStrategy, Waker};
 pub use names::{Kind, RunId};

@@ -1,0 +1,196 @@
+//! The segment process: one segment of a distributed run.
+//!
+//! It reads its [`ProcessConfig`] (written by the coordinator), joins the run's services,
+//! waits until its receivers and its sources are connected, then for every communication
+//! step `k`: publishes its step-`k` [`Boundary`], waits (bounded) for the step-`k`
+//! boundaries of its sources, advances its own subsystem with the very same
+//! `LocalSegment::step` the in-process lockstep calls, and sends the interval's telemetry
+//! to the coordinator.
+
+use std::path::Path;
+use std::time::Duration;
+
+use iceoryx2::prelude::ipc;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::link::{self, Inbox, LinkCreateError, LinkError, Outbox, Peers, WaitStrategy};
+use super::names::{Kind, RunId, RunIdError};
+use super::wire::{Boundary, IntervalReport, Start, COORDINATOR};
+use crate::local::{LocalSegment, SegmentSpec, StepError};
+
+/// Everything a segment process needs, handed over as a JSON file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProcessConfig {
+    /// The run id (isolates concurrent runs).
+    pub run: String,
+    /// This segment's part of the topology.
+    pub spec: SegmentSpec,
+    /// The segments that need this segment's boundary messages.
+    pub receivers: Vec<u32>,
+    /// `busy-poll` or `blocking`.
+    pub strategy: Strategy,
+    /// How long to wait for all connections.
+    pub connect_timeout_ms: u64,
+    /// How long one step may wait for its inputs.
+    pub step_timeout_ms: u64,
+}
+
+/// The wait strategy, as written in the config.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Strategy {
+    /// Spin on receive (only while processes <= cores).
+    BusyPoll,
+    /// Sleep on the wake-up listener in short bounded slices.
+    Blocking,
+}
+
+impl From<Strategy> for WaitStrategy {
+    fn from(s: Strategy) -> Self {
+        match s {
+            Strategy::BusyPoll => WaitStrategy::BusyPoll,
+            Strategy::Blocking => WaitStrategy::Blocking,
+        }
+    }
+}
+
+impl From<WaitStrategy> for Strategy {
+    fn from(s: WaitStrategy) -> Self {
+        match s {
+            WaitStrategy::BusyPoll => Strategy::BusyPoll,
+            WaitStrategy::Blocking => Strategy::Blocking,
+        }
+    }
+}
+
+/// Why a segment process stopped.
+#[derive(Debug, Error)]
+pub enum ProcessError {
+    /// The config file could not be read.
+    #[error("cannot read the segment config {path}")]
+    Read {
+        /// The file.
+        path: String,
+        /// The I/O failure.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The config file is not valid.
+    #[error("invalid segment config {path}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// The JSON error.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// The run id is not valid.
+    #[error("invalid run id")]
+    RunId(#[from] RunIdError),
+    /// A port or service could not be created.
+    #[error("segment {segment}: cannot join the run")]
+    Create {
+        /// Segment id.
+        segment: usize,
+        /// What failed.
+        #[source]
+        source: LinkCreateError,
+    },
+    /// Sending, receiving or waiting failed.
+    #[error("segment {segment}: communication failed")]
+    Link {
+        /// Segment id.
+        segment: usize,
+        /// What failed.
+        #[source]
+        source: LinkError,
+    },
+    /// The local integration failed.
+    #[error(transparent)]
+    Step(#[from] StepError),
+    /// The coordinator did not say start in time.
+    #[error("segment {segment}: no start from the coordinator within {waited:?}")]
+    NoStart {
+        /// Segment id.
+        segment: usize,
+        /// How long it waited.
+        waited: Duration,
+    },
+}
+
+/// Read a config file.
+pub fn read_config(path: &Path) -> Result<ProcessConfig, ProcessError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ProcessError::Read {
+        path: path.display().to_string(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| ProcessError::Parse {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Run one segment to the end of the run.
+pub fn run(cfg: &ProcessConfig) -> Result<(), ProcessError> {
+    link::init_logging();
+    let run = RunId::new(&cfg.run)?;
+    let id = cfg.spec.id;
+    let me = id as u32;
+    let create = |source| ProcessError::Create {
+        segment: id,
+        source,
+    };
+    let comm = |source| ProcessError::Link {
+        segment: id,
+        source,
+    };
+    let node = link::node::<ipc::Service>(&run, &format!("segment-{id}")).map_err(create)?;
+    let mut seg = LocalSegment::new(cfg.spec.clone());
+    let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
+    let mut peers =
+        Peers::<ipc::Service, Boundary>::create(&node, &run, Kind::Boundary, me, &sources)
+            .map_err(create)?;
+    let outbox =
+        Outbox::<ipc::Service, Boundary>::create(&node, &run, Kind::Boundary, me, &cfg.receivers)
+            .map_err(create)?;
+    let telemetry = Outbox::<ipc::Service, IntervalReport>::create(
+        &node,
+        &run,
+        Kind::Telemetry,
+        me,
+        &[COORDINATOR],
+    )
+    .map_err(create)?;
+    let start = Inbox::<ipc::Service, Start>::create(&node, &run, Kind::Control, me, COORDINATOR)
+        .map_err(create)?;
+    let connect = Duration::from_millis(cfg.connect_timeout_ms);
+    outbox
+        .wait_for_subscribers(cfg.receivers.len(), connect)
+        .map_err(comm)?;
+    telemetry.wait_for_subscribers(1, connect).map_err(comm)?;
+    peers.wait_for_publishers(connect).map_err(comm)?;
+    // The start signal (replayed from the service's history if it came first).
+    let began = std::time::Instant::now();
+    while start.try_recv().map_err(comm)?.is_none() {
+        if began.elapsed() > connect {
+            return Err(ProcessError::NoStart {
+                segment: id,
+                waited: began.elapsed(),
+            });
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+
+    let strategy = WaitStrategy::from(cfg.strategy);
+    let deadline = Duration::from_millis(cfg.step_timeout_ms);
+    let mut report = IntervalReport::default();
+    for k in 0..seg.spec().steps() {
+        outbox.publish(&seg.boundary()).map_err(comm)?;
+        let inputs = peers.recv_step(k, deadline, strategy).map_err(comm)?;
+        let result = seg.step(inputs, &mut report);
+        telemetry.publish(&report).map_err(comm)?;
+        result?;
+    }
+    Ok(())
+}
