@@ -315,3 +315,185 @@ fn solver_benchmark_meets_its_accuracy_at_default_tolerances() {
     let err = v["max_state_error"].as_f64().unwrap();
     assert!(err > 0.0 && err <= 1e-6, "max state error {err:e}");
 }
+
+/// A bundled topology with a shorter run, written into `dir`.
+fn shortened(dir: &Path, name: &str, t_end: f64) -> String {
+    let text = read(&repo().join("topologies").join(name));
+    let text = text.replace("t_end = 400.0", &format!("t_end = {t_end:?}"));
+    let text = text.replace("t_end = 200.0", &format!("t_end = {t_end:?}"));
+    assert!(
+        text.contains(&format!("t_end = {t_end:?}")),
+        "{name} has no t_end to shorten"
+    );
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+fn same_files(a: &Path, b: &Path) {
+    for f in ["trajectory.csv", "events.csv"] {
+        assert!(
+            read(&a.join(f)) == read(&b.join(f)),
+            "{f} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+    let (sa, sb): (Value, Value) = (
+        serde_json::from_str(&read(&a.join("summary.json"))).unwrap(),
+        serde_json::from_str(&read(&b.join("summary.json"))).unwrap(),
+    );
+    for key in [
+        "oscillating",
+        "window",
+        "period",
+        "crawl_speed",
+        "stride",
+        "max_abs_voltage",
+        "max_abs_strain",
+        "phase_lags",
+        "wave_speed",
+        "locked",
+        "per_segment",
+        "final",
+        "complete",
+    ] {
+        assert_eq!(sa[key], sb[key], "summary.json {key} differs");
+    }
+    for key in ["steps", "rhs_evals", "jacobian_evals"] {
+        assert_eq!(sa["stats"][key], sb["stats"][key], "stats.{key} differs");
+    }
+}
+
+/// Nothing of a finished distributed run is left: no process, no shared-memory file.
+fn nothing_left(summary: &Value) {
+    let d = &summary["distributed"];
+    assert_eq!(
+        d["leftovers"].as_array().unwrap().len(),
+        0,
+        "leftovers: {d}"
+    );
+    let run = d["run_id"].as_str().unwrap();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            assert!(!name.contains(run), "{dir}/{name} is left from run {run}");
+        }
+    }
+    for pid in d["pids"].as_array().unwrap() {
+        let p = format!("/proc/{}", pid.as_u64().unwrap());
+        // A reused pid would be some other program: only our zombie or process counts.
+        if let Ok(cmd) = std::fs::read_to_string(format!("{p}/cmdline")) {
+            assert!(
+                !cmd.contains("--config"),
+                "segment process {pid} is still there: {cmd}"
+            );
+        }
+    }
+}
+
+#[test]
+fn run_and_in_process_lockstep_write_identical_outputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (name, t_end) in [
+        ("single.toml", 60.0),
+        ("chain4_direct.toml", 60.0),
+        ("chain8_retrograde.toml", 40.0),
+    ] {
+        let topo = shortened(tmp.path(), name, t_end);
+        let lock = tmp.path().join(format!("{name}.lockstep"));
+        let dist = tmp.path().join(format!("{name}.run"));
+        crawler(
+            tmp.path(),
+            &[
+                "simulate",
+                &topo,
+                "--method",
+                "lockstep",
+                "--out",
+                lock.to_str().unwrap(),
+            ],
+        )
+        .expect_code(0);
+        let run = crawler(tmp.path(), &["run", &topo, "--out", dist.to_str().unwrap()]);
+        run.expect_code(0);
+        same_files(&lock, &dist);
+        let s: Value = serde_json::from_str(&read(&dist.join("summary.json"))).unwrap();
+        assert_eq!(s["method"], "distributed");
+        nothing_left(&s);
+    }
+    // N = 2: a chain of the wave coupling, written here.
+    let two = tmp.path().join("two.toml");
+    std::fs::write(
+        &two,
+        "name = \"two\"\nsegments = 2\n[time]\nt_end = 60.0\n[[segment]]\nid = 1\nv0 = 2.0\n\
+         [[segment]]\nid = 2\nv0 = -2.0\n[[edge]]\nfrom = 1\nto = 2\nsignal = \"strain\"\ngain = -20000.0\n\
+         [[edge]]\nfrom = 2\nto = 1\nsignal = \"strain\"\ngain = 20000.0\n",
+    )
+    .unwrap();
+    let (lock, dist) = (tmp.path().join("two.lockstep"), tmp.path().join("two.run"));
+    let two = two.display().to_string();
+    crawler(
+        tmp.path(),
+        &[
+            "simulate",
+            &two,
+            "--method",
+            "lockstep",
+            "--out",
+            lock.to_str().unwrap(),
+        ],
+    )
+    .expect_code(0);
+    crawler(tmp.path(), &["run", &two, "--out", dist.to_str().unwrap()]).expect_code(0);
+    same_files(&lock, &dist);
+}
+
+#[test]
+fn two_concurrent_runs_of_one_topology_both_succeed_alike() {
+    let tmp = tempfile::tempdir().unwrap();
+    let topo = shortened(tmp.path(), "chain4_retrograde.toml", 40.0);
+    let outs: Vec<PathBuf> = (0..2).map(|k| tmp.path().join(format!("out{k}"))).collect();
+    let handles: Vec<_> = outs
+        .iter()
+        .map(|o| {
+            let (dir, topo, o) = (
+                tmp.path().to_path_buf(),
+                topo.clone(),
+                o.display().to_string(),
+            );
+            std::thread::spawn(move || crawler(&dir, &["run", &topo, "--out", &o]))
+        })
+        .collect();
+    for h in handles {
+        h.join().unwrap().expect_code(0);
+    }
+    same_files(&outs[0], &outs[1]);
+    for o in &outs {
+        let s: Value = serde_json::from_str(&read(&o.join("summary.json"))).unwrap();
+        nothing_left(&s);
+    }
+    let (a, b): (Value, Value) = (
+        serde_json::from_str(&read(&outs[0].join("summary.json"))).unwrap(),
+        serde_json::from_str(&read(&outs[1].join("summary.json"))).unwrap(),
+    );
+    assert_ne!(
+        a["distributed"]["run_id"], b["distributed"]["run_id"],
+        "each run has its own id"
+    );
+}
+
+#[test]
+fn run_rejects_bad_input_with_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = crawler(tmp.path(), &["run", "missing.toml"]);
+    run.expect_code(2);
+    let bad = tmp.path().join("bad.toml");
+    std::fs::write(&bad, "segments = 1\n[time]\nh = 1.0\nsample_every = 0.01\n").unwrap();
+    let run = crawler(tmp.path(), &["run", bad.to_str().unwrap()]);
+    run.expect_code(2);
+    assert!(run.stderr.contains("sample_every"), "{}", run.explain());
+}

@@ -234,6 +234,8 @@ fn run_in(
         }
     }
     children.kill_all();
+    // Every port before the node: a port keeps the node's resources alive.
+    drop(starter);
     drop(inboxes);
     drop(waker);
     drop(node);
