@@ -27,6 +27,9 @@ enum Command {
     /// One segment process of a run (started by `crawler run`).
     #[command(hide = true)]
     Segment(command::run::SegmentArgs),
+    /// One participant of the bare transport benchmark (started by `crawler bench`).
+    #[command(hide = true)]
+    Baseline(command::run::BaselineArgs),
     /// Check topology files; print every problem with its location.
     Validate(command::validate::Args),
     /// Convert the [dimensional] table of a file to the eight dimensionless groups.
@@ -43,6 +46,7 @@ pub fn main() -> ExitCode {
         Command::Simulate(a) => command::simulate::run(a),
         Command::Run(a) => command::run::run(a),
         Command::Segment(a) => command::run::segment(a),
+        Command::Baseline(a) => command::run::baseline(a),
         Command::Validate(a) => command::validate::run(a),
         Command::Groups(a) => command::groups::run(a),
         Command::Bench(a) => command::bench::run(a),

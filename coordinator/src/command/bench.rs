@@ -14,6 +14,8 @@ pub enum Kind {
     Solver,
     /// The coupled solver's cost per segment-period for N = 1, 4, 16, 64, 256.
     Scaling,
+    /// Lockstep steps per second: distributed, in-process, and the bare iceoryx2 baseline.
+    Lockstep,
 }
 
 /// Arguments of `crawler bench`.
@@ -32,15 +34,15 @@ pub struct Args {
     /// Also sweep the tolerances of both Rosenbrock methods (work-precision table).
     #[arg(long)]
     sweep: bool,
-    /// Chain sizes for `scaling`.
-    #[arg(long, value_delimiter = ',', default_values_t = [1usize, 4, 16, 64, 256])]
-    sizes: Vec<usize>,
+    /// Chain sizes (default 1,4,16,64,256 for `scaling`, 1,2,4,8,16 for `lockstep`).
+    #[arg(long, value_delimiter = ',')]
+    sizes: Option<Vec<usize>>,
     /// Neighbour strain gain of the `wave` family of `scaling`.
     #[arg(long, default_value_t = 20000.0, allow_negative_numbers = true)]
     gain: f64,
-    /// Integrated time for `scaling`.
-    #[arg(long, default_value_t = 100.0)]
-    t_end: f64,
+    /// Integrated time (default 100 for `scaling`, 20 for `lockstep`).
+    #[arg(long)]
+    t_end: Option<f64>,
 }
 
 /// Run and print.
@@ -100,7 +102,11 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             Ok(())
         }
         Kind::Scaling => {
-            let points = bench::scaling::run(&args.sizes, args.gain, args.t_end);
+            let sizes = args
+                .sizes
+                .clone()
+                .unwrap_or_else(|| vec![1, 4, 16, 64, 256]);
+            let points = bench::scaling::run(&sizes, args.gain, args.t_end.unwrap_or(100.0));
             if args.json {
                 let v = serde_json::json!({ "bench": "scaling", "points": points });
                 println!(
@@ -131,6 +137,37 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                         p.steps_per_segment_period,
                         p.us_per_step,
                         p.linear_solver
+                    );
+                }
+            }
+            Ok(())
+        }
+        Kind::Lockstep => {
+            let exe = std::env::current_exe().map_err(|e| super::failed(anyhow::Error::new(e)))?;
+            let sizes = args.sizes.clone().unwrap_or_else(|| vec![1, 2, 4, 8, 16]);
+            let points = bench::lockstep::run(&exe, &sizes, args.t_end.unwrap_or(20.0))
+                .map_err(super::failed)?;
+            if args.json {
+                let v = serde_json::json!({ "bench": "lockstep", "points": points });
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&v).expect("plain data serialises")
+                );
+            } else {
+                println!(
+                    "{:>4} {:>7} {:>10} {:>14} {:>14} {:>14} {:>8}",
+                    "N", "steps", "waits", "distributed/s", "in-process/s", "bare ipc/s", "d/bare"
+                );
+                for p in &points {
+                    println!(
+                        "{:>4} {:>7} {:>10} {:>14.0} {:>14.0} {:>14.0} {:>8.2}",
+                        p.segments,
+                        p.steps,
+                        p.wait_strategy,
+                        p.distributed_steps_per_s,
+                        p.in_process_steps_per_s,
+                        p.bare_ipc_steps_per_s,
+                        p.distributed_over_bare
                     );
                 }
             }

@@ -56,3 +56,46 @@ pub fn segment(args: SegmentArgs) -> Result<(), CommandError> {
     let cfg = segment::ipc::process::read_config(&args.config).map_err(config)?;
     segment::ipc::process::run(&cfg).map_err(failed)
 }
+
+/// Arguments of the hidden `crawler baseline` (one participant of the bare transport
+/// benchmark).
+#[derive(Debug, clap::Args)]
+pub struct BaselineArgs {
+    /// Run id shared by the participants.
+    #[arg(long)]
+    run: String,
+    /// This participant's id, `0..processes`.
+    #[arg(long)]
+    id: u32,
+    /// Participants in the line.
+    #[arg(long)]
+    processes: u32,
+    /// Steps to exchange.
+    #[arg(long)]
+    steps: u64,
+    /// `busy-poll` or `blocking`.
+    #[arg(long)]
+    strategy: String,
+}
+
+/// Run one baseline participant; print its stepping time in seconds.
+pub fn baseline(a: BaselineArgs) -> Result<(), CommandError> {
+    use segment::ipc::link::WaitStrategy;
+    segment::ipc::link::init_logging();
+    let run = segment::ipc::RunId::new(&a.run).map_err(config)?;
+    let strategy = match a.strategy.as_str() {
+        "busy-poll" => WaitStrategy::BusyPoll,
+        "blocking" => WaitStrategy::Blocking,
+        other => return Err(config(anyhow::anyhow!("unknown strategy {other}"))),
+    };
+    let elapsed = segment::ipc::baseline::line_participant::<iceoryx2::prelude::ipc::Service>(
+        &run,
+        a.id,
+        a.processes,
+        a.steps,
+        strategy,
+    )
+    .map_err(failed)?;
+    println!("{}", elapsed.as_secs_f64());
+    Ok(())
+}

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::ipc;
 use serde::Serialize;
 
-use segment::ipc::link::{self, Inbox, Outbox, WaitStrategy, Waker};
+use segment::ipc::link::{self, Inbox, Outbox, WaitStrategy};
 use segment::ipc::process::{ProcessConfig, Strategy};
 use segment::ipc::wire::{IntervalReport, Start, COORDINATOR};
 use segment::ipc::{Kind, RunId};
@@ -42,6 +42,8 @@ pub struct DistributedInfo {
     pub pids: Vec<u32>,
     /// Files of the run still in shared memory after clean-up (should be empty).
     pub leftovers: Vec<String>,
+    /// Seconds from the start signal to the last telemetry report.
+    pub stepping_seconds: f64,
 }
 
 /// The segments that need segment `i`'s boundary (index `i - 1`).
@@ -103,7 +105,6 @@ fn run_in(
     }
 
     let node = link::node::<ipc::Service>(run, "coordinator")?;
-    let waker = Waker::<ipc::Service>::create(&node, run, COORDINATOR)?;
     let inboxes: Vec<Inbox<ipc::Service, IntervalReport>> = (1..=n)
         .map(|i| Inbox::create(&node, run, Kind::Telemetry, COORDINATOR, i as u32))
         .collect::<Result<_, _>>()?;
@@ -142,6 +143,7 @@ fn run_in(
     // A message reaches only subscribers that exist when it is sent: wait for all of them.
     starter.wait_for_subscribers(n, CONNECT_TIMEOUT)?;
     starter.publish(&Start { step: 0 })?;
+    let stepping = Instant::now();
 
     let bar = progress.then(|| {
         let b = indicatif::ProgressBar::new(steps);
@@ -217,9 +219,12 @@ fn run_in(
             break 'collect;
         }
         if !news {
-            waker.wait(Duration::from_millis(5))?;
+            // Telemetry does not notify (a wake-up per step would cost the segments); the
+            // receive buffers hold TELEMETRY_BUFFER reports, so short sleeps lose nothing.
+            std::thread::sleep(Duration::from_micros(500));
         }
     }
+    let stepping_seconds = stepping.elapsed().as_secs_f64();
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
@@ -237,7 +242,6 @@ fn run_in(
     // Every port before the node: a port keeps the node's resources alive.
     drop(starter);
     drop(inboxes);
-    drop(waker);
     drop(node);
     let _ = link::cleanup::<ipc::Service>(run);
     let leftovers = link::leftovers(run)
@@ -258,6 +262,7 @@ fn run_in(
             wait_strategy: strategy.to_string(),
             pids,
             leftovers,
+            stepping_seconds,
         },
     ))
 }

@@ -154,14 +154,12 @@ pub fn run(cfg: &ProcessConfig) -> Result<(), ProcessError> {
     let outbox =
         Outbox::<ipc::Service, Boundary>::create(&node, &run, Kind::Boundary, me, &cfg.receivers)
             .map_err(create)?;
-    let telemetry = Outbox::<ipc::Service, IntervalReport>::create(
-        &node,
-        &run,
-        Kind::Telemetry,
-        me,
-        &[COORDINATOR],
-    )
-    .map_err(create)?;
+    // Telemetry wakes nobody: the coordinator drains it in short sleeps, so a step costs
+    // no extra wake-up of a third process (measured: waking it every step made a 4-chain
+    // 1.8x slower than the bare transport).
+    let telemetry =
+        Outbox::<ipc::Service, IntervalReport>::create(&node, &run, Kind::Telemetry, me, &[])
+            .map_err(create)?;
     let start = Inbox::<ipc::Service, Start>::create(&node, &run, Kind::Control, me, COORDINATOR)
         .map_err(create)?;
     let connect = Duration::from_millis(cfg.connect_timeout_ms);

@@ -1,0 +1,127 @@
+//! `crawler bench lockstep`: communication steps per second of the lockstep scheme for
+//! N = 1, 2, 4, 8, 16 segments, side by side in one run:
+//!
+//! - `distributed`: `crawler run`'s machinery (one process per segment, iceoryx2), timed
+//!   from the start signal to the last telemetry report;
+//! - `in_process`: the same scheme and segments in this process (`--method lockstep`);
+//! - `bare_ipc`: the transport alone — a line of N processes exchanging a 64-byte message
+//!   with their neighbours every step (no physics, no telemetry), with the same wait
+//!   strategy.
+//!
+//! The chains are the travelling-wave coupling of `bench scaling`.
+
+use std::ffi::OsString;
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use segment::ipc::link::WaitStrategy;
+use segment::ipc::RunId;
+
+use crate::run::{distributed, lockstep};
+
+/// One chain size.
+#[derive(Debug, Clone, Serialize)]
+pub struct Point {
+    /// Number of segments (processes).
+    pub segments: usize,
+    /// Communication steps of each run.
+    pub steps: u64,
+    /// `busy-poll` or `blocking`.
+    pub wait_strategy: String,
+    /// Steps per second, one process per segment.
+    pub distributed_steps_per_s: f64,
+    /// Steps per second, all segments in this process.
+    pub in_process_steps_per_s: f64,
+    /// Steps per second of the bare neighbour lockstep.
+    pub bare_ipc_steps_per_s: f64,
+    /// Distributed per-step cost over bare per-step cost.
+    pub distributed_over_bare: f64,
+}
+
+/// Run the bare line of `processes` participants for `steps` steps as child processes
+/// (`exe baseline ...`); steps per second of the slowest.
+pub fn bare_line(
+    exe: &Path,
+    processes: usize,
+    steps: u64,
+    strategy: WaitStrategy,
+) -> anyhow::Result<f64> {
+    let run = RunId::unique();
+    let strategy = match strategy {
+        WaitStrategy::BusyPoll => "busy-poll",
+        WaitStrategy::Blocking => "blocking",
+    };
+    let children: Vec<_> = (0..processes)
+        .map(|id| {
+            Command::new(exe)
+                .args([
+                    OsString::from("baseline"),
+                    "--run".into(),
+                    run.as_str().into(),
+                    "--id".into(),
+                    id.to_string().into(),
+                    "--processes".into(),
+                    processes.to_string().into(),
+                    "--steps".into(),
+                    steps.to_string().into(),
+                    "--strategy".into(),
+                    strategy.into(),
+                ])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+        })
+        .collect::<Result<_, _>>()?;
+    let mut slowest = 0.0f64;
+    for c in children {
+        let out = c.wait_with_output()?;
+        anyhow::ensure!(
+            out.status.success(),
+            "a baseline participant failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let secs: f64 = String::from_utf8_lossy(&out.stdout).trim().parse()?;
+        slowest = slowest.max(secs);
+    }
+    let _ = segment::ipc::link::cleanup::<iceoryx2::prelude::ipc::Service>(&run);
+    Ok(steps as f64 / slowest)
+}
+
+/// Measure every size in `sizes` over `t_end` (steps = t_end / 0.01).
+pub fn run(exe: &Path, sizes: &[usize], t_end: f64) -> anyhow::Result<Vec<Point>> {
+    let mut out = Vec::new();
+    for &n in sizes {
+        let topo = super::scaling::chain(n, Some(20000.0), t_end);
+        let steps = lockstep::specs(&topo)[0].steps();
+        let start = Instant::now();
+        let local = lockstep::simulate(&topo, false);
+        let in_process = steps as f64 / start.elapsed().as_secs_f64();
+        anyhow::ensure!(
+            local.complete(),
+            "in-process run failed: {:?}",
+            local.failure
+        );
+        let (dist, info) = distributed::run(&topo, exe, false, false)?;
+        anyhow::ensure!(
+            dist.complete(),
+            "distributed run failed: {:?}",
+            dist.failure
+        );
+        let distributed_steps_per_s = steps as f64 / info.stepping_seconds;
+        let strategy = WaitStrategy::choose(n + 1, distributed::cores());
+        let bare = bare_line(exe, n, steps, strategy)?;
+        out.push(Point {
+            segments: n,
+            steps,
+            wait_strategy: info.wait_strategy,
+            distributed_steps_per_s,
+            in_process_steps_per_s: in_process,
+            bare_ipc_steps_per_s: bare,
+            distributed_over_bare: bare / distributed_steps_per_s,
+        });
+    }
+    Ok(out)
+}
