@@ -497,3 +497,52 @@ fn run_rejects_bad_input_with_exit_2() {
     run.expect_code(2);
     assert!(run.stderr.contains("sample_every"), "{}", run.explain());
 }
+
+#[test]
+fn sweep_output_does_not_depend_on_the_thread_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let topo = shortened(tmp.path(), "single.toml", 150.0);
+    let sweep = tmp.path().join("s.toml");
+    std::fs::write(
+        &sweep,
+        format!(
+            "base = {:?}\n[[key]]\nname = \"params.pi_s\"\nfrom = 1e4\nto = 3e4\nsteps = 5\nscale = \"log\"\n\
+             [[key]]\nname = \"params.zeta\"\nvalues = [3.0, 4.7]\n",
+            topo
+        ),
+    )
+    .unwrap();
+    let mut csvs = Vec::new();
+    for jobs in ["1", "2"] {
+        let out = tmp.path().join(format!("j{jobs}"));
+        let s = sweep.to_str().unwrap();
+        crawler(
+            tmp.path(),
+            &["sweep", s, "--jobs", jobs, "--out", out.to_str().unwrap()],
+        )
+        .expect_code(0);
+        csvs.push(read(&out.join("sweep.csv")));
+        let json: Value = serde_json::from_str(&read(&out.join("sweep.json"))).unwrap();
+        assert_eq!(
+            json["keys"],
+            serde_json::json!(["params.pi_s", "params.zeta"])
+        );
+        assert_eq!(
+            json["base"]["segments"], 1,
+            "the base topology is in sweep.json"
+        );
+    }
+    assert_eq!(csvs[0], csvs[1]);
+    let lines: Vec<&str> = csvs[0].lines().collect();
+    assert_eq!(lines.len(), 11, "header + 5 x 2 points");
+    assert!(lines[0].starts_with("index,params.pi_s,params.zeta,status,oscillating,period"));
+    // A non-oscillating point is a row with its reason, not an aborted sweep.
+    assert!(lines[1].contains("no oscillation"), "{}", lines[1]);
+    let bad = tmp.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        "base = \"nope.toml\"\n[[key]]\nname = \"params.zeta\"\nvalues = [1.0]\n",
+    )
+    .unwrap();
+    crawler(tmp.path(), &["sweep", bad.to_str().unwrap()]).expect_code(2);
+}

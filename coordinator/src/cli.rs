@@ -30,6 +30,8 @@ enum Command {
     /// One participant of the bare transport benchmark (started by `crawler bench`).
     #[command(hide = true)]
     Baseline(command::run::BaselineArgs),
+    /// Run a parameter sweep in parallel; write sweep.csv and sweep.json.
+    Sweep(command::sweep::Args),
     /// Check topology files; print every problem with its location.
     Validate(command::validate::Args),
     /// Convert the [dimensional] table of a file to the eight dimensionless groups.
@@ -48,6 +50,7 @@ pub fn main() -> ExitCode {
         Command::Segment(a) => command::run::segment(a),
         Command::Baseline(a) => command::run::baseline(a),
         Command::Validate(a) => command::validate::run(a),
+        Command::Sweep(a) => command::sweep::run(a),
         Command::Groups(a) => command::groups::run(a),
         Command::Bench(a) => command::bench::run(a),
     };

@@ -6,6 +6,7 @@
 //! - [`analysis`]: switch events and gait measures (MODEL.md section 4).
 //! - [`assemble`]: segment interval reports -> the same record as a coupled run.
 //! - [`output`]: `summary.json`, `trajectory.csv`, `events.csv`.
+//! - [`sweep`]: parallel parameter sweeps and the onset refinement.
 //! - [`bench`]: `crawler bench`.
 //! - [`cli`], [`command`]: the command line, one module per subcommand.
 #![warn(missing_docs)]
@@ -18,4 +19,5 @@ pub mod command;
 pub mod launch;
 pub mod output;
 pub mod run;
+pub mod sweep;
 pub mod topology;

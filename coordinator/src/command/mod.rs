@@ -4,6 +4,7 @@ pub mod bench;
 pub mod groups;
 pub mod run;
 pub mod simulate;
+pub mod sweep;
 pub mod validate;
 
 use std::fmt::Write as _;

@@ -1,0 +1,575 @@
+//! Parameter sweeps: a base topology, one or more swept keys, every point run in parallel
+//! (rayon), rows in a fixed order whatever the thread count.
+//!
+//! Sweep file (TOML):
+//!
+//! ```toml
+//! base = "single.toml"      # topology, relative to this file
+//! mode = "grid"             # "grid" (every combination, first key outermost) or "zip"
+//! method = "coupled"        # or "lockstep"
+//! [[key]]
+//! name = "params.pi_s"      # params.<group> | segment.<id>.<group> | segment.<id>.v0 |
+//!                           # edge.<n>.gain | edges.scale (a factor on every edge gain) |
+//!                           # stimulus.<n>.current | time.h | time.t_end
+//! values = [1e3, 5e3]       # or: from = 1e3, to = 4e4, steps = 12, scale = "log" | "linear"
+//! [refine]                  # optional (one key): bisect the onset of oscillation
+//! tolerance = 1e-3          # relative width of the final bracket
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use segment::model::Params;
+
+use crate::analysis::Metrics;
+use crate::run::{coupled, lockstep};
+use crate::topology::{self, Topology, TopologyError};
+
+/// Why a sweep file could not be used.
+#[derive(Debug, Error)]
+pub enum SweepError {
+    /// The file could not be read.
+    #[error("{path}: cannot read the sweep file")]
+    Read {
+        /// The file.
+        path: String,
+        /// The I/O failure.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not a valid sweep.
+    #[error("{path}: {source}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// The TOML error (with line and column).
+        #[source]
+        source: toml::de::Error,
+    },
+    /// The base topology is invalid.
+    #[error("{path}: the base topology is invalid")]
+    Base {
+        /// The sweep file.
+        path: String,
+        /// Why.
+        #[source]
+        source: TopologyError,
+    },
+    /// A key or its values are invalid.
+    #[error("{path}: key {index} ({name}): {message}")]
+    Key {
+        /// The sweep file.
+        path: String,
+        /// 1-based key number.
+        index: usize,
+        /// The key name.
+        name: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The sweep as a whole is invalid.
+    #[error("{path}: {message}")]
+    Invalid {
+        /// The sweep file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawSweep {
+    base: String,
+    #[serde(default)]
+    mode: Mode,
+    #[serde(default)]
+    method: Method,
+    #[serde(rename = "key")]
+    keys: Vec<RawKey>,
+    refine: Option<RawRefine>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawKey {
+    name: String,
+    values: Option<Vec<f64>>,
+    from: Option<f64>,
+    to: Option<f64>,
+    steps: Option<usize>,
+    #[serde(default)]
+    scale: Scale,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawRefine {
+    tolerance: f64,
+}
+
+/// How keys combine.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Every combination (first key outermost).
+    #[default]
+    Grid,
+    /// The i-th values of all keys together.
+    Zip,
+}
+
+/// Which runner computes a point.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The coupled solver.
+    #[default]
+    Coupled,
+    /// The in-process lockstep scheme.
+    Lockstep,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+enum Scale {
+    #[default]
+    Linear,
+    Log,
+}
+
+/// What a key sets in a topology.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum Target {
+    /// A group of every segment.
+    Param(String),
+    /// A group of one segment (1-based).
+    SegmentParam(usize, String),
+    /// The initial voltage of one segment.
+    V0(usize),
+    /// The gain of edge n (1-based, file order).
+    EdgeGain(usize),
+    /// A factor on every edge gain.
+    EdgeScale,
+    /// The current of stimulus n (1-based, file order).
+    StimulusCurrent(usize),
+    /// The communication step.
+    H,
+    /// The end time.
+    TEnd,
+}
+
+/// A swept key with its values.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Key {
+    /// The name as written (`params.pi_s`, ...).
+    pub name: String,
+    /// What it sets.
+    pub target: Target,
+    /// Its values.
+    pub values: Vec<f64>,
+    /// Whether its values are spaced logarithmically (for refinement).
+    pub log: bool,
+}
+
+/// A checked sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct Sweep {
+    /// The sweep file.
+    pub source: String,
+    /// The base topology's file.
+    pub base_path: String,
+    /// The base topology.
+    pub base: Topology,
+    /// Grid or zip.
+    pub mode: Mode,
+    /// Runner.
+    pub method: Method,
+    /// The keys.
+    pub keys: Vec<Key>,
+    /// Relative bracket width of the onset refinement, when asked for.
+    pub refine: Option<f64>,
+}
+
+/// One computed point.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    /// Values of the keys.
+    pub values: Vec<f64>,
+    /// Whether the run completed.
+    pub complete: bool,
+    /// The gait measures (of what was computed).
+    pub metrics: Metrics,
+    /// Why the point failed or does not oscillate.
+    pub reason: Option<String>,
+}
+
+fn target(name: &str, base: &Topology) -> Result<Target, String> {
+    let parts: Vec<&str> = name.split('.').collect();
+    let group = |g: &str| -> Result<String, String> {
+        if Params::NAMES.contains(&g) {
+            Ok(g.to_string())
+        } else {
+            Err(format!(
+                "unknown group {g:?}, expected one of {:?}",
+                Params::NAMES
+            ))
+        }
+    };
+    let index = |s: &str, what: &str, max: usize| -> Result<usize, String> {
+        match s.parse::<usize>() {
+            Ok(i) if (1..=max).contains(&i) => Ok(i),
+            _ => Err(format!("{what} {s:?} does not exist (1..={max})")),
+        }
+    };
+    match parts.as_slice() {
+        ["params", g] => Ok(Target::Param(group(g)?)),
+        ["segment", id, "v0"] => Ok(Target::V0(index(id, "segment", base.segments)?)),
+        ["segment", id, g] => Ok(Target::SegmentParam(index(id, "segment", base.segments)?, group(g)?)),
+        ["edge", n, "gain"] => Ok(Target::EdgeGain(index(n, "edge", base.edges.len())?)),
+        ["edges", "scale"] => Ok(Target::EdgeScale),
+        ["stimulus", n, "current"] => Ok(Target::StimulusCurrent(index(n, "stimulus", base.stimuli.len())?)),
+        ["time", "h"] => Ok(Target::H),
+        ["time", "t_end"] => Ok(Target::TEnd),
+        _ => Err("expected params.<group>, segment.<id>.<group>, segment.<id>.v0, edge.<n>.gain, edges.scale, stimulus.<n>.current, time.h or time.t_end".into()),
+    }
+}
+
+fn values(k: &RawKey) -> Result<(Vec<f64>, bool), String> {
+    let log = k.scale == Scale::Log;
+    let v = match (&k.values, k.from, k.to, k.steps) {
+        (Some(v), None, None, None) => v.clone(),
+        (None, Some(a), Some(b), Some(n)) => {
+            if n < 2 {
+                return Err("steps must be at least 2".into());
+            }
+            if log && (a <= 0.0 || b <= 0.0) {
+                return Err("a log range needs from > 0 and to > 0".into());
+            }
+            (0..n)
+                .map(|i| {
+                    let f = i as f64 / (n - 1) as f64;
+                    if log {
+                        (a.ln() + f * (b.ln() - a.ln())).exp()
+                    } else {
+                        a + f * (b - a)
+                    }
+                })
+                .collect()
+        }
+        _ => return Err("give either `values = [...]` or `from`, `to` and `steps`".into()),
+    };
+    if v.is_empty() {
+        return Err("no values".into());
+    }
+    if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
+        return Err(format!("values must be finite, found {bad}"));
+    }
+    Ok((v, log))
+}
+
+/// Read and check a sweep file.
+pub fn load(path: &Path) -> Result<Sweep, SweepError> {
+    let source = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| SweepError::Read {
+        path: source.clone(),
+        source: e,
+    })?;
+    let raw: RawSweep = toml::from_str(&text).map_err(|e| SweepError::Parse {
+        path: source.clone(),
+        source: e,
+    })?;
+    let base_path: PathBuf = path.parent().unwrap_or(Path::new(".")).join(&raw.base);
+    let base = topology::load(&base_path).map_err(|e| SweepError::Base {
+        path: source.clone(),
+        source: e,
+    })?;
+    if raw.keys.is_empty() {
+        return Err(SweepError::Invalid {
+            path: source,
+            message: "no [[key]] to sweep".into(),
+        });
+    }
+    let mut keys = Vec::new();
+    for (i, k) in raw.keys.iter().enumerate() {
+        let err = |message: String| SweepError::Key {
+            path: source.clone(),
+            index: i + 1,
+            name: k.name.clone(),
+            message,
+        };
+        let target = target(&k.name, &base).map_err(err)?;
+        let (values, log) = values(k).map_err(err)?;
+        keys.push(Key {
+            name: k.name.clone(),
+            target,
+            values,
+            log,
+        });
+    }
+    if raw.mode == Mode::Zip && keys.iter().any(|k| k.values.len() != keys[0].values.len()) {
+        return Err(SweepError::Invalid {
+            path: source,
+            message: "mode = \"zip\" needs the same number of values for every key".into(),
+        });
+    }
+    let varied = keys.iter().filter(|k| k.values.len() > 1).count();
+    let refine = match raw.refine {
+        Some(_) if varied != 1 => {
+            return Err(SweepError::Invalid {
+                path: source,
+                message: "[refine] needs exactly one key with more than one value".into(),
+            });
+        }
+        Some(r) if !(r.tolerance > 0.0 && r.tolerance < 1.0) => {
+            return Err(SweepError::Invalid {
+                path: source,
+                message: format!(
+                    "[refine] tolerance must be in (0, 1), found {}",
+                    r.tolerance
+                ),
+            });
+        }
+        Some(r) => Some(r.tolerance),
+        None => None,
+    };
+    Ok(Sweep {
+        source,
+        base_path: base_path.display().to_string(),
+        base,
+        mode: raw.mode,
+        method: raw.method,
+        keys,
+        refine,
+    })
+}
+
+impl Sweep {
+    /// The index of the only key with more than one value, if there is exactly one.
+    pub fn varied_key(&self) -> Option<usize> {
+        let v: Vec<usize> = (0..self.keys.len())
+            .filter(|&i| self.keys[i].values.len() > 1)
+            .collect();
+        (v.len() == 1).then(|| v[0])
+    }
+
+    /// The key values of every point, in row order.
+    pub fn points(&self) -> Vec<Vec<f64>> {
+        match self.mode {
+            Mode::Zip => (0..self.keys[0].values.len())
+                .map(|i| self.keys.iter().map(|k| k.values[i]).collect())
+                .collect(),
+            Mode::Grid => {
+                let mut out: Vec<Vec<f64>> = vec![Vec::new()];
+                for k in &self.keys {
+                    out = out
+                        .into_iter()
+                        .flat_map(|p| {
+                            k.values.iter().map(move |&v| {
+                                let mut q = p.clone();
+                                q.push(v);
+                                q
+                            })
+                        })
+                        .collect();
+                }
+                out
+            }
+        }
+    }
+
+    /// The base topology with the keys set to `values`.
+    pub fn topology_at(&self, values: &[f64]) -> Topology {
+        let mut t = self.base.clone();
+        for (k, &v) in self.keys.iter().zip(values) {
+            apply(&mut t, &k.target, v);
+        }
+        t
+    }
+
+    /// Run one point.
+    pub fn run_point(&self, values: &[f64]) -> Row {
+        let t = self.topology_at(values);
+        let r = match self.method {
+            Method::Coupled => coupled::simulate(&t, false),
+            // A topology the lockstep cannot run fails in its first step: a failed row.
+            Method::Lockstep => lockstep::simulate(&t, false),
+        };
+        let metrics = r.record.metrics();
+        let reason = match (&r.failure, metrics.oscillating) {
+            (Some(f), _) => Some(f.clone()),
+            (None, false) => Some(format!(
+                "no oscillation (segment 1 switched up {} times)",
+                metrics.per_segment[0].up_switches.len()
+            )),
+            (None, true) => None,
+        };
+        Row {
+            values: values.to_vec(),
+            complete: r.complete(),
+            metrics,
+            reason,
+        }
+    }
+
+    /// Run every point on the current rayon pool, calling `tick` after each.
+    pub fn run(&self, tick: impl Fn() + Sync) -> Vec<Row> {
+        self.points()
+            .par_iter()
+            .map(|p| {
+                let row = self.run_point(p);
+                tick();
+                row
+            })
+            .collect()
+    }
+}
+
+fn apply(t: &mut Topology, target: &Target, v: f64) {
+    match target {
+        Target::Param(g) => {
+            for p in &mut t.params {
+                *p.get_mut(g).expect("a checked group") = v;
+            }
+        }
+        Target::SegmentParam(i, g) => *t.params[i - 1].get_mut(g).expect("a checked group") = v,
+        Target::V0(i) => t.v0[i - 1] = v,
+        Target::EdgeGain(n) => t.edges[n - 1].gain = v,
+        Target::EdgeScale => {
+            for e in &mut t.edges {
+                e.gain *= v;
+            }
+        }
+        Target::StimulusCurrent(n) => t.stimuli[n - 1].current = v,
+        Target::H => t.time.h = v,
+        Target::TEnd => t.time.t_end = v,
+    }
+}
+
+/// The result of the onset refinement.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Onset {
+    /// The key refined.
+    pub key: String,
+    /// The largest value found not to oscillate (when oscillation needs a larger value;
+    /// otherwise the bracket end on the non-oscillating side).
+    pub not_oscillating: f64,
+    /// The value found to oscillate at the other end of the bracket.
+    pub oscillating: f64,
+    /// The midpoint of the final bracket (geometric for log keys).
+    pub critical: f64,
+    /// Bisection runs made.
+    pub runs: usize,
+    /// The key value of the coarse sweep's transition pair.
+    pub coarse_bracket: [f64; 2],
+}
+
+/// Bisect the first transition between non-oscillating and oscillating rows along the one
+/// key with several values, to a relative bracket width `tol`.
+pub fn refine_onset(s: &Sweep, rows: &[Row], tol: f64) -> Option<Onset> {
+    let ki = s.varied_key()?;
+    let key = &s.keys[ki];
+    let pair = rows
+        .windows(2)
+        .find(|w| w[0].metrics.oscillating != w[1].metrics.oscillating)?;
+    let (mut off, mut on) = if pair[0].metrics.oscillating {
+        (pair[1].values[ki], pair[0].values[ki])
+    } else {
+        (pair[0].values[ki], pair[1].values[ki])
+    };
+    let coarse = [pair[0].values[ki], pair[1].values[ki]];
+    let at = |v: f64| {
+        let mut p = pair[0].values.clone();
+        p[ki] = v;
+        p
+    };
+    let mid = |a: f64, b: f64| {
+        if key.log && a > 0.0 && b > 0.0 {
+            (a * b).sqrt()
+        } else {
+            0.5 * (a + b)
+        }
+    };
+    let mut runs = 0;
+    while (on - off).abs() > tol * on.abs().max(off.abs()) && runs < 60 {
+        let m = mid(off, on);
+        let row = s.run_point(&at(m));
+        runs += 1;
+        if row.metrics.oscillating {
+            on = m;
+        } else {
+            off = m;
+        }
+    }
+    Some(Onset {
+        key: key.name.clone(),
+        not_oscillating: off,
+        oscillating: on,
+        critical: mid(off, on),
+        runs,
+        coarse_bracket: coarse,
+    })
+}
+
+/// `sweep.csv`: `index`, the keys, `status` (`ok`/`failed`), `oscillating`, `period`,
+/// `crawl_speed`, `stride`, `max_abs_voltage`, `max_abs_strain`, `wave_speed`, `locked`,
+/// `phase_lags` (space-separated), `reason`; empty fields where a measure does not exist.
+pub fn csv(s: &Sweep, rows: &[Row]) -> String {
+    use crate::output::num;
+    let mut out = String::from("index");
+    for k in &s.keys {
+        out.push(',');
+        out.push_str(&k.name);
+    }
+    out.push_str(",status,oscillating,period,crawl_speed,stride,max_abs_voltage,max_abs_strain,wave_speed,locked,phase_lags,reason\n");
+    let opt = |out: &mut String, v: Option<f64>| {
+        out.push(',');
+        if let Some(v) = v {
+            num(out, v);
+        }
+    };
+    for (i, r) in rows.iter().enumerate() {
+        out.push_str(&i.to_string());
+        for &v in &r.values {
+            out.push(',');
+            num(&mut out, v);
+        }
+        let m = &r.metrics;
+        out.push_str(if r.complete { ",ok," } else { ",failed," });
+        out.push_str(if m.oscillating { "true" } else { "false" });
+        opt(&mut out, m.period);
+        opt(&mut out, m.crawl_speed);
+        opt(&mut out, m.stride);
+        opt(&mut out, m.max_abs_voltage);
+        opt(&mut out, m.max_abs_strain);
+        opt(&mut out, m.wave_speed);
+        out.push(',');
+        if let Some(l) = m.locked {
+            out.push_str(if l { "true" } else { "false" });
+        }
+        out.push(',');
+        let lags: Vec<String> = m
+            .phase_lags
+            .iter()
+            .map(|l| {
+                let mut s = String::new();
+                if let Some(l) = l {
+                    num(&mut s, *l);
+                } else {
+                    s.push_str("nan");
+                }
+                s
+            })
+            .collect();
+        out.push_str(&lags.join(" "));
+        out.push(',');
+        if let Some(reason) = &r.reason {
+            out.push_str(&reason.replace([',', '\n'], ";"));
+        }
+        out.push('\n');
+    }
+    out
+}

@@ -1,0 +1,101 @@
+//! Parameter sweeps: every row equals the single run of its point (bit for bit), and the
+//! onset refinement really brackets the start of oscillation.
+
+use std::path::Path;
+
+use coordinator::run::coupled;
+use coordinator::sweep;
+
+fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn single(dir: &Path) {
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../topologies/single.toml"),
+    )
+    .unwrap();
+    write(dir, "single.toml", &base);
+}
+
+#[test]
+fn rows_equal_the_single_runs_of_their_points() {
+    let tmp = tempfile::tempdir().unwrap();
+    single(tmp.path());
+    let file = write(
+        tmp.path(),
+        "s.toml",
+        "base = \"single.toml\"\n[[key]]\nname = \"params.zeta\"\nvalues = [2.0, 4.7]\n\
+         [[key]]\nname = \"segment.1.v0\"\nvalues = [1.5, 2.0]\n",
+    );
+    let s = sweep::load(&file).unwrap();
+    let rows = s.run(|| {});
+    assert_eq!(rows.len(), 4);
+    assert_eq!(
+        rows[1].values,
+        vec![2.0, 2.0],
+        "grid order: first key outermost"
+    );
+    for r in &rows {
+        let t = s.topology_at(&r.values);
+        let single = coupled::simulate(&t, false);
+        assert_eq!(r.metrics, single.record.metrics(), "point {:?}", r.values);
+        assert!(r.complete);
+    }
+    // The paper's point of the grid is the paper's case.
+    let paper = coupled::simulate(&s.base, false).record.metrics();
+    assert_eq!(rows[3].metrics, paper);
+}
+
+#[test]
+fn onset_refinement_brackets_the_start_of_oscillation() {
+    let tmp = tempfile::tempdir().unwrap();
+    single(tmp.path());
+    let file = write(
+        tmp.path(),
+        "onset.toml",
+        "base = \"single.toml\"\n[[key]]\nname = \"params.pi_s\"\nfrom = 5e3\nto = 3e4\nsteps = 6\nscale = \"log\"\n\
+         [[key]]\nname = \"time.t_end\"\nvalues = [600.0]\n[refine]\ntolerance = 1e-3\n",
+    );
+    let s = sweep::load(&file).unwrap();
+    let rows = s.run(|| {});
+    let onset =
+        sweep::refine_onset(&s, &rows, s.refine.unwrap()).expect("a transition in the range");
+    println!("{onset:?}");
+    assert!(
+        onset.not_oscillating < onset.oscillating,
+        "oscillation starts as pi_s grows"
+    );
+    assert!((onset.oscillating / onset.not_oscillating - 1.0) <= 1e-3);
+    // Asserted from the runs: just below does not oscillate, just above does.
+    let below = s.run_point(&[onset.not_oscillating, 600.0]);
+    let above = s.run_point(&[onset.oscillating, 600.0]);
+    assert!(!below.metrics.oscillating, "{below:?}");
+    assert!(above.metrics.oscillating, "{above:?}");
+    assert!(
+        onset.coarse_bracket[0] <= onset.not_oscillating
+            && onset.oscillating <= onset.coarse_bracket[1]
+    );
+}
+
+#[test]
+fn bad_sweep_files_are_located_errors() {
+    let tmp = tempfile::tempdir().unwrap();
+    single(tmp.path());
+    for (text, expect) in [
+        ("base = \"single.toml\"\n[[key]]\nname = \"params.pi_x\"\nvalues = [1.0]\n", "unknown group"),
+        ("base = \"single.toml\"\n[[key]]\nname = \"edge.1.gain\"\nvalues = [1.0]\n", "edge"),
+        ("base = \"single.toml\"\n[[key]]\nname = \"params.zeta\"\nfrom = 1.0\nto = 2.0\n", "steps"),
+        ("base = \"single.toml\"\n[[key]]\nname = \"params.zeta\"\nfrom = -1.0\nto = 2.0\nsteps = 3\nscale = \"log\"\n", "log range"),
+        ("base = \"single.toml\"\nwhat = 1\n[[key]]\nname = \"params.zeta\"\nvalues = [1.0]\n", "unknown field"),
+        ("base = \"missing.toml\"\n[[key]]\nname = \"params.zeta\"\nvalues = [1.0]\n", "base topology"),
+        ("base = \"single.toml\"\nmode = \"zip\"\n[[key]]\nname = \"params.zeta\"\nvalues = [1.0, 2.0]\n[[key]]\nname = \"params.pi_v\"\nvalues = [1.0]\n", "zip"),
+    ] {
+        let f = write(tmp.path(), "bad.toml", text);
+        let e = sweep::load(&f).expect_err(text);
+        let msg = format!("{e}");
+        assert!(msg.contains("bad.toml") && msg.contains(expect), "{msg}\n{text}");
+    }
+}
