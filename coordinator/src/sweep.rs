@@ -56,7 +56,7 @@ pub enum SweepError {
         path: String,
         /// Why.
         #[source]
-        source: TopologyError,
+        source: Box<TopologyError>,
     },
     /// A key or its values are invalid.
     #[error("{path}: key {index} ({name}): {message}")]
@@ -285,7 +285,7 @@ pub fn load(path: &Path) -> Result<Sweep, SweepError> {
     let base_path: PathBuf = path.parent().unwrap_or(Path::new(".")).join(&raw.base);
     let base = topology::load(&base_path).map_err(|e| SweepError::Base {
         path: source.clone(),
-        source: e,
+        source: Box::new(e),
     })?;
     if raw.keys.is_empty() {
         return Err(SweepError::Invalid {
