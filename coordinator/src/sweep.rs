@@ -205,6 +205,9 @@ pub struct Row {
     pub metrics: Metrics,
     /// Why the point failed or does not oscillate.
     pub reason: Option<String>,
+    /// Wall-clock seconds of the point's run (reported in sweep.json, not sweep.csv, which
+    /// must not depend on timing).
+    pub wall_seconds: f64,
 }
 
 fn target(name: &str, base: &Topology) -> Result<Target, String> {
@@ -412,6 +415,7 @@ impl Sweep {
             complete: r.complete(),
             metrics,
             reason,
+            wall_seconds: r.wall_seconds,
         }
     }
 

@@ -80,6 +80,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                 "points": n,
                 "wall_seconds": wall,
                 "threads": pool.current_num_threads(),
+                "point_wall_seconds": rows.iter().map(|r| r.wall_seconds).collect::<Vec<_>>(),
             });
             std::fs::write(
                 dir.join("sweep.json"),
