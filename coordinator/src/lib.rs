@@ -6,6 +6,7 @@
 //! - [`analysis`]: switch events and gait measures (MODEL.md section 4).
 //! - [`assemble`]: segment interval reports -> the same record as a coupled run.
 //! - [`output`]: `summary.json`, `trajectory.csv`, `events.csv`.
+//! - [`plot`]: SVG figures of a run or sweep output directory (`crawler plot`).
 //! - [`bench`]: `crawler bench`.
 //! - [`cli`], [`command`]: the command line, one module per subcommand.
 #![warn(missing_docs)]
@@ -17,5 +18,6 @@ pub mod cli;
 pub mod command;
 pub mod launch;
 pub mod output;
+pub mod plot;
 pub mod run;
 pub mod topology;
