@@ -7,6 +7,7 @@
 //! - [`assemble`]: segment interval reports -> the same record as a coupled run.
 //! - [`output`]: `summary.json`, `trajectory.csv`, `events.csv`.
 //! - [`sweep`]: parallel parameter sweeps and the onset refinement.
+//! - [`plot`]: SVG figures of a run or sweep output directory (`crawler plot`).
 //! - [`bench`]: `crawler bench`.
 //! - [`cli`], [`command`]: the command line, one module per subcommand.
 #![warn(missing_docs)]
@@ -18,6 +19,7 @@ pub mod cli;
 pub mod command;
 pub mod launch;
 pub mod output;
+pub mod plot;
 pub mod run;
 pub mod sweep;
 pub mod topology;
