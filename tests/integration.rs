@@ -546,3 +546,32 @@ fn sweep_output_does_not_depend_on_the_thread_count() {
     .unwrap();
     crawler(tmp.path(), &["sweep", bad.to_str().unwrap()]).expect_code(2);
 }
+
+#[test]
+fn plot_draws_a_run_and_rejects_other_directories() {
+    let tmp = tempfile::tempdir().unwrap();
+    let topo = shortened(tmp.path(), "chain4_direct.toml", 60.0);
+    let out = tmp.path().join("run");
+    crawler(
+        tmp.path(),
+        &["simulate", &topo, "--out", out.to_str().unwrap()],
+    )
+    .expect_code(0);
+    let run = crawler(tmp.path(), &["plot", out.to_str().unwrap()]);
+    run.expect_code(0);
+    for f in [
+        "positions.svg",
+        "voltages.svg",
+        "strains.svg",
+        "limit_cycle.svg",
+        "kymograph.svg",
+    ] {
+        let svg = read(&out.join("figures").join(f));
+        assert!(
+            svg.contains("<svg") && svg.contains("</svg>"),
+            "{f} is not an SVG"
+        );
+        assert!(run.stdout.contains(f), "{}", run.explain());
+    }
+    crawler(tmp.path(), &["plot", tmp.path().to_str().unwrap()]).expect_code(2);
+}

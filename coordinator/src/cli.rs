@@ -32,6 +32,8 @@ enum Command {
     Baseline(command::run::BaselineArgs),
     /// Run a parameter sweep in parallel; write sweep.csv and sweep.json.
     Sweep(command::sweep::Args),
+    /// Draw SVG figures of an output directory (run or sweep) into DIR/figures.
+    Plot(command::plot::Args),
     /// Check topology files; print every problem with its location.
     Validate(command::validate::Args),
     /// Convert the [dimensional] table of a file to the eight dimensionless groups.
@@ -51,6 +53,7 @@ pub fn main() -> ExitCode {
         Command::Baseline(a) => command::run::baseline(a),
         Command::Validate(a) => command::validate::run(a),
         Command::Sweep(a) => command::sweep::run(a),
+        Command::Plot(a) => command::plot::run(a),
         Command::Groups(a) => command::groups::run(a),
         Command::Bench(a) => command::bench::run(a),
     };

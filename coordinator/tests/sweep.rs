@@ -99,3 +99,23 @@ fn bad_sweep_files_are_located_errors() {
         assert!(msg.contains("bad.toml") && msg.contains(expect), "{msg}\n{text}");
     }
 }
+
+#[test]
+fn every_bundled_sweep_loads() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../sweeps");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let s = sweep::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            assert!(
+                s.points().len() >= 10,
+                "{}: {} points",
+                p.display(),
+                s.points().len()
+            );
+            n += 1;
+        }
+    }
+    assert!(n >= 3, "{n} bundled sweeps");
+}

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod groups;
+pub mod plot;
 pub mod run;
 pub mod simulate;
 pub mod sweep;

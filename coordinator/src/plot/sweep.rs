@@ -249,9 +249,14 @@ impl SweepInput {
         if points.is_empty() {
             return Err(csv.error(hl, "no points after the header"));
         }
+        // A key with one value is a setting of the sweep, not an axis of its figures.
+        let varied: Vec<usize> = (0..keys.len())
+            .filter(|&k| raw[k].iter().any(|v| *v != raw[k][0]))
+            .collect();
+        let varied = if varied.is_empty() { vec![0] } else { varied };
         Ok(SweepInput {
-            axes: raw.iter().map(|r| Axis::new(r)).collect(),
-            keys,
+            axes: varied.iter().map(|&k| Axis::new(&raw[k])).collect(),
+            keys: varied.iter().map(|&k| keys[k].clone()).collect(),
             grid,
             points,
         })
