@@ -575,3 +575,66 @@ fn plot_draws_a_run_and_rejects_other_directories() {
     }
     crawler(tmp.path(), &["plot", tmp.path().to_str().unwrap()]).expect_code(2);
 }
+
+/// `crawler bench all --smoke`: every benchmark runs briefly and its JSON has every key
+/// INTERFACE.md lists (no timing is asserted).
+#[test]
+fn every_benchmark_runs_in_smoke_mode_with_the_interface_keys() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("bench");
+    let topologies = repo().join("topologies");
+    let run = crawler(
+        tmp.path(),
+        &[
+            "bench",
+            "all",
+            "--smoke",
+            "--out",
+            out.to_str().unwrap(),
+            "--topologies",
+            topologies.to_str().unwrap(),
+        ],
+    );
+    run.expect_code(0);
+    let v: Value = serde_json::from_str(&read(&out.join("bench.json"))).unwrap();
+    for key in [
+        "median_seconds",
+        "runs",
+        "steps",
+        "rhs_evals",
+        "max_state_error",
+    ] {
+        assert!(v["solver"].get(key).is_some(), "solver lacks {key}");
+    }
+    assert!(v["solver"]["chains"][0]["median_seconds"].as_f64().unwrap() > 0.0);
+    let lock = v["lockstep"].as_array().unwrap();
+    assert_eq!(lock.len(), 2);
+    for p in lock {
+        for key in [
+            "segments",
+            "distributed_steps_per_s",
+            "in_process_steps_per_s",
+            "bare_ipc_steps_per_s",
+        ] {
+            assert!(
+                p[key].as_f64().is_some_and(|x| x > 0.0),
+                "lockstep lacks {key}: {p}"
+            );
+        }
+    }
+    let wave = v["wave"].as_array().unwrap();
+    assert!(!wave.is_empty());
+    for p in wave {
+        for m in ["coupled", "distributed"] {
+            for key in ["period", "crawl_speed", "wave_speed", "phase_lags"] {
+                assert!(p[m].get(key).is_some(), "wave {m} lacks {key}: {p}");
+            }
+        }
+        assert_eq!(p["coupled"]["oscillating"], true, "{p}");
+    }
+    for key in ["cpu", "cores", "kernel"] {
+        assert!(v["machine"].get(key).is_some());
+    }
+    let md = read(&out.join("BENCHMARKS.md"));
+    assert!(md.contains("### Lockstep steps per second"), "{md}");
+}

@@ -1,12 +1,16 @@
-//! The benchmark suite behind `crawler bench`.
+//! The benchmark suite behind `crawler bench` ([`all`] runs everything).
 //!
 //! - [`solver`]: the coupled stiff solver on the paper's case (work, time, accuracy).
 //! - [`scaling`]: the coupled solver's cost per segment-period as chains grow.
 //! - [`lockstep`]: steps per second distributed, in-process and of the bare transport.
+//! - [`wave`]: the gait of every bundled chain across coupling gains, coupled and
+//!   distributed.
 
+pub mod all;
 pub mod lockstep;
 pub mod scaling;
 pub mod solver;
+pub mod wave;
 
 use std::time::Instant;
 

@@ -64,6 +64,8 @@ pub struct Report {
     pub reference: Point,
     /// Work-precision sweep over tolerances for both methods.
     pub work_precision: Vec<Point>,
+    /// Chains (travelling-wave coupling), when asked for.
+    pub chains: Vec<ChainPoint>,
 }
 
 fn measure(
@@ -146,5 +148,58 @@ pub fn run(
             max_state_error: 0.0,
         },
         work_precision,
+        chains: Vec::new(),
     }
+}
+
+/// The coupled solver on a chain of `n` segments (the travelling-wave coupling of
+/// `bench scaling`) over t in [0, T_END].
+#[derive(Debug, Clone, Serialize)]
+pub struct ChainPoint {
+    /// Segments.
+    pub segments: usize,
+    /// Median wall time of one solve.
+    pub median_seconds: f64,
+    /// Timed runs.
+    pub runs: usize,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Right-hand-side evaluations.
+    pub rhs_evals: u64,
+    /// Max abs state difference at t = 100 from a rtol 1e-9 solution.
+    pub max_state_error: f64,
+    /// The factorisation used.
+    pub linear_solver: String,
+}
+
+/// Measure chains of the given sizes at default tolerances.
+pub fn chains(sizes: &[usize]) -> Vec<ChainPoint> {
+    sizes
+        .iter()
+        .map(|&n| {
+            let topo = super::scaling::chain(n, Some(20000.0), T_END);
+            let mut fine = topo.clone();
+            fine.solver.rtol = 1e-9;
+            fine.solver.atol = 1e-12;
+            let reference = crate::run::coupled::simulate(&fine, false).state;
+            let r = crate::run::coupled::simulate(&topo, false);
+            let times = time_runs(3, 0.5, || {
+                std::hint::black_box(crate::run::coupled::simulate(&topo, false));
+            });
+            ChainPoint {
+                segments: n,
+                median_seconds: median(&times),
+                runs: times.len(),
+                steps: r.stats.steps,
+                rhs_evals: r.stats.rhs_evals,
+                max_state_error: r
+                    .state
+                    .iter()
+                    .zip(&reference)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max),
+                linear_solver: r.linear_solver,
+            }
+        })
+        .collect()
 }

@@ -16,6 +16,10 @@ pub enum Kind {
     Scaling,
     /// Lockstep steps per second: distributed, in-process, and the bare iceoryx2 baseline.
     Lockstep,
+    /// The gait of every bundled chain across coupling gains, coupled and distributed.
+    Wave,
+    /// Every benchmark; writes BENCHMARKS.md-style tables and JSON into --out.
+    All,
 }
 
 /// Arguments of `crawler bench`.
@@ -40,9 +44,28 @@ pub struct Args {
     /// Neighbour strain gain of the `wave` family of `scaling`.
     #[arg(long, default_value_t = 20000.0, allow_negative_numbers = true)]
     gain: f64,
-    /// Integrated time (default 100 for `scaling`, 20 for `lockstep`).
+    /// Integrated time (default 100 for `scaling`, 20 for `lockstep`, the topologies' own
+    /// for `wave`).
     #[arg(long)]
     t_end: Option<f64>,
+    /// Chain sizes for `solver` (e.g. 8,64).
+    #[arg(long, value_delimiter = ',')]
+    chains: Vec<usize>,
+    /// Gain factors for `wave`.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.8, 1.0, 1.2])]
+    gains: Vec<f64>,
+    /// Directory of the topologies for `wave`.
+    #[arg(long, default_value = "topologies")]
+    topologies: PathBuf,
+    /// Only the coupled measurement in `wave` (no processes).
+    #[arg(long)]
+    coupled_only: bool,
+    /// Output directory of `all`.
+    #[arg(long, default_value = "out/bench")]
+    out: PathBuf,
+    /// Short runs (CI smoke mode) for `all`.
+    #[arg(long)]
+    smoke: bool,
 }
 
 /// Run and print.
@@ -68,7 +91,8 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                     &segment::solver::RODAS4,
                 ),
             };
-            let r = bench::solver::run(&params, v0, method, rtol, atol, args.sweep);
+            let mut r = bench::solver::run(&params, v0, method, rtol, atol, args.sweep);
+            r.chains = bench::solver::chains(&args.chains);
             if args.json {
                 println!(
                     "{}",
@@ -139,6 +163,61 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                         p.linear_solver
                     );
                 }
+            }
+            Ok(())
+        }
+        Kind::Wave => {
+            let chains = bench::wave::bundled_chains(&args.topologies).map_err(config)?;
+            let exe = std::env::current_exe().map_err(|e| super::failed(anyhow::Error::new(e)))?;
+            let exe = (!args.coupled_only).then_some(exe.as_path());
+            let points =
+                bench::wave::run(&chains, &args.gains, args.t_end, exe).map_err(super::failed)?;
+            if args.json {
+                let v = serde_json::json!({ "bench": "wave", "points": points });
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&v).expect("plain data serialises")
+                );
+            } else {
+                for p in &points {
+                    println!(
+                        "{:<20} x{:<4} coupled: period {:?} crawl {:?} wave {:?} ({:.2} s){}",
+                        p.topology,
+                        p.gain_scale,
+                        p.coupled.period,
+                        p.coupled.crawl_speed,
+                        p.coupled.wave_speed,
+                        p.coupled.wall_seconds,
+                        p.distributed.as_ref().map_or(String::new(), |d| format!(
+                            "; distributed: period {:?} ({:.2} s)",
+                            d.period, d.wall_seconds
+                        ))
+                    );
+                }
+            }
+            Ok(())
+        }
+        Kind::All => {
+            let exe = std::env::current_exe().map_err(|e| super::failed(anyhow::Error::new(e)))?;
+            let r = bench::all::run(&exe, &args.topologies, args.smoke).map_err(super::failed)?;
+            let md = bench::all::markdown(&r);
+            std::fs::create_dir_all(&args.out)
+                .and_then(|_| {
+                    std::fs::write(
+                        args.out.join("bench.json"),
+                        serde_json::to_string_pretty(&r).expect("plain data serialises"),
+                    )
+                })
+                .and_then(|_| std::fs::write(args.out.join("BENCHMARKS.md"), &md))
+                .map_err(|e| super::failed(anyhow::Error::new(e)))?;
+            if args.json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&r).expect("plain data serialises")
+                );
+            } else {
+                print!("{md}");
+                println!("wrote {}/{{bench.json,BENCHMARKS.md}}", args.out.display());
             }
             Ok(())
         }

@@ -1,0 +1,124 @@
+//! `crawler bench wave`: the gait of every bundled chain topology across coupling gains
+//! (every edge gain scaled by a factor), measured by the coupled solver and by the
+//! distributed run, with the wall time each needed.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::run::{coupled, distributed};
+use crate::topology::{self, Topology};
+
+/// The gait of one topology at one gain factor by one method.
+#[derive(Debug, Clone, Serialize)]
+pub struct Gait {
+    /// `coupled` or `distributed`.
+    pub method: &'static str,
+    /// Whether the run completed.
+    pub complete: bool,
+    /// Whether it oscillates.
+    pub oscillating: bool,
+    /// Period of segment 1.
+    pub period: Option<f64>,
+    /// Crawl speed.
+    pub crawl_speed: Option<f64>,
+    /// Stride.
+    pub stride: Option<f64>,
+    /// Phase lags.
+    pub phase_lags: Vec<Option<f64>>,
+    /// Wave speed.
+    pub wave_speed: Option<f64>,
+    /// Wall seconds of the whole run.
+    pub wall_seconds: f64,
+}
+
+/// One topology at one gain factor.
+#[derive(Debug, Clone, Serialize)]
+pub struct Point {
+    /// Topology name.
+    pub topology: String,
+    /// Number of segments.
+    pub segments: usize,
+    /// Factor on every edge gain.
+    pub gain_scale: f64,
+    /// Simulated time.
+    pub t_end: f64,
+    /// The coupled solver's measurement.
+    pub coupled: Gait,
+    /// The distributed run's measurement.
+    pub distributed: Option<Gait>,
+}
+
+fn gait(method: &'static str, r: &crate::run::RunResult, wall: f64) -> Gait {
+    let m = r.record.metrics();
+    Gait {
+        method,
+        complete: r.complete(),
+        oscillating: m.oscillating,
+        period: m.period,
+        crawl_speed: m.crawl_speed,
+        stride: m.stride,
+        phase_lags: m.phase_lags,
+        wave_speed: m.wave_speed,
+        wall_seconds: wall,
+    }
+}
+
+/// The bundled chain topologies (more than one segment) in `dir`, sorted by name.
+pub fn bundled_chains(dir: &Path) -> anyhow::Result<Vec<Topology>> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir)? {
+        let p = e?.path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let t = topology::load(&p)?;
+            if t.segments > 1 {
+                out.push(t);
+            }
+        }
+    }
+    out.sort_by(|a, b| a.name.cmp(&b.name));
+    Ok(out)
+}
+
+/// Measure every topology at every factor; `t_end` overrides the topologies' end time;
+/// `exe` (the crawler binary) enables the distributed measurement.
+pub fn run(
+    topologies: &[Topology],
+    gains: &[f64],
+    t_end: Option<f64>,
+    exe: Option<&Path>,
+) -> anyhow::Result<Vec<Point>> {
+    let mut out = Vec::new();
+    for base in topologies {
+        for &g in gains {
+            let mut t = base.clone();
+            for e in &mut t.edges {
+                e.gain *= g;
+            }
+            if let Some(te) = t_end {
+                t.time.t_end = te;
+            }
+            let start = Instant::now();
+            let c = coupled::simulate(&t, false);
+            let coupled = gait("coupled", &c, start.elapsed().as_secs_f64());
+            let distributed = match exe {
+                Some(exe) => {
+                    let start = Instant::now();
+                    let (d, _) = distributed::run(&t, exe, false, false)?;
+                    Some(gait("distributed", &d, start.elapsed().as_secs_f64()))
+                }
+                None => None,
+            };
+            out.push(Point {
+                topology: t.name.clone(),
+                segments: t.segments,
+                gain_scale: g,
+                t_end: t.time.t_end,
+                coupled,
+                distributed,
+            });
+        }
+    }
+    Ok(out)
+}
