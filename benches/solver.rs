@@ -1,6 +1,6 @@
 //! Criterion benchmarks of the numerical core on the fixtures the tests use: the paper's
-//! single segment over t in [0, 100] with both Rosenbrock methods, and the chain's
-//! right-hand side and Jacobian.
+//! single segment over t in [0, 100] with both Rosenbrock methods, the chain's
+//! right-hand side and Jacobian, and one communication interval of one segment.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 
@@ -45,5 +45,36 @@ fn chain_terms(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, paper_case, chain_terms);
+/// One communication interval of one segment of the lockstep scheme (the work a segment
+/// process does per step besides messaging): segment 2 of a 4-chain, inputs from a run.
+fn segment_step(c: &mut Criterion) {
+    use coordinator::run::lockstep;
+    use segment::local::{Boundary, IntervalReport, LocalSegment};
+    let topo = coordinator::bench::scaling::chain(4, Some(20000.0), 10.0);
+    let specs = lockstep::specs(&topo);
+    // Advance the whole chain to t = 5 to get realistic inputs and step sizes.
+    let mut segs: Vec<LocalSegment> = specs.into_iter().map(LocalSegment::new).collect();
+    let mut bounds: Vec<Boundary> = segs.iter().map(LocalSegment::boundary).collect();
+    let mut report = IntervalReport::default();
+    for _ in 0..500 {
+        for s in segs.iter_mut() {
+            let inputs: Vec<Boundary> = s.sources().iter().map(|&j| bounds[j - 1]).collect();
+            s.step(&inputs, &mut report).unwrap();
+        }
+        for (b, s) in bounds.iter_mut().zip(&segs) {
+            *b = s.boundary();
+        }
+    }
+    let seg = segs[1].clone();
+    let inputs: Vec<Boundary> = seg.sources().iter().map(|&j| bounds[j - 1]).collect();
+    c.bench_function("segment_step/chain4_segment2", |b| {
+        b.iter_batched(
+            || seg.clone(),
+            |mut s| s.step(black_box(&inputs), &mut report).unwrap(),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+}
+
+criterion_group!(benches, paper_case, chain_terms, segment_step);
 criterion_main!(benches);
