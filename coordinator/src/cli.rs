@@ -30,6 +30,9 @@ enum Command {
     /// One participant of the bare transport benchmark (started by `crawler bench`).
     #[command(hide = true)]
     Baseline(command::run::BaselineArgs),
+    /// The echo side of `crawler bench latency`.
+    #[command(hide = true)]
+    LatencyPeer(crate::bench::latency::PeerArgs),
     /// Run a parameter sweep in parallel; write sweep.csv and sweep.json.
     Sweep(command::sweep::Args),
     /// Draw SVG figures of an output directory (run or sweep) into DIR/figures.
@@ -51,6 +54,7 @@ pub fn main() -> ExitCode {
         Command::Run(a) => command::run::run(a),
         Command::Segment(a) => command::run::segment(a),
         Command::Baseline(a) => command::run::baseline(a),
+        Command::LatencyPeer(a) => crate::bench::latency::peer(a).map_err(command::failed),
         Command::Validate(a) => command::validate::run(a),
         Command::Sweep(a) => command::sweep::run(a),
         Command::Plot(a) => command::plot::run(a),

@@ -3,7 +3,9 @@
 //! - [`solver`]: the coupled stiff solver on the paper's case (work, time, accuracy).
 //! - [`scaling`]: the coupled solver's cost per segment-period as chains grow.
 //! - [`lockstep`]: steps per second distributed, in-process and of the bare transport.
+//! - [`latency`]: round-trip latency of iceoryx2 (spin, blocking), Unix datagram and TCP.
 
+pub mod latency;
 pub mod lockstep;
 pub mod scaling;
 pub mod solver;

@@ -1,4 +1,4 @@
-//! `crawler bench solver [--json]`: benchmarks (more kinds arrive with the distributed
+//! `crawler bench solver|scaling|lockstep|latency [--json]`: benchmarks (more kinds arrive with the distributed
 //! runner).
 
 use std::path::PathBuf;
@@ -16,6 +16,9 @@ pub enum Kind {
     Scaling,
     /// Lockstep steps per second: distributed, in-process, and the bare iceoryx2 baseline.
     Lockstep,
+    /// Round-trip latency of a 64-byte message to a child process: iceoryx2 busy-poll,
+    /// iceoryx2 blocking, Unix datagram, TCP loopback.
+    Latency,
 }
 
 /// Arguments of `crawler bench`.
@@ -43,6 +46,10 @@ pub struct Args {
     /// Integrated time (default 100 for `scaling`, 20 for `lockstep`).
     #[arg(long)]
     t_end: Option<f64>,
+    /// Measured round trips per transport of `latency` (default 20000; a tenth as many
+    /// warm-up round trips come first).
+    #[arg(long)]
+    round_trips: Option<usize>,
 }
 
 /// Run and print.
@@ -168,6 +175,42 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                         p.in_process_steps_per_s,
                         p.bare_ipc_steps_per_s,
                         p.distributed_over_bare
+                    );
+                }
+            }
+            Ok(())
+        }
+        Kind::Latency => {
+            let exe = std::env::current_exe().map_err(|e| super::failed(anyhow::Error::new(e)))?;
+            let round_trips = args.round_trips.unwrap_or(20_000);
+            let r =
+                bench::latency::run(&exe, round_trips, round_trips / 10).map_err(super::failed)?;
+            if args.json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&r).expect("plain data serialises")
+                );
+            } else {
+                println!(
+                    "{} ({} cores), kernel {}; {}-byte message, round trips",
+                    r.machine.cpu, r.machine.cores, r.machine.kernel, r.payload_bytes
+                );
+                println!(
+                    "{:>18} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>7}",
+                    "transport", "min us", "p50 us", "mean us", "p99 us", "p99.9 us", "max us", "n"
+                );
+                for t in bench::latency::Transport::ALL {
+                    let s = &r.transports[t.name()];
+                    println!(
+                        "{:>18} {:>8.2} {:>8.2} {:>8.2} {:>9.2} {:>9.1} {:>9.1} {:>7}",
+                        t.name(),
+                        s.min_us,
+                        s.p50_us,
+                        s.mean_us,
+                        s.p99_us,
+                        s.p999_us,
+                        s.max_us,
+                        s.round_trips
                     );
                 }
             }
