@@ -5,8 +5,10 @@
 //! - [`lockstep`]: steps per second distributed, in-process and of the bare transport.
 //! - [`wave`]: the gait of every bundled chain across coupling gains, coupled and
 //!   distributed.
+//! - [`latency`]: round-trip latency of iceoryx2 (spin, blocking), Unix datagram and TCP.
 
 pub mod all;
+pub mod latency;
 pub mod lockstep;
 pub mod scaling;
 pub mod solver;
