@@ -635,6 +635,19 @@ fn every_benchmark_runs_in_smoke_mode_with_the_interface_keys() {
     for key in ["cpu", "cores", "kernel"] {
         assert!(v["machine"].get(key).is_some());
     }
+    for t in [
+        "iceoryx2_spin",
+        "iceoryx2_blocking",
+        "unix_datagram",
+        "tcp_loopback",
+    ] {
+        for key in ["p50_us", "p99_us", "p999_us", "max_us", "round_trips"] {
+            assert!(
+                v["latency"]["transports"][t].get(key).is_some(),
+                "latency {t} lacks {key}"
+            );
+        }
+    }
     let md = read(&out.join("BENCHMARKS.md"));
     assert!(md.contains("### Lockstep steps per second"), "{md}");
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::{lockstep, scaling, solver, wave};
+use super::{latency, lockstep, scaling, solver, wave};
 
 /// The machine the figures come from.
 #[derive(Debug, Clone, Serialize)]
@@ -59,6 +59,8 @@ pub struct AllReport {
     pub lockstep: Vec<lockstep::Point>,
     /// `bench wave`.
     pub wave: Vec<wave::Point>,
+    /// `bench latency`.
+    pub latency: latency::Report,
 }
 
 /// Run every benchmark (`smoke`: a few short runs of each).
@@ -82,6 +84,11 @@ pub fn run(exe: &Path, topologies: &Path, smoke: bool) -> anyhow::Result<AllRepo
     } else {
         wave::run(&chains, &[0.8, 1.0, 1.2], None, Some(exe))?
     };
+    let latency = if smoke {
+        latency::run(exe, 200, 20)?
+    } else {
+        latency::run(exe, 20000, 2000)?
+    };
     Ok(AllReport {
         bench: "all",
         smoke,
@@ -90,6 +97,7 @@ pub fn run(exe: &Path, topologies: &Path, smoke: bool) -> anyhow::Result<AllRepo
         scaling,
         lockstep,
         wave,
+        latency,
     })
 }
 

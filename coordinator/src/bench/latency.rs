@@ -102,16 +102,7 @@ pub struct Stats {
     pub warmup: usize,
 }
 
-/// The machine the numbers were measured on.
-#[derive(Debug, Clone, Serialize)]
-pub struct Machine {
-    /// `model name` of /proc/cpuinfo.
-    pub cpu: String,
-    /// Cores available to this process.
-    pub cores: usize,
-    /// /proc/sys/kernel/osrelease.
-    pub kernel: String,
-}
+pub use super::all::Machine;
 
 /// The benchmark's output.
 #[derive(Debug, Clone, Serialize)]
@@ -571,23 +562,7 @@ pub fn stats(mut samples: Vec<f64>, warmup: usize) -> Stats {
 
 /// The machine description.
 pub fn machine() -> Machine {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_owned())
-        })
-        .unwrap_or_else(|| "unknown".into());
-    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
-        .map(|s| s.trim().to_owned())
-        .unwrap_or_else(|_| "unknown".into());
-    Machine {
-        cpu,
-        cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
-        kernel,
-    }
+    Machine::here()
 }
 
 /// Measure all four transports, `round_trips` measured round trips each after `warmup`
