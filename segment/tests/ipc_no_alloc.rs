@@ -4,8 +4,6 @@
 //! for the loaned sample's shared state, `ChunkMutSharedState::new`). A counting global
 //! allocator watches 200 steps of two segments after a warm-up.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
@@ -14,25 +12,10 @@ use segment::ipc::baseline::LineMessage;
 use segment::ipc::link::{self, Outbox, Peers, WaitStrategy};
 use segment::ipc::names::{Kind, RunId};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+mod common;
 
 fn allocations() -> usize {
-    ALLOCATIONS.load(Ordering::SeqCst)
+    common::allocations()
 }
 
 /// Returns (allocations while publishing, allocations while receiving, messages published).

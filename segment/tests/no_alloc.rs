@@ -3,37 +3,19 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use segment::model::{Chain, Params};
 use segment::solver::{DenseLu, FixedLu, Flow, LinearSolver, OdeSystem, Options, Rodas};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+mod common;
 
 fn allocations_during_integration<L: LinearSolver>(chain: &Chain, lin: L) -> usize {
     let mut y = chain.layout().initial_state(&vec![2.0; chain.segments()]);
     let mut s = Rodas::new(chain.dim(), Options::default(), lin);
     let mut t = 0.0;
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = common::allocations();
     s.integrate(chain, &mut t, &mut y, 60.0, |_| Flow::Continue)
         .unwrap();
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = common::allocations();
     assert!(s.stats().steps > 100);
     after - before
 }
