@@ -123,7 +123,7 @@ pub fn markdown(r: &AllReport) -> String {
     for p in std::iter::once(&r.solver.main).chain(&r.solver.work_precision) {
         let _ = writeln!(
             s,
-            "| {} | {:e} | {:e} | {:.3} | {} | {} | {:.1e} |",
+            "| {} | {:.0e} | {:.0e} | {:.3} | {} | {} | {:.1e} |",
             p.method,
             p.rtol,
             p.atol,
@@ -188,6 +188,22 @@ pub fn markdown(r: &AllReport) -> String {
             p.in_process_steps_per_s,
             p.bare_ipc_steps_per_s,
             p.distributed_over_bare
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n### Round-trip latency, 64-byte segment message, two processes\n"
+    );
+    let _ = writeln!(
+        s,
+        "| transport | p50 us | p99 us | p99.9 us | max us | round trips |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- |");
+    for (name, t) in &r.latency.transports {
+        let _ = writeln!(
+            s,
+            "| {name} | {:.2} | {:.2} | {:.1} | {:.0} | {} |",
+            t.p50_us, t.p99_us, t.p999_us, t.max_us, t.round_trips
         );
     }
     let _ = writeln!(
