@@ -201,8 +201,11 @@ fn run_in(
                     received[k] = report.step + 1;
                 }
             }
+            let step = received[id - 1];
             failure = Some(format!(
-                "segment process {id} exited with {status}{}",
+                "segment process {id} (pid {}) died with {status} after {step} of {steps} steps (t = {}){}",
+                pids[id - 1],
+                specs[0].time_of(step),
                 if stderr.is_empty() {
                     String::new()
                 } else {

@@ -1,0 +1,214 @@
+//! Failure paths of the real binary: a segment process killed mid-run, a diverging
+//! solver, and repeated distributed runs. Every wait is bounded.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// Children of `pid` (scanning /proc/*/stat for the parent pid).
+fn children(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        // Field 4 (after the parenthesised command name) is the parent pid.
+        if let Some(rest) = stat.rsplit_once(") ") {
+            let fields: Vec<&str> = rest.1.split_whitespace().collect();
+            if fields.get(1).and_then(|f| f.parse::<u32>().ok()) == Some(pid) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort_unstable();
+    out
+}
+
+#[test]
+fn a_killed_segment_stops_the_run_with_what_was_computed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = read(&repo().join("topologies/chain4_direct.toml"))
+        .replace("t_end = 400.0", "t_end = 4000.0");
+    let topo = tmp.path().join("long.toml");
+    std::fs::write(&topo, text).unwrap();
+    let out = tmp.path().join("out");
+    let mut crawler = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args([
+            "run",
+            topo.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the four segment processes run, then let them step a little.
+    let start = Instant::now();
+    let kids = loop {
+        let k = children(crawler.id());
+        if k.len() == 4 || start.elapsed() > Duration::from_secs(20) {
+            break k;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(kids.len(), 4, "segment processes: {kids:?}");
+    std::thread::sleep(Duration::from_millis(700));
+    let victim = kids[2];
+    let killed = Instant::now();
+    assert!(Command::new("kill")
+        .args(["-9", &victim.to_string()])
+        .status()
+        .unwrap()
+        .success());
+    // The coordinator must notice, stop the others and exit 1 (bounded wait).
+    let status = loop {
+        if let Some(s) = crawler.try_wait().unwrap() {
+            break s;
+        }
+        if killed.elapsed() > Duration::from_secs(30) {
+            let _ = crawler.kill();
+            panic!("crawler run did not stop after a segment was killed");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let took = killed.elapsed();
+    let output = crawler.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    println!("stopped {took:?} after the kill: {stderr}");
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&format!("pid {victim}")) && stderr.contains("died"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("steps (t = "),
+        "the failure names the step and time: {stderr}"
+    );
+    let s: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+    assert_eq!(s["complete"], false);
+    assert!(
+        s["final"]["t"].as_f64().unwrap() > 0.0,
+        "what was computed is kept"
+    );
+    assert_eq!(
+        s["distributed"]["leftovers"].as_array().unwrap().len(),
+        0,
+        "{}",
+        s["distributed"]
+    );
+    for k in kids {
+        if let Ok(cmd) = std::fs::read_to_string(format!("/proc/{k}/cmdline")) {
+            assert!(
+                !cmd.contains("--config"),
+                "segment process {k} survived: {cmd}"
+            );
+        }
+    }
+    let run = s["distributed"]["run_id"].as_str().unwrap();
+    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        assert!(
+            !e.file_name().to_string_lossy().contains(run),
+            "{:?} is left",
+            e.file_name()
+        );
+    }
+}
+
+#[test]
+fn a_diverging_run_names_the_time_and_keeps_its_outputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let topo = tmp.path().join("diverge.toml");
+    std::fs::write(
+        &topo,
+        "name = \"diverge\"\nsegments = 2\n[time]\nt_end = 50.0\n[[segment]]\nid = 1\nv0 = 2.0\n\
+         [[stimulus]]\nsegment = 2\nstart = 5.0\nend = 6.0\ncurrent = 1e308\n",
+    )
+    .unwrap();
+    for method in ["coupled", "lockstep"] {
+        let out = tmp.path().join(method);
+        let o = Command::new(env!("CARGO_BIN_EXE_crawler"))
+            .args([
+                "simulate",
+                topo.to_str().unwrap(),
+                "--method",
+                method,
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{method}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(
+            stderr.contains("t = 5"),
+            "{method}: the failure names the time: {stderr}"
+        );
+        if method == "lockstep" {
+            assert!(
+                stderr.contains("segment 2"),
+                "the failure names the segment: {stderr}"
+            );
+        }
+        let s: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+        assert_eq!(s["complete"], false);
+        let t = s["final"]["t"].as_f64().unwrap();
+        assert!((4.9..=6.0).contains(&t), "{method}: stopped at t = {t}");
+        assert!(
+            read(&out.join("trajectory.csv")).lines().count() > 90,
+            "rows before the failure are kept"
+        );
+    }
+}
+
+#[test]
+fn repeated_distributed_runs_are_byte_identical() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = read(&repo().join("topologies/chain4_retrograde.toml"))
+        .replace("t_end = 400.0", "t_end = 20.0");
+    let topo = tmp.path().join("short.toml");
+    std::fs::write(&topo, text).unwrap();
+    let mut first: Option<(String, String)> = None;
+    for k in 0..10 {
+        let out = tmp.path().join(format!("o{k}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_crawler"))
+            .args([
+                "run",
+                topo.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--quiet",
+            ])
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let files = (
+            read(&out.join("trajectory.csv")),
+            read(&out.join("events.csv")),
+        );
+        match &first {
+            None => first = Some(files),
+            Some(f) => assert!(*f == files, "run {k} differs from run 0"),
+        }
+    }
+}
