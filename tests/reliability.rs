@@ -168,7 +168,7 @@ fn a_diverging_run_names_the_time_and_keeps_its_outputs() {
         let s: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
         assert_eq!(s["complete"], false);
         let t = s["final"]["t"].as_f64().unwrap();
-        assert!((4.9..=6.0).contains(&t), "{method}: stopped at t = {t}");
+        assert!((4.9..=5.0).contains(&t), "{method}: stopped at t = {t}");
         assert!(
             read(&out.join("trajectory.csv")).lines().count() > 90,
             "rows before the failure are kept"

@@ -181,7 +181,8 @@ impl Assembler {
     pub fn completed_steps(&self) -> u64 {
         self.last
             .iter()
-            .map(|r| r.map_or(0, |r| r.step + 1))
+            // A failed interval is not completed.
+            .map(|r| r.map_or(0, |r| r.step + u64::from(r.failed == 0)))
             .min()
             .unwrap_or(0)
     }
