@@ -212,3 +212,89 @@ fn repeated_distributed_runs_are_byte_identical() {
         }
     }
 }
+
+#[test]
+fn segments_stop_when_the_coordinator_is_killed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = read(&repo().join("topologies/chain4_direct.toml"))
+        .replace("t_end = 400.0", "t_end = 4000.0");
+    let topo = tmp.path().join("long.toml");
+    std::fs::write(&topo, text).unwrap();
+    let out = tmp.path().join("out");
+    let mut crawler = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args([
+            "run",
+            topo.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let kids = loop {
+        let k = children(crawler.id());
+        if k.len() == 4 || start.elapsed() > Duration::from_secs(20) {
+            break k;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(kids.len(), 4, "segment processes: {kids:?}");
+    std::thread::sleep(Duration::from_millis(500));
+    // The run id is in the children's config path: /tmp/crawler-run-<id>/segment-1.json.
+    let cmd = std::fs::read_to_string(format!("/proc/{}/cmdline", kids[0])).unwrap();
+    let run = cmd
+        .split('\0')
+        .find_map(|a| a.split("crawler-run-").nth(1))
+        .and_then(|r| r.split('/').next())
+        .expect("a run id in the segment's config path")
+        .to_string();
+    // Shared memory of a live run is owner-only (the 16-byte node-id counter
+    // `*.global_mgmt` is iceoryx2's one world-readable file, see IPC-NOTES).
+    use std::os::unix::fs::PermissionsExt;
+    let prefix = format!("crawler.{run}.");
+    let mut data = 0;
+    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !name.starts_with(&prefix) || name.ends_with(".global_mgmt") {
+            continue;
+        }
+        let mode = e.metadata().unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode & 0o077, 0, "/dev/shm/{name} has mode {mode:o}");
+        data += name.ends_with(".data") as usize;
+    }
+    assert!(
+        data >= 4,
+        "the run's data segments are in /dev/shm ({data} found)"
+    );
+    crawler.kill().unwrap();
+    crawler.wait().unwrap();
+    let killed = Instant::now();
+    let alive = |k: &u32| {
+        std::fs::read_to_string(format!("/proc/{k}/stat"))
+            .is_ok_and(|s| !s.rsplit_once(") ").is_some_and(|r| r.1.starts_with('Z')))
+    };
+    while kids.iter().any(alive) {
+        assert!(
+            killed.elapsed() < Duration::from_secs(10),
+            "segment processes still running 10 s after the coordinator died"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // Designed to take ~0.1-0.3 s (parent check every 100 ms, peer liveness every 200 ms);
+    // only the 10 s bound above is asserted (no timing assertions in tests).
+    println!(
+        "all segments gone {:?} after the coordinator",
+        killed.elapsed()
+    );
+    for e in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        assert!(
+            !name.starts_with(&prefix),
+            "/dev/shm/{name} is left by run {run}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("crawler-run-{run}")));
+}

@@ -98,6 +98,7 @@ fn run_in(
             strategy: Strategy::from(strategy),
             connect_timeout_ms: CONNECT_TIMEOUT.as_millis() as u64,
             step_timeout_ms: STEP_TIMEOUT.as_millis() as u64,
+            coordinator_pid: std::process::id(),
         };
         let p = dir.join(format!("segment-{}.json", spec.id));
         std::fs::write(&p, serde_json::to_string(&cfg)?)?;

@@ -19,6 +19,9 @@ use super::names::{Kind, RunId, RunIdError};
 use super::wire::{Boundary, IntervalReport, Start, COORDINATOR};
 use crate::local::{LocalSegment, SegmentSpec, StepError};
 
+/// How often a segment checks that its coordinator is alive.
+pub const COORDINATOR_CHECK: Duration = Duration::from_millis(100);
+
 /// Everything a segment process needs, handed over as a JSON file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ProcessConfig {
@@ -34,6 +37,9 @@ pub struct ProcessConfig {
     pub connect_timeout_ms: u64,
     /// How long one step may wait for its inputs.
     pub step_timeout_ms: u64,
+    /// The coordinator's process id: a segment whose parent is no longer this process
+    /// (the coordinator died and the segment was re-parented) stops.
+    pub coordinator_pid: u32,
 }
 
 /// The wait strategy, as written in the config.
@@ -109,6 +115,16 @@ pub enum ProcessError {
     /// The local integration failed.
     #[error(transparent)]
     Step(#[from] StepError),
+    /// The coordinator died (this process was re-parented).
+    #[error("segment {segment}: the coordinator (pid {pid}) is gone; stopping at step {step}")]
+    CoordinatorGone {
+        /// Segment id.
+        segment: usize,
+        /// The coordinator's pid.
+        pid: u32,
+        /// Steps done.
+        step: u64,
+    },
     /// The coordinator did not say start in time.
     #[error("segment {segment}: no start from the coordinator within {waited:?}")]
     NoStart {
@@ -131,8 +147,22 @@ pub fn read_config(path: &Path) -> Result<ProcessConfig, ProcessError> {
     })
 }
 
-/// Run one segment to the end of the run.
+/// Run one segment to the end of the run. When the coordinator died, the segment also
+/// removes what dead nodes of the run left in shared memory (the last one out leaves
+/// nothing).
 pub fn run(cfg: &ProcessConfig) -> Result<(), ProcessError> {
+    let result = run_inner(cfg);
+    // Orphaned (whatever error surfaced first, e.g. a neighbour that stopped first):
+    // nobody else will clean up, so every orphan tries.
+    if result.is_err() && std::os::unix::process::parent_id() != cfg.coordinator_pid {
+        if let Ok(run) = RunId::new(&cfg.run) {
+            let _ = link::cleanup::<ipc::Service>(&run);
+        }
+    }
+    result
+}
+
+fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
     link::init_logging();
     let run = RunId::new(&cfg.run)?;
     let id = cfg.spec.id;
@@ -183,7 +213,18 @@ pub fn run(cfg: &ProcessConfig) -> Result<(), ProcessError> {
     let strategy = WaitStrategy::from(cfg.strategy);
     let deadline = Duration::from_millis(cfg.step_timeout_ms);
     let mut report = IntervalReport::default();
+    let mut last_check = std::time::Instant::now();
     for k in 0..seg.spec().steps() {
+        if last_check.elapsed() > COORDINATOR_CHECK {
+            last_check = std::time::Instant::now();
+            if std::os::unix::process::parent_id() != cfg.coordinator_pid {
+                return Err(ProcessError::CoordinatorGone {
+                    segment: id,
+                    pid: cfg.coordinator_pid,
+                    step: k,
+                });
+            }
+        }
         outbox.publish(&seg.boundary()).map_err(comm)?;
         let inputs = peers.recv_step(k, deadline, strategy).map_err(comm)?;
         let result = seg.step(inputs, &mut report);
