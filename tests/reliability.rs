@@ -37,15 +37,15 @@ fn children(pid: u32) -> Vec<u32> {
     out
 }
 
-#[test]
-fn a_killed_segment_stops_the_run_with_what_was_computed() {
-    let tmp = tempfile::tempdir().unwrap();
+/// `crawler run` of a long chain4_direct (t_end 4000) writing into `tmp/out`, once its
+/// four segment processes are running: the coordinator and the segments' pids.
+fn start_long_run(tmp: &Path, stdio: fn() -> Stdio) -> (std::process::Child, Vec<u32>) {
     let text = read(&repo().join("topologies/chain4_direct.toml"))
         .replace("t_end = 400.0", "t_end = 4000.0");
-    let topo = tmp.path().join("long.toml");
+    let topo = tmp.join("long.toml");
     std::fs::write(&topo, text).unwrap();
-    let out = tmp.path().join("out");
-    let mut crawler = Command::new(env!("CARGO_BIN_EXE_crawler"))
+    let out = tmp.join("out");
+    let crawler = Command::new(env!("CARGO_BIN_EXE_crawler"))
         .args([
             "run",
             topo.to_str().unwrap(),
@@ -53,11 +53,10 @@ fn a_killed_segment_stops_the_run_with_what_was_computed() {
             out.to_str().unwrap(),
             "--quiet",
         ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+        .stdout(stdio())
+        .stderr(stdio())
         .spawn()
         .unwrap();
-    // Wait until the four segment processes run, then let them step a little.
     let start = Instant::now();
     let kids = loop {
         let k = children(crawler.id());
@@ -67,6 +66,15 @@ fn a_killed_segment_stops_the_run_with_what_was_computed() {
         std::thread::sleep(Duration::from_millis(20));
     };
     assert_eq!(kids.len(), 4, "segment processes: {kids:?}");
+    (crawler, kids)
+}
+
+#[test]
+fn a_killed_segment_stops_the_run_with_what_was_computed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let (mut crawler, kids) = start_long_run(tmp.path(), Stdio::piped);
+    // Let the segments step a little.
     std::thread::sleep(Duration::from_millis(700));
     let victim = kids[2];
     let killed = Instant::now();
@@ -216,32 +224,7 @@ fn repeated_distributed_runs_are_byte_identical() {
 #[test]
 fn segments_stop_when_the_coordinator_is_killed() {
     let tmp = tempfile::tempdir().unwrap();
-    let text = read(&repo().join("topologies/chain4_direct.toml"))
-        .replace("t_end = 400.0", "t_end = 4000.0");
-    let topo = tmp.path().join("long.toml");
-    std::fs::write(&topo, text).unwrap();
-    let out = tmp.path().join("out");
-    let mut crawler = Command::new(env!("CARGO_BIN_EXE_crawler"))
-        .args([
-            "run",
-            topo.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    let kids = loop {
-        let k = children(crawler.id());
-        if k.len() == 4 || start.elapsed() > Duration::from_secs(20) {
-            break k;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    assert_eq!(kids.len(), 4, "segment processes: {kids:?}");
+    let (mut crawler, kids) = start_long_run(tmp.path(), Stdio::null);
     std::thread::sleep(Duration::from_millis(500));
     // The run id is in the children's config path: /tmp/crawler-run-<id>/segment-1.json.
     let cmd = std::fs::read_to_string(format!("/proc/{}/cmdline", kids[0])).unwrap();
