@@ -146,16 +146,8 @@ pub struct Boundary {
     pub segment: u64,
     /// `t_k`.
     pub t: f64,
-    /// Position of the head mass `i`.
-    pub x: f64,
-    /// Velocity of the head mass.
-    pub v: f64,
-    /// Voltage `V_i`.
-    pub voltage: f64,
-    /// Position of mass 0 (segment 1 only, else 0).
-    pub x_tail: f64,
-    /// Velocity of mass 0 (segment 1 only, else 0).
-    pub v_tail: f64,
+    /// The owned state at `t_k`.
+    pub state: OwnState,
 }
 
 /// The state a segment owns: head mass, voltage, and (segment 1 only) mass 0.
@@ -546,16 +538,11 @@ impl LocalSegment {
 
     /// The boundary message for the current communication point `t_k`.
     pub fn boundary(&self) -> Boundary {
-        let o = self.own_state();
         Boundary {
             step: self.k,
             segment: self.spec.id as u64,
             t: self.spec.time_of(self.k),
-            x: o.x,
-            v: o.v,
-            voltage: o.voltage,
-            x_tail: o.x_tail,
-            v_tail: o.v_tail,
+            state: self.own_state(),
         }
     }
 
@@ -685,15 +672,15 @@ impl LocalSegment {
         let id = self.spec.id;
         let sources = &self.sources;
         // The boundaries of segment `j` now and one step before (own state for `j = id`).
-        let of = |j: usize| -> (Boundary, Boundary) {
+        let of = |j: usize| -> (OwnState, OwnState) {
             if j == id {
-                (own_now, own_before)
+                (own_now.state, own_before.state)
             } else {
                 let p = sources
                     .iter()
                     .position(|&s| s == j)
                     .expect("every needed segment is a source");
-                (inputs[p], self.previous[p])
+                (inputs[p].state, self.previous[p].state)
             }
         };
         let position = |m: usize| -> (f64, f64) {

@@ -28,7 +28,7 @@ use serde::Serialize;
 
 use segment::ipc::link::{self, Outbox, Peers, WaitStrategy};
 use segment::ipc::{Kind, RunId};
-use segment::local::Boundary;
+use segment::local::{Boundary, OwnState};
 
 /// Every single wait (one message, one connection, the child's exit) is bounded by this.
 pub const WAIT: Duration = Duration::from_secs(5);
@@ -144,11 +144,13 @@ pub fn message(k: u64) -> Boundary {
         step: k,
         segment: k ^ 0xa5a5_a5a5_a5a5_a5a5,
         t: s * 0.01,
-        x: s * 0.5,
-        v: -s,
-        voltage: s * 0.25 + 1.0,
-        x_tail: s * 2.0,
-        v_tail: s * 1e-3,
+        state: OwnState {
+            x: s * 0.5,
+            v: -s,
+            voltage: s * 0.25 + 1.0,
+            x_tail: s * 2.0,
+            v_tail: s * 1e-3,
+        },
     }
 }
 
@@ -157,11 +159,11 @@ fn encode(m: &Boundary) -> [u8; PAYLOAD_BYTES] {
         m.step,
         m.segment,
         m.t.to_bits(),
-        m.x.to_bits(),
-        m.v.to_bits(),
-        m.voltage.to_bits(),
-        m.x_tail.to_bits(),
-        m.v_tail.to_bits(),
+        m.state.x.to_bits(),
+        m.state.v.to_bits(),
+        m.state.voltage.to_bits(),
+        m.state.x_tail.to_bits(),
+        m.state.v_tail.to_bits(),
     ];
     let mut out = [0u8; PAYLOAD_BYTES];
     for (chunk, w) in out.chunks_exact_mut(8).zip(words) {
@@ -176,11 +178,13 @@ fn decode(b: &[u8; PAYLOAD_BYTES]) -> Boundary {
         step: w(0),
         segment: w(1),
         t: f64::from_bits(w(2)),
-        x: f64::from_bits(w(3)),
-        v: f64::from_bits(w(4)),
-        voltage: f64::from_bits(w(5)),
-        x_tail: f64::from_bits(w(6)),
-        v_tail: f64::from_bits(w(7)),
+        state: OwnState {
+            x: f64::from_bits(w(3)),
+            v: f64::from_bits(w(4)),
+            voltage: f64::from_bits(w(5)),
+            x_tail: f64::from_bits(w(6)),
+            v_tail: f64::from_bits(w(7)),
+        },
     }
 }
 
