@@ -1,5 +1,6 @@
-//! Failure paths of the real binary: a segment process killed mid-run, a diverging
-//! solver, and repeated distributed runs. Every wait is bounded.
+//! Failure paths of the real binary: a segment process killed or stopped mid-run, a killed
+//! coordinator, Ctrl-C / SIGTERM, the files of crashed runs, concurrent and repeated runs,
+//! and a diverging solver. Every wait is bounded.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -13,6 +14,13 @@ fn repo() -> PathBuf {
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// `crawler <cmd> <input> --out <out>`, more arguments to follow.
+fn crawler(cmd: &str, input: &Path, out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_crawler"));
+    c.arg(cmd).arg(input).arg("--out").arg(out);
+    c
 }
 
 /// Children of `pid` (scanning /proc/*/stat for the parent pid).
@@ -37,22 +45,42 @@ fn children(pid: u32) -> Vec<u32> {
     out
 }
 
+/// A bundled topology `name` with `t_end` in place of its own, written to `tmp/<file>`.
+fn with_t_end(tmp: &Path, name: &str, t_end: f64, file: &str) -> PathBuf {
+    let original = read(&repo().join(format!("topologies/{name}.toml")));
+    let text: String = original
+        .lines()
+        .map(|l| match l.starts_with("t_end =") {
+            true => format!("t_end = {t_end:?}\n"),
+            false => format!("{l}\n"),
+        })
+        .collect();
+    assert!(
+        text.contains(&format!("t_end = {t_end:?}\n")),
+        "{name}: no `t_end =` line"
+    );
+    let path = tmp.join(file);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 /// `crawler run` of a long chain4_direct (t_end 4000) writing into `tmp/out`, once its
 /// four segment processes are running: the coordinator and the segments' pids.
 fn start_long_run(tmp: &Path, stdio: fn() -> Stdio) -> (std::process::Child, Vec<u32>) {
-    let text = read(&repo().join("topologies/chain4_direct.toml"))
-        .replace("t_end = 400.0", "t_end = 4000.0");
-    let topo = tmp.join("long.toml");
-    std::fs::write(&topo, text).unwrap();
+    start_long_run_with(tmp, stdio, &[])
+}
+
+/// [`start_long_run`] with more arguments for `crawler run`.
+fn start_long_run_with(
+    tmp: &Path,
+    stdio: fn() -> Stdio,
+    extra: &[&str],
+) -> (std::process::Child, Vec<u32>) {
+    let topo = with_t_end(tmp, "chain4_direct", 4000.0, "long.toml");
     let out = tmp.join("out");
-    let crawler = Command::new(env!("CARGO_BIN_EXE_crawler"))
-        .args([
-            "run",
-            topo.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ])
+    let crawler = crawler("run", &topo, &out)
+        .arg("--quiet")
+        .args(extra)
         .stdout(stdio())
         .stderr(stdio())
         .spawn()
@@ -149,15 +177,8 @@ fn a_diverging_run_names_the_time_and_keeps_its_outputs() {
     .unwrap();
     for method in ["coupled", "lockstep"] {
         let out = tmp.path().join(method);
-        let o = Command::new(env!("CARGO_BIN_EXE_crawler"))
-            .args([
-                "simulate",
-                topo.to_str().unwrap(),
-                "--method",
-                method,
-                "--out",
-                out.to_str().unwrap(),
-            ])
+        let o = crawler("simulate", &topo, &out)
+            .args(["--method", method])
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&o.stderr);
@@ -187,23 +208,11 @@ fn a_diverging_run_names_the_time_and_keeps_its_outputs() {
 #[test]
 fn repeated_distributed_runs_are_byte_identical() {
     let tmp = tempfile::tempdir().unwrap();
-    let text = read(&repo().join("topologies/chain4_retrograde.toml"))
-        .replace("t_end = 400.0", "t_end = 20.0");
-    let topo = tmp.path().join("short.toml");
-    std::fs::write(&topo, text).unwrap();
+    let topo = with_t_end(tmp.path(), "chain4_retrograde", 20.0, "short.toml");
     let mut first: Option<(String, String)> = None;
     for k in 0..10 {
         let out = tmp.path().join(format!("o{k}"));
-        let o = Command::new(env!("CARGO_BIN_EXE_crawler"))
-            .args([
-                "run",
-                topo.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--quiet",
-            ])
-            .output()
-            .unwrap();
+        let o = crawler("run", &topo, &out).arg("--quiet").output().unwrap();
         assert_eq!(
             o.status.code(),
             Some(0),
@@ -221,19 +230,371 @@ fn repeated_distributed_runs_are_byte_identical() {
     }
 }
 
+/// The run id of a segment process, from its config path
+/// (`/tmp/crawler-run-<id>/segment-<i>.json`).
+fn run_id_of(segment_pid: u32) -> String {
+    let cmd = std::fs::read_to_string(format!("/proc/{segment_pid}/cmdline")).unwrap();
+    cmd.split('\0')
+        .find_map(|a| a.split("crawler-run-").nth(1))
+        .and_then(|r| r.split('/').next())
+        .expect("a run id in the segment's config path")
+        .to_string()
+}
+
+/// The files of run `run` in /dev/shm.
+fn shm_files(run: &str) -> Vec<String> {
+    let prefix = format!("crawler.{run}.");
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix))
+        .collect()
+}
+
+/// Whether process `pid` exists and is not a zombie.
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .is_ok_and(|s| !s.rsplit_once(") ").is_some_and(|r| r.1.starts_with('Z')))
+}
+
+/// Wait (at most `limit`) for `child` to exit; kill it and fail past the limit.
+fn wait_exit(child: &mut std::process::Child, limit: Duration, what: &str) {
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("{what} did not stop within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Send `signal` (a `kill -<signal>` name) to `pid`.
+fn signal(pid: u32, signal: &str) {
+    assert!(Command::new("kill")
+        .args([&format!("-{signal}"), &pid.to_string()])
+        .status()
+        .unwrap()
+        .success());
+}
+
+/// Wait until process `pid` catches SIGINT and SIGTERM (bits 2 and 15 of `SigCgt` in
+/// /proc/<pid>/status): a signal sent before would kill it with the default action.
+fn wait_for_handlers(pid: u32) {
+    let start = Instant::now();
+    loop {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        let caught = status
+            .lines()
+            .find_map(|l| l.strip_prefix("SigCgt:"))
+            .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+            .unwrap_or(0);
+        let want = (1 << (2 - 1)) | (1 << (15 - 1));
+        if caught & want == want {
+            return;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "process {pid} never installed its SIGINT/SIGTERM handlers"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// After a run stopped early: no segment process left, no shared-memory file of the run.
+fn nothing_left_of(run: &str, kids: &[u32]) {
+    for &k in kids {
+        if let Ok(cmd) = std::fs::read_to_string(format!("/proc/{k}/cmdline")) {
+            assert!(
+                !cmd.contains("--config") || !alive(k),
+                "segment process {k} survived: {cmd}"
+            );
+        }
+    }
+    assert_eq!(shm_files(run), Vec::<String>::new(), "files of run {run}");
+}
+
+#[test]
+fn a_stopped_segment_is_reported_as_a_stall() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut crawler, kids) =
+        start_long_run_with(tmp.path(), Stdio::piped, &["--stall-timeout", "1"]);
+    std::thread::sleep(Duration::from_millis(500));
+    let run = run_id_of(kids[0]);
+    let victim = kids[1];
+    signal(victim, "STOP");
+    wait_exit(&mut crawler, Duration::from_secs(30), "crawler run");
+    let o = crawler.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    println!("{stderr}");
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("stalled")
+            && stderr.contains("stopped (SIGSTOP): segment 2")
+            && stderr.contains(&format!("pid {victim}"))
+            && stderr.contains("at step "),
+        "the stall names the stopped segment, its pid and step: {stderr}"
+    );
+    let s: Value = serde_json::from_str(&read(&tmp.path().join("out/summary.json"))).unwrap();
+    assert_eq!(s["complete"], false);
+    assert!(s["final"]["t"].as_f64().unwrap() > 0.0);
+    assert_eq!(s["distributed"]["stall_timeout_seconds"], 1.0);
+    nothing_left_of(&run, &kids);
+}
+
+/// A sweep whose first point ends at once and whose other points would run for minutes.
+fn slow_sweep(tmp: &Path) -> PathBuf {
+    let base = read(&repo().join("topologies/chain8_direct.toml"));
+    std::fs::write(tmp.join("base.toml"), base).unwrap();
+    let sweep = tmp.join("slow.toml");
+    std::fs::write(
+        &sweep,
+        "base = \"base.toml\"\n[[key]]\nname = \"time.t_end\"\nvalues = [10.0, 1e6, 1e6, 1e6]\n",
+    )
+    .unwrap();
+    sweep
+}
+
+#[test]
+fn interrupts_stop_simulate_run_and_sweep_gracefully() {
+    let tmp = tempfile::tempdir().unwrap();
+    let long = with_t_end(tmp.path(), "chain4_direct", 400000.0, "long.toml");
+    let cases: [(&str, &[&str], &str, i32); 4] = [
+        ("simulate", &["--method", "coupled"], "INT", 130),
+        ("simulate", &["--method", "lockstep"], "TERM", 143),
+        ("run", &["--quiet"], "INT", 130),
+        ("run", &["--quiet"], "TERM", 143),
+    ];
+    for (k, (cmd, extra, sig, code)) in cases.iter().enumerate() {
+        let out = tmp.path().join(format!("o{k}"));
+        let mut child = crawler(cmd, &long, &out)
+            .args(*extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        wait_for_handlers(child.id());
+        let started = Instant::now();
+        while *cmd == "run" && children(child.id()).len() < 4 {
+            assert!(
+                started.elapsed() < Duration::from_secs(20),
+                "{cmd}: no segments"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        // Let it compute something (the outputs must then hold it).
+        std::thread::sleep(Duration::from_millis(1000));
+        let kids = children(child.id());
+        let run = kids.first().map(|&p| run_id_of(p));
+        signal(child.id(), sig);
+        wait_exit(&mut child, Duration::from_secs(30), cmd);
+        let o = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        let what = format!("{cmd} {extra:?} SIG{sig}");
+        assert_eq!(o.status.code(), Some(*code), "{what}: {stderr}");
+        assert!(
+            stderr.contains(&format!("interrupted by SIG{sig}")),
+            "{what}: {stderr}"
+        );
+        let s: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+        assert_eq!(s["complete"], false, "{what}");
+        let t = s["final"]["t"].as_f64().unwrap();
+        assert!(t > 0.0 && t < 400000.0, "{what}: stopped at t = {t}");
+        // The trajectory is flushed up to where the run stopped (sample_every = 0.05).
+        let rows = read(&out.join("trajectory.csv")).lines().count() - 1;
+        assert!(
+            (rows as f64 - t / 0.05).abs() <= 2.0,
+            "{what}: {rows} rows up to t = {t}"
+        );
+        if let Some(run) = run {
+            assert_eq!(kids.len(), 4, "{what}");
+            nothing_left_of(&run, &kids);
+        }
+    }
+
+    // A sweep keeps its finished rows.
+    let sweep = slow_sweep(tmp.path());
+    let out = tmp.path().join("sweep-out");
+    let mut child = crawler("sweep", &sweep, &out)
+        .args(["--jobs", "1", "--quiet"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_handlers(child.id());
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(child.id(), "INT");
+    wait_exit(&mut child, Duration::from_secs(30), "sweep");
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{stderr}");
+    let csv = read(&out.join("sweep.csv"));
+    let status: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap())
+        .collect();
+    assert_eq!(
+        status,
+        ["ok", "interrupted", "skipped", "skipped"],
+        "the finished row is kept, the running one stopped, the rest not run\n{csv}"
+    );
+    let j: Value = serde_json::from_str(&read(&out.join("sweep.json"))).unwrap();
+    assert_eq!(j["complete"], false);
+    assert_eq!(j["interrupted"], "SIGINT");
+}
+
+#[test]
+fn the_files_of_crashed_runs_are_removed_and_live_run_ids_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let short = with_t_end(tmp.path(), "chain4_direct", 20.0, "short.toml");
+    let run_short = |out: &str, extra: &[&str]| {
+        crawler("run", &short, &tmp.path().join(out))
+            .arg("--quiet")
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let run_ok = |out: &str, extra: &[&str]| {
+        let o = run_short(out, extra);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{stderr}");
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    // Crash two runs, one with a fresh id and one with a given id: kill -9 the coordinator
+    // and its segments at once, so nobody cleans up.
+    let given = format!("crash-{}", std::process::id());
+    let mut crashed = Vec::new();
+    for extra in [vec![], vec!["--run-id", given.as_str()]] {
+        let (mut crawler, kids) = start_long_run_with(tmp.path(), Stdio::piped, &extra);
+        std::thread::sleep(Duration::from_millis(300));
+        let run = run_id_of(kids[0]);
+        if extra.is_empty() {
+            // While it is alive its id is refused (exit 2), and nothing of it is touched.
+            let o = run_short("clash", &["--run-id", &run]);
+            let stderr = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{stderr}");
+            assert!(stderr.contains("in use by a live run"), "{stderr}");
+            assert!(!tmp.path().join("clash").exists());
+        } else {
+            assert_eq!(run, given);
+        }
+        let mut all: Vec<String> = kids.iter().map(u32::to_string).collect();
+        all.push(crawler.id().to_string());
+        let killed = Command::new("kill").arg("-9").args(&all).output().unwrap();
+        if !killed.status.success() {
+            // Some process had exited already: say why, from the coordinator's stderr.
+            let o = crawler.wait_with_output().unwrap();
+            panic!(
+                "kill -9 {all:?}: {}; crawler run exited with {}: {}",
+                String::from_utf8_lossy(&killed.stderr),
+                o.status,
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        crawler.wait().unwrap();
+        let start = Instant::now();
+        while kids.iter().any(|&k| alive(k)) {
+            assert!(start.elapsed() < Duration::from_secs(10));
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(
+            shm_files(&run).len() >= 4,
+            "a crashed run leaves its files (else this test shows nothing)"
+        );
+        crashed.push(run);
+    }
+    // The next run with a fresh id removes the dead run's files (and not the given id's
+    // run, which is dead too but has no coordinator pid in its id: it is swept only after
+    // a quiet period, or by a run that reuses the id).
+    let stdout = run_ok("next", &[]);
+    // Concurrent tests' runs sweep too, so this run may find the files already gone; once
+    // it is done they must be.
+    println!("{stdout}");
+    assert_eq!(shm_files(&crashed[0]), Vec::<String>::new());
+    assert!(!std::env::temp_dir()
+        .join(format!("crawler-run-{}", crashed[0]))
+        .exists());
+    // Reusing the crashed run's id: its files are removed first, and the run joins none of
+    // the old services: its outputs equal those of a run under a fresh id.
+    let stdout = run_ok("reused", &["--run-id", &given]);
+    assert!(stdout.contains(&given), "{stdout}");
+    for f in ["trajectory.csv", "events.csv"] {
+        assert!(
+            read(&tmp.path().join("reused").join(f)) == read(&tmp.path().join("next").join(f)),
+            "{f} of the reused id differs from a fresh run"
+        );
+    }
+    assert_eq!(shm_files(&given), Vec::<String>::new());
+}
+
+#[test]
+fn four_concurrent_runs_succeed_with_the_in_process_results() {
+    let tmp = tempfile::tempdir().unwrap();
+    let names = [
+        "chain4_direct",
+        "chain4_direct",
+        "chain4_retrograde",
+        "chain8_antiphase",
+    ];
+    for name in names {
+        with_t_end(tmp.path(), name, 30.0, &format!("{name}.toml"));
+    }
+    let topo = |name: &str| tmp.path().join(format!("{name}.toml"));
+    let runs: Vec<std::process::Child> = names
+        .iter()
+        .enumerate()
+        .map(|(k, name)| {
+            crawler("run", &topo(name), &tmp.path().join(format!("run{k}")))
+                .arg("--quiet")
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for (k, r) in runs.into_iter().enumerate() {
+        let o = r.wait_with_output().unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "run {k}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let files = |dir: &str| {
+        let d = tmp.path().join(dir);
+        (read(&d.join("trajectory.csv")), read(&d.join("events.csv")))
+    };
+    assert!(
+        files("run0") == files("run1"),
+        "the two identical runs differ"
+    );
+    // Correct: each equals the in-process lockstep of its topology, byte for byte.
+    for (k, name) in names.iter().enumerate().skip(1) {
+        let out = tmp.path().join(format!("local{k}"));
+        let o = crawler("simulate", &topo(name), &out)
+            .args(["--method", "lockstep"])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(0));
+        assert!(
+            files(&format!("run{k}")) == files(&format!("local{k}")),
+            "run {k} ({name}) differs from its in-process lockstep"
+        );
+    }
+    let s: Value = serde_json::from_str(&read(&tmp.path().join("run3/summary.json"))).unwrap();
+    assert_eq!(s["segments"], 8);
+    assert_eq!(s["complete"], true);
+}
+
 #[test]
 fn segments_stop_when_the_coordinator_is_killed() {
     let tmp = tempfile::tempdir().unwrap();
     let (mut crawler, kids) = start_long_run(tmp.path(), Stdio::null);
     std::thread::sleep(Duration::from_millis(500));
-    // The run id is in the children's config path: /tmp/crawler-run-<id>/segment-1.json.
-    let cmd = std::fs::read_to_string(format!("/proc/{}/cmdline", kids[0])).unwrap();
-    let run = cmd
-        .split('\0')
-        .find_map(|a| a.split("crawler-run-").nth(1))
-        .and_then(|r| r.split('/').next())
-        .expect("a run id in the segment's config path")
-        .to_string();
+    let run = run_id_of(kids[0]);
     // Shared memory of a live run is owner-only (the 16-byte node-id counter
     // `*.global_mgmt` is iceoryx2's one world-readable file, see IPC-NOTES).
     use std::os::unix::fs::PermissionsExt;

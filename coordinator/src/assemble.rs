@@ -24,7 +24,12 @@ use crate::analysis::{Bin, Direction, Event, Record};
 pub struct Assembler {
     layout: Layout,
     keep_rows: bool,
+    /// Trajectory rows so far (grown as samples arrive, so a long run does not reserve
+    /// its whole trajectory up front).
     rows: Vec<f64>,
+    /// How many rows the run has in all, and their spacing.
+    n_rows: usize,
+    sample_every: f64,
     events: Vec<Event>,
     /// Segment 1's upward switches so far: `(t, interval index k)`.
     seg1_up: Vec<(f64, u64)>,
@@ -50,10 +55,7 @@ impl Assembler {
         let n_rows = (t_end / sample_every * (1.0 + 1e-12)).floor() as usize + 1;
         let mut rows = Vec::new();
         if keep_rows {
-            rows = vec![0.0; n_rows * columns];
-            for s in 0..n_rows {
-                rows[s * columns] = s as f64 * sample_every;
-            }
+            rows = vec![0.0; columns];
             for (i, &v) in v0.iter().enumerate() {
                 rows[1 + 2 * (n + 1) + i] = v;
             }
@@ -66,6 +68,8 @@ impl Assembler {
             layout,
             keep_rows,
             rows,
+            n_rows,
+            sample_every,
             events: Vec::new(),
             seg1_up: Vec::new(),
             bins: vec![bin0],
@@ -132,9 +136,14 @@ impl Assembler {
         if self.keep_rows {
             let columns = 1 + 2 * (n + 1) + n;
             for s in &r.samples[..r.n_samples as usize] {
-                let row = s.index as usize * columns;
-                if row + columns > self.rows.len() {
+                if s.index as usize >= self.n_rows {
                     continue;
+                }
+                let row = s.index as usize * columns;
+                while row + columns > self.rows.len() {
+                    let next = self.rows.len() / columns;
+                    self.rows.push(next as f64 * self.sample_every);
+                    self.rows.extend(std::iter::repeat_n(0.0, columns - 1));
                 }
                 let o = &s.state;
                 self.rows[row + 1 + i] = o.x;

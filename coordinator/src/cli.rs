@@ -46,7 +46,8 @@ enum Command {
 }
 
 /// Parse the command line, run the command, print errors, and return the exit code:
-/// 0 success, 1 the run failed, 2 usage or configuration error.
+/// 0 success, 1 the run failed, 2 usage or configuration error, 130 / 143 interrupted
+/// by SIGINT / SIGTERM (outputs written, marked incomplete).
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -66,7 +67,10 @@ pub fn main() -> ExitCode {
         Err(e) => {
             let code = match &e {
                 CommandError::Config(_) => 2,
-                CommandError::Failed(_) => 1,
+                // A run stopped by Ctrl-C / SIGTERM exits as the shell expects: 128 + signal.
+                CommandError::Failed(_) => {
+                    crate::interrupt::requested().map_or(1, |s| s.exit_code())
+                }
             };
             eprintln!("{}", command::error_chain(e.inner()));
             ExitCode::from(code)

@@ -5,10 +5,15 @@
 //! children's stderr goes to one file each in the run directory, shown when a child fails.
 //! Dropping [`Children`] kills and reaps whatever is still running: no orphan survives the
 //! coordinator's failure paths.
+//!
+//! The children run in a process group of their own, so the Ctrl-C a terminal sends to its
+//! foreground group reaches only the coordinator, which then stops the run gracefully
+//! (see [`crate::interrupt`]) instead of seeing its segments die under it.
 
 use std::ffi::OsString;
 use std::fs::File;
 use std::io;
+use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -46,6 +51,7 @@ impl Children {
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .stderr(File::create(&stderr)?)
+                .process_group(0)
                 .spawn()?;
             c.running.push(Running {
                 id,
@@ -78,6 +84,17 @@ impl Children {
             }
         }
         None
+    }
+
+    /// The children that are still running but stopped (SIGSTOP, or traced), from the state
+    /// letter of `/proc/<pid>/stat` (`T` or `t`): their ids.
+    pub fn stopped(&self) -> Vec<usize> {
+        self.running
+            .iter()
+            .filter(|r| r.status.is_none())
+            .filter(|r| matches!(process_state(r.child.id()), Some('T' | 't')))
+            .map(|r| r.id)
+            .collect()
     }
 
     /// Wait until every child has exited, at most `timeout`; true when all exited.
@@ -125,6 +142,14 @@ impl Drop for Children {
     fn drop(&mut self) {
         self.kill_all();
     }
+}
+
+/// The state letter of a process (`R`, `S`, `T`, ...), from `/proc/<pid>/stat`.
+fn process_state(pid: u32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name is parenthesised and may contain anything: the state follows the
+    // last ')'.
+    stat.rsplit_once(") ")?.1.chars().next()
 }
 
 /// The last `lines` lines of `text`.

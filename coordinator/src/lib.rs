@@ -10,6 +10,7 @@
 //! - [`plot`]: SVG figures of a run or sweep output directory (`crawler plot`).
 //! - [`bench`]: `crawler bench`.
 //! - [`cli`], [`command`]: the command line, one module per subcommand.
+//! - [`interrupt`]: Ctrl-C / SIGTERM as a graceful stop.
 #![warn(missing_docs)]
 
 pub mod analysis;
@@ -17,6 +18,7 @@ pub mod assemble;
 pub mod bench;
 pub mod cli;
 pub mod command;
+pub mod interrupt;
 pub mod launch;
 pub mod output;
 pub mod plot;

@@ -194,11 +194,39 @@ pub struct Sweep {
     pub refine: Option<f64>,
 }
 
+/// How a point ended (the `status` column of sweep.csv).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Integrated to `t_end`.
+    Ok,
+    /// The run failed part-way (the reason says why).
+    Failed,
+    /// Stopped part-way by SIGINT / SIGTERM.
+    Interrupted,
+    /// Not started: the sweep was interrupted first.
+    Skipped,
+}
+
+impl Status {
+    /// The name written to sweep.csv.
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ok => "ok",
+            Status::Failed => "failed",
+            Status::Interrupted => "interrupted",
+            Status::Skipped => "skipped",
+        }
+    }
+}
+
 /// One computed point.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Row {
     /// Values of the keys.
     pub values: Vec<f64>,
+    /// How the point ended.
+    pub status: Status,
     /// Whether the run completed.
     pub complete: bool,
     /// The gait measures (of what was computed).
@@ -402,6 +430,11 @@ impl Sweep {
             Method::Lockstep => lockstep::simulate(&t, false),
         };
         let metrics = r.record.metrics();
+        let status = match (&r.failure, r.interrupted) {
+            (None, _) => Status::Ok,
+            (Some(_), Some(_)) => Status::Interrupted,
+            (Some(_), None) => Status::Failed,
+        };
         let reason = match (&r.failure, metrics.oscillating) {
             (Some(f), _) => Some(f.clone()),
             (None, false) => Some(format!(
@@ -412,6 +445,7 @@ impl Sweep {
         };
         Row {
             values: values.to_vec(),
+            status,
             complete: r.complete(),
             metrics,
             reason,
@@ -420,15 +454,43 @@ impl Sweep {
     }
 
     /// Run every point on the current rayon pool, calling `tick` after each.
+    ///
+    /// After SIGINT / SIGTERM ([`crate::interrupt`]) the points in flight stop where they
+    /// are (status `interrupted`) and the points not yet started are not run (`skipped`);
+    /// the finished rows are kept as they are.
     pub fn run(&self, tick: impl Fn() + Sync) -> Vec<Row> {
         self.points()
             .par_iter()
             .map(|p| {
-                let row = self.run_point(p);
+                let row = match crate::interrupt::requested() {
+                    Some(signal) => self.skipped(p, signal),
+                    None => self.run_point(p),
+                };
                 tick();
                 row
             })
             .collect()
+    }
+
+    /// The row of a point the sweep did not start.
+    fn skipped(&self, values: &[f64], signal: crate::interrupt::Signal) -> Row {
+        let n = self.base.segments;
+        let layout = segment::model::Layout { segments: n };
+        let empty = crate::analysis::Record::from_parts(
+            layout,
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            vec![crate::analysis::Bin::new(n)],
+        );
+        Row {
+            values: values.to_vec(),
+            status: Status::Skipped,
+            complete: false,
+            metrics: empty.metrics(),
+            reason: Some(format!("not run: {}", crate::interrupt::stopped_by(signal))),
+            wall_seconds: 0.0,
+        }
     }
 }
 
@@ -542,7 +604,9 @@ pub fn csv(s: &Sweep, rows: &[Row]) -> String {
             num(&mut out, v);
         }
         let m = &r.metrics;
-        out.push_str(if r.complete { ",ok," } else { ",failed," });
+        out.push(',');
+        out.push_str(r.status.name());
+        out.push(',');
         out.push_str(if m.oscillating { "true" } else { "false" });
         opt(&mut out, m.period);
         opt(&mut out, m.crawl_speed);

@@ -104,7 +104,7 @@ pub fn run(exe: &Path, sizes: &[usize], t_end: f64) -> anyhow::Result<Vec<Point>
             "in-process run failed: {:?}",
             local.failure
         );
-        let (dist, info) = distributed::run(&topo, exe, false, false)?;
+        let (dist, info) = distributed::run(&topo, exe, &distributed::Options::metrics_only())?;
         anyhow::ensure!(
             dist.complete(),
             "distributed run failed: {:?}",

@@ -105,7 +105,7 @@ pub fn run(
             let distributed = match exe {
                 Some(exe) => {
                     let start = Instant::now();
-                    let (d, _) = distributed::run(&t, exe, false, false)?;
+                    let (d, _) = distributed::run(&t, exe, &distributed::Options::metrics_only())?;
                     Some(gait("distributed", &d, start.elapsed().as_secs_f64()))
                 }
                 None => None,

@@ -20,17 +20,49 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Seconds without progress from any segment after which the run is declared stalled
+    /// (the stopped or slowest segments are named and the run stops).
+    #[arg(long, value_name = "SECONDS", default_value_t = run::distributed::STALL_TIMEOUT.as_secs_f64(), value_parser = positive_seconds)]
+    stall_timeout: f64,
+    /// Run id (ASCII letters, digits, '-', '_'; at most 32 bytes) instead of a fresh one:
+    /// it names the run's services and shared-memory files. Refused while a live run uses
+    /// it; files a dead run left under it are removed first.
+    #[arg(long, value_name = "ID", value_parser = run_id)]
+    run_id: Option<segment::ipc::RunId>,
+}
+
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 86_400.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is not a duration in (0, 86400] seconds")),
+        Err(e) => Err(format!("{s:?} is not a number of seconds: {e}")),
+    }
+}
+
+fn run_id(s: &str) -> Result<segment::ipc::RunId, String> {
+    segment::ipc::RunId::new(s).map_err(|e| e.to_string())
 }
 
 /// Validate, spawn the segments, gather their telemetry, write, report.
 pub fn run(args: Args) -> Result<(), CommandError> {
     let topo = topology::load(&args.topology).map_err(config)?;
     run::lockstep::check(&topo).map_err(|e| config(anyhow::anyhow!(e)))?;
+    if let Some(id) = &args.run_id {
+        run::distributed::check_run_id(id).map_err(config)?;
+    }
     let exe = std::env::current_exe()
         .context("cannot find the crawler executable to spawn the segment processes")
         .map_err(failed)?;
-    let progress = !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let (result, info) = run::distributed::run(&topo, &exe, true, progress)
+    crate::interrupt::install()
+        .context("cannot install the Ctrl-C handler")
+        .map_err(failed)?;
+    let opts = run::distributed::Options {
+        keep_trajectory: true,
+        progress: !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        stall_timeout: std::time::Duration::from_secs_f64(args.stall_timeout),
+        run_id: args.run_id,
+    };
+    let (result, info) = run::distributed::run(&topo, &exe, &opts)
         .context("the distributed run could not be set up")
         .map_err(failed)?;
     let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
@@ -39,6 +71,13 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         "{} segment processes, {} waits, run id {}",
         topo.segments, info.wait_strategy, info.run_id
     );
+    if !info.stale_runs_removed.is_empty() {
+        println!(
+            "removed the shared-memory files of {} dead earlier run(s): {}",
+            info.stale_runs_removed.len(),
+            info.stale_runs_removed.join(", ")
+        );
+    }
     summary.distributed = Some(info);
     simulate::finish(&topo, &dir, &summary, &result)
 }

@@ -39,6 +39,9 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     if args.method == Method::Lockstep {
         run::lockstep::check(&topo).map_err(|e| config(anyhow::anyhow!(e)))?;
     }
+    crate::interrupt::install()
+        .context("cannot install the Ctrl-C handler")
+        .map_err(failed)?;
     let result = match args.method {
         Method::Coupled => run::coupled::simulate(&topo, true),
         Method::Lockstep => run::lockstep::simulate(&topo, true),

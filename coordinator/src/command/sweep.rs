@@ -54,10 +54,19 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     if !progress {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
+    crate::interrupt::install()
+        .context("cannot install the Ctrl-C handler")
+        .map_err(failed)?;
     let start = std::time::Instant::now();
     let rows = pool.install(|| s.run(|| bar.inc(1)));
     bar.finish_and_clear();
-    let onset = tol.and_then(|t| pool.install(|| sweep::refine_onset(&s, &rows, t)));
+    // An interrupted sweep keeps its rows but does not refine.
+    let interrupted = crate::interrupt::requested();
+    let onset = match interrupted {
+        None => tol.and_then(|t| pool.install(|| sweep::refine_onset(&s, &rows, t))),
+        Some(_) => None,
+    };
+    let status_count = |st: sweep::Status| rows.iter().filter(|r| r.status == st).count();
     let wall = start.elapsed().as_secs_f64();
     let stem = args
         .file
@@ -78,6 +87,12 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                 "refine_tolerance": tol,
                 "onset": onset,
                 "points": n,
+                "complete": interrupted.is_none(),
+                "interrupted": interrupted.map(|s| s.to_string()),
+                "rows_ok": status_count(sweep::Status::Ok),
+                "rows_failed": status_count(sweep::Status::Failed),
+                "rows_interrupted": status_count(sweep::Status::Interrupted),
+                "rows_skipped": status_count(sweep::Status::Skipped),
                 "wall_seconds": wall,
                 "threads": pool.current_num_threads(),
                 "point_wall_seconds": rows.iter().map(|r| r.wall_seconds).collect::<Vec<_>>(),
@@ -90,7 +105,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         .with_context(|| format!("cannot write the sweep outputs to {}", dir.display()))
         .map_err(failed)?;
     let oscillating = rows.iter().filter(|r| r.metrics.oscillating).count();
-    let failures = rows.iter().filter(|r| !r.complete).count();
+    let failures = status_count(sweep::Status::Failed);
     println!(
         "{}: {n} points ({} keys, {:?}), {oscillating} oscillating, {failures} failed, {:.2} s on {} threads",
         s.source,
@@ -108,5 +123,14 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         println!("no transition between oscillating and non-oscillating points to refine");
     }
     println!("wrote {}/{{sweep.csv,sweep.json}}", dir.display());
-    Ok(())
+    match interrupted {
+        None => Ok(()),
+        Some(signal) => Err(failed(anyhow::anyhow!(
+            "{}: {} points finished, {} stopped part-way, {} not run (complete: false in sweep.json)",
+            crate::interrupt::stopped_by(signal),
+            status_count(sweep::Status::Ok) + failures,
+            status_count(sweep::Status::Interrupted),
+            status_count(sweep::Status::Skipped)
+        ))),
+    }
 }

@@ -213,11 +213,13 @@ impl SweepInput {
             let col = |name: &str| status + TAIL.iter().position(|&c| c == name).unwrap_or(0);
             let ok = match f[status] {
                 "ok" => true,
-                "failed" => false,
+                "failed" | "interrupted" | "skipped" => false,
                 other => {
                     return Err(csv.error(
                         line,
-                        format!("column `status`: `{other}`, expected `ok` or `failed`"),
+                        format!(
+                            "column `status`: `{other}`, expected `ok`, `failed`, `interrupted` or `skipped`"
+                        ),
                     ))
                 }
             };

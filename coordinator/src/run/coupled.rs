@@ -9,6 +9,7 @@ use segment::solver::{BandedLu, DenseLu, FixedLu, Flow, LinearSolver, OdeSystem,
 
 use super::RunResult;
 use crate::analysis::Recorder;
+use crate::interrupt;
 use crate::topology::Topology;
 
 /// The chain ODE of a topology (parameters and edges; currents start at zero).
@@ -125,17 +126,30 @@ fn simulate_with<L: LinearSolver>(
     let mut currents = vec![0.0; topo.segments];
     let mut t = 0.0;
     let mut failure = None;
+    let mut interrupted = None;
     let start = Instant::now();
     for end in piece_ends(&topo.stimuli, t_end) {
         currents_at(&topo.stimuli, topo.segments, 0.5 * (t + end), &mut currents);
         chain.set_currents(&currents);
         let res = solver.integrate(&chain, &mut t, &mut y, end, |step| {
             recorder.on_step(step);
-            Flow::Continue
+            match interrupt::requested() {
+                None => Flow::Continue,
+                Some(_) => Flow::Stop,
+            }
         });
-        if let Err(e) = res {
-            failure = Some(format!("the coupled solver failed: {e}"));
-            break;
+        match res {
+            Err(e) => {
+                failure = Some(format!("the coupled solver failed: {e}"));
+                break;
+            }
+            Ok(Flow::Stop) => {
+                let signal = interrupt::requested().expect("only an interrupt stops");
+                failure = Some(format!("{} at t = {t}", interrupt::stopped_by(signal)));
+                interrupted = Some(signal);
+                break;
+            }
+            Ok(Flow::Continue) => {}
         }
     }
     RunResult {
@@ -147,6 +161,7 @@ fn simulate_with<L: LinearSolver>(
         stats: solver.stats(),
         wall_seconds: start.elapsed().as_secs_f64(),
         failure,
+        interrupted,
     }
 }
 

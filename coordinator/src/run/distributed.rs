@@ -6,6 +6,17 @@
 //! in-process lockstep — which is why both give byte-identical outputs. It waits only in
 //! bounded slices, watches its children, and after the run removes what iceoryx2 left in
 //! shared memory.
+//!
+//! How a run ends early, and what it reports (the outputs hold every step that every
+//! segment completed, marked `complete: false`):
+//! - a segment process dies: named with its pid, exit status and the step it reached;
+//! - no segment reports progress for [`Options::stall_timeout`]: the stopped (`SIGSTOP`)
+//!   segments, or else the ones furthest behind, are named; the segments' own input
+//!   deadline is longer ([`segment_step_timeout`]), so the coordinator speaks first;
+//! - SIGINT / SIGTERM ([`crate::interrupt`]): stopped where it is.
+//!
+//! Before it starts, a run removes the files of dead earlier runs
+//! ([`segment::ipc::stale::sweep`]); a given run id that a live run is using is refused.
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -16,20 +27,89 @@ use serde::Serialize;
 
 use segment::ipc::link::{self, Inbox, Outbox, WaitStrategy};
 use segment::ipc::process::{ProcessConfig, Strategy};
+use segment::ipc::stale::{self, RunState};
 use segment::ipc::wire::{IntervalReport, Start, COORDINATOR};
 use segment::ipc::{Kind, RunId};
 
-use super::{lockstep, RunResult};
+use super::lockstep::{self, Stopped};
+use super::RunResult;
 use crate::assemble::Assembler;
+use crate::interrupt;
 use crate::launch::Children;
 use crate::topology::Topology;
 
 /// How long the segments may take to connect.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
-/// How long one step may wait for its inputs (rides out scheduling hiccups).
-pub const STEP_TIMEOUT: Duration = Duration::from_secs(20);
-/// How long the coordinator waits without any telemetry before giving up.
-pub const SILENCE_TIMEOUT: Duration = Duration::from_secs(60);
+/// The default of [`Options::stall_timeout`]: generous, since a shared machine stalls a
+/// process for 100 ms now and then, and a run on a loaded laptop for seconds.
+pub const STALL_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// How long a segment waits for its inputs before it gives up by itself: twice the
+/// coordinator's stall deadline plus 5 s, so that the coordinator, which can name the
+/// stalled segment, always notices first.
+pub fn segment_step_timeout(stall: Duration) -> Duration {
+    2 * stall + Duration::from_secs(5)
+}
+
+/// How a distributed run is carried out.
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// Record the trajectory (false: events and metrics only).
+    pub keep_trajectory: bool,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+    /// How long no segment may report progress before the run is declared stalled.
+    pub stall_timeout: Duration,
+    /// The run id (default: a fresh [`RunId::unique`]). A given id that a live run uses is
+    /// refused; a dead run's files under it are removed first.
+    pub run_id: Option<RunId>,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            keep_trajectory: true,
+            progress: false,
+            stall_timeout: STALL_TIMEOUT,
+            run_id: None,
+        }
+    }
+}
+
+impl Options {
+    /// Events and metrics only, no trajectory (benchmarks).
+    pub fn metrics_only() -> Self {
+        Options {
+            keep_trajectory: false,
+            ..Default::default()
+        }
+    }
+}
+
+/// Why a run id cannot be used now.
+#[derive(Debug, thiserror::Error)]
+#[error("run id {run} is in use by a live run (nodes: {})", nodes.join(", "))]
+pub struct RunIdInUse {
+    /// The id.
+    pub run: RunId,
+    /// Its live nodes.
+    pub nodes: Vec<String>,
+}
+
+/// Refuse `run` if a live run uses it.
+pub fn check_run_id(run: &RunId) -> Result<(), RunIdInUse> {
+    match stale::state::<ipc::Service>(run) {
+        Ok(RunState::Live(nodes)) => Err(RunIdInUse {
+            run: run.clone(),
+            nodes,
+        }),
+        Ok(RunState::Dead) => Ok(()),
+        Err(e) => Err(RunIdInUse {
+            run: run.clone(),
+            nodes: vec![e.to_string()],
+        }),
+    }
+}
 
 /// What a distributed run reports beyond the common summary.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -44,6 +124,11 @@ pub struct DistributedInfo {
     pub leftovers: Vec<String>,
     /// Seconds from the start signal to the last telemetry report.
     pub stepping_seconds: f64,
+    /// The stall deadline in seconds.
+    pub stall_timeout_seconds: f64,
+    /// Dead earlier runs whose files this run removed before it started (with the files
+    /// of a dead run under its own, given, id, if any).
+    pub stale_runs_removed: Vec<String>,
 }
 
 /// The segments that need segment `i`'s boundary (index `i - 1`).
@@ -59,31 +144,46 @@ fn receivers(configs: &[segment::local::SegmentSpec]) -> Vec<Vec<u32>> {
 }
 
 /// Run `topo` with one process per segment, spawning `exe segment --config FILE`.
-/// `progress` draws a progress bar on stderr.
 pub fn run(
     topo: &Topology,
     exe: &Path,
-    keep_trajectory: bool,
-    progress: bool,
+    opts: &Options,
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
     link::init_logging();
-    let run = RunId::unique();
-    let dir = std::env::temp_dir().join(format!("crawler-run-{}", run.as_str()));
+    let run = opts.run_id.clone().unwrap_or_else(RunId::unique);
+    let mut removed = Vec::new();
+    if opts.run_id.is_some() {
+        check_run_id(&run)?;
+        if !link::leftovers(&run).is_empty() {
+            stale::remove::<ipc::Service>(&run)?;
+            removed.push(run.as_str().to_string());
+        }
+    }
+    removed.extend(
+        stale::sweep::<ipc::Service>(&run)
+            .iter()
+            .map(|r| r.as_str().to_string()),
+    );
+    remove_dead_run_dirs();
+    let dir = run_dir(&run);
     std::fs::create_dir_all(&dir)?;
-    let result = run_in(topo, exe, keep_trajectory, progress, &run, &dir);
+    let result = run_in(topo, exe, opts, &run, &dir);
     let _ = std::fs::remove_dir_all(&dir);
-    result
+    result.map(|(r, mut info)| {
+        info.stale_runs_removed = removed;
+        (r, info)
+    })
 }
 
 fn run_in(
     topo: &Topology,
     exe: &Path,
-    keep_trajectory: bool,
-    progress: bool,
+    opts: &Options,
     run: &RunId,
     dir: &Path,
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
     let start = Instant::now();
+    let stall = opts.stall_timeout;
     let n = topo.segments;
     let specs = lockstep::specs(topo);
     let steps = specs[0].steps();
@@ -97,7 +197,7 @@ fn run_in(
             receivers,
             strategy: Strategy::from(strategy),
             connect_timeout_ms: CONNECT_TIMEOUT.as_millis() as u64,
-            step_timeout_ms: STEP_TIMEOUT.as_millis() as u64,
+            step_timeout_ms: segment_step_timeout(stall).as_millis() as u64,
             coordinator_pid: std::process::id(),
         };
         let p = dir.join(format!("segment-{}.json", spec.id));
@@ -120,33 +220,21 @@ fn run_in(
         ]
     })?;
     let pids = children.pids();
-    // Start barrier: every telemetry publisher present and connected to our subscriber
-    // (a subscriber that has not connected when its buffer fills loses data).
-    let began = Instant::now();
-    for inbox in &inboxes {
-        while inbox.publishers() == 0 {
-            if let Some((id, status, stderr)) = children.failed() {
-                anyhow::bail!(
-                    "segment process {id} exited with {status} before the start: {stderr}"
-                );
-            }
-            if began.elapsed() > CONNECT_TIMEOUT {
-                anyhow::bail!(
-                    "segment {} did not connect within {} s",
-                    inbox.source(),
-                    CONNECT_TIMEOUT.as_secs()
-                );
-            }
-            std::thread::sleep(Duration::from_millis(1));
+    let interrupted_at_start = match start_barrier(&inboxes, &starter, &mut children) {
+        Ok(signal) => signal,
+        Err(e) => {
+            // Nothing was computed: stop the segments and leave no files behind.
+            children.kill_all();
+            drop(starter);
+            drop(inboxes);
+            drop(node);
+            let _ = link::cleanup::<ipc::Service>(run);
+            return Err(e);
         }
-        inbox.connect()?;
-    }
-    // A message reaches only subscribers that exist when it is sent: wait for all of them.
-    starter.wait_for_subscribers(n, CONNECT_TIMEOUT)?;
-    starter.publish(&Start { step: 0 })?;
+    };
     let stepping = Instant::now();
 
-    let bar = progress.then(|| {
+    let bar = opts.progress.then(|| {
         let b = indicatif::ProgressBar::new(steps);
         b.set_style(
             indicatif::ProgressStyle::with_template(
@@ -161,12 +249,20 @@ fn run_in(
         &topo.v0,
         topo.time.t_end,
         topo.time.sample_every,
-        keep_trajectory,
+        opts.keep_trajectory,
     );
     let mut received = vec![0u64; n];
     let mut failure: Option<String> = None;
+    let mut interrupted = None;
+    if let Some(signal) = interrupted_at_start {
+        failure = Some(format!(
+            "{} before the segments started",
+            interrupt::stopped_by(signal)
+        ));
+        interrupted = Some(signal);
+    }
     let mut last_news = Instant::now();
-    'collect: while received.iter().any(|&r| r < steps) {
+    'collect: while failure.is_none() && received.iter().any(|&r| r < steps) {
         let mut news = false;
         for (k, inbox) in inboxes.iter().enumerate() {
             while let Some(report) = inbox.try_recv()? {
@@ -215,11 +311,20 @@ fn run_in(
             ));
             break 'collect;
         }
-        if last_news.elapsed() > SILENCE_TIMEOUT {
+        if let Some(signal) = interrupt::requested() {
             failure = Some(format!(
-                "no telemetry for {} s (steps received per segment: {received:?})",
-                SILENCE_TIMEOUT.as_secs()
+                "{} after {} of {steps} steps (t = {})",
+                interrupt::stopped_by(signal),
+                asm.completed_steps(),
+                specs[0].time_of(asm.completed_steps())
             ));
+            interrupted = Some(signal);
+            break 'collect;
+        }
+        if last_news.elapsed() > stall {
+            failure = Some(stalled(&children, &pids, &received, stall, |k| {
+                specs[0].time_of(k)
+            }));
             break 'collect;
         }
         if !news {
@@ -256,7 +361,10 @@ fn run_in(
         topo,
         "distributed",
         asm,
-        failure,
+        Stopped {
+            failure,
+            interrupted,
+        },
         start.elapsed().as_secs_f64(),
     );
     Ok((
@@ -267,8 +375,109 @@ fn run_in(
             pids,
             leftovers,
             stepping_seconds,
+            stall_timeout_seconds: stall.as_secs_f64(),
+            stale_runs_removed: Vec::new(),
         },
     ))
+}
+
+/// The start barrier: every telemetry publisher present and connected to our subscriber
+/// (a subscriber that has not connected when its buffer fills loses data), every segment
+/// subscribed to the start signal, then start. `Some(signal)` when interrupted first.
+fn start_barrier(
+    inboxes: &[Inbox<ipc::Service, IntervalReport>],
+    starter: &Outbox<ipc::Service, Start>,
+    children: &mut Children,
+) -> anyhow::Result<Option<interrupt::Signal>> {
+    let began = Instant::now();
+    for inbox in inboxes {
+        while inbox.publishers() == 0 {
+            if let Some((id, status, stderr)) = children.failed() {
+                anyhow::bail!(
+                    "segment process {id} exited with {status} before the start: {stderr}"
+                );
+            }
+            if let Some(signal) = interrupt::requested() {
+                return Ok(Some(signal));
+            }
+            if began.elapsed() > CONNECT_TIMEOUT {
+                anyhow::bail!(
+                    "segment {} did not connect within {} s",
+                    inbox.source(),
+                    CONNECT_TIMEOUT.as_secs()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        inbox.connect()?;
+    }
+    // A message reaches only subscribers that exist when it is sent: wait for all of them.
+    starter.wait_for_subscribers(inboxes.len(), CONNECT_TIMEOUT)?;
+    if let Some(signal) = interrupt::requested() {
+        return Ok(Some(signal));
+    }
+    starter.publish(&Start { step: 0 })?;
+    Ok(None)
+}
+
+/// The directory of a run's segment configs and stderr files.
+fn run_dir(run: &RunId) -> PathBuf {
+    std::env::temp_dir().join(format!("crawler-run-{}", run.as_str()))
+}
+
+/// Remove the run directories that coordinators killed before their clean-up left behind
+/// (those of [`RunId::unique`] ids whose coordinator process is gone).
+fn remove_dead_run_dirs() {
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(id) = name.strip_prefix("crawler-run-") else {
+            continue;
+        };
+        let pid = RunId::new(id).ok().and_then(|r| r.coordinator_pid());
+        if pid.is_some_and(|pid| !Path::new(&format!("/proc/{pid}")).exists()) {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
+/// The report of a stalled run: the stopped segments (SIGSTOP), or else the ones that
+/// completed the fewest steps, with pid, step and time.
+fn stalled(
+    children: &Children,
+    pids: &[u32],
+    received: &[u64],
+    stall: Duration,
+    time_of: impl Fn(u64) -> f64,
+) -> String {
+    let stopped = children.stopped();
+    let (culprits, why) = if stopped.is_empty() {
+        let least = received.iter().copied().min().unwrap_or(0);
+        let behind = (1..=received.len())
+            .filter(|&id| received[id - 1] == least)
+            .collect();
+        (behind, "furthest behind")
+    } else {
+        (stopped, "stopped (SIGSTOP)")
+    };
+    let named: Vec<String> = culprits
+        .iter()
+        .map(|&id| {
+            format!(
+                "segment {id} (pid {}) at step {} (t = {})",
+                pids[id - 1],
+                received[id - 1],
+                time_of(received[id - 1])
+            )
+        })
+        .collect();
+    format!(
+        "the run stalled: no segment reported progress for {} s; {why}: {}",
+        stall.as_secs_f64(),
+        named.join(", ")
+    )
 }
 
 /// Cores available to this process.

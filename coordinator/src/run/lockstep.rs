@@ -10,6 +10,7 @@ use segment::local::{Boundary, IntervalReport, LocalSegment, SegmentSpec, MAX_SA
 
 use super::RunResult;
 use crate::assemble::Assembler;
+use crate::interrupt::{self, Signal};
 use crate::topology::Topology;
 
 /// Why a topology cannot run in the lockstep scheme (a configuration error), if it cannot.
@@ -71,7 +72,14 @@ pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
     let mut inputs: Vec<Boundary> = Vec::new();
     let mut report = IntervalReport::default();
     let mut failure = None;
+    let mut interrupted = None;
     'run: for _ in 0..steps {
+        if let Some(signal) = interrupt::requested() {
+            let t = segments[0].spec().time_of(asm.completed_steps());
+            failure = Some(format!("{} at t = {t}", interrupt::stopped_by(signal)));
+            interrupted = Some(signal);
+            break 'run;
+        }
         for seg in segments.iter_mut() {
             inputs.clear();
             inputs.extend(seg.sources().iter().map(|&j| bounds[j - 1]));
@@ -90,9 +98,21 @@ pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
         topo,
         "lockstep",
         asm,
-        failure,
+        Stopped {
+            failure,
+            interrupted,
+        },
         start.elapsed().as_secs_f64(),
     )
+}
+
+/// Why a lockstep run ended before `t_end` (both `None`: it completed).
+#[derive(Clone, Debug, Default)]
+pub struct Stopped {
+    /// What went wrong, or that it was interrupted.
+    pub failure: Option<String>,
+    /// The signal that interrupted it.
+    pub interrupted: Option<Signal>,
 }
 
 /// The run result of an assembled lockstep run (in-process or distributed).
@@ -100,7 +120,7 @@ pub fn finish(
     topo: &Topology,
     method: &'static str,
     asm: Assembler,
-    failure: Option<String>,
+    stopped: Stopped,
     wall_seconds: f64,
 ) -> RunResult {
     let spec = &specs(topo)[0];
@@ -120,6 +140,7 @@ pub fn finish(
         state,
         stats,
         wall_seconds,
-        failure,
+        failure: stopped.failure,
+        interrupted: stopped.interrupted,
     }
 }

@@ -13,6 +13,7 @@ pub mod lockstep;
 use segment::solver::Stats;
 
 use crate::analysis::Record;
+use crate::interrupt::Signal;
 
 /// What a runner hands back, complete or not.
 #[derive(Clone, Debug)]
@@ -33,6 +34,8 @@ pub struct RunResult {
     pub wall_seconds: f64,
     /// Why the run stopped before `t_end`; `None` when it completed.
     pub failure: Option<String>,
+    /// The signal that stopped the run, when it was interrupted (then `failure` says so).
+    pub interrupted: Option<Signal>,
 }
 
 impl RunResult {

@@ -434,7 +434,9 @@ pub fn leftovers(run: &RunId) -> Vec<PathBuf> {
     found
 }
 
-fn collect_prefixed(dir: &Path, prefix: &str, depth: usize, found: &mut Vec<PathBuf>) {
+/// The entries of `dir` (and of its subdirectories, `depth` levels down) whose name starts
+/// with `prefix`.
+pub(super) fn collect_prefixed(dir: &Path, prefix: &str, depth: usize, found: &mut Vec<PathBuf>) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
     };
@@ -507,29 +509,79 @@ where
         return Err(LinkCreateError::NotADataKind { segment: me, kind });
     }
     let name = names::service(run, kind, owner);
-    let factory = node
-        .service_builder(&name)
-        .publish_subscribe::<T>()
-        .max_publishers(1)
-        .max_subscribers(MAX_RECEIVERS)
-        .max_nodes(MAX_RECEIVERS + 4)
-        .subscriber_max_buffer_size(if kind == Kind::Telemetry {
-            TELEMETRY_BUFFER
-        } else {
-            BUFFER
-        })
-        .history_size(BUFFER)
-        .subscriber_max_borrowed_samples(2)
-        // Telemetry is lossless (backpressure); boundary messages of a lockstep never
-        // pile up beyond two per source.
-        .enable_safe_overflow(kind != Kind::Telemetry)
-        .open_or_create()
-        .map_err(|source| LinkCreateError::DataService {
-            segment: me,
-            service: name.to_string(),
-            source,
-        })?;
+    let factory = retry_transient(
+        || {
+            node.service_builder(&name)
+                .publish_subscribe::<T>()
+                .max_publishers(1)
+                .max_subscribers(MAX_RECEIVERS)
+                .max_nodes(MAX_RECEIVERS + 4)
+                .subscriber_max_buffer_size(if kind == Kind::Telemetry {
+                    TELEMETRY_BUFFER
+                } else {
+                    BUFFER
+                })
+                .history_size(BUFFER)
+                .subscriber_max_borrowed_samples(2)
+                // Telemetry is lossless (backpressure); boundary messages of a lockstep never
+                // pile up beyond two per source.
+                .enable_safe_overflow(kind != Kind::Telemetry)
+                .open_or_create()
+        },
+        |e| {
+            use iceoryx2::service::builder::publish_subscribe::{
+                PublishSubscribeCreateError as C, PublishSubscribeOpenError as O,
+            };
+            use PublishSubscribeOpenOrCreateError as E;
+            matches!(
+                e,
+                E::SystemInFlux
+                    | E::PublishSubscribeOpenError(
+                        O::HangsInCreation
+                            | O::DoesNotExist
+                            | O::IsMarkedForDestruction
+                            | O::ServiceInCorruptedState
+                            | O::InternalFailure
+                            | O::Interrupt
+                    )
+                    | E::PublishSubscribeCreateError(
+                        C::IsBeingCreatedByAnotherInstance
+                            | C::HangsInCreation
+                            | C::AlreadyExists
+                            | C::ServiceInCorruptedState
+                            | C::InternalFailure
+                            | C::Interrupt
+                    )
+            )
+        },
+    )
+    .map_err(|source| LinkCreateError::DataService {
+        segment: me,
+        service: name.to_string(),
+        source,
+    })?;
     Ok((name, factory))
+}
+
+/// How long opening a service retries failures that another process's concurrent creation
+/// or removal of the same service can cause (iceoryx2 reports e.g. `HangsInCreation` when
+/// the creator is descheduled mid-creation, which happens on a loaded 2-core machine).
+pub const OPEN_RETRY: Duration = Duration::from_secs(5);
+
+/// `open()` until it succeeds, fails for good, or [`OPEN_RETRY`] has passed.
+fn retry_transient<R, E>(
+    mut open: impl FnMut() -> Result<R, E>,
+    transient: impl Fn(&E) -> bool,
+) -> Result<R, E> {
+    let start = Instant::now();
+    loop {
+        match open() {
+            Err(e) if transient(&e) && start.elapsed() < OPEN_RETRY => {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            result => return result,
+        }
+    }
 }
 
 /// Opens (or creates) the wake-up event service of segment `owner`.
@@ -540,18 +592,43 @@ fn open_wake<S: Service>(
     me: u32,
 ) -> Result<(ServiceName, event::PortFactory<S>), LinkCreateError> {
     let name = names::service(run, Kind::Wake, owner);
-    let factory = node
-        .service_builder(&name)
-        .event()
-        .max_notifiers(MAX_WAKE_NOTIFIERS)
-        .max_listeners(MAX_WAKE_LISTENERS)
-        .max_nodes(MAX_WAKE_NOTIFIERS + 4)
-        .open_or_create()
-        .map_err(|source| LinkCreateError::WakeService {
-            segment: me,
-            service: name.to_string(),
-            source,
-        })?;
+    let factory = retry_transient(
+        || {
+            node.service_builder(&name)
+                .event()
+                .max_notifiers(MAX_WAKE_NOTIFIERS)
+                .max_listeners(MAX_WAKE_LISTENERS)
+                .max_nodes(MAX_WAKE_NOTIFIERS + 4)
+                .open_or_create()
+        },
+        |e| {
+            use iceoryx2::service::builder::event::{EventCreateError as C, EventOpenError as O};
+            use EventOpenOrCreateError as E;
+            matches!(
+                e,
+                E::SystemInFlux
+                    | E::EventOpenError(
+                        O::HangsInCreation
+                            | O::DoesNotExist
+                            | O::ServiceInCorruptedState
+                            | O::InternalFailure
+                            | O::Interrupt
+                    )
+                    | E::EventCreateError(
+                        C::IsBeingCreatedByAnotherInstance
+                            | C::AlreadyExists
+                            | C::ServiceInCorruptedState
+                            | C::InternalFailure
+                            | C::Interrupt
+                    )
+            )
+        },
+    )
+    .map_err(|source| LinkCreateError::WakeService {
+        segment: me,
+        service: name.to_string(),
+        source,
+    })?;
     Ok((name, factory))
 }
 

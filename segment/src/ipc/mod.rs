@@ -40,11 +40,13 @@
 //! - [`baseline`]: the bare neighbour lockstep used to benchmark the transport.
 //! - [`wire`]: the segment-to-segment and telemetry messages.
 //! - [`process`]: the segment process (config, connection barrier, step loop).
+//! - [`stale`]: the files of crashed earlier runs: liveness of a run, sweeping the dead.
 
 pub mod baseline;
 pub mod link;
 pub mod names;
 pub mod process;
+pub mod stale;
 pub mod wire;
 
 pub use link::{Inbox, LinkCreateError, LinkError, Outbox, Peers, Stepped, WaitStrategy, Waker};

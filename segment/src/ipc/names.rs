@@ -91,6 +91,19 @@ impl RunId {
         Self(format!("{:x}-{micros:x}-{count:x}", std::process::id()))
     }
 
+    /// The process id of the coordinator that made this id with [`RunId::unique`]: the first
+    /// of three `-`-separated hex fields (`None` for an id of another shape).
+    pub fn coordinator_pid(&self) -> Option<u32> {
+        let fields: Vec<&str> = self.0.split('-').collect();
+        let hex = |f: &str| !f.is_empty() && f.bytes().all(|b| b.is_ascii_hexdigit());
+        match fields.as_slice() {
+            [pid, time, count] if hex(pid) && hex(time) && hex(count) => {
+                u32::from_str_radix(pid, 16).ok()
+            }
+            _ => None,
+        }
+    }
+
     /// The id as a string.
     pub fn as_str(&self) -> &str {
         &self.0
@@ -201,6 +214,14 @@ mod tests {
         assert_ne!(a, b);
         assert_eq!(RunId::new(a.as_str()).as_ref(), Ok(&a));
         assert!(a.as_str().len() <= MAX_RUN_ID_LEN);
+        assert_eq!(a.coordinator_pid(), Some(std::process::id()));
+        for other in ["r1", "stale-test", "1-2", "1-2-3-4", "g-1-1", "1--1"] {
+            assert_eq!(
+                RunId::new(other).unwrap().coordinator_pid(),
+                None,
+                "{other}"
+            );
+        }
     }
 
     #[test]
