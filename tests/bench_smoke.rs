@@ -1,11 +1,12 @@
-//! Smoke tests of `crawler bench`: the output has every key of INTERFACE.md and the
-//! statistics are consistent. No timing thresholds.
+//! Smoke tests of `crawler bench`: the output has every key of INTERFACE.md and
+//! BENCHMARKS.md and the statistics are consistent. No timing thresholds, and no
+//! assertion that the soak is flat (a benchmark, not a test).
 
 use std::path::Path;
 use std::process::Command;
 use std::sync::Mutex;
 
-/// The latency benchmark spins on both cores: never run two at once.
+/// The latency benchmark spins on both cores: never run two at once (nor a soak beside it).
 static SERIAL: Mutex<()> = Mutex::new(());
 
 const TRANSPORTS: [&str; 4] = [
@@ -61,5 +62,168 @@ fn latency_run_checks_and_counts() {
         assert_eq!(s.round_trips, 200);
         assert_eq!(s.warmup, 20);
         assert!(0.0 < s.min_us && s.min_us <= s.p50_us && s.p999_us <= s.max_us);
+    }
+}
+
+/// Top-level keys of `crawler bench soak --json` (BENCHMARKS.md, "Soak").
+const SOAK_KEYS: [&str; 27] = [
+    "bench",
+    "machine",
+    "load_average_start",
+    "load_average_end",
+    "topology",
+    "segments",
+    "steps",
+    "h",
+    "t_end",
+    "sample_every",
+    "sample_ms",
+    "warmup_seconds",
+    "samples_total",
+    "samples",
+    "window_seconds",
+    "wall_seconds",
+    "stepping_seconds",
+    "steps_per_s",
+    "wait_strategy",
+    "run_id",
+    "complete",
+    "processes",
+    "shm",
+    "recording",
+    "rss_flat",
+    "fds_flat",
+    "shm_flat",
+];
+
+/// Numeric keys of each entry of `processes`.
+const SOAK_PROCESS_NUMBERS: [&str; 13] = [
+    "pid",
+    "samples",
+    "rss_start_kib",
+    "rss_end_kib",
+    "rss_max_kib",
+    "rss_peak_kib",
+    "rss_slope_kib_per_million_steps",
+    "expected_growth_kib",
+    "shmem_growth_kib",
+    "unexplained_growth_kib",
+    "fds_start",
+    "fds_end",
+    "fds_max",
+];
+
+#[test]
+fn bench_soak_json_samples_every_process() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let out = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args([
+            "bench",
+            "soak",
+            "--steps",
+            "20000",
+            "--sample-ms",
+            "100",
+            "--json",
+        ])
+        .output()
+        .expect("crawler runs");
+    assert!(
+        out.status.success(),
+        "crawler bench soak failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    for key in SOAK_KEYS {
+        assert!(!v[key].is_null(), "{key} missing in {v}");
+    }
+    assert_eq!(v["bench"], "soak");
+    assert_eq!(v["segments"], 8);
+    assert_eq!(v["steps"], 20000);
+    assert_eq!(v["complete"], true);
+    let num = |v: &serde_json::Value, k: &str| {
+        let x = v[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{k} missing or not a number in {v}"));
+        assert!(x.is_finite(), "{k} = {x}");
+        x
+    };
+    for k in [
+        "h",
+        "t_end",
+        "sample_every",
+        "warmup_seconds",
+        "wall_seconds",
+        "stepping_seconds",
+        "steps_per_s",
+    ] {
+        assert!(num(&v, k) > 0.0, "{k}");
+    }
+    assert!((num(&v, "t_end") / num(&v, "h") - 20000.0).abs() < 1e-6);
+    assert!(num(&v, "samples") >= 2.0);
+    for k in ["load_average_start", "load_average_end", "window_seconds"] {
+        assert!(v[k].as_array().is_some_and(|a| !a.is_empty()), "{k}");
+    }
+    let procs = v["processes"].as_array().expect("processes");
+    assert_eq!(procs.len(), 9, "the coordinator and 8 segments");
+    assert_eq!(procs[0]["name"], "coordinator");
+    for (i, p) in procs.iter().enumerate().skip(1) {
+        assert_eq!(p["name"], format!("segment {i}"));
+    }
+    for p in procs {
+        for k in SOAK_PROCESS_NUMBERS {
+            num(p, k);
+        }
+        assert!(
+            num(p, "rss_start_kib") > 0.0 && num(p, "fds_start") > 0.0,
+            "{p}"
+        );
+        assert!(num(p, "rss_max_kib") >= num(p, "rss_end_kib"), "{p}");
+        assert!(
+            p["rss_flat"].is_boolean() && p["fds_flat"].is_boolean(),
+            "{p}"
+        );
+        for part in ["anon", "file", "shmem"] {
+            let pair = p["rss_split_kib"][part].as_array().expect("[start, end]");
+            assert_eq!(pair.len(), 2, "{p}");
+            assert!(pair.iter().all(|x| x.as_u64().is_some()), "{p}");
+        }
+    }
+    let shm = &v["shm"];
+    assert_eq!(
+        shm["prefix"],
+        format!("crawler.{}.", v["run_id"].as_str().unwrap())
+    );
+    for k in [
+        "files_start",
+        "files_end",
+        "files_max",
+        "bytes_start",
+        "bytes_end",
+        "bytes_max",
+        "files_after_exit",
+    ] {
+        num(shm, k);
+    }
+    assert!(
+        num(shm, "files_start") > 0.0,
+        "the run's shared memory is seen"
+    );
+    let rec = &v["recording"];
+    for k in [
+        "trajectory_rows",
+        "trajectory_bytes",
+        "events",
+        "events_bytes",
+        "periods",
+        "trajectory_memory_bytes",
+        "expected_growth_kib",
+        "expected_growth_kib_per_million_steps",
+    ] {
+        num(rec, k);
+    }
+    assert!(num(rec, "trajectory_rows") <= 2001.0);
+    for k in ["rss_flat", "fds_flat", "shm_flat"] {
+        assert!(v[k].is_boolean(), "{k}");
     }
 }

@@ -6,11 +6,14 @@
 //! - [`wave`]: the gait of every bundled chain across coupling gains, coupled and
 //!   distributed.
 //! - [`latency`]: round-trip latency of iceoryx2 (spin, blocking), Unix datagram and TCP.
+//! - [`soak`]: a million-step distributed chain of 8, RSS, open files and shared memory of
+//!   every process sampled from outside (not part of [`all`]: it takes minutes).
 
 pub mod all;
 pub mod latency;
 pub mod lockstep;
 pub mod scaling;
+pub mod soak;
 pub mod solver;
 pub mod wave;
 

@@ -1,5 +1,4 @@
-//! `crawler bench solver|scaling|lockstep|latency [--json]`: benchmarks (more kinds arrive with the distributed
-//! runner).
+//! `crawler bench solver|scaling|lockstep|wave|latency|soak|all [--json]`: benchmarks.
 
 use std::path::PathBuf;
 
@@ -23,6 +22,9 @@ pub enum Kind {
     /// Round-trip latency of a 64-byte message to a child process: iceoryx2 busy-poll,
     /// iceoryx2 blocking, Unix datagram, TCP loopback.
     Latency,
+    /// A long distributed chain of 8 (1e6 steps by default) with RSS, open files and
+    /// shared memory of every process sampled from outside.
+    Soak,
 }
 
 /// Arguments of `crawler bench`.
@@ -73,6 +75,12 @@ pub struct Args {
     /// warm-up round trips come first).
     #[arg(long)]
     round_trips: Option<usize>,
+    /// Communication steps of `soak`.
+    #[arg(long, default_value_t = bench::soak::DEFAULT_STEPS)]
+    steps: u64,
+    /// Milliseconds between the samples of `soak`.
+    #[arg(long, default_value_t = 1000)]
+    sample_ms: u64,
 }
 
 /// Run and print.
@@ -292,6 +300,24 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                         s.round_trips
                     );
                 }
+            }
+            Ok(())
+        }
+        Kind::Soak => {
+            if args.steps == 0 || args.sample_ms == 0 {
+                return Err(config(anyhow::anyhow!(
+                    "bench soak needs --steps >= 1 and --sample-ms >= 1"
+                )));
+            }
+            let exe = std::env::current_exe().map_err(|e| super::failed(anyhow::Error::new(e)))?;
+            let r = bench::soak::run(&exe, args.steps, args.sample_ms).map_err(super::failed)?;
+            if args.json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&r).expect("plain data serialises")
+                );
+            } else {
+                print!("{}", bench::soak::table(&r));
             }
             Ok(())
         }
