@@ -40,8 +40,15 @@ pub struct Assembler {
     waiting: Vec<IntervalReport>,
     /// Owned states at `t_(k+1)` until all segments have reported step `k`.
     ends: BTreeMap<u64, Vec<Option<OwnState>>>,
-    /// `x_com, v_com` at every communication point `t_k`, and `t_k`.
-    com: Vec<(f64, f64, f64)>,
+    /// `(t_k, x_com, v_com)` at the last two communication points formed, `k = com_len - 2`
+    /// (index 0) and `com_len - 1` (index 1; at the start point 0 = rest). A switch of
+    /// segment 1 in interval `k` needs points `k` and `k + 1`, and it is taken in before
+    /// point `k + 2` can exist, so memory stays flat however long the run.
+    com: [(f64, f64, f64); 2],
+    /// Communication points formed so far (point 0 is the initial state).
+    com_len: u64,
+    /// `x_com` at each of `seg1_up`, once its interval's end point is formed.
+    seg1_x: Vec<Option<f64>>,
     last: Vec<Option<IntervalReport>>,
 }
 
@@ -76,7 +83,9 @@ impl Assembler {
             seg1_done: None,
             waiting: Vec::new(),
             ends: BTreeMap::new(),
-            com: vec![(0.0, 0.0, 0.0)],
+            com: [(0.0, 0.0, 0.0); 2],
+            com_len: 1,
+            seg1_x: Vec::new(),
             last: vec![None; n],
         }
     }
@@ -123,6 +132,9 @@ impl Assembler {
             });
             if i == 1 && direction == Direction::Up {
                 self.seg1_up.push((e.t, r.step));
+                // Interval `step` ends at point `step + 1`: formed already, or later.
+                let x = (self.com_len > r.step + 1).then(|| self.x_com_at(e.t, r.step));
+                self.seg1_x.push(x);
                 self.bins.push(Bin::new(n));
             }
         }
@@ -174,15 +186,25 @@ impl Assembler {
             let m = (n + 1) as f64;
             // Steps complete in order: a segment reports step k only after its
             // neighbours' step-k messages, so step k completes before step k + 1.
-            debug_assert_eq!(self.com.len() as u64, r.step + 1);
-            self.com.push((r.t1, sx / m, sv / m));
+            debug_assert_eq!(self.com_len, r.step + 1);
+            self.com = [self.com[1], (r.t1, sx / m, sv / m)];
+            self.com_len += 1;
+            // Segment 1's switches in interval `step` waited for this point.
+            for j in (0..self.seg1_up.len()).rev() {
+                let (t, k) = self.seg1_up[j];
+                if k != r.step || self.seg1_x[j].is_some() {
+                    break;
+                }
+                self.seg1_x[j] = Some(self.x_com_at(t, k));
+            }
         }
     }
 
-    /// `x_com` at `t` inside interval `k` (cubic Hermite on `x_com`, `v_com`).
+    /// `x_com` at `t` inside interval `k` (cubic Hermite on `x_com`, `v_com`); `k + 1` must
+    /// be the last point formed.
     fn x_com_at(&self, t: f64, k: u64) -> f64 {
-        let (t0, x0, v0) = self.com[k as usize];
-        let (t1, x1, v1) = self.com[k as usize + 1];
+        debug_assert_eq!(self.com_len, k + 2);
+        let [(t0, x0, v0), (t1, x1, v1)] = self.com;
         hermite(t, t0, x0, v0, t1, x1, v1)
     }
 
@@ -236,14 +258,15 @@ impl Assembler {
         for w in &waiting {
             self.take(w);
         }
-        let complete = self.com.len() as u64 - 1;
+        let complete = self.com_len - 1;
         let mut events = std::mem::take(&mut self.events);
         events.sort_by(|a, b| a.t.total_cmp(&b.t).then(a.segment.cmp(&b.segment)));
         let seg1_up: Vec<(f64, f64)> = self
             .seg1_up
             .iter()
-            .filter(|&&(_, k)| k < complete)
-            .map(|&(t, k)| (t, self.x_com_at(t, k)))
+            .zip(&self.seg1_x)
+            .filter(|&(&(_, k), _)| k < complete)
+            .map(|(&(t, _), x)| (t, x.expect("the end point of a completed interval")))
             .collect();
         let mut bins = self.bins;
         bins.truncate(seg1_up.len() + 1);

@@ -25,12 +25,12 @@
 //! (`steps / stepping_seconds`) times the seconds since `up`; the RSS slope is the
 //! least-squares line of RSS against it.
 //!
-//! The coordinator's memory grows by design: it keeps `(t_k, x_com, v_com)` of every
-//! communication point (24 bytes a step, for the Hermite interpolation of the centre of
-//! mass at segment 1's switches) and every switch event and period bin; its trajectory
-//! rows are allocated (and touched) once at the start. [`Recording`] gives that expected
-//! growth, computed from the run's own events.csv, and the coordinator is judged on its
-//! growth beyond it. The segment processes hold nothing that grows with the run.
+//! The coordinator's memory grows by design with what it records: every switch event, a
+//! period bin per period of segment 1, and the trajectory rows as their samples arrive
+//! (nothing per communication step: the centre of mass at segment 1's switches is
+//! interpolated as soon as the switch's interval is complete). [`Recording`] gives that
+//! expected growth, computed from the run's own outputs, and the coordinator is judged on
+//! its growth beyond it. The segment processes hold nothing that grows with the run.
 //!
 //! Every process's `RssShmem` also creeps up: a page of the run's shared-memory files
 //! counts once the process first touches it, most likely the telemetry ring's deeper
@@ -174,10 +174,10 @@ pub struct Recording {
     pub events_bytes: u64,
     /// Periods of segment 1 (its upward switches).
     pub periods: u64,
-    /// Bytes of the coordinator's in-memory trajectory, allocated at the start.
+    /// Bytes of the coordinator's in-memory trajectory (grown as samples arrive).
     pub trajectory_memory_bytes: u64,
-    /// Expected growth of the coordinator over the whole stepping phase, KiB:
-    /// communication-point history, events and period bins.
+    /// Expected growth of the coordinator over the whole stepping phase, KiB: trajectory
+    /// rows, events and period bins.
     pub expected_growth_kib: f64,
     /// The same per million steps.
     pub expected_growth_kib_per_million_steps: f64,
@@ -698,9 +698,9 @@ fn rows(path: &Path) -> anyhow::Result<(u64, u64)> {
 }
 
 /// What the coordinator recorded (from the run's files) and the memory growth that
-/// implies: per communication step one `(t, x_com, v_com)` (24 bytes), per switch one
-/// [`Event`], per period of segment 1 one `(t, k)` and one [`Bin`] with its two heap
-/// vectors (counted with 16 bytes of allocator overhead each).
+/// implies: the trajectory rows (doubles), per switch one [`Event`], per period of
+/// segment 1 one `(t, k)`, one `x_com` and one [`Bin`] with its two heap vectors (counted
+/// with 16 bytes of allocator overhead each).
 fn recording(out: &Path, topo: &Topology, steps: u64) -> anyhow::Result<Recording> {
     let (trajectory_rows, trajectory_bytes) = rows(&out.join("trajectory.csv"))?;
     let events_text = std::fs::read_to_string(out.join("events.csv"))?;
@@ -714,9 +714,9 @@ fn recording(out: &Path, topo: &Topology, steps: u64) -> anyhow::Result<Recordin
     let columns = 1 + 2 * (n + 1) + n;
     let rows_alloc = (topo.time.t_end / topo.time.sample_every * (1.0 + 1e-12)).floor() as u64 + 1;
     let bin = std::mem::size_of::<Bin>() + 2 * (8 * n + 16);
-    let bytes = steps as f64 * std::mem::size_of::<(f64, f64, f64)>() as f64
+    let bytes = (rows_alloc * columns as u64 * 8) as f64
         + events as f64 * std::mem::size_of::<Event>() as f64
-        + periods as f64 * (std::mem::size_of::<(f64, u64)>() + bin) as f64;
+        + periods as f64 * (std::mem::size_of::<(f64, u64)>() + 16 + bin) as f64;
     let kib = bytes / 1024.0;
     Ok(Recording {
         trajectory_rows,
@@ -827,15 +827,14 @@ pub fn table(r: &Report) -> String {
     let c = &r.recording;
     let _ = writeln!(
         s,
-        "coordinator recording (grows by design): 24 bytes per step of centre-of-mass history, \
-         {} events, {} periods: {:.0} KiB over the run ({:.0} KiB per million steps); \
-         the {} trajectory rows ({} KiB) are allocated at the start; outputs {} + {} bytes",
+        "coordinator recording (grows by design): {} trajectory rows ({} KiB), {} events, \
+         {} periods: {:.0} KiB over the run ({:.0} KiB per million steps); outputs {} + {} bytes",
+        c.trajectory_rows,
+        c.trajectory_memory_bytes / 1024,
         c.events,
         c.periods,
         c.expected_growth_kib,
         c.expected_growth_kib_per_million_steps,
-        c.trajectory_rows,
-        c.trajectory_memory_bytes / 1024,
         c.trajectory_bytes,
         c.events_bytes
     );
