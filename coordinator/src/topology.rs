@@ -155,6 +155,136 @@ pub struct DimensionalSpec {
     pub groups: Params,
 }
 
+impl Topology {
+    /// Every rule of the file validation that this topology breaks, each naming its item
+    /// (`"edge 2: gain: must be a finite number, found inf"`); empty when it is valid.
+    ///
+    /// A loaded topology is always valid; this re-checks topologies built or changed in
+    /// code (sweep points, benchmark chains, scaled gains) before a runner relies on them.
+    /// It does not re-derive `dimensional`, which only records where the groups came from.
+    pub fn problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if !usable_name(&self.name) {
+            out.push(format!(
+                "name: must be usable as a directory name (non-empty, no '/', '\\', '.' or \
+                 '..'), found {:?}",
+                self.name
+            ));
+        }
+        let mut number = |what: String, x: f64, rule: Rule| {
+            if !rule.holds(x) {
+                out.push(format!(
+                    "{what}: must be {}, found {}",
+                    rule.expected(),
+                    Num(x)
+                ));
+            }
+        };
+        let t = &self.time;
+        number("[time] t_end".into(), t.t_end, Rule::Positive);
+        number("[time] h".into(), t.h, Rule::Positive);
+        number("[time] sample_every".into(), t.sample_every, Rule::Positive);
+        number("[solver] rtol".into(), self.solver.rtol, Rule::OpenUnit);
+        number("[solver] atol".into(), self.solver.atol, Rule::Positive);
+        for (i, p) in self.params.iter().enumerate() {
+            for name in Params::NAMES {
+                let x = p.get(name).unwrap_or(f64::NAN);
+                number(
+                    format!("segment {}: {name}", i + 1),
+                    x,
+                    Rule::of_group(name),
+                );
+            }
+        }
+        for (i, &v) in self.v0.iter().enumerate() {
+            number(format!("segment {}: v0", i + 1), v, Rule::Finite);
+        }
+        for (k, e) in self.edges.iter().enumerate() {
+            number(format!("edge {}: gain", k + 1), e.gain, Rule::Finite);
+        }
+        for (k, s) in self.stimuli.iter().enumerate() {
+            number(
+                format!("stimulus {}: start", k + 1),
+                s.start,
+                Rule::NonNegative,
+            );
+            number(format!("stimulus {}: end", k + 1), s.end, Rule::Finite);
+            number(
+                format!("stimulus {}: current", k + 1),
+                s.current,
+                Rule::Finite,
+            );
+        }
+        if Rule::Positive.holds(t.t_end) && Rule::Positive.holds(t.h) && t.h > t.t_end {
+            out.push(format!(
+                "[time] h: must not exceed t_end (h = {}, t_end = {})",
+                Num(t.h),
+                Num(t.t_end)
+            ));
+        }
+        let n = self.segments;
+        if !(1..=MAX_SEGMENTS).contains(&n) {
+            out.push(format!(
+                "segments: must be a positive integer (at least 1, at most {MAX_SEGMENTS}), \
+                 found {n}"
+            ));
+        }
+        for (what, len) in [("params", self.params.len()), ("v0", self.v0.len())] {
+            if len != n {
+                out.push(format!("{what}: {len} entries for {n} segments"));
+            }
+        }
+        let exists = |id: usize| (1..=n).contains(&id);
+        for (k, e) in self.edges.iter().enumerate() {
+            let k = k + 1;
+            for (end, id) in [("from", e.from), ("to", e.to)] {
+                if !exists(id) {
+                    out.push(format!(
+                        "edge {k}: `{end}`: segment {id} does not exist (segments are 1..={n})"
+                    ));
+                }
+            }
+            if e.from == e.to {
+                out.push(format!(
+                    "edge {k}: from = to = {}: self-edges are not allowed",
+                    e.from
+                ));
+            }
+        }
+        for (k, s) in self.stimuli.iter().enumerate() {
+            let k = k + 1;
+            if !exists(s.segment) {
+                out.push(format!(
+                    "stimulus {k}: segment: segment {} does not exist (segments are 1..={n})",
+                    s.segment
+                ));
+            }
+            if s.start.is_finite() && s.end.is_finite() && s.start >= s.end {
+                out.push(format!(
+                    "stimulus {k}: window [{}, {}) is empty or inverted (start must be < end)",
+                    Num(s.start),
+                    Num(s.end)
+                ));
+            }
+            for (j, o) in self.stimuli[..k - 1].iter().enumerate() {
+                if o.segment == s.segment && s.start < o.end && o.start < s.end {
+                    out.push(format!(
+                        "stimulus {k}: window [{}, {}) on segment {} overlaps stimulus {}'s \
+                         window [{}, {})",
+                        Num(s.start),
+                        Num(s.end),
+                        s.segment,
+                        j + 1,
+                        Num(o.start),
+                        Num(o.end)
+                    ));
+                }
+            }
+        }
+        out
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // Errors
 // ---------------------------------------------------------------------------------------
@@ -320,21 +450,108 @@ fn check(text: &str, source: &str, default_name: &str) -> Result<Topology, Topol
 // Raw types: exactly the schema, nothing checked beyond TOML types
 // ---------------------------------------------------------------------------------------
 
+/// A table of the schema, `T`, read only from a TOML table.
+///
+/// serde's derived struct visitors also accept an array, filling the fields in order, so
+/// without this `time = [400.0, 0.01, 0.05, "zoh"]` would be read as a `[time]` table and
+/// `edge = [[1, 2, "strain", 1.0]]` as an `[[edge]]`. An array is an error here
+/// ("invalid type: sequence, expected the table ..."), located by toml like any other.
+#[derive(Clone, Debug)]
+pub(crate) struct Table<T>(pub(crate) T);
+
+impl<T> std::ops::Deref for Table<T> {
+    type Target = T;
+
+    fn deref(&self) -> &T {
+        &self.0
+    }
+}
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for Table<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Visitor<T>(std::marker::PhantomData<T>);
+
+        impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for Visitor<T> {
+            type Value = T;
+
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a table (`[name]` or `{ key = value, ... }`)")
+            }
+
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<T, A::Error> {
+                T::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+            }
+        }
+
+        deserializer
+            .deserialize_map(Visitor(std::marker::PhantomData))
+            .map(Table)
+    }
+}
+
+/// An array of tables of the schema (`[[edge]]`, ...), read only from a TOML array: a
+/// single `[edge]` table is an error saying that `[[edge]]` was expected.
+#[derive(Clone, Debug)]
+pub(crate) struct Tables<T>(pub(crate) Vec<T>);
+
+impl<T> Default for Tables<T> {
+    fn default() -> Self {
+        Tables(Vec::new())
+    }
+}
+
+impl<T> std::ops::Deref for Tables<T> {
+    type Target = Vec<T>;
+
+    fn deref(&self) -> &Vec<T> {
+        &self.0
+    }
+}
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for Tables<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Visitor<T>(std::marker::PhantomData<T>);
+
+        impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for Visitor<T> {
+            type Value = Vec<T>;
+
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("an array of tables (`[[name]]`, one per item)")
+            }
+
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Vec<T>, A::Error> {
+                let mut out = Vec::new();
+                while let Some(item) = seq.next_element()? {
+                    out.push(item);
+                }
+                Ok(out)
+            }
+        }
+
+        deserializer
+            .deserialize_seq(Visitor(std::marker::PhantomData))
+            .map(Tables)
+    }
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawTopology {
     name: Option<Spanned<String>>,
     segments: Option<Spanned<i64>>,
-    time: Option<RawTime>,
-    params: Option<Spanned<RawParams>>,
-    dimensional: Option<Spanned<RawDimensional>>,
+    time: Option<Table<RawTime>>,
+    params: Option<Spanned<Table<RawParams>>>,
+    dimensional: Option<Spanned<Table<RawDimensional>>>,
     #[serde(default)]
-    segment: Vec<Spanned<RawSegment>>,
+    segment: Tables<Spanned<Table<RawSegment>>>,
     #[serde(default)]
-    edge: Vec<Spanned<RawEdge>>,
+    edge: Tables<Spanned<Table<RawEdge>>>,
     #[serde(default)]
-    stimulus: Vec<Spanned<RawStimulus>>,
-    solver: Option<RawSolver>,
+    stimulus: Tables<Spanned<Table<RawStimulus>>>,
+    solver: Option<Table<RawSolver>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -553,8 +770,9 @@ impl Rule {
     }
 }
 
-/// 1-based line and column (in characters) of byte `offset` of `text`.
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
+/// 1-based line and column (in characters) of byte `offset` of `text` (also used by the
+/// sweep files' messages).
+pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let mut offset = offset.min(text.len());
     while !text.is_char_boundary(offset) {
         offset -= 1;
@@ -681,11 +899,7 @@ impl<'a> Checker<'a> {
             return default.to_string();
         };
         let name = v.get_ref();
-        let bad = name.trim().is_empty()
-            || name == "."
-            || name == ".."
-            || name.contains(['/', '\\', '\0']);
-        if bad {
+        if !usable_name(name) {
             self.report(
                 Some(v.span()),
                 format!(
@@ -757,7 +971,7 @@ impl<'a> Checker<'a> {
     }
 
     /// Convert `[dimensional]`, reporting every bad SI value and every bad derived group.
-    fn dimensional(&mut self, raw: &Spanned<RawDimensional>) -> Option<DimensionalSpec> {
+    fn dimensional(&mut self, raw: &Spanned<Table<RawDimensional>>) -> Option<DimensionalSpec> {
         let values = raw.get_ref().values();
         // `to_groups` stops at the first bad value: record it, patch it with a harmless
         // value and convert again, so that every bad value of the table is reported with
@@ -771,6 +985,43 @@ impl<'a> Checker<'a> {
                         return None;
                     }
                     let mut ok = true;
+                    // Extreme but valid SI values can still over- or underflow the scales
+                    // (m = 1e-300 with k = 1e300 gives t* = 0): say which.
+                    let d = &values;
+                    for (scale, formula, x, unit, inputs) in [
+                        (
+                            "t*",
+                            "sqrt(m / (2 k))",
+                            scales.t_star,
+                            "s",
+                            format!("m = {}, k = {}", Num(d.m), Num(d.k)),
+                        ),
+                        (
+                            "V*",
+                            "100 sqrt(c / (t* alpha))",
+                            scales.v_star,
+                            "V",
+                            format!(
+                                "c = {}, alpha = {}, t* = {}",
+                                Num(d.c),
+                                Num(d.alpha),
+                                Num(scales.t_star)
+                            ),
+                        ),
+                    ] {
+                        if !Rule::Positive.holds(x) {
+                            ok = false;
+                            self.report(
+                                Some(raw.span()),
+                                format!(
+                                    "[dimensional]: the scale {scale} = {formula} = {} {unit} is \
+                                     not a positive finite number ({inputs}): the SI values are \
+                                     too far apart for floating point",
+                                    Num(x)
+                                ),
+                            );
+                        }
+                    }
                     for name in Params::NAMES {
                         let rule = Rule::of_group(name);
                         let x = groups.get(name).unwrap_or(f64::NAN);
@@ -820,8 +1071,8 @@ impl<'a> Checker<'a> {
     fn topology(&mut self, raw: RawTopology, source: &str, default_name: &str) -> Topology {
         let name = self.name(raw.name.as_ref(), default_name);
         let n = self.segments(raw.segments.as_ref());
-        let time = self.time(raw.time.as_ref());
-        let solver = self.solver(raw.solver.as_ref());
+        let time = self.time(raw.time.as_deref());
+        let solver = self.solver(raw.solver.as_deref());
 
         // Base groups: [params] or [dimensional] over the paper's defaults.
         self.exclusive_params(&raw);
@@ -974,6 +1225,12 @@ impl<'a> Checker<'a> {
             dimensional,
         }
     }
+}
+
+/// Whether `name` can be a directory name (the default output directory is
+/// `out/<name>`): non-empty, no path separator or NUL, not `.` or `..`.
+fn usable_name(name: &str) -> bool {
+    !(name.trim().is_empty() || name == "." || name == ".." || name.contains(['/', '\\', '\0']))
 }
 
 /// A number as written in messages: plain decimals for ordinary magnitudes, exponent
@@ -1366,6 +1623,115 @@ atol = 1.0e-9
         let d = load_dimensional(&dir.join("single_dimensional.toml"))
             .unwrap_or_else(|e| panic!("{}", full_message(&e)));
         assert_eq!(Some(d), dimensional.dimensional);
+    }
+
+    /// `problems` finds nothing in a loaded topology and names the item of every rule a
+    /// topology changed in code breaks.
+    #[test]
+    fn problems_recheck_topologies_changed_in_code() {
+        for file in toml_files(&manifest_dir().join("../topologies")) {
+            let t = load(&file).unwrap_or_else(|e| panic!("{}", full_message(&e)));
+            assert_eq!(t.problems(), Vec::<String>::new(), "{}", file.display());
+        }
+        let base = parse(INTERFACE_EXAMPLE, STRING_SOURCE).unwrap_or_else(|e| panic!("{e}"));
+        /// An edit of a valid topology.
+        type Change = fn(&mut Topology);
+        let cases: [(&str, Change); 12] = [
+            (
+                "[time] t_end: must be a positive finite number, found -1",
+                |t| t.time.t_end = -1.0,
+            ),
+            (
+                "[time] h: must not exceed t_end (h = 500, t_end = 400)",
+                |t| t.time.h = 500.0,
+            ),
+            (
+                "[time] sample_every: must be a positive finite number, found NaN",
+                |t| t.time.sample_every = f64::NAN,
+            ),
+            ("[solver] rtol: must be a number in (0, 1), found 1", |t| {
+                t.solver.rtol = 1.0
+            }),
+            (
+                "segment 3: pi_eps: must be a positive finite number, found 0",
+                |t| t.params[2].pi_eps = 0.0,
+            ),
+            ("segment 2: v0: must be a finite number, found inf", |t| {
+                t.v0[1] = f64::INFINITY
+            }),
+            ("edge 1: gain: must be a finite number, found -inf", |t| {
+                t.edges[0].gain = f64::NEG_INFINITY
+            }),
+            (
+                "edge 1: `to`: segment 9 does not exist (segments are 1..=4)",
+                |t| t.edges[0].to = 9,
+            ),
+            ("edge 1: from = to = 2: self-edges are not allowed", |t| {
+                t.edges[0].from = 2
+            }),
+            (
+                "stimulus 2: window [0.25, 1) on segment 1 overlaps stimulus 1's",
+                |t| {
+                    let mut s = t.stimuli[0];
+                    (s.start, s.end) = (0.25, 1.0);
+                    t.stimuli.push(s);
+                },
+            ),
+            ("v0: 3 entries for 4 segments", |t| {
+                t.v0.pop();
+            }),
+            ("name: must be usable as a directory name", |t| {
+                t.name = "a/b".into()
+            }),
+        ];
+        for (want, change) in cases {
+            let mut t = base.clone();
+            change(&mut t);
+            let problems = t.problems();
+            assert!(
+                problems.len() == 1 && problems[0].starts_with(want),
+                "expected one problem starting with {want:?}, found {problems:?}"
+            );
+        }
+        let mut empty = base.clone();
+        (empty.segments, empty.params, empty.v0) = (0, Vec::new(), Vec::new());
+        let problems = empty.problems();
+        assert!(
+            problems
+                .iter()
+                .any(|p| p.starts_with("segments: must be a positive integer")),
+            "{problems:?}"
+        );
+    }
+
+    /// SI values each fine on their own whose scales over- or underflow are reported with
+    /// the scale, not only through the groups it spoils.
+    #[test]
+    fn degenerate_dimensional_scales_are_named() {
+        let text = "[dimensional]
+                    m = 1e-300
+l0 = 0.1
+k = 1e300
+b = 9.4
+f_max = 5
+k_v = 10
+c = 1e-6
+                    alpha = 10
+beta = 0.2
+gamma = 0.2
+eps_f = 2e-4
+nf = 1.5
+";
+        let msg = full_message(&parse_dimensional(text, "tiny.toml").unwrap_err());
+        for want in [
+            "tiny.toml: invalid topology",
+            "line 1, column 1: [dimensional]: the scale t* = sqrt(m / (2 k)) = 0 s is not a \
+             positive finite number (m = 1e-300, k = 1e300)",
+            "the scale V* = 100 sqrt(c / (t* alpha)) = inf V",
+            "the derived group pi_eps must be a positive finite number, found inf",
+        ] {
+            assert!(msg.contains(want), "lacks {want:?}:\n{msg}");
+        }
     }
 
     #[test]
