@@ -15,20 +15,34 @@
 //! [refine]                  # optional (one key): bisect the onset of oscillation
 //! tolerance = 1e-3          # relative width of the final bracket
 //! ```
+//!
+//! [`load`] checks everything before any point runs: the file (strict TOML, unknown keys
+//! are errors), the base topology, each key's name and values, that every value and every
+//! point gives a valid topology, and the size of the sweep ([`MAX_POINTS`]). Every error
+//! names the sweep file and the line or item.
 
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
+use toml::Spanned;
 
 use segment::model::Params;
 
 use crate::analysis::Metrics;
 use crate::run::{coupled, lockstep};
-use crate::topology::{self, Topology, TopologyError};
+use crate::topology::{self, line_col, Table, Tables, Topology, TopologyError};
+
+/// The most points a sweep may have (the product of the value counts for `grid`, the
+/// common count for `zip`). Each point is a whole simulation, so a larger sweep is a typo
+/// (`steps = 1e12`), not a plan; the limit also bounds the memory of the point list.
+pub const MAX_POINTS: usize = 100_000;
 
 /// Why a sweep file could not be used.
+///
+/// Every message names the sweep file and, where the file has one, the line of the
+/// offending item (`[[key]]` table, `base`, `[refine]`).
 #[derive(Debug, Error)]
 pub enum SweepError {
     /// The file could not be read.
@@ -49,20 +63,31 @@ pub enum SweepError {
         #[source]
         source: toml::de::Error,
     },
-    /// The base topology is invalid.
-    #[error("{path}: the base topology is invalid")]
+    /// The base topology cannot be read or is invalid.
+    #[error(
+        "{path}: line {line}: base = {base:?}: the base topology {} is invalid or unreadable",
+        base_path.display()
+    )]
     Base {
         /// The sweep file.
         path: String,
+        /// 1-based line of `base`.
+        line: usize,
+        /// `base` as written.
+        base: String,
+        /// `base` resolved against the sweep file's directory.
+        base_path: PathBuf,
         /// Why.
         #[source]
         source: Box<TopologyError>,
     },
     /// A key or its values are invalid.
-    #[error("{path}: key {index} ({name}): {message}")]
+    #[error("{path}: line {line}: key {index} ({name}): {message}")]
     Key {
         /// The sweep file.
         path: String,
+        /// 1-based line of the key's `[[key]]` table.
+        line: usize,
         /// 1-based key number.
         index: usize,
         /// The key name.
@@ -71,29 +96,31 @@ pub enum SweepError {
         message: String,
     },
     /// The sweep as a whole is invalid.
-    #[error("{path}: {message}")]
+    #[error("{path}: {}{message}", line.map_or(String::new(), |l| format!("line {l}: ")))]
     Invalid {
         /// The sweep file.
         path: String,
-        /// What is wrong.
+        /// 1-based line of the offending item, when there is one.
+        line: Option<usize>,
+        /// What is wrong, naming the item.
         message: String,
     },
 }
 
-#[derive(Debug, Clone, Deserialize, Serialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawSweep {
-    base: String,
+    base: Spanned<String>,
     #[serde(default)]
     mode: Mode,
     #[serde(default)]
     method: Method,
-    #[serde(rename = "key")]
-    keys: Vec<RawKey>,
-    refine: Option<RawRefine>,
+    #[serde(rename = "key", default)]
+    keys: Tables<Spanned<Table<RawKey>>>,
+    refine: Option<Spanned<Table<RawRefine>>>,
 }
 
-#[derive(Debug, Clone, Deserialize, Serialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawKey {
     name: String,
@@ -105,7 +132,7 @@ struct RawKey {
     scale: Scale,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawRefine {
     tolerance: f64,
@@ -251,8 +278,16 @@ fn target(name: &str, base: &Topology) -> Result<Target, String> {
         }
     };
     let index = |s: &str, what: &str, max: usize| -> Result<usize, String> {
-        match s.parse::<usize>() {
-            Ok(i) if (1..=max).contains(&i) => Ok(i),
+        // Digits only: `usize::from_str` would also take "+1".
+        let parsed = s
+            .bytes()
+            .all(|b| b.is_ascii_digit())
+            .then(|| s.parse::<usize>());
+        match parsed {
+            Some(Ok(i)) if (1..=max).contains(&i) => Ok(i),
+            _ if max == 0 => Err(format!(
+                "{what} {s:?} does not exist (the base topology has no {what})"
+            )),
             _ => Err(format!("{what} {s:?} does not exist (1..={max})")),
         }
     };
@@ -275,7 +310,18 @@ fn values(k: &RawKey) -> Result<(Vec<f64>, bool), String> {
         (Some(v), None, None, None) => v.clone(),
         (None, Some(a), Some(b), Some(n)) => {
             if n < 2 {
-                return Err("steps must be at least 2".into());
+                return Err(format!("steps must be at least 2, found {n}"));
+            }
+            if n > MAX_POINTS {
+                return Err(format!(
+                    "steps must be at most {MAX_POINTS} (a sweep has at most {MAX_POINTS} \
+                     points), found {n}"
+                ));
+            }
+            if !(a.is_finite() && b.is_finite()) {
+                return Err(format!(
+                    "from and to must be finite, found from = {a:?}, to = {b:?}"
+                ));
             }
             if log && (a <= 0.0 || b <= 0.0) {
                 return Err("a log range needs from > 0 and to > 0".into());
@@ -294,15 +340,32 @@ fn values(k: &RawKey) -> Result<(Vec<f64>, bool), String> {
         _ => return Err("give either `values = [...]` or `from`, `to` and `steps`".into()),
     };
     if v.is_empty() {
-        return Err("no values".into());
+        return Err("no values (`values = []`)".into());
     }
-    if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
-        return Err(format!("values must be finite, found {bad}"));
+    if v.len() > MAX_POINTS {
+        return Err(format!(
+            "{} values, at most {MAX_POINTS} (a sweep has at most {MAX_POINTS} points)",
+            v.len()
+        ));
+    }
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(format!(
+            "values must be finite, found {:?} (value {})",
+            v[i],
+            i + 1
+        ));
     }
     Ok((v, log))
 }
 
 /// Read and check a sweep file.
+///
+/// Besides the file's own rules, every value of every key must give a valid topology
+/// (a swept `params.pi_eps` must stay positive, a swept `time.h` must not exceed
+/// `t_end`, ...: the rules of [`Topology::problems`]), and so must every point of a sweep
+/// with several keys; with `method = "lockstep"` every point must also be one the
+/// lockstep scheme can run ([`lockstep::check`]). So a sweep that loads never hands a
+/// runner a topology a topology file could not describe.
 pub fn load(path: &Path) -> Result<Sweep, SweepError> {
     let source = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| SweepError::Read {
@@ -313,61 +376,125 @@ pub fn load(path: &Path) -> Result<Sweep, SweepError> {
         path: source.clone(),
         source: e,
     })?;
-    let base_path: PathBuf = path.parent().unwrap_or(Path::new(".")).join(&raw.base);
+    let line = |span: std::ops::Range<usize>| line_col(&text, span.start).0;
+    let base_path: PathBuf = path
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(raw.base.get_ref());
     let base = topology::load(&base_path).map_err(|e| SweepError::Base {
         path: source.clone(),
+        line: line(raw.base.span()),
+        base: raw.base.get_ref().clone(),
+        base_path: base_path.clone(),
         source: Box::new(e),
     })?;
     if raw.keys.is_empty() {
         return Err(SweepError::Invalid {
             path: source,
-            message: "no [[key]] to sweep".into(),
+            line: None,
+            message: "no [[key]] to sweep (add a [[key]] table with `name` and `values`)".into(),
         });
     }
-    let mut keys = Vec::new();
-    for (i, k) in raw.keys.iter().enumerate() {
+    let mut keys: Vec<Key> = Vec::new();
+    let mut lines = Vec::new();
+    for (i, spanned) in raw.keys.iter().enumerate() {
+        let k = spanned.get_ref();
+        let key_line = line(spanned.span());
         let err = |message: String| SweepError::Key {
             path: source.clone(),
+            line: key_line,
             index: i + 1,
             name: k.name.clone(),
             message,
         };
         let target = target(&k.name, &base).map_err(err)?;
+        if let Some(j) = keys.iter().position(|o| o.target == target) {
+            return Err(err(format!(
+                "sets the same value as key {} (line {}); give all its values in one key",
+                j + 1,
+                lines[j]
+            )));
+        }
         let (values, log) = values(k).map_err(err)?;
+        // Each value alone on the base topology: the file rules of what it sets.
+        for (n, &v) in values.iter().enumerate() {
+            let mut t = base.clone();
+            apply(&mut t, &target, v);
+            let problems = t.problems();
+            if !problems.is_empty() {
+                return Err(err(format!(
+                    "value {} ({:?}) gives an invalid topology: {}",
+                    n + 1,
+                    v,
+                    summarize(&problems)
+                )));
+            }
+        }
         keys.push(Key {
             name: k.name.clone(),
             target,
             values,
             log,
         });
+        lines.push(key_line);
     }
-    if raw.mode == Mode::Zip && keys.iter().any(|k| k.values.len() != keys[0].values.len()) {
+    let counts: Vec<usize> = keys.iter().map(|k| k.values.len()).collect();
+    if raw.mode == Mode::Zip && counts.iter().any(|&c| c != counts[0]) {
+        let detail: Vec<String> = keys
+            .iter()
+            .zip(&lines)
+            .map(|(k, l)| format!("{} (line {l}) has {}", k.name, k.values.len()))
+            .collect();
         return Err(SweepError::Invalid {
             path: source,
-            message: "mode = \"zip\" needs the same number of values for every key".into(),
+            line: None,
+            message: format!(
+                "mode = \"zip\" needs the same number of values for every key: {}",
+                detail.join(", ")
+            ),
         });
     }
-    let varied = keys.iter().filter(|k| k.values.len() > 1).count();
-    let refine = match raw.refine {
-        Some(_) if varied != 1 => {
+    let points = match raw.mode {
+        Mode::Zip => Some(counts[0]),
+        Mode::Grid => counts.iter().try_fold(1usize, |p, &c| p.checked_mul(c)),
+    };
+    if points.is_none_or(|p| p > MAX_POINTS) {
+        let shown: Vec<String> = counts.iter().map(usize::to_string).collect();
+        return Err(SweepError::Invalid {
+            path: source,
+            line: None,
+            message: format!(
+                "the grid has {} points, at most {MAX_POINTS} are allowed",
+                shown.join(" x ")
+            ),
+        });
+    }
+    let varied = counts.iter().filter(|&&c| c > 1).count();
+    let refine = match &raw.refine {
+        Some(r) if varied != 1 => {
             return Err(SweepError::Invalid {
                 path: source,
-                message: "[refine] needs exactly one key with more than one value".into(),
-            });
-        }
-        Some(r) if !(r.tolerance > 0.0 && r.tolerance < 1.0) => {
-            return Err(SweepError::Invalid {
-                path: source,
+                line: Some(line(r.span())),
                 message: format!(
-                    "[refine] tolerance must be in (0, 1), found {}",
-                    r.tolerance
+                    "[refine] needs exactly one key with more than one value, the sweep has \
+                     {varied}"
                 ),
             });
         }
-        Some(r) => Some(r.tolerance),
+        Some(r) if !(r.get_ref().tolerance > 0.0 && r.get_ref().tolerance < 1.0) => {
+            return Err(SweepError::Invalid {
+                path: source,
+                line: Some(line(r.span())),
+                message: format!(
+                    "[refine] tolerance must be in (0, 1), found {:?}",
+                    r.get_ref().tolerance
+                ),
+            });
+        }
+        Some(r) => Some(r.get_ref().tolerance),
         None => None,
     };
-    Ok(Sweep {
+    let sweep = Sweep {
         source,
         base_path: base_path.display().to_string(),
         base,
@@ -375,10 +502,60 @@ pub fn load(path: &Path) -> Result<Sweep, SweepError> {
         method: raw.method,
         keys,
         refine,
-    })
+    };
+    sweep.check_points()?;
+    Ok(sweep)
+}
+
+/// The first few problems of a list, joined, with a count of the rest.
+fn summarize(problems: &[String]) -> String {
+    const SHOWN: usize = 3;
+    let mut s = problems[..problems.len().min(SHOWN)].join("; ");
+    if problems.len() > SHOWN {
+        s.push_str(&format!(" (and {} more)", problems.len() - SHOWN));
+    }
+    s
 }
 
 impl Sweep {
+    /// The rules only a combination of keys can break (`time.h` against `time.t_end`,
+    /// `edges.scale` against `edge.<n>.gain`) and, for `method = "lockstep"`, what the
+    /// lockstep scheme needs, checked at every point.
+    fn check_points(&self) -> Result<(), SweepError> {
+        let several = self.keys.len() > 1;
+        if !several && self.method != Method::Lockstep {
+            return Ok(());
+        }
+        for (i, p) in self.points().iter().enumerate() {
+            let t = self.topology_at(p);
+            let mut problems = if several { t.problems() } else { Vec::new() };
+            if self.method == Method::Lockstep {
+                if let Err(e) = lockstep::check(&t) {
+                    problems.push(e);
+                }
+            }
+            if !problems.is_empty() {
+                let at: Vec<String> = self
+                    .keys
+                    .iter()
+                    .zip(p)
+                    .map(|(k, v)| format!("{} = {v:?}", k.name))
+                    .collect();
+                return Err(SweepError::Invalid {
+                    path: self.source.clone(),
+                    line: None,
+                    message: format!(
+                        "point {} ({}) gives an invalid topology: {}",
+                        i + 1,
+                        at.join(", "),
+                        summarize(&problems)
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The index of the only key with more than one value, if there is exactly one.
     pub fn varied_key(&self) -> Option<usize> {
         let v: Vec<usize> = (0..self.keys.len())
