@@ -7,6 +7,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::{latency, lockstep, scaling, solver, wave};
+use crate::topology::Topology;
 
 /// The machine the figures come from.
 #[derive(Debug, Clone, Serialize)]
@@ -63,10 +64,15 @@ pub struct AllReport {
     pub latency: latency::Report,
 }
 
-/// Run every benchmark (`smoke`: a few short runs of each).
-pub fn run(exe: &Path, topologies: &Path, smoke: bool) -> anyhow::Result<AllReport> {
+/// Run every benchmark (`smoke`: a few short runs of each); `chains` are the topologies
+/// of `wave` ([`wave::bundled_chains`], at least one).
+pub fn run(exe: &Path, chains: &[Topology], smoke: bool) -> anyhow::Result<AllReport> {
+    anyhow::ensure!(
+        !chains.is_empty(),
+        "bench all: no chain topology for `wave`"
+    );
     let p = segment::model::Params::PAPER_FIG2;
-    let mut solver = solver::run(&p, 2.0, &segment::solver::RODAS4, 1e-6, 1e-9, !smoke);
+    let mut solver = solver::run(&p, 2.0, &segment::solver::RODAS4, 1e-6, 1e-9, !smoke)?;
     solver.chains = solver::chains(if smoke { &[8] } else { &[8, 64] });
     let scaling = if smoke {
         scaling::run(&[1, 4], 20000.0, 20.0)
@@ -78,11 +84,10 @@ pub fn run(exe: &Path, topologies: &Path, smoke: bool) -> anyhow::Result<AllRepo
     } else {
         lockstep::run(exe, &[1, 2, 4, 8, 16], 100.0)?
     };
-    let chains = wave::bundled_chains(topologies)?;
     let wave = if smoke {
         wave::run(&chains[..1], &[1.0], Some(100.0), Some(exe))?
     } else {
-        wave::run(&chains, &[0.8, 1.0, 1.2], None, Some(exe))?
+        wave::run(chains, &[0.8, 1.0, 1.2], None, Some(exe))?
     };
     let latency = if smoke {
         latency::run(exe, 200, 20)?

@@ -90,11 +90,18 @@ pub fn bare_line(
     Ok(steps as f64 / slowest)
 }
 
-/// Measure every size in `sizes` over `t_end` (steps = t_end / 0.01).
+/// Measure every size in `sizes` over `t_end` (steps = t_end / 0.01); every chain must
+/// be a valid topology (sizes in `1..=MAX_SEGMENTS`, `t_end >= 0.01`).
 pub fn run(exe: &Path, sizes: &[usize], t_end: f64) -> anyhow::Result<Vec<Point>> {
     let mut out = Vec::new();
     for &n in sizes {
         let topo = super::scaling::chain(n, Some(20000.0), t_end);
+        let problems = topo.problems();
+        anyhow::ensure!(
+            problems.is_empty(),
+            "bench lockstep: a chain of {n} segments over t_end {t_end}: {}",
+            problems.join("; ")
+        );
         let steps = lockstep::specs(&topo)[0].steps();
         let start = Instant::now();
         let local = lockstep::simulate(&topo, false);

@@ -40,7 +40,8 @@ pub struct Point {
 }
 
 /// A chain of `n` segments with the wave coupling of gain `g` (none when `None`),
-/// started from alternating voltages +-2.
+/// started from alternating voltages +-2. It is valid ([`Topology::problems`]) for `n` in
+/// `1..=MAX_SEGMENTS`, a finite gain and `t_end >= 0.01` (the default step `h`).
 pub fn chain(n: usize, gain: Option<f64>, t_end: f64) -> Topology {
     let edge = |from, to, gain| Edge {
         from,
@@ -95,7 +96,8 @@ fn measure(family: &'static str, topo: &Topology) -> Point {
     }
 }
 
-/// Run both families for every size in `sizes` over `t_end`.
+/// Run both families for every size in `sizes` over `t_end`; every [`chain`] must be
+/// valid (the command checks them first).
 pub fn run(sizes: &[usize], gain: f64, t_end: f64) -> Vec<Point> {
     let mut out = Vec::new();
     for &n in sizes {

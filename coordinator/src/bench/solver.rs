@@ -2,10 +2,13 @@
 //! `t in [0, 100]`: median wall time of one solve, cost counters, and the max state
 //! error at `t = 100` against the project's own tight-tolerance solution.
 
+use anyhow::Context as _;
 use serde::Serialize;
 
 use segment::model::{Chain, Params};
-use segment::solver::{FixedLu, Flow, OdeSystem, Options, Rodas, Stats, Tableau, RODAS4, RODAS5P};
+use segment::solver::{
+    FixedLu, Flow, OdeSystem, Options, Rodas, SolveError, Stats, Tableau, RODAS4, RODAS5P,
+};
 
 use super::{median, time_runs};
 
@@ -15,14 +18,24 @@ pub const T_END: f64 = 100.0;
 pub const REFERENCE: (f64, f64) = (1e-11, 1e-14);
 
 /// The paper case solved once: final state and counters.
+///
+/// # Panics
+/// If the solver fails, which it does not for the paper's groups (the criterion benches
+/// call this); [`try_solve`] reports the failure instead.
 pub fn solve_paper(params: &Params, v0: f64, opts: Options) -> (Vec<f64>, Stats) {
+    try_solve(params, v0, opts).expect("the paper case integrates")
+}
+
+/// One segment with `params` from `V(0) = v0` over `[0, T_END]`: final state and counters,
+/// or why the solver stopped (a `--topology` whose groups or initial voltage it cannot
+/// integrate).
+pub fn try_solve(params: &Params, v0: f64, opts: Options) -> Result<(Vec<f64>, Stats), SolveError> {
     let chain = Chain::new(vec![*params], Vec::new());
     let mut y = chain.layout().initial_state(&[v0]);
     let mut s = Rodas::new(chain.dim(), opts, FixedLu::<5>::default());
     let mut t = 0.0;
-    s.integrate(&chain, &mut t, &mut y, T_END, |_| Flow::Continue)
-        .expect("the paper case integrates");
-    (y, s.stats())
+    s.integrate(&chain, &mut t, &mut y, T_END, |_| Flow::Continue)?;
+    Ok((y, s.stats()))
 }
 
 /// One measured configuration.
@@ -76,18 +89,24 @@ fn measure(
     atol: f64,
     reference: &[f64],
     min_seconds: f64,
-) -> Point {
+) -> anyhow::Result<Point> {
     let opts = Options {
         rtol,
         atol,
         method,
         ..Options::default()
     };
-    let (y, stats) = solve_paper(params, v0, opts);
+    let (y, stats) = try_solve(params, v0, opts).with_context(|| {
+        format!(
+            "the solver failed at rtol {rtol:e}, atol {atol:e} ({})",
+            method.name
+        )
+    })?;
+    // The same deterministic solve as above, so it succeeds again.
     let times = time_runs(5, min_seconds, || {
-        std::hint::black_box(solve_paper(params, v0, opts));
+        let _ = std::hint::black_box(try_solve(params, v0, opts));
     });
-    Point {
+    Ok(Point {
         method: method.name,
         rtol,
         atol,
@@ -102,11 +121,13 @@ fn measure(
             .zip(reference)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max),
-    }
+    })
 }
 
 /// Run the benchmark at the given tolerances and method (the topology's), plus a
-/// work-precision sweep when `sweep` is set.
+/// work-precision sweep when `sweep` is set. Fails when the solver cannot integrate the
+/// given groups and initial voltage (a valid topology can still be one it cannot, e.g.
+/// `v0 = 1e300`, whose cube overflows).
 pub fn run(
     params: &Params,
     v0: f64,
@@ -114,24 +135,29 @@ pub fn run(
     rtol: f64,
     atol: f64,
     sweep: bool,
-) -> Report {
+) -> anyhow::Result<Report> {
     let ref_opts = Options {
         rtol: REFERENCE.0,
         atol: REFERENCE.1,
         ..Options::default()
     };
-    let (reference, ref_stats) = solve_paper(params, v0, ref_opts);
-    let main = measure(params, v0, method, rtol, atol, &reference, 1.0);
+    let (reference, ref_stats) = try_solve(params, v0, ref_opts).with_context(|| {
+        format!(
+            "the reference solve (rtol {:e}, atol {:e}) failed",
+            REFERENCE.0, REFERENCE.1
+        )
+    })?;
+    let main = measure(params, v0, method, rtol, atol, &reference, 1.0)?;
     let mut work_precision = Vec::new();
     if sweep {
         for m in [&RODAS4, &RODAS5P] {
             for k in 4..=8 {
                 let rtol = 10f64.powi(-k);
-                work_precision.push(measure(params, v0, m, rtol, rtol * 1e-3, &reference, 0.3));
+                work_precision.push(measure(params, v0, m, rtol, rtol * 1e-3, &reference, 0.3)?);
             }
         }
     }
-    Report {
+    Ok(Report {
         bench: "solver",
         problem: "paper Fig. 2 case (single segment, V(0) = 2), t in [0, 100]",
         main,
@@ -149,7 +175,7 @@ pub fn run(
         },
         work_precision,
         chains: Vec::new(),
-    }
+    })
 }
 
 /// The coupled solver on a chain of `n` segments (the travelling-wave coupling of

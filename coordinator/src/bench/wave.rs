@@ -5,6 +5,7 @@
 use std::path::Path;
 use std::time::Instant;
 
+use anyhow::Context as _;
 use serde::Serialize;
 
 use crate::run::{coupled, distributed};
@@ -65,11 +66,16 @@ fn gait(method: &'static str, r: &crate::run::RunResult, wall: f64) -> Gait {
     }
 }
 
-/// The bundled chain topologies (more than one segment) in `dir`, sorted by name.
+/// The bundled chain topologies (more than one segment) in `dir`, sorted by name; an
+/// error names the directory or the file, and a directory without any chain is one.
 pub fn bundled_chains(dir: &Path) -> anyhow::Result<Vec<Topology>> {
     let mut out = Vec::new();
-    for e in std::fs::read_dir(dir)? {
-        let p = e?.path();
+    let entries = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot list the topologies directory {}", dir.display()))?;
+    for e in entries {
+        let p = e
+            .with_context(|| format!("cannot list the topologies directory {}", dir.display()))?
+            .path();
         if p.extension().is_some_and(|x| x == "toml") {
             let t = topology::load(&p)?;
             if t.segments > 1 {
@@ -77,12 +83,49 @@ pub fn bundled_chains(dir: &Path) -> anyhow::Result<Vec<Topology>> {
             }
         }
     }
+    anyhow::ensure!(
+        !out.is_empty(),
+        "{}: no chain topology (a *.toml file with segments > 1) to measure",
+        dir.display()
+    );
     out.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(out)
 }
 
+/// `base` with every edge gain scaled by `gain` and, when given, the end time `t_end`.
+pub fn variant(base: &Topology, gain: f64, t_end: Option<f64>) -> Topology {
+    let mut t = base.clone();
+    for e in &mut t.edges {
+        e.gain *= gain;
+    }
+    if let Some(te) = t_end {
+        t.time.t_end = te;
+    }
+    t
+}
+
+/// Check that every variant [`run`] would measure is a valid topology (a gain factor of
+/// NaN, or one that overflows a gain, or a `t_end` below the step `h`, is not), before
+/// anything runs.
+pub fn check(topologies: &[Topology], gains: &[f64], t_end: Option<f64>) -> anyhow::Result<()> {
+    anyhow::ensure!(!gains.is_empty(), "no gain factor to measure");
+    for base in topologies {
+        for &g in gains {
+            let problems = variant(base, g, t_end).problems();
+            anyhow::ensure!(
+                problems.is_empty(),
+                "{} at gain factor {g:?}{}: {}",
+                base.source,
+                t_end.map_or(String::new(), |t| format!(" and t_end {t:?}")),
+                problems.join("; ")
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Measure every topology at every factor; `t_end` overrides the topologies' end time;
-/// `exe` (the crawler binary) enables the distributed measurement.
+/// `exe` (the crawler binary) enables the distributed measurement. [`check`] them first.
 pub fn run(
     topologies: &[Topology],
     gains: &[f64],
@@ -92,13 +135,7 @@ pub fn run(
     let mut out = Vec::new();
     for base in topologies {
         for &g in gains {
-            let mut t = base.clone();
-            for e in &mut t.edges {
-                e.gain *= g;
-            }
-            if let Some(te) = t_end {
-                t.time.t_end = te;
-            }
+            let t = variant(base, g, t_end);
             let start = Instant::now();
             let c = coupled::simulate(&t, false);
             let coupled = gait("coupled", &c, start.elapsed().as_secs_f64());

@@ -1,10 +1,18 @@
 //! `crawler bench solver|scaling|lockstep|wave|latency|soak|all [--json]`: benchmarks.
+//!
+//! Every value of the command line is checked before anything runs (chain sizes, end
+//! time, gains, round trips, soak steps, the output directory, the topologies of `wave`
+//! and `all`): a bad one is a configuration error (exit code 2) naming the flag.
 
 use std::path::PathBuf;
 
-use super::{config, CommandError};
+use super::{check_out_dir, config, CommandError};
 use crate::bench;
-use crate::topology;
+use crate::topology::{self, MAX_SEGMENTS};
+
+/// The most measured round trips per transport of `latency` (the samples are kept in
+/// memory: 80 MB at this limit).
+pub const MAX_ROUND_TRIPS: usize = 10_000_000;
 
 /// Which benchmark.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -43,14 +51,15 @@ pub struct Args {
     /// Also sweep the tolerances of both Rosenbrock methods (work-precision table).
     #[arg(long)]
     sweep: bool,
-    /// Chain sizes (default 1,4,16,64,256 for `scaling`, 1,2,4,8,16 for `lockstep`).
+    /// Chain sizes, each 1 to 4096 (default 1,4,16,64,256 for `scaling`, 1,2,4,8,16 for
+    /// `lockstep`).
     #[arg(long, value_delimiter = ',')]
     sizes: Option<Vec<usize>>,
     /// Neighbour strain gain of the `wave` family of `scaling`.
     #[arg(long, default_value_t = 20000.0, allow_negative_numbers = true)]
     gain: f64,
-    /// Integrated time (default 100 for `scaling`, 20 for `lockstep`, the topologies' own
-    /// for `wave`).
+    /// Integrated time, positive and at least the step h = 0.01 (default 100 for
+    /// `scaling`, 20 for `lockstep`, the topologies' own for `wave`).
     #[arg(long)]
     t_end: Option<f64>,
     /// Chain sizes for `solver` (e.g. 8,64).
@@ -71,8 +80,8 @@ pub struct Args {
     /// Short runs (CI smoke mode) for `all`.
     #[arg(long)]
     smoke: bool,
-    /// Measured round trips per transport of `latency` (default 20000; a tenth as many
-    /// warm-up round trips come first).
+    /// Measured round trips per transport of `latency`, 1 to 10000000 (default 20000; a
+    /// tenth as many warm-up round trips come first).
     #[arg(long)]
     round_trips: Option<usize>,
     /// Communication steps of `soak`.
@@ -83,8 +92,77 @@ pub struct Args {
     sample_ms: u64,
 }
 
+/// A configuration error naming the flag.
+fn bad(flag: &str, message: String) -> CommandError {
+    config(anyhow::anyhow!("{flag}: {message}"))
+}
+
+impl Args {
+    /// The checks of every flag's own domain (whatever the kind: a bad value is an error
+    /// even where it would be ignored).
+    fn check(&self) -> Result<(), CommandError> {
+        for (flag, sizes) in [
+            ("--sizes", self.sizes.as_deref().unwrap_or_default()),
+            ("--chains", &self.chains[..]),
+        ] {
+            if let Some(n) = sizes.iter().find(|n| !(1..=MAX_SEGMENTS).contains(n)) {
+                return Err(bad(
+                    flag,
+                    format!("a chain has 1 to {MAX_SEGMENTS} segments, found {n}"),
+                ));
+            }
+        }
+        if let Some(t) = self.t_end {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(bad(
+                    "--t-end",
+                    format!("must be a positive finite number, found {t}"),
+                ));
+            }
+        }
+        if !self.gain.is_finite() {
+            return Err(bad(
+                "--gain",
+                format!("must be a finite number, found {}", self.gain),
+            ));
+        }
+        if let Some(g) = self.gains.iter().find(|g| !g.is_finite()) {
+            return Err(bad(
+                "--gains",
+                format!("every factor must be a finite number, found {g}"),
+            ));
+        }
+        if let Some(n) = self.round_trips {
+            if !(1..=MAX_ROUND_TRIPS).contains(&n) {
+                return Err(bad(
+                    "--round-trips",
+                    format!("must be in 1..={MAX_ROUND_TRIPS}, found {n}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Every chain `bench kind` would build (`gain`: its neighbour gain) must be a valid
+/// topology: `--t-end` at least the step h, a gain that does not overflow.
+fn check_chains(kind: &str, sizes: &[usize], gain: f64, t_end: f64) -> Result<(), CommandError> {
+    for &n in sizes {
+        let problems = bench::scaling::chain(n, Some(gain), t_end).problems();
+        if !problems.is_empty() {
+            return Err(config(anyhow::anyhow!(
+                "bench {kind}: the chain of {n} segments over --t-end {t_end} is not a valid \
+                 topology: {}",
+                problems.join("; ")
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Run and print.
 pub fn run(args: Args) -> Result<(), CommandError> {
+    args.check()?;
     match args.kind {
         Kind::Solver => {
             let (params, v0, rtol, atol, method) = match &args.topology {
@@ -106,7 +184,16 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                     &segment::solver::RODAS4,
                 ),
             };
-            let mut r = bench::solver::run(&params, v0, method, rtol, atol, args.sweep);
+            let mut r =
+                bench::solver::run(&params, v0, method, rtol, atol, args.sweep).map_err(|e| {
+                    let what = args
+                        .topology
+                        .as_ref()
+                        .map_or("the paper case".to_string(), |p| {
+                            format!("segment 1 of {}", p.display())
+                        });
+                    super::failed(e.context(format!("bench solver: {what}")))
+                })?;
             r.chains = bench::solver::chains(&args.chains);
             if args.json {
                 println!(
@@ -145,7 +232,9 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                 .sizes
                 .clone()
                 .unwrap_or_else(|| vec![1, 4, 16, 64, 256]);
-            let points = bench::scaling::run(&sizes, args.gain, args.t_end.unwrap_or(100.0));
+            let t_end = args.t_end.unwrap_or(100.0);
+            check_chains("scaling", &sizes, args.gain, t_end)?;
+            let points = bench::scaling::run(&sizes, args.gain, t_end);
             if args.json {
                 let v = serde_json::json!({ "bench": "scaling", "points": points });
                 println!(
@@ -183,6 +272,11 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         }
         Kind::Wave => {
             let chains = bench::wave::bundled_chains(&args.topologies).map_err(config)?;
+            bench::wave::check(&chains, &args.gains, args.t_end).map_err(|e| {
+                config(
+                    e.context("bench wave: a --gains factor or --t-end gives an invalid topology"),
+                )
+            })?;
             let exe = std::env::current_exe().map_err(|e| super::failed(anyhow::Error::new(e)))?;
             let exe = (!args.coupled_only).then_some(exe.as_path());
             let points =
@@ -213,8 +307,10 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             Ok(())
         }
         Kind::All => {
+            check_out_dir("--out", &args.out)?;
+            let chains = bench::wave::bundled_chains(&args.topologies).map_err(config)?;
             let exe = std::env::current_exe().map_err(|e| super::failed(anyhow::Error::new(e)))?;
-            let r = bench::all::run(&exe, &args.topologies, args.smoke).map_err(super::failed)?;
+            let r = bench::all::run(&exe, &chains, args.smoke).map_err(super::failed)?;
             let md = bench::all::markdown(&r);
             std::fs::create_dir_all(&args.out)
                 .and_then(|_| {
@@ -239,8 +335,9 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         Kind::Lockstep => {
             let exe = std::env::current_exe().map_err(|e| super::failed(anyhow::Error::new(e)))?;
             let sizes = args.sizes.clone().unwrap_or_else(|| vec![1, 2, 4, 8, 16]);
-            let points = bench::lockstep::run(&exe, &sizes, args.t_end.unwrap_or(20.0))
-                .map_err(super::failed)?;
+            let t_end = args.t_end.unwrap_or(20.0);
+            check_chains("lockstep", &sizes, 20000.0, t_end)?;
+            let points = bench::lockstep::run(&exe, &sizes, t_end).map_err(super::failed)?;
             if args.json {
                 let v = serde_json::json!({ "bench": "lockstep", "points": points });
                 println!(

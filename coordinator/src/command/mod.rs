@@ -9,6 +9,7 @@ pub mod sweep;
 pub mod validate;
 
 use std::fmt::Write as _;
+use std::path::Path;
 
 /// A failed command, classified by exit code.
 #[derive(Debug, thiserror::Error)]
@@ -43,6 +44,18 @@ pub fn error_chain(e: &anyhow::Error) -> String {
         previous = text;
     }
     s
+}
+
+/// An output directory given on the command line must be a directory or not exist yet:
+/// checked before a command spends any time computing what it would write there.
+pub fn check_out_dir(flag: &str, dir: &Path) -> Result<(), CommandError> {
+    match std::fs::metadata(dir) {
+        Ok(m) if !m.is_dir() => Err(config(anyhow::anyhow!(
+            "{flag} {}: exists and is not a directory",
+            dir.display()
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// Wrap a configuration error.
