@@ -1,0 +1,495 @@
+//! Bad input at the command line's boundaries, end to end: malformed sweep files,
+//! malformed `[dimensional]` tables, and bad command-line values all end with exit code 2
+//! and a message naming the file or flag and what is wrong — never a panic, a hang, or
+//! exit code 0 or 1. Every test spawns the real `crawler` binary in its own temporary
+//! directory; a command that does not finish within [`TIMEOUT`] fails the test.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// How long any one command of these tests may take (each needs well under a second).
+const TIMEOUT: Duration = Duration::from_secs(60);
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A finished command with everything needed to explain a failure.
+struct Run {
+    what: String,
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+}
+
+impl Run {
+    fn explain(&self) -> String {
+        format!(
+            "command: {}\nstatus: {:?}\n--- stdout\n{}\n--- stderr\n{}",
+            self.what, self.code, self.stdout, self.stderr
+        )
+    }
+
+    /// Exit code `code`, no panic, and every `wants` substring in stderr.
+    fn expect(&self, code: i32, wants: &[&str]) -> &Self {
+        assert_eq!(self.code, Some(code), "{}", self.explain());
+        assert!(!self.stderr.contains("panicked"), "{}", self.explain());
+        for want in wants {
+            assert!(
+                self.stderr.contains(want),
+                "stderr lacks {want:?}\n{}",
+                self.explain()
+            );
+        }
+        self
+    }
+}
+
+/// Run `crawler args...` in `dir`, killing it after [`TIMEOUT`]. Output goes to files, so
+/// a chatty command cannot block on a full pipe.
+fn crawler(dir: &Path, args: &[&str]) -> Run {
+    let out_path = dir.join(".stdout");
+    let err_path = dir.join(".stderr");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(args)
+        .current_dir(dir)
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&out_path).unwrap())
+        .stderr(std::fs::File::create(&err_path).unwrap())
+        .spawn()
+        .expect("the crawler binary runs");
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("wait") {
+            break status;
+        }
+        if start.elapsed() > TIMEOUT {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "crawler {} did not finish within {TIMEOUT:?}",
+                args.join(" ")
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let read = |p: &Path| String::from_utf8_lossy(&std::fs::read(p).unwrap()).into_owned();
+    Run {
+        what: format!("crawler {}", args.join(" ")),
+        code: status.code(),
+        stdout: read(&out_path),
+        stderr: read(&err_path),
+    }
+}
+
+/// The `*.toml` files of `tests/data/<dir>`, each with its `# expect:` substrings (at
+/// least one per file, and at least `min` files).
+fn corpus(dir: &str, min: usize) -> Vec<(PathBuf, Vec<String>)> {
+    let dir = repo().join("tests/data").join(dir);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(
+        files.len() >= min,
+        "{}: only {} files",
+        dir.display(),
+        files.len()
+    );
+    files
+        .into_iter()
+        .map(|f| {
+            let text = std::fs::read_to_string(&f).unwrap();
+            let expects: Vec<String> = text
+                .lines()
+                .filter_map(|l| l.strip_prefix("# expect:"))
+                .map(|e| e.trim().to_string())
+                .collect();
+            assert!(
+                !expects.is_empty(),
+                "{} has no '# expect:' line",
+                f.display()
+            );
+            (f, expects)
+        })
+        .collect()
+}
+
+/// Every file of tests/data/bad_sweeps fails `crawler sweep FILE --out DIR --quiet` with
+/// exit code 2, an error naming the file and containing each `# expect:` line, and no
+/// output directory. The files cover the sweep file's own rules (unknown keys, key
+/// names, indices, values, ranges, zip, refine, limits), its base topology (missing,
+/// invalid, a directory) and values that would give an invalid topology (alone or only
+/// in combination).
+#[test]
+fn malformed_sweeps_give_located_errors_and_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (file, expects) in corpus("bad_sweeps", 40) {
+        let name = file.file_name().unwrap().to_str().unwrap();
+        let out = tmp.path().join(name);
+        let run = crawler(
+            tmp.path(),
+            &[
+                "sweep",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--quiet",
+            ],
+        );
+        let wants: Vec<&str> = std::iter::once(name)
+            .chain(expects.iter().map(String::as_str))
+            .collect();
+        run.expect(2, &wants);
+        assert!(
+            !out.exists(),
+            "no output for a bad sweep\n{}",
+            run.explain()
+        );
+    }
+}
+
+/// Every file of tests/data/bad_dimensional fails both `crawler groups FILE` and
+/// `crawler validate FILE` with exit code 2 and an error naming the file and containing
+/// each `# expect:` line: missing, unknown, duplicated or mistyped keys, non-positive or
+/// non-finite SI values, both `[params]` and `[dimensional]`, and values each fine alone
+/// whose scales or groups over- or underflow.
+#[test]
+fn malformed_dimensional_tables_fail_groups_and_validate_with_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (file, expects) in corpus("bad_dimensional", 20) {
+        let name = file.file_name().unwrap().to_str().unwrap();
+        let wants: Vec<&str> = std::iter::once(name)
+            .chain(expects.iter().map(String::as_str))
+            .collect();
+        for cmd in ["groups", "validate"] {
+            let run = crawler(tmp.path(), &[cmd, file.to_str().unwrap()]);
+            run.expect(2, &wants);
+            assert!(
+                run.stdout.is_empty(),
+                "nothing on stdout\n{}",
+                run.explain()
+            );
+        }
+        let json = crawler(tmp.path(), &["groups", file.to_str().unwrap(), "--json"]);
+        json.expect(2, &wants);
+        assert!(
+            json.stdout.is_empty(),
+            "no JSON for a bad file\n{}",
+            json.explain()
+        );
+    }
+}
+
+/// A topology with one segment over `t_end`, written into `dir`.
+fn short(dir: &Path, name: &str, t_end: f64) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, format!("segments = 1\n[time]\nt_end = {t_end:?}\n")).unwrap();
+    p.display().to_string()
+}
+
+/// Bad command-line values: clap's own parsing (wrong types, unknown values, flags and
+/// subcommands, missing arguments) and the ranges the commands check themselves (chain
+/// sizes, end times, gains, round trips, directories) all give exit code 2 and a message
+/// naming the flag or value, before anything runs.
+#[test]
+fn bad_command_line_values_exit_2_with_a_helpful_message() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let topo = short(dir, "short.toml", 1.0);
+    let topologies = repo().join("topologies").display().to_string();
+    std::fs::create_dir(dir.join("empty")).unwrap();
+    std::fs::write(dir.join("regular_file"), "").unwrap();
+    let sweep = dir.join("s.toml");
+    std::fs::write(
+        &sweep,
+        "base = \"short.toml\"\n[[key]]\nname = \"params.zeta\"\nvalues = [4.7]\n",
+    )
+    .unwrap();
+    let sweep = sweep.to_str().unwrap();
+    let wave = |extra: &[&'static str]| -> Vec<String> {
+        let mut v: Vec<String> = ["bench", "wave", "--coupled-only", "--topologies"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        v.push(topologies.clone());
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
+        // clap: types, values, flags, subcommands, missing arguments.
+        (
+            v(&["sweep", sweep, "--jobs", "-1"]),
+            vec!["unexpected argument '-1'"],
+        ),
+        (
+            v(&["sweep", sweep, "--jobs=-1"]),
+            vec!["invalid value '-1' for '--jobs <JOBS>'"],
+        ),
+        (
+            v(&["sweep", sweep, "--jobs", "abc"]),
+            vec!["invalid value 'abc' for '--jobs <JOBS>'"],
+        ),
+        (
+            v(&["simulate", &topo, "--method", "foo"]),
+            vec![
+                "invalid value 'foo' for '--method <METHOD>'",
+                "coupled, lockstep",
+            ],
+        ),
+        (
+            v(&["simulate", &topo, "--bogus"]),
+            vec!["unexpected argument '--bogus'"],
+        ),
+        (
+            v(&["bench", "lockstep", "--sizes", "a,b"]),
+            vec!["invalid value 'a' for '--sizes <SIZES>'"],
+        ),
+        (
+            v(&["bench", "frobnicate"]),
+            vec!["invalid value 'frobnicate' for '<KIND>'"],
+        ),
+        (
+            v(&["bench", "wave", "--gains="]),
+            vec!["invalid value '' for '--gains <GAINS>'"],
+        ),
+        (
+            v(&["frobnicate"]),
+            vec!["unrecognized subcommand 'frobnicate'"],
+        ),
+        (v(&[]), vec!["Usage: crawler <COMMAND>"]),
+        (
+            v(&["simulate"]),
+            vec!["required arguments were not provided", "<TOPOLOGY>"],
+        ),
+        (
+            v(&["validate"]),
+            vec!["required arguments were not provided", "<FILES>..."],
+        ),
+        (
+            v(&["groups"]),
+            vec!["required arguments were not provided", "<FILE>"],
+        ),
+        (
+            v(&["sweep"]),
+            vec!["required arguments were not provided", "<FILE>"],
+        ),
+        (
+            v(&["plot"]),
+            vec!["required arguments were not provided", "<DIR>"],
+        ),
+        (
+            v(&["bench"]),
+            vec!["required arguments were not provided", "<KIND>"],
+        ),
+        // The benchmark's own checks, each naming its flag.
+        (
+            v(&["bench", "lockstep", "--sizes", "0"]),
+            vec!["--sizes: a chain has 1 to 4096 segments, found 0"],
+        ),
+        (
+            v(&["bench", "lockstep", "--sizes", "2,5000"]),
+            vec!["--sizes: a chain has 1 to 4096 segments, found 5000"],
+        ),
+        (
+            v(&["bench", "scaling", "--sizes", "0"]),
+            vec!["--sizes: a chain has 1 to 4096 segments, found 0"],
+        ),
+        (
+            v(&["bench", "solver", "--chains", "0"]),
+            vec!["--chains: a chain has 1 to 4096 segments, found 0"],
+        ),
+        (
+            v(&["bench", "scaling", "--t-end=-1"]),
+            vec!["--t-end: must be a positive finite number, found -1"],
+        ),
+        (
+            v(&["bench", "scaling", "--t-end", "nan"]),
+            vec!["--t-end: must be a positive finite number, found NaN"],
+        ),
+        (
+            v(&["bench", "lockstep", "--t-end", "0"]),
+            vec!["--t-end: must be a positive finite number, found 0"],
+        ),
+        (
+            v(&["bench", "lockstep", "--sizes", "1", "--t-end", "0.001"]),
+            vec![
+                "bench lockstep: the chain of 1 segments over --t-end 0.001",
+                "[time] h: must not exceed t_end",
+            ],
+        ),
+        (
+            v(&["bench", "scaling", "--gain", "inf"]),
+            vec!["--gain: must be a finite number, found inf"],
+        ),
+        (
+            v(&["bench", "latency", "--round-trips", "0"]),
+            vec!["--round-trips: must be in 1..=10000000, found 0"],
+        ),
+        (
+            v(&["bench", "latency", "--round-trips", "18446744073709551615"]),
+            vec!["--round-trips: must be in 1..=10000000"],
+        ),
+        (
+            wave(&["--gains", "nan"]),
+            vec!["--gains: every factor must be a finite number, found NaN"],
+        ),
+        (
+            wave(&["--gains", "1,-inf"]),
+            vec!["--gains: every factor must be a finite number, found -inf"],
+        ),
+        (
+            wave(&["--gains", "1e305"]),
+            vec![
+                "a --gains factor or --t-end gives an invalid topology",
+                "at gain factor 1e305",
+                "gain: must be a finite number",
+            ],
+        ),
+        (
+            wave(&["--t-end", "0.001"]),
+            vec!["and t_end 0.001", "[time] h: must not exceed t_end"],
+        ),
+        (
+            v(&["bench", "wave", "--topologies", "no/such/dir"]),
+            vec!["cannot list the topologies directory no/such/dir"],
+        ),
+        (
+            v(&["bench", "wave", "--topologies", "empty"]),
+            vec!["empty: no chain topology"],
+        ),
+        (
+            v(&["bench", "all", "--smoke", "--topologies", "empty"]),
+            vec!["empty: no chain topology"],
+        ),
+        (
+            v(&[
+                "bench",
+                "all",
+                "--smoke",
+                "--topologies",
+                &topologies,
+                "--out",
+                "regular_file",
+            ]),
+            vec!["--out regular_file: exists and is not a directory"],
+        ),
+        (
+            v(&["bench", "solver", "--topology", "missing.toml"]),
+            vec!["missing.toml: cannot read the topology file"],
+        ),
+        // Directories and files that are not what the command needs.
+        (
+            v(&["plot", "no/such/dir"]),
+            vec!["no/such/dir is neither a run nor a sweep output directory"],
+        ),
+        (
+            v(&["plot", "regular_file"]),
+            vec!["regular_file is neither a run nor a sweep output directory"],
+        ),
+        (
+            v(&["sweep", "regular_file"]),
+            vec!["regular_file: TOML parse error", "missing field `base`"],
+        ),
+        (
+            v(&["groups", "empty"]),
+            vec!["empty: cannot read the topology file"],
+        ),
+    ];
+    for (args, wants) in &cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let run = crawler(dir, &args);
+        run.expect(2, wants);
+    }
+    assert!(
+        !dir.join("out").exists(),
+        "no command wrote its default output"
+    );
+}
+
+fn v(args: &[&str]) -> Vec<String> {
+    args.iter().map(|s| s.to_string()).collect()
+}
+
+/// Valid input the run cannot complete is exit code 1 with a clear message, never a
+/// panic: `bench solver --topology` whose initial voltage overflows the solver, and
+/// `simulate --out` on an existing regular file (an I/O failure; the command could also
+/// refuse it up front with exit code 2, which this test accepts too).
+#[test]
+fn failures_of_valid_input_are_clear_errors_not_panics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let huge = dir.join("huge_v0.toml");
+    std::fs::write(&huge, "segments = 1\n[[segment]]\nid = 1\nv0 = 1e300\n").unwrap();
+    crawler(
+        dir,
+        &["bench", "solver", "--topology", huge.to_str().unwrap()],
+    )
+    .expect(
+        1,
+        &[
+            "bench solver: segment 1 of",
+            "huge_v0.toml",
+            "failed",
+            "singular",
+        ],
+    );
+
+    let topo = short(dir, "short.toml", 1.0);
+    std::fs::write(dir.join("regular_file"), "").unwrap();
+    let run = crawler(dir, &["simulate", &topo, "--out", "regular_file"]);
+    assert!(
+        matches!(run.code, Some(1 | 2)),
+        "exit 1 or 2\n{}",
+        run.explain()
+    );
+    run.expect(run.code.unwrap(), &["regular_file"]);
+    assert!(
+        std::fs::metadata(dir.join("regular_file"))
+            .unwrap()
+            .is_file(),
+        "the file is left alone"
+    );
+}
+
+/// `sweep --jobs 0` is not an error: like leaving `--jobs` out, it means one worker
+/// thread per core (rayon's convention).
+#[test]
+fn sweep_jobs_0_means_one_thread_per_core() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    short(dir, "short.toml", 1.0);
+    let sweep = dir.join("s.toml");
+    std::fs::write(
+        &sweep,
+        "base = \"short.toml\"\n[[key]]\nname = \"params.zeta\"\nvalues = [4.7, 3.0]\n",
+    )
+    .unwrap();
+    let out = dir.join("o");
+    let run = crawler(
+        dir,
+        &[
+            "sweep",
+            sweep.to_str().unwrap(),
+            "--jobs",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ],
+    );
+    run.expect(0, &[]);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    let threads = json["threads"].as_u64().unwrap();
+    // rayon's default: RAYON_NUM_THREADS when set, else one thread per core.
+    let expected = std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|n| n.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get() as u64));
+    assert_eq!(threads, expected, "{}", run.explain());
+}
