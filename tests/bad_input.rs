@@ -317,7 +317,7 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
         (
             v(&["bench", "lockstep", "--sizes", "1", "--t-end", "0.001"]),
             vec![
-                "bench lockstep: the chain of 1 segments over --t-end 0.001",
+                "bench lockstep: the 1-segment chain over --t-end 0.001",
                 "[time] h: must not exceed t_end",
             ],
         ),
@@ -328,6 +328,14 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
         (
             v(&["bench", "latency", "--round-trips", "0"]),
             vec!["--round-trips: must be in 1..=10000000, found 0"],
+        ),
+        (
+            v(&["bench", "soak", "--steps", "0"]),
+            vec!["--steps: must be at least 1, found 0"],
+        ),
+        (
+            v(&["bench", "soak", "--sample-ms", "0"]),
+            vec!["--sample-ms: must be at least 1, found 0"],
         ),
         (
             v(&["bench", "latency", "--round-trips", "18446744073709551615"]),

@@ -132,6 +132,11 @@ impl Args {
                 format!("every factor must be a finite number, found {g}"),
             ));
         }
+        for (flag, n) in [("--steps", self.steps), ("--sample-ms", self.sample_ms)] {
+            if n == 0 {
+                return Err(bad(flag, "must be at least 1, found 0".into()));
+            }
+        }
         if let Some(n) = self.round_trips {
             if !(1..=MAX_ROUND_TRIPS).contains(&n) {
                 return Err(bad(
@@ -151,7 +156,7 @@ fn check_chains(kind: &str, sizes: &[usize], gain: f64, t_end: f64) -> Result<()
         let problems = bench::scaling::chain(n, Some(gain), t_end).problems();
         if !problems.is_empty() {
             return Err(config(anyhow::anyhow!(
-                "bench {kind}: the chain of {n} segments over --t-end {t_end} is not a valid \
+                "bench {kind}: the {n}-segment chain over --t-end {t_end} is not a valid \
                  topology: {}",
                 problems.join("; ")
             )));
@@ -401,11 +406,6 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             Ok(())
         }
         Kind::Soak => {
-            if args.steps == 0 || args.sample_ms == 0 {
-                return Err(config(anyhow::anyhow!(
-                    "bench soak needs --steps >= 1 and --sample-ms >= 1"
-                )));
-            }
             let exe = std::env::current_exe().map_err(|e| super::failed(anyhow::Error::new(e)))?;
             let r = bench::soak::run(&exe, args.steps, args.sample_ms).map_err(super::failed)?;
             if args.json {
