@@ -10,7 +10,8 @@
 //!
 //! The cases are deterministic (a fixed seed) so a failure reproduces on every run; a
 //! failure prints the shrunk input in full. `PROPTEST_RNG_SEED=<n>` explores other cases
-//! and `PROPTEST_CASES=<n>` changes their number. No failure-persistence files are written.
+//! and `PROPTEST_CASES=<n>` changes their number (4000, 1500 and 3000 by default: about
+//! 2 s in release on 2 cores). No failure-persistence files are written.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -782,7 +783,7 @@ fn load_sweep(file: &str, text: &str) -> Result<sweep::Sweep, SweepError> {
 }
 
 proptest! {
-    #![proptest_config(config(2000))]
+    #![proptest_config(config(4000))]
 
     /// Any text at all, and any bytes read as text: no panic, located errors.
     #[test]
@@ -809,7 +810,7 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(config(1000))]
+    #![proptest_config(config(1500))]
 
     /// Structured mutations of the bundled sweeps (and of a few more using the other
     /// features): located errors, or a sweep whose every point is runnable.
@@ -872,7 +873,7 @@ fn si_value() -> impl Strategy<Value = f64> {
 }
 
 proptest! {
-    #![proptest_config(config(2000))]
+    #![proptest_config(config(3000))]
 
     /// Random SI values (all magnitudes, signs, zeros, NaN, infinities) in `[dimensional]`:
     /// `crawler groups` and the topology agree, accept only finite groups in their
