@@ -234,6 +234,11 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
             vec!["invalid value 'abc' for '--jobs <JOBS>'"],
         ),
         (
+            // Would start 100000 threads.
+            v(&["sweep", sweep, "--jobs", "100000"]),
+            vec!["invalid value '100000' for '--jobs <JOBS>'", "0..=1024"],
+        ),
+        (
             v(&["simulate", &topo, "--method", "foo"]),
             vec![
                 "invalid value 'foo' for '--method <METHOD>'",
@@ -423,9 +428,9 @@ fn v(args: &[&str]) -> Vec<String> {
 }
 
 /// Valid input the run cannot complete is exit code 1 with a clear message, never a
-/// panic: `bench solver --topology` whose initial voltage overflows the solver, and
-/// `simulate --out` on an existing regular file (an I/O failure; the command could also
-/// refuse it up front with exit code 2, which this test accepts too).
+/// panic: `bench solver --topology` whose initial voltage overflows the solver. And
+/// `simulate`, `run` and `sweep` with `--out` on an existing regular file are refused up
+/// front (exit code 2) instead of failing after the whole computation.
 #[test]
 fn failures_of_valid_input_are_clear_errors_not_panics() {
     let tmp = tempfile::tempdir().unwrap();
@@ -448,13 +453,21 @@ fn failures_of_valid_input_are_clear_errors_not_panics() {
 
     let topo = short(dir, "short.toml", 1.0);
     std::fs::write(dir.join("regular_file"), "").unwrap();
-    let run = crawler(dir, &["simulate", &topo, "--out", "regular_file"]);
-    assert!(
-        matches!(run.code, Some(1 | 2)),
-        "exit 1 or 2\n{}",
-        run.explain()
-    );
-    run.expect(run.code.unwrap(), &["regular_file"]);
+    let sweep = dir.join("sweep.toml");
+    std::fs::write(
+        &sweep,
+        "base = \"short.toml\"\n[[key]]\nname = \"params.zeta\"\nvalues = [4.7]\n",
+    )
+    .unwrap();
+    for cmd in ["simulate", "run", "sweep"] {
+        let input = if cmd == "sweep" {
+            sweep.to_str().unwrap()
+        } else {
+            &topo
+        };
+        crawler(dir, &[cmd, input, "--out", "regular_file"])
+            .expect(2, &["--out regular_file: exists and is not a directory"]);
+    }
     assert!(
         std::fs::metadata(dir.join("regular_file"))
             .unwrap()

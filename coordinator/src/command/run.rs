@@ -50,6 +50,8 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     if let Some(id) = &args.run_id {
         run::distributed::check_run_id(id).map_err(config)?;
     }
+    let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
+    super::check_out_dir("--out", &dir)?;
     let exe = std::env::current_exe()
         .context("cannot find the crawler executable to spawn the segment processes")
         .map_err(failed)?;
@@ -65,7 +67,6 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     let (result, info) = run::distributed::run(&topo, &exe, &opts)
         .context("the distributed run could not be set up")
         .map_err(failed)?;
-    let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
     let mut summary = Summary::new(&topo, &result);
     println!(
         "{} segment processes, {} waits, run id {}",

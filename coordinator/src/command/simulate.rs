@@ -39,6 +39,8 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     if args.method == Method::Lockstep {
         run::lockstep::check(&topo).map_err(|e| config(anyhow::anyhow!(e)))?;
     }
+    let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
+    super::check_out_dir("--out", &dir)?;
     crate::interrupt::install()
         .context("cannot install the Ctrl-C handler")
         .map_err(failed)?;
@@ -46,7 +48,6 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         Method::Coupled => run::coupled::simulate(&topo, true),
         Method::Lockstep => run::lockstep::simulate(&topo, true),
     };
-    let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
     let summary = Summary::new(&topo, &result);
     finish(&topo, &dir, &summary, &result)
 }

@@ -17,9 +17,10 @@ pub struct Args {
     /// Output directory (default out/<sweep file stem>).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Worker threads (default: all cores). The rows do not depend on it.
-    #[arg(long)]
-    jobs: Option<usize>,
+    /// Worker threads, 1 to 1024 (default or 0: one per core). The rows do not depend on
+    /// it.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(0..=1024))]
+    jobs: Option<u16>,
     /// Bisect the onset of oscillation along the (single) key, relative width 1e-3,
     /// unless the file's [refine] sets another.
     #[arg(long)]
@@ -43,8 +44,14 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         }
         (None, false) => None,
     };
+    let stem = args
+        .file
+        .file_stem()
+        .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
+    let dir = args.out.unwrap_or_else(|| PathBuf::from("out").join(stem));
+    super::check_out_dir("--out", &dir)?;
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.jobs.unwrap_or(0))
+        .num_threads(usize::from(args.jobs.unwrap_or(0)))
         .build()
         .context("cannot start the worker threads")
         .map_err(failed)?;
@@ -68,11 +75,6 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     };
     let status_count = |st: sweep::Status| rows.iter().filter(|r| r.status == st).count();
     let wall = start.elapsed().as_secs_f64();
-    let stem = args
-        .file
-        .file_stem()
-        .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
-    let dir = args.out.unwrap_or_else(|| PathBuf::from("out").join(stem));
     std::fs::create_dir_all(&dir)
         .and_then(|_| std::fs::write(dir.join("sweep.csv"), sweep::csv(&s, &rows)))
         .and_then(|_| {

@@ -664,11 +664,16 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T
         if kind == Kind::Telemetry {
             // Telemetry must not be lost: a full receiver buffer makes the sender wait (a
             // slow coordinator slows the run down), but never longer than
-            // TELEMETRY_PATIENCE, after which the send fails instead of hanging.
+            // TELEMETRY_PATIENCE, after which the send fails instead of hanging. Telemetry
+            // goes to the process that started this one: once that is gone (this process
+            // was re-parented) nobody will drain the buffer, so the send fails at once.
+            let parent = std::os::unix::process::parent_id();
             builder = builder
                 .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-                .set_backpressure_handler(|info: &BackpressureInfo| {
-                    if info.elapsed_time > TELEMETRY_PATIENCE {
+                .set_backpressure_handler(move |info: &BackpressureInfo| {
+                    if info.elapsed_time > TELEMETRY_PATIENCE
+                        || std::os::unix::process::parent_id() != parent
+                    {
                         BackpressureAction::DiscardDataAndFail
                     } else {
                         std::thread::sleep(Duration::from_micros(50));
