@@ -480,18 +480,15 @@ fn the_files_of_crashed_runs_are_removed_and_live_run_ids_refused() {
         } else {
             assert_eq!(run, given);
         }
-        let mut all: Vec<String> = kids.iter().map(u32::to_string).collect();
-        all.push(crawler.id().to_string());
-        let killed = Command::new("kill").arg("-9").args(&all).output().unwrap();
-        if !killed.status.success() {
-            // Some process had exited already: say why, from the coordinator's stderr.
-            let o = crawler.wait_with_output().unwrap();
-            panic!(
-                "kill -9 {all:?}: {}; crawler run exited with {}: {}",
-                String::from_utf8_lossy(&killed.stderr),
-                o.status,
-                String::from_utf8_lossy(&o.stderr)
-            );
+        // Stop the segments first (so they cannot clean up, and the coordinator cannot
+        // reap one it sees die and kill the rest before `kill` reaches them), then kill
+        // the coordinator, then the segments.
+        for &k in &kids {
+            signal(k, "STOP");
+        }
+        signal(crawler.id(), "9");
+        for &k in &kids {
+            signal(k, "9");
         }
         crawler.wait().unwrap();
         let start = Instant::now();
