@@ -79,7 +79,8 @@ pub struct TimeSpec {
     /// Sampling interval of `trajectory.csv`, `> 0`. Default 0.05.
     pub sample_every: f64,
     /// How the lockstep scheme holds neighbours' values over a communication step:
-    /// `"zoh"` (constant) or `"linear"` (extrapolated). Default `"linear"`.
+    /// `"zoh"` (constant), `"linear"` (extrapolated) or `"continuous"` (extrapolated
+    /// without a jump at the communication points). Default `"linear"`.
     pub hold: Hold,
 }
 

@@ -87,3 +87,46 @@ fn lockstep_converges_to_the_coupled_solution_as_h_falls() {
         "at h = 0.01: {period_err:?} {crawl_err:?}"
     );
 }
+
+/// The continuous hold (no jump of the held inputs at communication points) keeps the
+/// linear hold's accuracy class at h = 0.01 and removes most rejected local steps: the
+/// jumps of the linear hold (about h^2 x'' per point) kick the stiff friction modes off
+/// their slow manifold at every point. Cost counters are deterministic.
+#[test]
+fn continuous_hold_rejects_fewer_steps_at_the_same_accuracy() {
+    let base = bundled("chain4_direct.toml");
+    let reference = coupled::simulate(&base, false).record.metrics();
+    let (p_ref, c_ref) = (reference.period.unwrap(), reference.crawl_speed.unwrap());
+    let run = |hold: Hold| {
+        let mut t = base.clone();
+        t.time.hold = hold;
+        let r = lockstep::simulate(&t, false);
+        assert!(r.complete(), "{hold:?}: {:?}", r.failure);
+        let m = r.record.metrics();
+        let errors = (
+            (m.period.unwrap() / p_ref - 1.0).abs(),
+            (m.crawl_speed.unwrap() / c_ref - 1.0).abs(),
+        );
+        (errors, r.stats.steps, r.stats.rejected)
+    };
+    let (lin_err, lin_steps, lin_rej) = run(Hold::Linear);
+    let (con_err, con_steps, con_rej) = run(Hold::Continuous);
+    println!(
+        "linear: errors {lin_err:?}, {lin_steps} steps + {lin_rej} rejected; \
+         continuous: errors {con_err:?}, {con_steps} steps + {con_rej} rejected"
+    );
+    assert!(
+        con_err.0 <= 1e-3 && con_err.1 <= 1e-3,
+        "continuous hold at h = 0.01: {con_err:?}"
+    );
+    assert!(
+        (con_steps + con_rej) as f64 <= 0.8 * (lin_steps + lin_rej) as f64,
+        "attempts: continuous {} vs linear {}",
+        con_steps + con_rej,
+        lin_steps + lin_rej
+    );
+    assert!(
+        (con_rej as f64) <= 0.25 * lin_rej as f64,
+        "rejected: continuous {con_rej} vs linear {lin_rej}"
+    );
+}

@@ -50,6 +50,10 @@ pub enum Hold {
     /// ~1e-3 for the zero-order hold, and its smooth inputs need 6x fewer local steps).
     #[default]
     Linear,
+    /// Continuous in value: from where the previous interval's held input ended, linearly
+    /// to the value extrapolated from `t_(k-1)` and `t_k` for `t_(k+1)` (the linear hold
+    /// jumps by about `h^2 x''` at every communication point; this one does not).
+    Continuous,
 }
 
 /// What one segment needs to know to run: its own part of the topology.
@@ -661,11 +665,28 @@ impl LocalSegment {
     /// Set the held inputs of interval `k` from the step-`k` boundaries (and, for
     /// [`Hold::Linear`], the step-`k-1` ones).
     fn set_inputs(&mut self, inputs: &[Boundary]) {
-        let linear = self.spec.hold == Hold::Linear && self.k > 0;
+        let hold = if self.k == 0 {
+            Hold::Zoh
+        } else {
+            self.spec.hold
+        };
         let h = self.spec.h;
-        let held = |now: f64, before: f64| Held {
-            value: now,
-            slope: if linear { (now - before) / h } else { 0.0 },
+        let held = |now: f64, before: f64, old: Held| match hold {
+            Hold::Zoh => Held {
+                value: now,
+                slope: 0.0,
+            },
+            Hold::Linear => Held {
+                value: now,
+                slope: (now - before) / h,
+            },
+            Hold::Continuous => {
+                let start = old.at(h);
+                Held {
+                    value: start,
+                    slope: (2.0 * now - before - start) / h,
+                }
+            }
         };
         let own_now = self.boundary();
         let own_before = self.previous_own;
@@ -693,16 +714,19 @@ impl LocalSegment {
         };
         if id > 1 {
             let (now, before) = of(id - 1);
-            self.sys.tail_x = held(now.x, before.x);
-            self.sys.tail_v = held(now.v, before.v);
+            self.sys.tail_x = held(now.x, before.x, self.sys.tail_x);
+            self.sys.tail_v = held(now.v, before.v, self.sys.tail_v);
         }
         if id < self.spec.segments {
             let (now, before) = of(id + 1);
-            self.sys.ahead_x = held(now.x, before.x);
-            self.sys.ahead_v = held(now.v, before.v);
-            self.sys.ahead_volt = held(now.voltage, before.voltage);
+            self.sys.ahead_x = held(now.x, before.x, self.sys.ahead_x);
+            self.sys.ahead_v = held(now.v, before.v, self.sys.ahead_v);
+            self.sys.ahead_volt = held(now.voltage, before.voltage, self.sys.ahead_volt);
         }
+        // The coupling is linear in its signals: the sum of the held signals (the
+        // continuous hold holds the weighted sum itself).
         let mut c = Held::default();
+        let (mut c_now, mut c_before) = (0.0, 0.0);
         for e in &self.spec.edges_in {
             let (now, before) = match e.signal {
                 Signal::Strain => {
@@ -715,11 +739,20 @@ impl LocalSegment {
                     (b.voltage, bb.voltage)
                 }
             };
-            let hv = held(now, before);
-            c.value += e.gain * hv.value;
-            c.slope += e.gain * hv.slope;
+            if hold == Hold::Continuous {
+                c_now += e.gain * now;
+                c_before += e.gain * before;
+            } else {
+                let hv = held(now, before, Held::default());
+                c.value += e.gain * hv.value;
+                c.slope += e.gain * hv.slope;
+            }
         }
-        self.sys.coupling = c;
+        self.sys.coupling = if hold == Hold::Continuous {
+            held(c_now, c_before, self.sys.coupling)
+        } else {
+            c
+        };
         self.previous_own = own_now;
     }
 }
