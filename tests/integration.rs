@@ -424,6 +424,21 @@ fn run_and_in_process_lockstep_write_identical_outputs() {
         let s: Value = serde_json::from_str(&read(&dist.join("summary.json"))).unwrap();
         assert_eq!(s["method"], "distributed");
         nothing_left(&s);
+        // Every segment of a chain has neighbours: one latency per segment and step.
+        let n = s["segments"].as_u64().unwrap();
+        let lat = &s["distributed"]["neighbour_latency"];
+        if n == 1 {
+            assert!(lat.is_null(), "{lat}");
+        } else {
+            let steps = (t_end / 0.01_f64).round() as u64;
+            assert_eq!(lat["samples"].as_u64(), Some(n * steps), "{lat}");
+            assert_eq!(lat["dropped"], 0, "{lat}");
+            let (p50, p99) = (
+                lat["p50_us"].as_f64().unwrap(),
+                lat["p99_us"].as_f64().unwrap(),
+            );
+            assert!(p50 > 0.0 && p99 >= p50, "{lat}");
+        }
     }
     // N = 2: a chain of the wave coupling, written here.
     let two = tmp.path().join("two.toml");
@@ -620,6 +635,13 @@ fn every_benchmark_runs_in_smoke_mode_with_the_interface_keys() {
                 p[key].as_f64().is_some_and(|x| x > 0.0),
                 "lockstep lacks {key}: {p}"
             );
+        }
+        for key in ["neighbour_latency_p50_us", "neighbour_latency_p99_us"] {
+            let v = &p[key];
+            match p["segments"].as_u64() {
+                Some(1) => assert!(v.is_null(), "{key} for one segment: {p}"),
+                _ => assert!(v.as_f64().is_some_and(|x| x > 0.0), "{key}: {p}"),
+            }
         }
     }
     let wave = v["wave"].as_array().unwrap();

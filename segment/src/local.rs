@@ -226,6 +226,13 @@ pub struct IntervalReport {
     pub rhs_evals: u64,
     /// Cumulative Jacobian evaluations.
     pub jacobian_evals: u64,
+    /// Wall clock (ns since the Unix epoch) when the segment process published its
+    /// step-`k` boundary; 0 in one process. Not part of the results: only for measuring
+    /// the transport inside a running chain.
+    pub published_ns: u64,
+    /// Wall clock (ns since the Unix epoch) when the last step-`k` input had arrived and
+    /// the step could start; 0 in one process.
+    pub inputs_ns: u64,
 }
 
 /// Why a local step failed.

@@ -180,19 +180,20 @@ pub fn markdown(r: &AllReport) -> String {
     let _ = writeln!(s, "\n### Lockstep steps per second\n");
     let _ = writeln!(
         s,
-        "| N | waits | distributed | in-process | bare iceoryx2 | distributed / bare cost |"
+        "| N | waits | distributed | in-process | bare iceoryx2 | distributed / bare cost | neighbour update p50 / p99 (us) |"
     );
-    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- |");
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- |");
     for p in &r.lockstep {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.0} | {:.0} | {:.0} | {:.2} |",
+            "| {} | {} | {:.0} | {:.0} | {:.0} | {:.2} | {} |",
             p.segments,
             p.wait_strategy,
             p.distributed_steps_per_s,
             p.in_process_steps_per_s,
             p.bare_ipc_steps_per_s,
-            p.distributed_over_bare
+            p.distributed_over_bare,
+            super::lockstep::latency_cell(p)
         );
     }
     let _ = writeln!(

@@ -8,7 +8,9 @@
 //!   with their neighbours every step (no physics, no telemetry), with the same wait
 //!   strategy.
 //!
-//! The chains are the travelling-wave coupling of `bench scaling`.
+//! The chains are the travelling-wave coupling of `bench scaling`. The distributed runs
+//! also give the latency of a neighbour update inside the running chain
+//! ([`crate::run::neighbour_latency`]).
 
 use std::ffi::OsString;
 use std::path::Path;
@@ -39,6 +41,20 @@ pub struct Point {
     pub bare_ipc_steps_per_s: f64,
     /// Distributed per-step cost over bare per-step cost.
     pub distributed_over_bare: f64,
+    /// Median latency of a neighbour update inside the distributed chain, microseconds:
+    /// from a source publishing its step-k boundary to the receiver holding all its
+    /// step-k inputs (`None` for one segment).
+    pub neighbour_latency_p50_us: Option<f64>,
+    /// Its 99th percentile.
+    pub neighbour_latency_p99_us: Option<f64>,
+}
+
+/// `p50 / p99` of a point's neighbour-update latency in microseconds, `-` without one.
+pub fn latency_cell(p: &Point) -> String {
+    match (p.neighbour_latency_p50_us, p.neighbour_latency_p99_us) {
+        (Some(a), Some(b)) => format!("{a:.1} / {b:.1}"),
+        _ => "-".into(),
+    }
 }
 
 /// Run the bare line of `processes` participants for `steps` steps as child processes
@@ -128,6 +144,8 @@ pub fn run(exe: &Path, sizes: &[usize], t_end: f64) -> anyhow::Result<Vec<Point>
             in_process_steps_per_s: in_process,
             bare_ipc_steps_per_s: bare,
             distributed_over_bare: bare / distributed_steps_per_s,
+            neighbour_latency_p50_us: info.neighbour_latency.as_ref().map(|l| l.p50_us),
+            neighbour_latency_p99_us: info.neighbour_latency.as_ref().map(|l| l.p99_us),
         });
     }
     Ok(out)

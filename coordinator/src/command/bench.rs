@@ -351,19 +351,27 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                 );
             } else {
                 println!(
-                    "{:>4} {:>7} {:>10} {:>14} {:>14} {:>14} {:>8}",
-                    "N", "steps", "waits", "distributed/s", "in-process/s", "bare ipc/s", "d/bare"
+                    "{:>4} {:>7} {:>10} {:>14} {:>14} {:>14} {:>8} {:>22}",
+                    "N",
+                    "steps",
+                    "waits",
+                    "distributed/s",
+                    "in-process/s",
+                    "bare ipc/s",
+                    "d/bare",
+                    "neighbour p50/p99 us"
                 );
                 for p in &points {
                     println!(
-                        "{:>4} {:>7} {:>10} {:>14.0} {:>14.0} {:>14.0} {:>8.2}",
+                        "{:>4} {:>7} {:>10} {:>14.0} {:>14.0} {:>14.0} {:>8.2} {:>22}",
                         p.segments,
                         p.steps,
                         p.wait_strategy,
                         p.distributed_steps_per_s,
                         p.in_process_steps_per_s,
                         p.bare_ipc_steps_per_s,
-                        p.distributed_over_bare
+                        p.distributed_over_bare,
+                        bench::lockstep::latency_cell(p)
                     );
                 }
             }

@@ -32,6 +32,7 @@ use segment::ipc::wire::{IntervalReport, Start, COORDINATOR};
 use segment::ipc::{Kind, RunId};
 
 use super::lockstep::{self, Stopped};
+use super::neighbour_latency::{LatencySummary, NeighbourLatency};
 use super::RunResult;
 use crate::assemble::Assembler;
 use crate::interrupt;
@@ -129,6 +130,10 @@ pub struct DistributedInfo {
     /// Dead earlier runs whose files this run removed before it started (with the files
     /// of a dead run under its own, given, id, if any).
     pub stale_runs_removed: Vec<String>,
+    /// Latency of the neighbour updates inside the running chain (`None` for one
+    /// segment): from a source's publish of its step-k boundary to the receiver having
+    /// all its step-k inputs.
+    pub neighbour_latency: Option<LatencySummary>,
 }
 
 /// The segments that need segment `i`'s boundary (index `i - 1`).
@@ -252,6 +257,7 @@ fn run_in(
         opts.keep_trajectory,
     );
     let mut received = vec![0u64; n];
+    let mut latency = NeighbourLatency::new(specs.iter().map(|s| s.sources()).collect());
     let mut failure: Option<String> = None;
     let mut interrupted = None;
     if let Some(signal) = interrupted_at_start {
@@ -267,6 +273,7 @@ fn run_in(
         for (k, inbox) in inboxes.iter().enumerate() {
             while let Some(report) = inbox.try_recv()? {
                 asm.push(&report);
+                latency.push(&report);
                 received[k] = report.step + 1;
                 news = true;
                 if report.failed != 0 {
@@ -377,6 +384,7 @@ fn run_in(
             stepping_seconds,
             stall_timeout_seconds: stall.as_secs_f64(),
             stale_runs_removed: Vec::new(),
+            neighbour_latency: latency.summary(),
         },
     ))
 }

@@ -4,11 +4,13 @@
 //!   solver, in this process.
 //! - [`lockstep`]: the co-simulation scheme of MODEL.md section 3, every segment its own
 //!   stiff subsystem between communication points, in this process.
-//! - [`distributed`]: the same scheme with one OS process per segment over iceoryx2.
+//! - [`distributed`]: the same scheme with one OS process per segment over iceoryx2;
+//!   [`neighbour_latency`] measures its neighbour updates from the telemetry.
 
 pub mod coupled;
 pub mod distributed;
 pub mod lockstep;
+pub mod neighbour_latency;
 
 use segment::solver::Stats;
 

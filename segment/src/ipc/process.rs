@@ -226,10 +226,22 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
             }
         }
         outbox.publish(&seg.boundary()).map_err(comm)?;
+        let published_ns = wall_ns();
         let inputs = peers.recv_step(k, deadline, strategy).map_err(comm)?;
+        let inputs_ns = wall_ns();
         let result = seg.step(inputs, &mut report);
+        report.published_ns = published_ns;
+        report.inputs_ns = inputs_ns;
         telemetry.publish(&report).map_err(comm)?;
         result?;
     }
     Ok(())
+}
+
+/// The wall clock in ns since the Unix epoch (one clock for every process of the machine,
+/// so the coordinator can subtract one segment's times from another's).
+fn wall_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
 }

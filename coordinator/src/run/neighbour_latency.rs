@@ -1,0 +1,220 @@
+//! The latency of neighbour updates inside a running chain, from the segments' telemetry.
+//!
+//! Every segment process stamps its interval report with the wall-clock time it published
+//! its step-`k` boundary and the time its last step-`k` input had arrived. For segment `j`
+//! at step `k` the update latency is `inputs_ns(j, k) - max over sources i of
+//! published_ns(i, k)`: from the moment the last input was sent to the moment `j` could
+//! step. It includes the transport and the wake-up of a waiting receiver; when `j` was
+//! still computing as the message arrived, it is only what `j` then took to look (near 0).
+//! One clock serves every process of the machine, so the difference needs no offset.
+//!
+//! Memory is constant: a ring of the last [`RING`] steps' stamps per segment and a
+//! log-spaced histogram (16 bins per octave, about 4% resolution).
+
+use serde::Serialize;
+
+use segment::local::IntervalReport;
+
+/// Steps of stamps kept per segment (segments of a lockstep run are never that far apart
+/// in the order the coordinator drains their reports).
+const RING: usize = 4096;
+/// Histogram bins per doubling of the latency.
+const PER_OCTAVE: f64 = 16.0;
+/// Bins: 1 ns to about 2^40 ns (18 minutes).
+const BINS: usize = 40 * PER_OCTAVE as usize;
+
+/// Percentiles of the neighbour-update latency of a run, microseconds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LatencySummary {
+    /// Latencies measured (one per segment with sources and step).
+    pub samples: u64,
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// 99.9th percentile.
+    pub p999_us: f64,
+    /// Largest.
+    pub max_us: f64,
+    /// Steps whose stamps were overwritten before their sources' arrived (not measured).
+    pub dropped: u64,
+}
+
+/// Collects the stamps of every report and measures each update once its sources'
+/// stamps are in.
+#[derive(Clone, Debug)]
+pub struct NeighbourLatency {
+    sources: Vec<Vec<usize>>,
+    /// The segments whose steps a report of segment `j` can complete: `j` and those it
+    /// feeds (`feeds[j - 1]`).
+    feeds: Vec<Vec<usize>>,
+    /// `(step + 1, published_ns, inputs_ns)` at `step % RING` (0: empty).
+    ring: Vec<Vec<(u64, u64, u64)>>,
+    /// Next step to measure, per segment.
+    next: Vec<u64>,
+    bins: Vec<u64>,
+    samples: u64,
+    max_ns: u64,
+    dropped: u64,
+}
+
+impl NeighbourLatency {
+    /// A tracker for segments whose sources (ids, 1-based) are `sources[j - 1]`.
+    pub fn new(sources: Vec<Vec<usize>>) -> Self {
+        let n = sources.len();
+        let feeds = (1..=n)
+            .map(|j| {
+                (1..=n)
+                    .filter(|&m| m == j || sources[m - 1].contains(&j))
+                    .collect()
+            })
+            .collect();
+        NeighbourLatency {
+            sources,
+            feeds,
+            ring: vec![vec![(0, 0, 0); RING]; n],
+            next: vec![0; n],
+            bins: vec![0; BINS],
+            samples: 0,
+            max_ns: 0,
+            dropped: 0,
+        }
+    }
+
+    /// Take in the stamps of one report (reports without stamps are ignored).
+    pub fn push(&mut self, r: &IntervalReport) {
+        if r.published_ns == 0 || r.inputs_ns == 0 {
+            return;
+        }
+        let j = r.segment as usize;
+        self.ring[j - 1][r.step as usize % RING] = (r.step + 1, r.published_ns, r.inputs_ns);
+        // This report may complete its own step and those of the segments it feeds.
+        for f in 0..self.feeds[j - 1].len() {
+            self.measure(self.feeds[j - 1][f]);
+        }
+    }
+
+    /// Measure segment `m`'s steps for which every stamp is in.
+    fn measure(&mut self, m: usize) {
+        if self.sources[m - 1].is_empty() {
+            return;
+        }
+        loop {
+            let k = self.next[m - 1];
+            let slot = k as usize % RING;
+            let (tag, _, inputs) = self.ring[m - 1][slot];
+            if tag < k + 1 {
+                return; // not yet arrived
+            }
+            let mut last_published = 0u64;
+            for &i in &self.sources[m - 1] {
+                let (tag, published, _) = self.ring[i - 1][slot];
+                if tag < k + 1 {
+                    return;
+                }
+                if tag > k + 1 {
+                    last_published = u64::MAX; // overwritten: cannot be measured
+                    break;
+                }
+                last_published = last_published.max(published);
+            }
+            if tag > k + 1 || last_published == u64::MAX {
+                self.dropped += 1;
+            } else {
+                self.record(inputs.saturating_sub(last_published));
+            }
+            self.next[m - 1] = k + 1;
+        }
+    }
+
+    fn record(&mut self, ns: u64) {
+        let bin = ((ns.max(1) as f64).log2() * PER_OCTAVE) as usize;
+        self.bins[bin.min(BINS - 1)] += 1;
+        self.samples += 1;
+        self.max_ns = self.max_ns.max(ns);
+    }
+
+    /// The percentiles so far (`None` before the first measurement).
+    pub fn summary(&self) -> Option<LatencySummary> {
+        if self.samples == 0 {
+            return None;
+        }
+        let quantile = |q: f64| -> f64 {
+            let rank = (q * self.samples as f64).ceil().max(1.0) as u64;
+            let mut seen = 0;
+            for (b, &c) in self.bins.iter().enumerate() {
+                seen += c;
+                if seen >= rank {
+                    // The bin's geometric middle.
+                    return 2f64.powf((b as f64 + 0.5) / PER_OCTAVE) / 1e3;
+                }
+            }
+            self.max_ns as f64 / 1e3
+        };
+        Some(LatencySummary {
+            samples: self.samples,
+            p50_us: quantile(0.5),
+            p99_us: quantile(0.99),
+            p999_us: quantile(0.999),
+            max_us: self.max_ns as f64 / 1e3,
+            dropped: self.dropped,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(segment: u64, step: u64, published_ns: u64, inputs_ns: u64) -> IntervalReport {
+        IntervalReport {
+            segment,
+            step,
+            published_ns,
+            inputs_ns,
+            ..IntervalReport::default()
+        }
+    }
+
+    #[test]
+    fn measures_from_the_last_source_publish_in_any_arrival_order() {
+        // A chain of 3: 1 <- 2 -> 3 style sources: 1 needs 2, 2 needs 1 and 3, 3 needs 2.
+        let mut l = NeighbourLatency::new(vec![vec![2], vec![1, 3], vec![2]]);
+        let base = 1_000_000_000;
+        for k in 0..100u64 {
+            let t = base + k * 1_000_000;
+            // Published at t, t + 10 us, t + 20 us; inputs complete 50 us after the last
+            // source's publish. Reports of a step arrive in reverse order.
+            let published = [t, t + 10_000, t + 20_000];
+            let inputs = [
+                published[1] + 50_000,
+                published[0].max(published[2]) + 50_000,
+                published[1] + 50_000,
+            ];
+            for j in (1..=3).rev() {
+                l.push(&report(
+                    j,
+                    k,
+                    published[j as usize - 1],
+                    inputs[j as usize - 1],
+                ));
+            }
+        }
+        let s = l.summary().unwrap();
+        assert_eq!(s.samples, 300);
+        assert_eq!(s.dropped, 0);
+        assert!((s.p50_us / 50.0 - 1.0).abs() < 0.03, "{s:?}");
+        assert!((s.max_us - 50.0).abs() < 1e-9, "{s:?}");
+    }
+
+    #[test]
+    fn reports_without_stamps_and_segments_without_sources_measure_nothing() {
+        let mut l = NeighbourLatency::new(vec![vec![]]);
+        l.push(&report(1, 0, 5, 7));
+        assert_eq!(l.summary(), None);
+        let mut l = NeighbourLatency::new(vec![vec![2], vec![1]]);
+        l.push(&report(1, 0, 0, 0));
+        l.push(&report(2, 0, 0, 0));
+        assert_eq!(l.summary(), None);
+    }
+}
