@@ -72,6 +72,12 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         "{} segment processes, {} waits, run id {}",
         topo.segments, info.wait_strategy, info.run_id
     );
+    if let Some(l) = &info.neighbour_latency {
+        println!(
+            "neighbour updates inside the chain: p50 {:.1} us, p99 {:.1} us, max {:.0} us ({} measured)",
+            l.p50_us, l.p99_us, l.max_us, l.samples
+        );
+    }
     if !info.stale_runs_removed.is_empty() {
         println!(
             "removed the shared-memory files of {} dead earlier run(s): {}",
