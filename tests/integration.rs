@@ -511,6 +511,59 @@ fn run_rejects_bad_input_with_exit_2() {
     let run = crawler(tmp.path(), &["run", bad.to_str().unwrap()]);
     run.expect_code(2);
     assert!(run.stderr.contains("sample_every"), "{}", run.explain());
+    // A valid topology with more segments than a run can start processes for.
+    let big = tmp.path().join("big.toml");
+    std::fs::write(
+        &big,
+        "segments = 1025
+",
+    )
+    .unwrap();
+    let run = crawler(tmp.path(), &["run", big.to_str().unwrap()]);
+    run.expect_code(2);
+    assert!(
+        run.stderr.contains("at most 1024 segment processes"),
+        "{}",
+        run.explain()
+    );
+}
+
+/// More segments than one data service has subscribers for (16): the control service
+/// reaches all of them, and the run equals its in-process lockstep byte for byte.
+#[test]
+fn a_run_of_24_segments_equals_its_in_process_lockstep() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut text = String::from(
+        "name = \"chain24\"\nsegments = 24\n[time]\nt_end = 2.0\n[[segment]]\nid = 1\nv0 = 2.0\n",
+    );
+    for i in 1..24 {
+        text += &format!(
+            "[[edge]]\nfrom = {i}\nto = {}\nsignal = \"strain\"\ngain = -20000.0\n",
+            i + 1
+        );
+    }
+    let topo = tmp.path().join("chain24.toml");
+    std::fs::write(&topo, text).unwrap();
+    let topo = topo.to_str().unwrap();
+    let (lock, dist) = (tmp.path().join("lock"), tmp.path().join("dist"));
+    crawler(
+        tmp.path(),
+        &[
+            "simulate",
+            topo,
+            "--method",
+            "lockstep",
+            "--out",
+            lock.to_str().unwrap(),
+        ],
+    )
+    .expect_code(0);
+    let run = crawler(tmp.path(), &["run", topo, "--out", dist.to_str().unwrap()]);
+    run.expect_code(0);
+    same_files(&lock, &dist);
+    let s: Value = serde_json::from_str(&read(&dist.join("summary.json"))).unwrap();
+    assert_eq!(s["distributed"]["pids"].as_array().unwrap().len(), 24);
+    nothing_left(&s);
 }
 
 #[test]
@@ -672,4 +725,30 @@ fn every_benchmark_runs_in_smoke_mode_with_the_interface_keys() {
     }
     let md = read(&out.join("BENCHMARKS.md"));
     assert!(md.contains("### Lockstep steps per second"), "{md}");
+}
+
+/// A closed stdout (`crawler simulate ... | head -0`) ends the command quietly, as a Unix
+/// filter ends, after the outputs are written: no panic in `println!`.
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let topo = shortened(tmp.path(), "single.toml", 20.0);
+    let out = tmp.path().join("out");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(["simulate", &topo, "--out", out.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away before anything is printed
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(
+        o.status.signal() == Some(13) || o.status.success(),
+        "{:?}: {stderr}",
+        o.status
+    );
+    assert!(out.join("summary.json").exists(), "the outputs come first");
 }

@@ -50,6 +50,20 @@ enum Command {
 /// by SIGINT / SIGTERM (outputs written, marked incomplete).
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    if !matches!(
+        cli.command,
+        Command::Segment(_) | Command::Baseline(_) | Command::LatencyPeer(_)
+    ) {
+        // Like every Unix filter: end quietly when the reader of stdout goes away
+        // (`crawler ... | head`) instead of panicking in `println!` (Rust ignores SIGPIPE
+        // by default). Outputs are written before anything is printed. The processes a
+        // run starts keep SIGPIPE ignored, so a vanished peer is an error they report.
+        // SAFETY: setting a signal's disposition to the default action before any thread
+        // is started has no preconditions.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     let result = match cli.command {
         Command::Simulate(a) => command::simulate::run(a),
         Command::Run(a) => command::run::run(a),

@@ -47,6 +47,14 @@ fn run_id(s: &str) -> Result<segment::ipc::RunId, String> {
 pub fn run(args: Args) -> Result<(), CommandError> {
     let topo = topology::load(&args.topology).map_err(config)?;
     run::lockstep::check(&topo).map_err(|e| config(anyhow::anyhow!(e)))?;
+    let most = segment::ipc::link::MAX_RUN_SEGMENTS;
+    if topo.segments > most {
+        return Err(config(anyhow::anyhow!(
+            "{}: segments = {}: `crawler run` starts at most {most} segment processes (use `crawler simulate` for larger chains)",
+            topo.source,
+            topo.segments
+        )));
+    }
     if let Some(id) = &args.run_id {
         run::distributed::check_run_id(id).map_err(config)?;
     }

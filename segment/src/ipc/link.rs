@@ -48,6 +48,9 @@ pub const WAIT_SLICE: Duration = Duration::from_millis(5);
 pub const LIVENESS_PERIOD: Duration = Duration::from_millis(200);
 /// The most receivers (subscribers) one data service supports.
 pub const MAX_RECEIVERS: usize = 16;
+/// The most segment processes of one run: every segment subscribes to the coordinator's
+/// control service (the start signal), which is sized for this many.
+pub const MAX_RUN_SEGMENTS: usize = 1024;
 /// The most notifiers one segment's wake-up service supports (one per source and kind; a
 /// coordinator collecting telemetry has one per segment).
 pub const MAX_WAKE_NOTIFIERS: usize = 64;
@@ -509,13 +512,19 @@ where
         return Err(LinkCreateError::NotADataKind { segment: me, kind });
     }
     let name = names::service(run, kind, owner);
+    // The control service reaches every segment of the run; the others a few neighbours.
+    let receivers = if kind == Kind::Control {
+        MAX_RUN_SEGMENTS
+    } else {
+        MAX_RECEIVERS
+    };
     let factory = retry_transient(
         || {
             node.service_builder(&name)
                 .publish_subscribe::<T>()
                 .max_publishers(1)
-                .max_subscribers(MAX_RECEIVERS)
-                .max_nodes(MAX_RECEIVERS + 4)
+                .max_subscribers(receivers)
+                .max_nodes(receivers + 4)
                 .subscriber_max_buffer_size(if kind == Kind::Telemetry {
                     TELEMETRY_BUFFER
                 } else {
