@@ -300,6 +300,10 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
             vec!["--sizes: a chain has 1 to 4096 segments, found 5000"],
         ),
         (
+            v(&["bench", "lockstep", "--sizes", "2,2000"]),
+            vec!["--sizes: `bench lockstep` starts at most 1024 segment processes, found 2000"],
+        ),
+        (
             v(&["bench", "scaling", "--sizes", "0"]),
             vec!["--sizes: a chain has 1 to 4096 segments, found 0"],
         ),

@@ -112,6 +112,15 @@ impl Args {
                 ));
             }
         }
+        let most = segment::ipc::link::MAX_RUN_SEGMENTS;
+        if self.kind == Kind::Lockstep {
+            if let Some(n) = self.sizes.iter().flatten().find(|&&n| n > most) {
+                return Err(bad(
+                    "--sizes",
+                    format!("`bench lockstep` starts at most {most} segment processes, found {n}"),
+                ));
+            }
+        }
         if let Some(t) = self.t_end {
             if !(t.is_finite() && t > 0.0) {
                 return Err(bad(

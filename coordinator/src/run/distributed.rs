@@ -155,6 +155,12 @@ pub fn run(
     opts: &Options,
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
     link::init_logging();
+    anyhow::ensure!(
+        topo.segments <= link::MAX_RUN_SEGMENTS,
+        "a distributed run starts at most {} segment processes, not {}",
+        link::MAX_RUN_SEGMENTS,
+        topo.segments
+    );
     let run = opts.run_id.clone().unwrap_or_else(RunId::unique);
     let mut removed = Vec::new();
     if opts.run_id.is_some() {
