@@ -318,10 +318,7 @@ fn nothing_left_of(run: &str, kids: &[u32]) {
 #[test]
 fn a_stopped_segment_is_reported_as_a_stall() {
     let tmp = tempfile::tempdir().unwrap();
-    let (mut crawler, kids) =
-        start_long_run_with(tmp.path(), Stdio::piped, &["--stall-timeout", "1"]);
-    std::thread::sleep(Duration::from_millis(500));
-    let run = run_id_of(kids[0]);
+    let (mut crawler, kids, run) = start_stepping_with_stall_timeout_1(tmp.path());
     let victim = kids[1];
     signal(victim, "STOP");
     wait_exit(&mut crawler, Duration::from_secs(30), "crawler run");
@@ -340,6 +337,61 @@ fn a_stopped_segment_is_reported_as_a_stall() {
     assert_eq!(s["complete"], false);
     assert!(s["final"]["t"].as_f64().unwrap() > 0.0);
     assert_eq!(s["distributed"]["stall_timeout_seconds"], 1.0);
+    nothing_left_of(&run, &kids);
+}
+
+/// [`start_long_run_with`] `--stall-timeout 1`, half a second into the stepping: the
+/// coordinator, the segments' pids and the run id.
+fn start_stepping_with_stall_timeout_1(tmp: &Path) -> (std::process::Child, Vec<u32>, String) {
+    let (crawler, kids) = start_long_run_with(tmp, Stdio::piped, &["--stall-timeout", "1"]);
+    std::thread::sleep(Duration::from_millis(500));
+    let run = run_id_of(kids[0]);
+    (crawler, kids, run)
+}
+
+/// The state letter of a process (`T` when stopped).
+fn state(pid: u32) -> char {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| s.rsplit_once(") ").and_then(|r| r.1.chars().next()))
+        .unwrap_or('?')
+}
+
+/// Ctrl-Z (SIGTSTP) of the coordinator stops its segments too, and SIGCONT resumes them
+/// all; the time spent stopped counts against neither the stall deadline (1 s here) nor
+/// the segments' input deadline (2 x 1 + 5 = 7 s): after 8 s stopped the run goes on.
+#[test]
+fn ctrl_z_stops_and_fg_resumes_the_whole_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut crawler, kids, run) = start_stepping_with_stall_timeout_1(tmp.path());
+    signal(crawler.id(), "TSTP");
+    let start = Instant::now();
+    while !kids.iter().chain([&crawler.id()]).all(|&p| state(p) == 'T') {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "not all stopped: {:?}",
+            kids.iter().map(|&k| state(k)).collect::<Vec<_>>()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_secs(8));
+    signal(crawler.id(), "CONT");
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        crawler.try_wait().unwrap().is_none(),
+        "the run ended after the pause"
+    );
+    assert!(
+        kids.iter().all(|&k| alive(k) && state(k) != 'T'),
+        "segments resumed: {:?}",
+        kids.iter().map(|&k| state(k)).collect::<Vec<_>>()
+    );
+    signal(crawler.id(), "INT");
+    wait_exit(&mut crawler, Duration::from_secs(30), "crawler run");
+    let o = crawler.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("interrupted by SIGINT"), "{stderr}");
     nothing_left_of(&run, &kids);
 }
 

@@ -6,9 +6,11 @@
 //! Dropping [`Children`] kills and reaps whatever is still running: no orphan survives the
 //! coordinator's failure paths.
 //!
-//! The children run in a process group of their own, so the Ctrl-C a terminal sends to its
-//! foreground group reaches only the coordinator, which then stops the run gracefully
-//! (see [`crate::interrupt`]) instead of seeing its segments die under it.
+//! The children run in one process group of their own, so the Ctrl-C a terminal sends to
+//! its foreground group reaches only the coordinator, which then stops the run gracefully
+//! (see [`crate::interrupt`]) instead of seeing its segments die under it. Job control
+//! still reaches them: [`forward_job_control`] makes a Ctrl-Z (SIGTSTP) of the coordinator
+//! stop the children's group first, and its SIGCONT (`fg`, `bg`) continue it.
 
 use std::ffi::OsString;
 use std::fs::File;
@@ -16,7 +18,42 @@ use std::io;
 use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::Once;
 use std::time::{Duration, Instant};
+
+/// The process group of the running children (0: none).
+static CHILD_GROUP: AtomicI32 = AtomicI32::new(0);
+
+/// From now on, SIGTSTP stops the children's process group and then this process, and
+/// SIGCONT continues the group (idempotent).
+pub fn forward_job_control() -> io::Result<()> {
+    static ONCE: Once = Once::new();
+    let mut result = Ok(());
+    ONCE.call_once(|| {
+        // SAFETY: the actions only load an atomic and call kill(2) / raise(3), which are
+        // async-signal-safe.
+        result = unsafe {
+            signal_hook::low_level::register(libc::SIGTSTP, || {
+                let group = CHILD_GROUP.load(Ordering::SeqCst);
+                if group > 0 {
+                    libc::kill(-group, libc::SIGSTOP);
+                }
+                libc::raise(libc::SIGSTOP);
+            })
+            .and_then(|_| {
+                signal_hook::low_level::register(libc::SIGCONT, || {
+                    let group = CHILD_GROUP.load(Ordering::SeqCst);
+                    if group > 0 {
+                        libc::kill(-group, libc::SIGCONT);
+                    }
+                })
+            })
+            .map(|_| ())
+        };
+    });
+    result
+}
 
 /// One spawned segment process.
 #[derive(Debug)]
@@ -46,13 +83,18 @@ impl Children {
         };
         for id in ids {
             let stderr = dir.join(format!("segment-{id}.stderr"));
+            // The first child starts the group, the others join it.
+            let group = c.running.first().map_or(0, |r| r.child.id() as i32);
             let child = Command::new(exe)
                 .args(args(id))
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .stderr(File::create(&stderr)?)
-                .process_group(0)
+                .process_group(group)
                 .spawn()?;
+            if group == 0 {
+                CHILD_GROUP.store(child.id() as i32, Ordering::SeqCst);
+            }
             c.running.push(Running {
                 id,
                 child,
@@ -129,6 +171,7 @@ impl Children {
 
     /// Kill and reap every child still running.
     pub fn kill_all(&mut self) {
+        CHILD_GROUP.store(0, Ordering::SeqCst);
         for r in &mut self.running {
             if r.status.is_none() {
                 let _ = r.child.kill();

@@ -223,6 +223,7 @@ fn run_in(
     let ids: Vec<u32> = (1..=n as u32).collect();
     let starter =
         Outbox::<ipc::Service, Start>::create(&node, run, Kind::Control, COORDINATOR, &ids)?;
+    crate::launch::forward_job_control()?;
     let mut children = Children::spawn(exe, dir, 1..=n, |i| {
         vec![
             OsString::from("segment"),
@@ -273,7 +274,8 @@ fn run_in(
         ));
         interrupted = Some(signal);
     }
-    let mut last_news = Instant::now();
+    // Time without progress, not counting time this process spent stopped (Ctrl-Z).
+    let mut silence = link::WaitClock::new();
     'collect: while failure.is_none() && received.iter().any(|&r| r < steps) {
         let mut news = false;
         for (k, inbox) in inboxes.iter().enumerate() {
@@ -298,7 +300,7 @@ fn run_in(
             b.set_message(format!("{:.1}", specs[0].time_of(done)));
         }
         if news {
-            last_news = Instant::now();
+            silence.reset();
         }
         if failure.is_some() {
             break 'collect;
@@ -334,7 +336,7 @@ fn run_in(
             interrupted = Some(signal);
             break 'collect;
         }
-        if last_news.elapsed() > stall {
+        if silence.waited() > stall {
             failure = Some(stalled(&children, &pids, &received, stall, |k| {
                 specs[0].time_of(k)
             }));

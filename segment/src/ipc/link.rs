@@ -572,6 +572,47 @@ where
     Ok((name, factory))
 }
 
+/// The longest one pass of a wait loop may count: a process stopped in between (SIGSTOP,
+/// Ctrl-Z) resumes with its deadlines where they were, not expired by the pause.
+pub const MAX_TICK: Duration = Duration::from_millis(20);
+
+/// Time spent waiting, counted pass by pass with at most [`MAX_TICK`] a pass, so the time
+/// a process spends stopped does not count against its deadlines.
+#[derive(Debug, Clone, Copy)]
+pub struct WaitClock {
+    last: Instant,
+    waited: Duration,
+}
+
+impl Default for WaitClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl WaitClock {
+    /// A clock at zero.
+    pub fn new() -> Self {
+        WaitClock {
+            last: Instant::now(),
+            waited: Duration::ZERO,
+        }
+    }
+
+    /// Count the time since the previous call (at most [`MAX_TICK`]) and return the total.
+    pub fn waited(&mut self) -> Duration {
+        let now = Instant::now();
+        self.waited += (now - self.last).min(MAX_TICK);
+        self.last = now;
+        self.waited
+    }
+
+    /// Back to zero.
+    pub fn reset(&mut self) {
+        *self = Self::new();
+    }
+}
+
 /// How long opening a service retries failures that another process's concurrent creation
 /// or removal of the same service can cause (iceoryx2 reports e.g. `HangsInCreation` when
 /// the creator is descheduled mid-creation, which happens on a loaded 2-core machine).
@@ -1050,10 +1091,10 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T>
             }
         }
 
-        let start = Instant::now();
+        let mut clock = WaitClock::new();
         let mut next_liveness_check = LIVENESS_PERIOD;
         while self.poll(k)? > 0 {
-            let waited = start.elapsed();
+            let waited = clock.waited();
             if waited >= deadline {
                 return Err(LinkError::Timeout {
                     segment: self.segment,
