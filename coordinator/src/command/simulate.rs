@@ -71,7 +71,7 @@ pub fn finish(
         None => Ok(()),
         Some(why) => Err(failed(anyhow::anyhow!(
             "{why}; the outputs hold what was computed up to t = {} (complete: false)",
-            result.t
+            crate::output::shown(result.t)
         ))),
     }
 }
@@ -166,7 +166,11 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
         run.wall_seconds * 1e3
     );
     if !run.complete() {
-        let _ = writeln!(o, "  INCOMPLETE: stopped at t = {}", run.t);
+        let _ = writeln!(
+            o,
+            "  INCOMPLETE: stopped at t = {}",
+            crate::output::shown(run.t)
+        );
     }
     o
 }

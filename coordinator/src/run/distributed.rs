@@ -317,7 +317,7 @@ fn run_in(
             failure = Some(format!(
                 "segment process {id} (pid {}) died with {status} after {step} of {steps} steps (t = {}){}",
                 pids[id - 1],
-                specs[0].time_of(step),
+                crate::output::shown(specs[0].time_of(step)),
                 if stderr.is_empty() {
                     String::new()
                 } else {
@@ -331,14 +331,14 @@ fn run_in(
                 "{} after {} of {steps} steps (t = {})",
                 interrupt::stopped_by(signal),
                 asm.completed_steps(),
-                specs[0].time_of(asm.completed_steps())
+                crate::output::shown(specs[0].time_of(asm.completed_steps()))
             ));
             interrupted = Some(signal);
             break 'collect;
         }
         if silence.waited() > stall {
             failure = Some(stalled(&children, &pids, &received, stall, |k| {
-                specs[0].time_of(k)
+                crate::output::shown(specs[0].time_of(k))
             }));
             break 'collect;
         }

@@ -75,7 +75,7 @@ pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
     let mut interrupted = None;
     'run: for _ in 0..steps {
         if let Some(signal) = interrupt::requested() {
-            let t = segments[0].spec().time_of(asm.completed_steps());
+            let t = crate::output::shown(segments[0].spec().time_of(asm.completed_steps()));
             failure = Some(format!("{} at t = {t}", interrupt::stopped_by(signal)));
             interrupted = Some(signal);
             break 'run;
