@@ -8,43 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+use common::{repo, Run};
+
 /// How long any one command of these tests may take (each needs well under a second).
 const TIMEOUT: Duration = Duration::from_secs(60);
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A finished command with everything needed to explain a failure.
-struct Run {
-    what: String,
-    code: Option<i32>,
-    stdout: String,
-    stderr: String,
-}
-
-impl Run {
-    fn explain(&self) -> String {
-        format!(
-            "command: {}\nstatus: {:?}\n--- stdout\n{}\n--- stderr\n{}",
-            self.what, self.code, self.stdout, self.stderr
-        )
-    }
-
-    /// Exit code `code`, no panic, and every `wants` substring in stderr.
-    fn expect(&self, code: i32, wants: &[&str]) -> &Self {
-        assert_eq!(self.code, Some(code), "{}", self.explain());
-        assert!(!self.stderr.contains("panicked"), "{}", self.explain());
-        for want in wants {
-            assert!(
-                self.stderr.contains(want),
-                "stderr lacks {want:?}\n{}",
-                self.explain()
-            );
-        }
-        self
-    }
-}
 
 /// Run `crawler args...` in `dir`, killing it after [`TIMEOUT`]. Output goes to files, so
 /// a chatty command cannot block on a full pipe.

@@ -8,13 +8,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn read(p: &Path) -> String {
-    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
+mod common;
+use common::{read, repo};
 
 /// `crawler <cmd> <input> --out <out>`, more arguments to follow.
 fn crawler(cmd: &str, input: &Path, out: &Path) -> Command {
