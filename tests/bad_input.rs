@@ -4,12 +4,12 @@
 //! exit code 0 or 1. Every test spawns the real `crawler` binary in its own temporary
 //! directory; a command that does not finish within [`TIMEOUT`] fails the test.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{repo, Run};
+use common::{corpus, repo, Run};
 
 /// How long any one command of these tests may take (each needs well under a second).
 const TIMEOUT: Duration = Duration::from_secs(60);
@@ -49,41 +49,6 @@ fn crawler(dir: &Path, args: &[&str]) -> Run {
         stdout: read(&out_path),
         stderr: read(&err_path),
     }
-}
-
-/// The `*.toml` files of `tests/data/<dir>`, each with its `# expect:` substrings (at
-/// least one per file, and at least `min` files).
-fn corpus(dir: &str, min: usize) -> Vec<(PathBuf, Vec<String>)> {
-    let dir = repo().join("tests/data").join(dir);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    files.sort();
-    assert!(
-        files.len() >= min,
-        "{}: only {} files",
-        dir.display(),
-        files.len()
-    );
-    files
-        .into_iter()
-        .map(|f| {
-            let text = std::fs::read_to_string(&f).unwrap();
-            let expects: Vec<String> = text
-                .lines()
-                .filter_map(|l| l.strip_prefix("# expect:"))
-                .map(|e| e.trim().to_string())
-                .collect();
-            assert!(
-                !expects.is_empty(),
-                "{} has no '# expect:' line",
-                f.display()
-            );
-            (f, expects)
-        })
-        .collect()
 }
 
 /// Every file of tests/data/bad_sweeps fails `crawler sweep FILE --out DIR --quiet` with

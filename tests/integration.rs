@@ -8,7 +8,7 @@ use std::process::Command;
 use serde_json::Value;
 
 mod common;
-use common::{read, repo, Run};
+use common::{corpus, read, repo, Run};
 
 fn crawler(dir: &Path, args: &[&str]) -> Run {
     let out = Command::new(env!("CARGO_BIN_EXE_crawler"))
@@ -157,26 +157,7 @@ fn every_bundled_topology_validates() {
 #[test]
 fn malformed_topologies_give_located_errors_and_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
-    let dir = repo().join("tests/data/bad");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    files.sort();
-    assert!(files.len() >= 15, "the corpus has {} files", files.len());
-    for f in &files {
-        let text = read(f);
-        let expects: Vec<String> = text
-            .lines()
-            .filter_map(|l| l.strip_prefix("# expect:"))
-            .map(|e| e.trim().to_string())
-            .collect();
-        assert!(
-            !expects.is_empty(),
-            "{} has no '# expect:' line",
-            f.display()
-        );
+    for (f, expects) in &corpus("bad", 15) {
         let path = f.display().to_string();
         let name = f.file_name().unwrap().to_str().unwrap();
         for cmd in ["validate", "simulate"] {
@@ -192,7 +173,7 @@ fn malformed_topologies_give_located_errors_and_exit_2() {
                 "the error must name the file\n{}",
                 run.explain()
             );
-            for expect in &expects {
+            for expect in expects {
                 assert!(
                     run.stderr.contains(expect),
                     "the error must say '{expect}'\n{}",

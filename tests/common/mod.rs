@@ -54,3 +54,38 @@ impl Run {
         self
     }
 }
+
+/// The `*.toml` files of `tests/data/<dir>`, each with its `# expect:` substrings (at
+/// least one per file, and at least `min` files).
+pub fn corpus(dir: &str, min: usize) -> Vec<(PathBuf, Vec<String>)> {
+    let dir = repo().join("tests/data").join(dir);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(
+        files.len() >= min,
+        "{}: only {} files",
+        dir.display(),
+        files.len()
+    );
+    files
+        .into_iter()
+        .map(|f| {
+            let text = std::fs::read_to_string(&f).unwrap();
+            let expects: Vec<String> = text
+                .lines()
+                .filter_map(|l| l.strip_prefix("# expect:"))
+                .map(|e| e.trim().to_string())
+                .collect();
+            assert!(
+                !expects.is_empty(),
+                "{} has no '# expect:' line",
+                f.display()
+            );
+            (f, expects)
+        })
+        .collect()
+}
