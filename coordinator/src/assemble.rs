@@ -120,11 +120,7 @@ impl Assembler {
         let n = self.layout.segments;
         let i = r.segment as usize;
         for e in &r.events[..r.n_events as usize] {
-            let direction = if e.up == 1 {
-                Direction::Up
-            } else {
-                Direction::Down
-            };
+            let direction = if e.up { Direction::Up } else { Direction::Down };
             self.events.push(Event {
                 segment: i,
                 t: e.t,
@@ -213,7 +209,7 @@ impl Assembler {
         self.last
             .iter()
             // A failed interval is not completed.
-            .map(|r| r.map_or(0, |r| r.step + u64::from(r.failed == 0)))
+            .map(|r| r.map_or(0, |r| r.step + u64::from(!r.failed)))
             .min()
             .unwrap_or(0)
     }

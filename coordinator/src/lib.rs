@@ -18,6 +18,7 @@ pub mod assemble;
 pub mod bench;
 pub mod cli;
 pub mod command;
+pub mod format;
 pub mod interrupt;
 pub mod launch;
 pub mod output;

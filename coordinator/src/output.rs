@@ -12,6 +12,7 @@ use serde::Serialize;
 use segment::solver::Stats;
 
 use crate::analysis::Metrics;
+pub use crate::format::{num, shown};
 use crate::run::RunResult;
 use crate::topology::Topology;
 
@@ -92,7 +93,7 @@ pub struct Summary {
     /// Number of segments N.
     pub segments: usize,
     /// `coupled`, `lockstep` or `distributed`.
-    pub method: &'static str,
+    pub method: crate::run::Runner,
     /// End time asked for.
     pub t_end: f64,
     /// Communication step of the lockstep scheme.
@@ -130,7 +131,7 @@ impl Summary {
             topology: topo.name.clone(),
             source: topo.source.clone(),
             segments: topo.segments,
-            method: run.method,
+            method: run.runner,
             t_end: topo.time.t_end,
             h: topo.time.h,
             sample_every: topo.time.sample_every,
@@ -154,19 +155,9 @@ impl Summary {
                 s_switch: p.s_switch(),
             },
             complete: run.complete(),
-            failure: run.failure.clone(),
+            failure: run.stop.as_ref().map(ToString::to_string),
             distributed: None,
         }
-    }
-}
-
-/// A float in the shortest form that reads back to the same bits.
-pub fn num(out: &mut String, v: f64) {
-    let a = v.abs();
-    if v == 0.0 || (1e-4..1e15).contains(&a) || !v.is_finite() {
-        let _ = write!(out, "{v}");
-    } else {
-        let _ = write!(out, "{v:e}");
     }
 }
 
@@ -222,28 +213,4 @@ pub fn write_run(dir: &Path, summary: &Summary, run: &RunResult) -> io::Result<(
     serde_json::to_writer_pretty(&mut w, summary).map_err(io::Error::other)?;
     writeln!(w)?;
     w.flush()
-}
-
-/// `t` to 12 significant digits, for messages: communication-point times `k h` carry
-/// binary noise (`398.84000000000003`) that says nothing to a reader.
-pub fn shown(t: f64) -> f64 {
-    format!("{t:.11e}").parse().unwrap_or(t)
-}
-
-#[cfg(test)]
-mod shown_tests {
-    use super::shown;
-
-    #[test]
-    fn shown_times_drop_the_binary_noise_only() {
-        assert_eq!(shown(39884.0 * 0.01).to_string(), "398.84");
-        assert_eq!(shown(0.0), 0.0);
-        assert_eq!(shown(25.9484123456), 25.9484123456);
-        assert_eq!(
-            shown(25.948412345678),
-            25.9484123457,
-            "12 significant digits"
-        );
-        assert_eq!(shown(1e-300 * 3.0), 3e-300);
-    }
 }

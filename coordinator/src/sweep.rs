@@ -236,6 +236,15 @@ pub enum Status {
 }
 
 impl Status {
+    /// The status of a point whose run ended this way.
+    pub fn of(stop: Option<&crate::run::Stop>) -> Self {
+        match stop {
+            None => Status::Ok,
+            Some(stop) if stop.signal().is_some() => Status::Interrupted,
+            Some(_) => Status::Failed,
+        }
+    }
+
     /// The name written to sweep.csv.
     pub fn name(self) -> &'static str {
         match self {
@@ -531,7 +540,7 @@ impl Sweep {
             let mut problems = if several { t.problems() } else { Vec::new() };
             if self.method == Method::Lockstep {
                 if let Err(e) = lockstep::check(&t) {
-                    problems.push(e);
+                    problems.push(e.to_string());
                 }
             }
             if !problems.is_empty() {
@@ -607,13 +616,9 @@ impl Sweep {
             Method::Lockstep => lockstep::simulate(&t, false),
         };
         let metrics = r.record.metrics();
-        let status = match (&r.failure, r.interrupted) {
-            (None, _) => Status::Ok,
-            (Some(_), Some(_)) => Status::Interrupted,
-            (Some(_), None) => Status::Failed,
-        };
-        let reason = match (&r.failure, metrics.oscillating) {
-            (Some(f), _) => Some(f.clone()),
+        let status = Status::of(r.stop.as_ref());
+        let reason = match (&r.stop, metrics.oscillating) {
+            (Some(stop), _) => Some(stop.to_string()),
             (None, false) => Some(format!(
                 "no oscillation (segment 1 switched up {} times)",
                 metrics.per_segment[0].up_switches.len()

@@ -24,7 +24,6 @@ use std::path::{Path, PathBuf};
 
 use segment::local::Hold;
 use segment::model::{ConvertError, Dimensional, Edge, Params, Scales, Signal, Stimulus};
-use segment::solver::{Tableau, RODAS4, RODAS5P};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 use toml::Spanned;
@@ -116,34 +115,7 @@ impl Default for SolverSpec {
     }
 }
 
-/// A stiff Rosenbrock method, named in TOML as `"rodas4"` or `"rodas5p"`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Method {
-    /// RODAS, order 4(3) (Hairer & Wanner).
-    #[default]
-    Rodas4,
-    /// Rodas5P, order 5(4) (Steinebach).
-    Rodas5p,
-}
-
-impl Method {
-    /// The coefficients of the method.
-    pub fn tableau(&self) -> &'static Tableau {
-        match self {
-            Method::Rodas4 => &RODAS4,
-            Method::Rodas5p => &RODAS5P,
-        }
-    }
-
-    /// The name used in topology files.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Method::Rodas4 => "rodas4",
-            Method::Rodas5p => "rodas5p",
-        }
-    }
-}
+pub use segment::solver::Method;
 
 /// A `[dimensional]` table: SI values, the scales they define and the groups they give.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -1411,8 +1383,11 @@ atol = 1.0e-9
         .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(t.solver.method, Method::Rodas5p);
         assert_eq!(t.solver.method.name(), "rodas5p");
-        assert_eq!(t.solver.method.tableau().name, RODAS5P.name);
-        assert_eq!(Method::Rodas4.tableau().name, RODAS4.name);
+        assert_eq!(
+            t.solver.method.tableau().name,
+            segment::solver::RODAS5P.name
+        );
+        assert_eq!(Method::Rodas4.tableau().name, segment::solver::RODAS4.name);
         assert!(std::ptr::eq(
             Method::Rodas4.tableau(),
             Method::Rodas4.tableau()

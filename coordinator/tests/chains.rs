@@ -20,7 +20,7 @@ fn parse(text: &str) -> Topology {
 
 fn run(t: &Topology) -> (RunResult, Metrics) {
     let r = coupled::simulate(t, false);
-    assert!(r.complete(), "{:?}", r.failure);
+    assert!(r.complete(), "{:?}", r.stop);
     let m = r.record.metrics();
     (r, m)
 }

@@ -21,7 +21,7 @@ fn paper(t_end: f64, rtol: f64, atol: f64) -> Topology {
 
 fn run(t_end: f64, rtol: f64, atol: f64) -> (RunResult, Metrics) {
     let r = coupled::simulate(&paper(t_end, rtol, atol), false);
-    assert!(r.complete(), "run failed: {:?}", r.failure);
+    assert!(r.complete(), "run failed: {:?}", r.stop);
     let m = r.record.metrics();
     (r, m)
 }

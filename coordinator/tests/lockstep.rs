@@ -21,12 +21,7 @@ fn one_segment_lockstep_reproduces_the_coupled_solution() {
     let t = bundled("single.toml");
     let c = coupled::simulate(&t, false);
     let l = lockstep::simulate(&t, false);
-    assert!(
-        c.complete() && l.complete(),
-        "{:?} {:?}",
-        c.failure,
-        l.failure
-    );
+    assert!(c.complete() && l.complete(), "{:?} {:?}", c.stop, l.stop);
     let (mc, ml) = (c.record.metrics(), l.record.metrics());
     let (pc, pl) = (mc.period.unwrap(), ml.period.unwrap());
     println!(
@@ -65,7 +60,7 @@ fn lockstep_converges_to_the_coupled_solution_as_h_falls() {
         t.time.h = h;
         t.time.hold = Hold::Linear;
         let r = lockstep::simulate(&t, false);
-        assert!(r.complete(), "{:?}", r.failure);
+        assert!(r.complete(), "{:?}", r.stop);
         let m = r.record.metrics();
         period_err.push((m.period.unwrap() / p_ref - 1.0).abs());
         crawl_err.push((m.crawl_speed.unwrap() / c_ref - 1.0).abs());
@@ -101,7 +96,7 @@ fn continuous_hold_rejects_fewer_steps_at_the_same_accuracy() {
         let mut t = base.clone();
         t.time.hold = hold;
         let r = lockstep::simulate(&t, false);
-        assert!(r.complete(), "{hold:?}: {:?}", r.failure);
+        assert!(r.complete(), "{hold:?}: {:?}", r.stop);
         let m = r.record.metrics();
         let errors = (
             (m.period.unwrap() / p_ref - 1.0).abs(),

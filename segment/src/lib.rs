@@ -11,12 +11,19 @@
 //!
 //! - [`local`]: one segment's own subsystem over one communication interval of the
 //!   co-simulation (no IPC).
-//! - [`ipc`]: the iceoryx2 transport and the segment process — the only module that
-//!   imports iceoryx2; `model`, `solver` and `local` never do.
+//! - [`exchange`]: the seam between a segment and a transport: the port a segment loop
+//!   drives, transport-independent step matching, the in-process lockstep, and the
+//!   coordinator's end of a distributed run (no IPC).
+//! - `ipc` (cargo feature `ipc`, on by default): the shared-memory transport over iceoryx2
+//!   and the segment process — the only module that imports iceoryx2. Without the feature
+//!   (`cargo build -p segment --no-default-features`) the crate is the numerical core and
+//!   the seam alone.
 #![warn(missing_docs)]
 // Index loops mirror the equations (rows, columns, stages) in the numerical code.
 #![allow(clippy::needless_range_loop)]
 
+pub mod exchange;
+#[cfg(feature = "ipc")]
 pub mod ipc;
 pub mod local;
 pub mod model;

@@ -28,8 +28,8 @@ use thiserror::Error;
 
 use crate::model::{fhn, Edge, Friction, Params, Signal, Stimulus};
 use crate::solver::{
-    DenseStep, FixedLu, Flow, JacobianWriter, OdeSystem, Options, Rodas, SignTracker, SolveError,
-    Stats, RODAS4, RODAS5P,
+    DenseStep, FixedLu, Flow, JacobianWriter, Method, OdeSystem, Options, Rodas, SignTracker,
+    SolveError, Stats,
 };
 
 /// Switch events one interval can report.
@@ -83,8 +83,8 @@ pub struct SegmentSpec {
     pub rtol: f64,
     /// Absolute tolerance of the local integration.
     pub atol: f64,
-    /// `rodas4` or `rodas5p`.
-    pub method: String,
+    /// The Rosenbrock method of the local integration.
+    pub method: Method,
     /// How neighbours' values are held.
     pub hold: Hold,
 }
@@ -176,8 +176,8 @@ pub struct OwnState {
 pub struct SwitchEvent {
     /// Switch time.
     pub t: f64,
-    /// 1 for up (negative to positive), 0 for down.
-    pub up: u64,
+    /// Up (negative to positive) or down.
+    pub up: bool,
 }
 
 /// A trajectory sample of the owned state.
@@ -198,8 +198,8 @@ pub struct IntervalReport {
     pub step: u64,
     /// Reporting segment.
     pub segment: u64,
-    /// 0 ok; 1 the local solver failed (the report holds what it reached).
-    pub failed: u64,
+    /// The local solver failed in this interval (the report holds what it reached).
+    pub failed: bool,
     /// Number of valid `events`.
     pub n_events: u64,
     /// Number of valid `samples`.
@@ -226,13 +226,6 @@ pub struct IntervalReport {
     pub rhs_evals: u64,
     /// Cumulative Jacobian evaluations.
     pub jacobian_evals: u64,
-    /// Wall clock (ns since the Unix epoch) when the segment process published its
-    /// step-`k` boundary; 0 in one process. Not part of the results: only for measuring
-    /// the transport inside a running chain.
-    pub published_ns: u64,
-    /// Wall clock (ns since the Unix epoch) when the last step-`k` input had arrived and
-    /// the step could start; 0 in one process.
-    pub inputs_ns: u64,
 }
 
 /// Why a local step failed.
@@ -487,11 +480,7 @@ impl LocalSegment {
         let opts = Options {
             rtol: spec.rtol,
             atol: spec.atol,
-            method: if spec.method == RODAS5P.name {
-                &RODAS5P
-            } else {
-                &RODAS4
-            },
+            method: spec.method.tableau(),
             ..Options::default()
         };
         let n = sys.dim();
@@ -631,7 +620,7 @@ impl LocalSegment {
                     step: k,
                     source,
                 });
-                report.failed = 1;
+                report.failed = true;
                 break;
             }
         }
@@ -653,7 +642,7 @@ impl LocalSegment {
                         MAX_EVENTS
                     },
                 });
-                report.failed = 1;
+                report.failed = true;
             }
         }
         self.previous.copy_from_slice(inputs);
@@ -789,7 +778,7 @@ fn observe(
     if let Some((t, up)) = probe.tracker.crossing(st, iv) {
         let n = report.n_events as usize;
         if n < MAX_EVENTS {
-            report.events[n] = SwitchEvent { t, up: up as u64 };
+            report.events[n] = SwitchEvent { t, up };
             report.n_events += 1;
         } else {
             probe.overflow = Some("switch events");
@@ -922,7 +911,7 @@ mod tests {
             sample_every: 0.05,
             rtol: 1e-6,
             atol: 1e-9,
-            method: "rodas4".into(),
+            method: Method::Rodas4,
             hold: Hold::Zoh,
         };
         assert_eq!(spec.steps(), 100);

@@ -5,6 +5,7 @@
 //! last tests spawn real child processes (this test binary, re-entered through the ignored
 //! `child_entry` test). Every test uses its own run id, so the tests run in parallel; every
 //! wait is bounded; no test asserts a maximum run time.
+#![cfg(feature = "ipc")]
 
 use std::io::Read;
 use std::process::{Child, Command, Stdio};
@@ -12,9 +13,11 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
+use segment::exchange::{ExchangeError, Stepped, LIVENESS_PERIOD};
 use segment::ipc::baseline::{line_neighbours, line_participant, run_line_in_threads};
-use segment::ipc::link::{self, LinkError, Outbox, Peers, Stepped, WaitStrategy};
+use segment::ipc::housekeeping as link;
 use segment::ipc::names::{Kind, RunId};
+use segment::ipc::{LinkCreateError, LinkError, Outbox, Peers, WaitStrategy};
 
 /// Generous bound for one step (the machine may stall, IPC-NOTES pitfall 8).
 const STEP: Duration = Duration::from_secs(20);
@@ -193,14 +196,14 @@ fn silent_peer_times_out<S: Service>(strategy: WaitStrategy) {
         let mut peers = Peers::<S, Probe>::create(&node0, &run, Kind::Boundary, 0, &[1]).unwrap();
         let _silent = Outbox::<S, Probe>::create(&node1, &run, Kind::Boundary, 1, &[0]).unwrap();
         peers.wait_for_publishers(CONNECT).unwrap();
-        let deadline = link::LIVENESS_PERIOD + Duration::from_millis(100);
+        let deadline = LIVENESS_PERIOD + Duration::from_millis(100);
         match peers.recv_step(0, deadline, strategy) {
-            Err(LinkError::Timeout {
+            Err(LinkError::Exchange(ExchangeError::Timeout {
                 segment,
                 step,
                 waited_for,
                 waited,
-            }) => {
+            })) => {
                 assert_eq!((segment, step, waited_for), (0, 0, vec![1]));
                 assert!(waited >= deadline, "{waited:?} < {deadline:?}");
             }
@@ -240,11 +243,11 @@ fn departed_peer_is_gone<S: Service>() {
         let got = peers.recv_step(0, STEP, WaitStrategy::Blocking).unwrap();
         assert_eq!(got, [Probe::new(1, 0, 0)]);
         match peers.recv_step(1, Duration::from_secs(30), WaitStrategy::Blocking) {
-            Err(LinkError::PeerGone {
+            Err(LinkError::Exchange(ExchangeError::PeerGone {
                 segment: 0,
                 step: 1,
                 sources,
-            }) => assert_eq!(sources, [1]),
+            })) => assert_eq!(sources, [1]),
             other => panic!("expected PeerGone, got {other:?}"),
         }
     }
@@ -278,12 +281,12 @@ fn old_steps_dropped_newer_kept<S: Service>() {
         let got = peers.recv_step(2, STEP, WaitStrategy::Blocking).unwrap();
         assert_eq!(got, [Probe::new(1, 2, 0)]);
         match peers.recv_step(3, STEP, WaitStrategy::Blocking) {
-            Err(LinkError::StepSkipped {
+            Err(LinkError::Exchange(ExchangeError::StepSkipped {
                 segment: 0,
                 source_segment: 1,
                 step: 3,
                 found: 4,
-            }) => {}
+            })) => {}
             other => panic!("expected StepSkipped, got {other:?}"),
         }
         let got = peers.recv_step(4, STEP, WaitStrategy::Blocking).unwrap();
@@ -399,7 +402,7 @@ fn wake_is_not_a_data_kind() {
     let node = link::node::<local::Service>(&run, "seg-0").unwrap();
     assert!(matches!(
         Outbox::<local::Service, Probe>::create(&node, &run, Kind::Wake, 0, &[]),
-        Err(link::LinkCreateError::NotADataKind { segment: 0, .. })
+        Err(LinkCreateError::NotADataKind { segment: 0, .. })
     ));
 }
 
@@ -569,11 +572,11 @@ fn killed_peer_is_detected() {
         child.wait().unwrap();
         let deadline = Duration::from_secs(30);
         match peers.recv_step(1, deadline, WaitStrategy::Blocking) {
-            Err(LinkError::PeerDied {
+            Err(LinkError::Exchange(ExchangeError::PeerDied {
                 segment: 0,
                 step: 1,
                 dead,
-            }) => assert_eq!(dead, ["seg-1"]),
+            })) => assert_eq!(dead, ["seg-1"]),
             other => panic!("expected PeerDied, got {other:?}"),
         }
     }

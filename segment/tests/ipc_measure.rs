@@ -4,6 +4,7 @@
 //! `local::Service`) and as real processes (this test binary re-entered through the ignored
 //! `measure_child` test). Prints, never asserts: speed belongs in benchmarks. Run with
 //! `cargo test --release -p segment --test ipc_measure -- --ignored --nocapture --test-threads 1`.
+#![cfg(feature = "ipc")]
 
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -11,8 +12,9 @@ use std::time::Duration;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 use segment::ipc::baseline::{line_participant, run_line_in_threads};
-use segment::ipc::link::{self, WaitStrategy};
+use segment::ipc::housekeeping as link;
 use segment::ipc::names::RunId;
+use segment::ipc::WaitStrategy;
 
 /// Aim for about this long per measurement.
 const TARGET: Duration = Duration::from_secs(2);

@@ -3,14 +3,16 @@
 //! receivers) allocates only what iceoryx2 0.10 itself allocates per loan (one small `Arc`
 //! for the loaned sample's shared state, `ChunkMutSharedState::new`). A counting global
 //! allocator watches 200 steps of two segments after a warm-up.
+#![cfg(feature = "ipc")]
 
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 use segment::ipc::baseline::LineMessage;
-use segment::ipc::link::{self, Outbox, Peers, WaitStrategy};
+use segment::ipc::housekeeping as link;
 use segment::ipc::names::{Kind, RunId};
+use segment::ipc::{Outbox, Peers, WaitStrategy};
 
 mod common;
 

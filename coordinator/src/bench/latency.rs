@@ -26,8 +26,9 @@ use anyhow::{bail, ensure, Context};
 use iceoryx2::prelude::ipc;
 use serde::Serialize;
 
-use segment::ipc::link::{self, Outbox, Peers, WaitStrategy};
+use segment::ipc::housekeeping as link;
 use segment::ipc::{Kind, RunId};
+use segment::ipc::{Outbox, Peers, WaitStrategy};
 use segment::local::{Boundary, OwnState};
 
 /// Every single wait (one message, one connection, the child's exit) is bounded by this.

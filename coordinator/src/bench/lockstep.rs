@@ -1,7 +1,7 @@
 //! `crawler bench lockstep`: communication steps per second of the lockstep scheme for
 //! N = 1, 2, 4, 8, 16 segments, side by side in one run:
 //!
-//! - `distributed`: `crawler run`'s machinery (one process per segment, iceoryx2), timed
+//! - `distributed`: `crawler run`'s machinery (one process per segment, shared memory), timed
 //!   from the start signal to the last telemetry report;
 //! - `in_process`: the same scheme and segments in this process (`--method lockstep`);
 //! - `bare_ipc`: the transport alone — a line of N processes exchanging a 64-byte message
@@ -12,15 +12,10 @@
 //! also give the latency of a neighbour update inside the running chain
 //! ([`crate::run::neighbour_latency`]).
 
-use std::ffi::OsString;
 use std::path::Path;
-use std::process::Command;
 use std::time::Instant;
 
 use serde::Serialize;
-
-use segment::ipc::link::WaitStrategy;
-use segment::ipc::RunId;
 
 use crate::run::{distributed, lockstep};
 
@@ -59,51 +54,8 @@ pub fn latency_cell(p: &Point) -> String {
 
 /// Run the bare line of `processes` participants for `steps` steps as child processes
 /// (`exe baseline ...`); steps per second of the slowest.
-pub fn bare_line(
-    exe: &Path,
-    processes: usize,
-    steps: u64,
-    strategy: WaitStrategy,
-) -> anyhow::Result<f64> {
-    let run = RunId::unique();
-    let strategy = match strategy {
-        WaitStrategy::BusyPoll => "busy-poll",
-        WaitStrategy::Blocking => "blocking",
-    };
-    let children: Vec<_> = (0..processes)
-        .map(|id| {
-            Command::new(exe)
-                .args([
-                    OsString::from("baseline"),
-                    "--run".into(),
-                    run.as_str().into(),
-                    "--id".into(),
-                    id.to_string().into(),
-                    "--processes".into(),
-                    processes.to_string().into(),
-                    "--steps".into(),
-                    steps.to_string().into(),
-                    "--strategy".into(),
-                    strategy.into(),
-                ])
-                .stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-        })
-        .collect::<Result<_, _>>()?;
-    let mut slowest = 0.0f64;
-    for c in children {
-        let out = c.wait_with_output()?;
-        anyhow::ensure!(
-            out.status.success(),
-            "a baseline participant failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let secs: f64 = String::from_utf8_lossy(&out.stdout).trim().parse()?;
-        slowest = slowest.max(secs);
-    }
-    let _ = segment::ipc::link::cleanup::<iceoryx2::prelude::ipc::Service>(&run);
-    Ok(steps as f64 / slowest)
+pub fn bare_line(exe: &Path, processes: usize, steps: u64) -> anyhow::Result<f64> {
+    Ok(segment::ipc::baseline::line_of_processes(exe, processes, steps)?.0)
 }
 
 /// Measure every size in `sizes` over `t_end` (steps = t_end / 0.01); every chain must
@@ -122,20 +74,11 @@ pub fn run(exe: &Path, sizes: &[usize], t_end: f64) -> anyhow::Result<Vec<Point>
         let start = Instant::now();
         let local = lockstep::simulate(&topo, false);
         let in_process = steps as f64 / start.elapsed().as_secs_f64();
-        anyhow::ensure!(
-            local.complete(),
-            "in-process run failed: {:?}",
-            local.failure
-        );
+        anyhow::ensure!(local.complete(), "in-process run failed: {:?}", local.stop);
         let (dist, info) = distributed::run(&topo, exe, &distributed::Options::metrics_only())?;
-        anyhow::ensure!(
-            dist.complete(),
-            "distributed run failed: {:?}",
-            dist.failure
-        );
+        anyhow::ensure!(dist.complete(), "distributed run failed: {:?}", dist.stop);
         let distributed_steps_per_s = steps as f64 / info.stepping_seconds;
-        let strategy = WaitStrategy::choose(n + 1, distributed::cores());
-        let bare = bare_line(exe, n, steps, strategy)?;
+        let bare = bare_line(exe, n, steps)?;
         out.push(Point {
             segments: n,
             steps,

@@ -112,7 +112,7 @@ impl Args {
                 ));
             }
         }
-        let most = segment::ipc::link::MAX_RUN_SEGMENTS;
+        let most = crate::run::distributed::max_segments();
         if self.kind == Kind::Lockstep {
             if let Some(n) = self.sizes.iter().flatten().find(|&&n| n > most) {
                 return Err(bad(

@@ -1,4 +1,4 @@
-//! `crawler run TOPOLOGY [--out DIR]`: one OS process per segment over iceoryx2.
+//! `crawler run TOPOLOGY [--out DIR]`: one OS process per segment over shared memory.
 
 use std::path::PathBuf;
 
@@ -28,7 +28,7 @@ pub struct Args {
     /// it names the run's services and shared-memory files. Refused while a live run uses
     /// it; files a dead run left under it are removed first.
     #[arg(long, value_name = "ID", value_parser = run_id)]
-    run_id: Option<segment::ipc::RunId>,
+    run_id: Option<segment::exchange::RunId>,
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -39,22 +39,14 @@ fn positive_seconds(s: &str) -> Result<f64, String> {
     }
 }
 
-fn run_id(s: &str) -> Result<segment::ipc::RunId, String> {
-    segment::ipc::RunId::new(s).map_err(|e| e.to_string())
+fn run_id(s: &str) -> Result<segment::exchange::RunId, String> {
+    segment::exchange::RunId::new(s).map_err(|e| e.to_string())
 }
 
 /// Validate, spawn the segments, gather their telemetry, write, report.
 pub fn run(args: Args) -> Result<(), CommandError> {
     let topo = topology::load(&args.topology).map_err(config)?;
-    run::lockstep::check(&topo).map_err(|e| config(anyhow::anyhow!(e)))?;
-    let most = segment::ipc::link::MAX_RUN_SEGMENTS;
-    if topo.segments > most {
-        return Err(config(anyhow::anyhow!(
-            "{}: segments = {}: `crawler run` starts at most {most} segment processes (use `crawler simulate` for larger chains)",
-            topo.source,
-            topo.segments
-        )));
-    }
+    run::distributed::check(&topo).map_err(config)?;
     if let Some(id) = &args.run_id {
         run::distributed::check_run_id(id).map_err(config)?;
     }
@@ -134,22 +126,13 @@ pub struct BaselineArgs {
 
 /// Run one baseline participant; print its stepping time in seconds.
 pub fn baseline(a: BaselineArgs) -> Result<(), CommandError> {
-    use segment::ipc::link::WaitStrategy;
-    segment::ipc::link::init_logging();
-    let run = segment::ipc::RunId::new(&a.run).map_err(config)?;
-    let strategy = match a.strategy.as_str() {
-        "busy-poll" => WaitStrategy::BusyPoll,
-        "blocking" => WaitStrategy::Blocking,
-        other => return Err(config(anyhow::anyhow!("unknown strategy {other}"))),
-    };
-    let elapsed = segment::ipc::baseline::line_participant::<iceoryx2::prelude::ipc::Service>(
-        &run,
-        a.id,
-        a.processes,
-        a.steps,
-        strategy,
-    )
-    .map_err(failed)?;
+    let run = segment::exchange::RunId::new(&a.run).map_err(config)?;
+    let strategy = a
+        .strategy
+        .parse()
+        .map_err(|e: String| config(anyhow::anyhow!(e)))?;
+    let elapsed = segment::ipc::baseline::line_process(&run, a.id, a.processes, a.steps, strategy)
+        .map_err(failed)?;
     println!("{}", elapsed.as_secs_f64());
     Ok(())
 }

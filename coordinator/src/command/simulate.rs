@@ -6,18 +6,8 @@ use anyhow::Context as _;
 
 use super::{config, failed, CommandError};
 use crate::output::{self, Summary};
-use crate::run::{self, RunResult};
+use crate::run::{self, RunResult, Scheme};
 use crate::topology::{self, Topology};
-
-/// Which scheme integrates the chain.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Method {
-    /// The fully coupled ODE with one adaptive stiff solver.
-    Coupled,
-    /// The co-simulation scheme (each segment its own stiff solver between communication
-    /// points of step h), in this process.
-    Lockstep,
-}
 
 /// Arguments of `crawler simulate`.
 #[derive(Debug, clap::Args)]
@@ -29,25 +19,22 @@ pub struct Args {
     out: Option<PathBuf>,
     /// Integration scheme.
     #[arg(long, value_enum, default_value = "coupled")]
-    method: Method,
+    method: Scheme,
 }
 
 /// Load, integrate, write, report. A run that fails part-way still writes what it
 /// computed (marked `complete: false`) and exits with code 1.
 pub fn run(args: Args) -> Result<(), CommandError> {
     let topo = topology::load(&args.topology).map_err(config)?;
-    if args.method == Method::Lockstep {
-        run::lockstep::check(&topo).map_err(|e| config(anyhow::anyhow!(e)))?;
+    if args.method == Scheme::Lockstep {
+        run::lockstep::check(&topo).map_err(config)?;
     }
     let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
     super::check_out_dir("--out", &dir)?;
     crate::interrupt::install()
         .context("cannot install the Ctrl-C handler")
         .map_err(failed)?;
-    let result = match args.method {
-        Method::Coupled => run::coupled::simulate(&topo, true),
-        Method::Lockstep => run::lockstep::simulate(&topo, true),
-    };
+    let result = args.method.simulate(&topo, true);
     let summary = Summary::new(&topo, &result);
     finish(&topo, &dir, &summary, &result)
 }
@@ -67,11 +54,11 @@ pub fn finish(
         "wrote {}/{{summary.json,trajectory.csv,events.csv}}",
         dir.display()
     );
-    match &result.failure {
+    match &result.stop {
         None => Ok(()),
         Some(why) => Err(failed(anyhow::anyhow!(
             "{why}; the outputs hold what was computed up to t = {} (complete: false)",
-            crate::output::shown(result.t)
+            crate::format::shown(result.t)
         ))),
     }
 }
@@ -169,7 +156,7 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
         let _ = writeln!(
             o,
             "  INCOMPLETE: stopped at t = {}",
-            crate::output::shown(run.t)
+            crate::format::shown(run.t)
         );
     }
     o

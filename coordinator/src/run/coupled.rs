@@ -7,7 +7,7 @@ use std::time::Instant;
 use segment::model::{Chain, Stimulus};
 use segment::solver::{BandedLu, DenseLu, FixedLu, Flow, LinearSolver, OdeSystem, Options, Rodas};
 
-use super::RunResult;
+use super::{Reached, RunResult, Runner, Stop};
 use crate::analysis::Recorder;
 use crate::interrupt;
 use crate::topology::Topology;
@@ -125,8 +125,7 @@ fn simulate_with<L: LinearSolver>(
     let mut solver = Rodas::new(chain.dim(), options_of(topo), lin);
     let mut currents = vec![0.0; topo.segments];
     let mut t = 0.0;
-    let mut failure = None;
-    let mut interrupted = None;
+    let mut stop = None;
     let start = Instant::now();
     for end in piece_ends(&topo.stimuli, t_end) {
         currents_at(&topo.stimuli, topo.segments, 0.5 * (t + end), &mut currents);
@@ -139,29 +138,30 @@ fn simulate_with<L: LinearSolver>(
             }
         });
         match res {
-            Err(e) => {
-                failure = Some(format!("the coupled solver failed: {e}"));
+            Err(source) => {
+                stop = Some(Stop::Solver { t, source });
                 break;
             }
             Ok(Flow::Stop) => {
                 let signal = interrupt::requested().expect("only an interrupt stops");
-                failure = Some(format!("{} at t = {t}", interrupt::stopped_by(signal)));
-                interrupted = Some(signal);
+                stop = Some(Stop::Interrupted {
+                    signal,
+                    at: Reached::Time(t),
+                });
                 break;
             }
             Ok(Flow::Continue) => {}
         }
     }
     RunResult {
-        method: "coupled",
+        runner: Runner::Coupled,
         linear_solver: solver.linear_solver().describe(),
         record: recorder.finish(),
         t,
         state: y,
         stats: solver.stats(),
         wall_seconds: start.elapsed().as_secs_f64(),
-        failure,
-        interrupted,
+        stop,
     }
 }
 

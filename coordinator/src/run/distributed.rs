@@ -1,41 +1,39 @@
-//! `crawler run`: the lockstep scheme with one OS process per segment, over iceoryx2.
+//! `crawler run`: the lockstep scheme with one OS process per segment.
 //!
-//! The coordinator writes each segment's `ProcessConfig`, subscribes to every segment's
-//! telemetry, spawns the segment processes (the `crawler` binary's hidden `segment`
-//! subcommand), and assembles their interval reports with the same [`Assembler`] as the
-//! in-process lockstep — which is why both give byte-identical outputs. It waits only in
-//! bounded slices, watches its children, and after the run removes what iceoryx2 left in
-//! shared memory.
+//! The coordinator writes each segment's config, opens its end of the run's transport (a
+//! [`Transport`] of `segment::exchange`; the shared-memory one by default), spawns the
+//! segment processes (the `crawler` binary's hidden `segment` subcommand), and assembles
+//! their interval reports with the same [`Assembler`] as the in-process lockstep — which is
+//! why both give byte-identical outputs. A run is a [`Session`]: its fields are dropped in
+//! clean-up order (segment processes killed, transport closed and its files removed, the
+//! run's directory removed), whichever way the run ends.
 //!
 //! How a run ends early, and what it reports (the outputs hold every step that every
-//! segment completed, marked `complete: false`):
+//! segment completed, marked `complete: false`), as a [`Stop`]:
 //! - a segment process dies: named with its pid, exit status and the step it reached;
 //! - no segment reports progress for [`Options::stall_timeout`]: the stopped (`SIGSTOP`)
 //!   segments, or else the ones furthest behind, are named; the segments' own input
 //!   deadline is longer ([`segment_step_timeout`]), so the coordinator speaks first;
 //! - SIGINT / SIGTERM ([`crate::interrupt`]): stopped where it is.
 //!
-//! Before it starts, a run removes the files of dead earlier runs
-//! ([`segment::ipc::stale::sweep`]); a given run id that a live run is using is refused.
+//! Before it starts, a run removes the files of dead earlier runs; a given run id that a
+//! live run is using is refused.
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::ipc;
 use serde::Serialize;
 
-use segment::ipc::link::{self, Inbox, Outbox, WaitStrategy};
-use segment::ipc::process::{ProcessConfig, Strategy};
-use segment::ipc::stale::{self, RunState};
-use segment::ipc::wire::{IntervalReport, Start, COORDINATOR};
-use segment::ipc::{Kind, RunId};
+use segment::exchange::{Hub, RunId, RunIdInUse, Transport, WaitClock};
+use segment::ipc::Shm;
+use segment::local::SegmentSpec;
 
-use super::lockstep::{self, Stopped};
+use super::lockstep::{self, LockstepCheckError};
 use super::neighbour_latency::{LatencySummary, NeighbourLatency};
-use super::RunResult;
+use super::{Laggard, Reached, RunResult, Runner, Stop};
 use crate::assemble::Assembler;
-use crate::interrupt;
+use crate::interrupt::{self, Signal};
 use crate::launch::Children;
 use crate::topology::Topology;
 
@@ -50,6 +48,12 @@ pub const STALL_TIMEOUT: Duration = Duration::from_secs(10);
 /// stalled segment, always notices first.
 pub fn segment_step_timeout(stall: Duration) -> Duration {
     2 * stall + Duration::from_secs(5)
+}
+
+/// The transport `crawler run` uses: one process per segment on this machine, over shared
+/// memory.
+pub fn default_transport() -> Shm {
+    Shm
 }
 
 /// How a distributed run is carried out.
@@ -87,29 +91,51 @@ impl Options {
     }
 }
 
-/// Why a run id cannot be used now.
-#[derive(Debug, thiserror::Error)]
-#[error("run id {run} is in use by a live run (nodes: {})", nodes.join(", "))]
-pub struct RunIdInUse {
-    /// The id.
-    pub run: RunId,
-    /// Its live nodes.
-    pub nodes: Vec<String>,
+/// A topology `crawler run` cannot run (a configuration error).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DistributedCheckError {
+    /// The lockstep scheme cannot run it.
+    #[error(transparent)]
+    Lockstep(#[from] LockstepCheckError),
+    /// More segments than the transport supports.
+    #[error("{file}: segments = {segments}: `crawler run` starts at most {most} segment processes (use `crawler simulate` for larger chains)")]
+    TooManySegments {
+        /// The topology's file.
+        file: String,
+        /// Its segments.
+        segments: usize,
+        /// The transport's limit.
+        most: usize,
+    },
+}
+
+/// The most segment processes one `crawler run` starts (the default transport's limit).
+pub fn max_segments() -> usize {
+    default_transport().max_segments()
+}
+
+/// Whether `crawler run` can run `topo` (the one place that checks the segment limit).
+pub fn check(topo: &Topology) -> Result<(), DistributedCheckError> {
+    lockstep::check(topo)?;
+    check_size(&topo.source, topo.segments)
+}
+
+/// Whether a chain of `segments` fits one distributed run.
+pub fn check_size(source: &str, segments: usize) -> Result<(), DistributedCheckError> {
+    let most = max_segments();
+    if segments > most {
+        return Err(DistributedCheckError::TooManySegments {
+            file: source.to_string(),
+            segments,
+            most,
+        });
+    }
+    Ok(())
 }
 
 /// Refuse `run` if a live run uses it.
 pub fn check_run_id(run: &RunId) -> Result<(), RunIdInUse> {
-    match stale::state::<ipc::Service>(run) {
-        Ok(RunState::Live(nodes)) => Err(RunIdInUse {
-            run: run.clone(),
-            nodes,
-        }),
-        Ok(RunState::Dead) => Ok(()),
-        Err(e) => Err(RunIdInUse {
-            run: run.clone(),
-            nodes: vec![e.to_string()],
-        }),
-    }
+    default_transport().check_run_id(run)
 }
 
 /// What a distributed run reports beyond the common summary.
@@ -137,10 +163,9 @@ pub struct DistributedInfo {
 }
 
 /// The segments that need segment `i`'s boundary (index `i - 1`).
-fn receivers(configs: &[segment::local::SegmentSpec]) -> Vec<Vec<u32>> {
-    let n = configs.len();
-    let mut r = vec![Vec::new(); n];
-    for spec in configs {
+fn receivers(specs: &[SegmentSpec]) -> Vec<Vec<u32>> {
+    let mut r = vec![Vec::new(); specs.len()];
+    for spec in specs {
         for src in spec.sources() {
             r[src - 1].push(spec.id as u32);
         }
@@ -148,267 +173,134 @@ fn receivers(configs: &[segment::local::SegmentSpec]) -> Vec<Vec<u32>> {
     r
 }
 
-/// Run `topo` with one process per segment, spawning `exe segment --config FILE`.
+/// Run `topo` with one process per segment over the default transport, spawning
+/// `exe segment --config FILE`.
 pub fn run(
     topo: &Topology,
     exe: &Path,
     opts: &Options,
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
-    link::init_logging();
-    anyhow::ensure!(
-        topo.segments <= link::MAX_RUN_SEGMENTS,
-        "a distributed run starts at most {} segment processes, not {}",
-        link::MAX_RUN_SEGMENTS,
-        topo.segments
-    );
-    let run = opts.run_id.clone().unwrap_or_else(RunId::unique);
-    let mut removed = Vec::new();
-    if opts.run_id.is_some() {
-        check_run_id(&run)?;
-        if !link::leftovers(&run).is_empty() {
-            stale::remove::<ipc::Service>(&run)?;
-            removed.push(run.as_str().to_string());
-        }
-    }
-    removed.extend(
-        stale::sweep::<ipc::Service>(&run)
-            .iter()
-            .map(|r| r.as_str().to_string()),
-    );
-    remove_dead_run_dirs();
-    let dir = run_dir(&run);
-    std::fs::create_dir_all(&dir)?;
-    let result = run_in(topo, exe, opts, &run, &dir);
-    let _ = std::fs::remove_dir_all(&dir);
-    result.map(|(r, mut info)| {
-        info.stale_runs_removed = removed;
-        (r, info)
-    })
+    run_over(&default_transport(), topo, exe, opts)
 }
 
-fn run_in(
+/// Run `topo` with one process per segment over `transport`.
+pub fn run_over<T: Transport>(
+    transport: &T,
     topo: &Topology,
     exe: &Path,
     opts: &Options,
-    run: &RunId,
-    dir: &Path,
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
-    let start = Instant::now();
-    let stall = opts.stall_timeout;
-    let n = topo.segments;
-    let specs = lockstep::specs(topo);
-    let steps = specs[0].steps();
-    let strategy = WaitStrategy::choose(n + 1, cores());
-    let recv = receivers(&specs);
-    let mut paths: Vec<PathBuf> = Vec::new();
-    for (spec, receivers) in specs.iter().zip(recv) {
-        let cfg = ProcessConfig {
-            run: run.as_str().to_string(),
-            spec: spec.clone(),
-            receivers,
-            strategy: Strategy::from(strategy),
-            connect_timeout_ms: CONNECT_TIMEOUT.as_millis() as u64,
-            step_timeout_ms: segment_step_timeout(stall).as_millis() as u64,
-            coordinator_pid: std::process::id(),
-        };
-        let p = dir.join(format!("segment-{}.json", spec.id));
-        std::fs::write(&p, serde_json::to_string(&cfg)?)?;
-        paths.push(p);
+    check_size(&topo.source, topo.segments)?;
+    let given = opts.run_id.is_some();
+    let run = opts.run_id.clone().unwrap_or_else(RunId::unique);
+    if given {
+        transport.check_run_id(&run)?;
     }
-
-    let node = link::node::<ipc::Service>(run, "coordinator")?;
-    let inboxes: Vec<Inbox<ipc::Service, IntervalReport>> = (1..=n)
-        .map(|i| Inbox::create(&node, run, Kind::Telemetry, COORDINATOR, i as u32))
-        .collect::<Result<_, _>>()?;
-    let ids: Vec<u32> = (1..=n as u32).collect();
-    let starter =
-        Outbox::<ipc::Service, Start>::create(&node, run, Kind::Control, COORDINATOR, &ids)?;
-    crate::launch::forward_job_control()?;
-    let mut children = Children::spawn(exe, dir, 1..=n, |i| {
-        vec![
-            OsString::from("segment"),
-            OsString::from("--config"),
-            paths[i - 1].clone().into_os_string(),
-        ]
-    })?;
-    let pids = children.pids();
-    let interrupted_at_start = match start_barrier(&inboxes, &starter, &mut children) {
-        Ok(signal) => signal,
-        Err(e) => {
-            // Nothing was computed: stop the segments and leave no files behind.
-            children.kill_all();
-            drop(starter);
-            drop(inboxes);
-            drop(node);
-            let _ = link::cleanup::<ipc::Service>(run);
-            return Err(e);
-        }
-    };
-    let stepping = Instant::now();
-
-    let bar = opts.progress.then(|| {
-        let b = indicatif::ProgressBar::new(steps);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{spinner} t {msg} [{bar:40}] {pos}/{len} steps ({per_sec}, eta {eta})",
-            )
-            .expect("a valid template")
-            .progress_chars("=> "),
-        );
-        b
-    });
-    let mut asm = Assembler::new(
-        &topo.v0,
-        topo.time.t_end,
-        topo.time.sample_every,
-        opts.keep_trajectory,
-    );
-    let mut received = vec![0u64; n];
-    let mut latency = NeighbourLatency::new(specs.iter().map(|s| s.sources()).collect());
-    let mut failure: Option<String> = None;
-    let mut interrupted = None;
-    if let Some(signal) = interrupted_at_start {
-        failure = Some(format!(
-            "{} before the segments started",
-            interrupt::stopped_by(signal)
-        ));
-        interrupted = Some(signal);
-    }
-    // Time without progress, not counting time this process spent stopped (Ctrl-Z).
-    let mut silence = link::WaitClock::new();
-    'collect: while failure.is_none() && received.iter().any(|&r| r < steps) {
-        let mut news = false;
-        for (k, inbox) in inboxes.iter().enumerate() {
-            while let Some(report) = inbox.try_recv()? {
-                asm.push(&report);
-                latency.push(&report);
-                received[k] = report.step + 1;
-                news = true;
-                if report.failed != 0 {
-                    failure = Some(format!(
-                        "segment {}: its local solver failed in step {} (t = {})",
-                        k + 1,
-                        report.step,
-                        report.t0
-                    ));
-                }
-            }
-        }
-        if let Some(b) = &bar {
-            let done = asm.completed_steps();
-            b.set_position(done);
-            b.set_message(format!("{:.1}", specs[0].time_of(done)));
-        }
-        if news {
-            silence.reset();
-        }
-        if failure.is_some() {
-            break 'collect;
-        }
-        if let Some((id, status, stderr)) = children.failed() {
-            // Drain what it sent before it died, then stop.
-            for (k, inbox) in inboxes.iter().enumerate() {
-                while let Some(report) = inbox.try_recv()? {
-                    asm.push(&report);
-                    received[k] = report.step + 1;
-                }
-            }
-            let step = received[id - 1];
-            failure = Some(format!(
-                "segment process {id} (pid {}) died with {status} after {step} of {steps} steps (t = {}){}",
-                pids[id - 1],
-                crate::output::shown(specs[0].time_of(step)),
-                if stderr.is_empty() {
-                    String::new()
-                } else {
-                    format!(": {stderr}")
-                }
-            ));
-            break 'collect;
-        }
-        if let Some(signal) = interrupt::requested() {
-            failure = Some(format!(
-                "{} after {} of {steps} steps (t = {})",
-                interrupt::stopped_by(signal),
-                asm.completed_steps(),
-                crate::output::shown(specs[0].time_of(asm.completed_steps()))
-            ));
-            interrupted = Some(signal);
-            break 'collect;
-        }
-        if silence.waited() > stall {
-            failure = Some(stalled(&children, &pids, &received, stall, |k| {
-                crate::output::shown(specs[0].time_of(k))
-            }));
-            break 'collect;
-        }
-        if !news {
-            // Telemetry does not notify (a wake-up per step would cost the segments); the
-            // receive buffers hold TELEMETRY_BUFFER reports, so short sleeps lose nothing.
-            std::thread::sleep(Duration::from_micros(500));
-        }
-    }
-    let stepping_seconds = stepping.elapsed().as_secs_f64();
-    if let Some(b) = &bar {
-        b.finish_and_clear();
-    }
-    if failure.is_none() && !children.wait_all(Duration::from_secs(10)) {
-        failure = Some("segment processes did not exit after the last step".into());
-    }
-    if failure.is_none() && !children.all_succeeded() {
-        if let Some((id, status, stderr)) = children.failed() {
-            failure = Some(format!(
-                "segment process {id} exited with {status}: {stderr}"
-            ));
-        }
-    }
-    children.kill_all();
-    // Every port before the node: a port keeps the node's resources alive.
-    drop(starter);
-    drop(inboxes);
-    drop(node);
-    let _ = link::cleanup::<ipc::Service>(run);
-    let leftovers = link::leftovers(run)
-        .into_iter()
-        .map(|p| p.display().to_string())
+    let removed = transport
+        .sweep(&run, given)?
+        .iter()
+        .map(|r| r.as_str().to_string())
         .collect();
-    let result = lockstep::finish(
-        topo,
-        "distributed",
-        asm,
-        Stopped {
-            failure,
-            interrupted,
-        },
-        start.elapsed().as_secs_f64(),
-    );
-    Ok((
-        result,
-        DistributedInfo {
-            run_id: run.as_str().to_string(),
-            wait_strategy: strategy.to_string(),
-            pids,
-            leftovers,
-            stepping_seconds,
-            stall_timeout_seconds: stall.as_secs_f64(),
-            stale_runs_removed: Vec::new(),
-            neighbour_latency: latency.summary(),
-        },
-    ))
+    remove_dead_run_dirs();
+    let session = Session::open(transport, topo, exe, opts, run)?;
+    let (result, mut info) = session.collect(topo, opts)?;
+    info.stale_runs_removed = removed;
+    Ok((result, info))
 }
 
-/// The start barrier: every telemetry publisher present and connected to our subscriber
-/// (a subscriber that has not connected when its buffer fills loses data), every segment
-/// subscribed to the start signal, then start. `Some(signal)` when interrupted first.
-fn start_barrier(
-    inboxes: &[Inbox<ipc::Service, IntervalReport>],
-    starter: &Outbox<ipc::Service, Start>,
-    children: &mut Children,
-) -> anyhow::Result<Option<interrupt::Signal>> {
-    let began = Instant::now();
-    for inbox in inboxes {
-        while inbox.publishers() == 0 {
-            if let Some((id, status, stderr)) = children.failed() {
+/// The directory of a run's segment configs and stderr files, removed on drop.
+struct RunDir(PathBuf);
+
+impl RunDir {
+    fn create(run: &RunId) -> std::io::Result<Self> {
+        let dir = std::env::temp_dir().join(format!("crawler-run-{}", run.as_str()));
+        std::fs::create_dir_all(&dir)?;
+        Ok(RunDir(dir))
+    }
+}
+
+impl Drop for RunDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// One distributed run in progress. Fields drop in declaration order, which is the
+/// clean-up order: the segment processes are killed, then the transport's end closes
+/// (removing what the run left in shared memory), then the run's directory goes.
+struct Session<'t, T: Transport> {
+    children: Children,
+    hub: T::Hub,
+    dir: RunDir,
+    transport: &'t T,
+    run: RunId,
+    specs: Vec<SegmentSpec>,
+    steps: u64,
+    pids: Vec<u32>,
+    started: Instant,
+    /// Set when a signal came before the segments started.
+    interrupted_at_start: Option<Signal>,
+}
+
+impl<'t, T: Transport> Session<'t, T> {
+    /// Write the configs, open the hub, spawn the segments, and pass the start barrier.
+    fn open(
+        transport: &'t T,
+        topo: &Topology,
+        exe: &Path,
+        opts: &Options,
+        run: RunId,
+    ) -> anyhow::Result<Self> {
+        let started = Instant::now();
+        let n = topo.segments;
+        let specs = lockstep::specs(topo);
+        let steps = specs[0].steps();
+        let dir = RunDir::create(&run)?;
+        let step_timeout = segment_step_timeout(opts.stall_timeout);
+        let mut paths: Vec<PathBuf> = Vec::new();
+        for (spec, receivers) in specs.iter().zip(receivers(&specs)) {
+            let text = transport.segment_config(&run, spec, receivers, n + 1, step_timeout)?;
+            let p = dir.0.join(format!("segment-{}.json", spec.id));
+            std::fs::write(&p, text)?;
+            paths.push(p);
+        }
+        let hub = transport.hub(&run, n)?;
+        crate::launch::forward_job_control()?;
+        let children = Children::spawn(exe, &dir.0, 1..=n, |i| {
+            vec![
+                OsString::from("segment"),
+                OsString::from("--config"),
+                paths[i - 1].clone().into_os_string(),
+            ]
+        })?;
+        let pids = children.pids();
+        let mut session = Session {
+            children,
+            hub,
+            dir,
+            transport,
+            run,
+            specs,
+            steps,
+            pids,
+            started,
+            interrupted_at_start: None,
+        };
+        // On an error the session drops: nothing was computed, and nothing is left behind.
+        session.interrupted_at_start = session.start_barrier()?;
+        Ok(session)
+    }
+
+    /// Every segment's telemetry connected, then start. `Some(signal)` when interrupted
+    /// first.
+    fn start_barrier(&mut self) -> anyhow::Result<Option<Signal>> {
+        let began = Instant::now();
+        loop {
+            let missing = self.hub.unconnected()?;
+            if missing.is_empty() {
+                break;
+            }
+            if let Some((id, status, stderr)) = self.children.failed() {
                 anyhow::bail!(
                     "segment process {id} exited with {status} before the start: {stderr}"
                 );
@@ -419,26 +311,214 @@ fn start_barrier(
             if began.elapsed() > CONNECT_TIMEOUT {
                 anyhow::bail!(
                     "segment {} did not connect within {} s",
-                    inbox.source(),
+                    missing[0],
                     CONNECT_TIMEOUT.as_secs()
                 );
             }
             std::thread::sleep(Duration::from_millis(1));
         }
-        inbox.connect()?;
+        if let Some(signal) = interrupt::requested() {
+            return Ok(Some(signal));
+        }
+        self.hub.start()?;
+        Ok(None)
     }
-    // A message reaches only subscribers that exist when it is sent: wait for all of them.
-    starter.wait_for_subscribers(inboxes.len(), CONNECT_TIMEOUT)?;
-    if let Some(signal) = interrupt::requested() {
-        return Ok(Some(signal));
+
+    /// Gather the reports until the run completes or stops, then close the session.
+    fn collect(
+        mut self,
+        topo: &Topology,
+        opts: &Options,
+    ) -> anyhow::Result<(RunResult, DistributedInfo)> {
+        let stepping = Instant::now();
+        let mut asm = Assembler::new(
+            &topo.v0,
+            topo.time.t_end,
+            topo.time.sample_every,
+            opts.keep_trajectory,
+        );
+        let mut latency = NeighbourLatency::new(self.specs.iter().map(|s| s.sources()).collect());
+        let mut stop = match self.interrupted_at_start {
+            Some(signal) => Some(Stop::Interrupted {
+                signal,
+                at: Reached::Start,
+            }),
+            None => self.watch(&mut asm, &mut latency, opts)?,
+        };
+        let stepping_seconds = stepping.elapsed().as_secs_f64();
+        if stop.is_none() && !self.children.wait_all(Duration::from_secs(10)) {
+            stop = Some(Stop::NoExit);
+        }
+        if stop.is_none() && !self.children.all_succeeded() {
+            if let Some((id, status, stderr)) = self.children.failed() {
+                stop = Some(Stop::SegmentExited {
+                    segment: id,
+                    status: status.to_string(),
+                    stderr,
+                });
+            }
+        }
+        let Session {
+            children,
+            hub,
+            dir,
+            transport,
+            run,
+            pids,
+            started,
+            ..
+        } = self;
+        drop(children);
+        drop(hub);
+        let leftovers = transport.leftovers(&run);
+        drop(dir);
+        let result = lockstep::finish(
+            topo,
+            Runner::Distributed,
+            asm,
+            stop,
+            started.elapsed().as_secs_f64(),
+        );
+        let info = DistributedInfo {
+            run_id: run.as_str().to_string(),
+            wait_strategy: transport.wait_mode(topo.segments + 1),
+            pids,
+            leftovers,
+            stepping_seconds,
+            stall_timeout_seconds: opts.stall_timeout.as_secs_f64(),
+            stale_runs_removed: Vec::new(),
+            neighbour_latency: latency.summary(),
+        };
+        Ok((result, info))
     }
-    starter.publish(&Start { step: 0 })?;
-    Ok(None)
+
+    /// The collect loop: drain telemetry into the assembler; return why the run stopped
+    /// early, or `None` once every segment reported its last step.
+    fn watch(
+        &mut self,
+        asm: &mut Assembler,
+        latency: &mut NeighbourLatency,
+        opts: &Options,
+    ) -> anyhow::Result<Option<Stop>> {
+        let n = self.specs.len();
+        let steps = self.steps;
+        let bar = opts.progress.then(|| progress_bar(steps));
+        let mut received = vec![0u64; n];
+        let mut failed: Option<Stop> = None;
+        let time_of = |k: u64| self.specs[0].time_of(k);
+        // Time without progress, not counting time this process spent stopped (Ctrl-Z).
+        let mut silence = WaitClock::new();
+        let stop = loop {
+            let news = self.hub.drain(&mut |report, stamps| {
+                asm.push(report);
+                latency.push(report, stamps);
+                received[report.segment as usize - 1] = report.step + 1;
+                if report.failed && failed.is_none() {
+                    failed = Some(Stop::SegmentSolver {
+                        segment: report.segment as usize,
+                        step: report.step,
+                        t: report.t0,
+                    });
+                }
+            })?;
+            if let Some(b) = &bar {
+                let done = asm.completed_steps();
+                b.set_position(done);
+                b.set_message(format!("{:.1}", time_of(done)));
+            }
+            if news > 0 {
+                silence.reset();
+            }
+            if failed.is_some() {
+                break failed.take();
+            }
+            if received.iter().all(|&r| r >= steps) {
+                break None;
+            }
+            if let Some((id, status, stderr)) = self.children.failed() {
+                // Take in what it sent before it died, then stop.
+                self.hub.drain(&mut |report, stamps| {
+                    asm.push(report);
+                    latency.push(report, stamps);
+                    received[report.segment as usize - 1] = report.step + 1;
+                })?;
+                let step = received[id - 1];
+                break Some(Stop::SegmentDied {
+                    segment: id,
+                    pid: self.pids[id - 1],
+                    status: status.to_string(),
+                    step,
+                    steps,
+                    t: time_of(step),
+                    stderr,
+                });
+            }
+            if let Some(signal) = interrupt::requested() {
+                let done = asm.completed_steps();
+                break Some(Stop::Interrupted {
+                    signal,
+                    at: Reached::Steps {
+                        done,
+                        steps,
+                        t: time_of(done),
+                    },
+                });
+            }
+            if silence.waited() > opts.stall_timeout {
+                break Some(self.stalled(&received, opts.stall_timeout));
+            }
+            if news == 0 {
+                // Telemetry does not wake the coordinator (a wake-up per step would cost
+                // the segments); the transport buffers reports, so short sleeps lose
+                // nothing.
+                std::thread::sleep(Duration::from_micros(500));
+            }
+        };
+        if let Some(b) = &bar {
+            b.finish_and_clear();
+        }
+        Ok(stop)
+    }
+
+    /// The stopped segments (SIGSTOP), or else the ones that completed the fewest steps,
+    /// with pid, step and time.
+    fn stalled(&self, received: &[u64], stall: Duration) -> Stop {
+        let stopped = self.children.stopped();
+        let is_stopped = !stopped.is_empty();
+        let culprits: Vec<usize> = if is_stopped {
+            stopped
+        } else {
+            let least = received.iter().copied().min().unwrap_or(0);
+            (1..=received.len())
+                .filter(|&id| received[id - 1] == least)
+                .collect()
+        };
+        Stop::Stalled {
+            stall_seconds: stall.as_secs_f64(),
+            stopped: is_stopped,
+            laggards: culprits
+                .iter()
+                .map(|&id| Laggard {
+                    segment: id,
+                    pid: self.pids[id - 1],
+                    step: received[id - 1],
+                    t: self.specs[0].time_of(received[id - 1]),
+                })
+                .collect(),
+        }
+    }
 }
 
-/// The directory of a run's segment configs and stderr files.
-fn run_dir(run: &RunId) -> PathBuf {
-    std::env::temp_dir().join(format!("crawler-run-{}", run.as_str()))
+fn progress_bar(steps: u64) -> indicatif::ProgressBar {
+    let b = indicatif::ProgressBar::new(steps);
+    b.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} t {msg} [{bar:40}] {pos}/{len} steps ({per_sec}, eta {eta})",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    b
 }
 
 /// Remove the run directories that coordinators killed before their clean-up left behind
@@ -457,43 +537,6 @@ fn remove_dead_run_dirs() {
             let _ = std::fs::remove_dir_all(e.path());
         }
     }
-}
-
-/// The report of a stalled run: the stopped segments (SIGSTOP), or else the ones that
-/// completed the fewest steps, with pid, step and time.
-fn stalled(
-    children: &Children,
-    pids: &[u32],
-    received: &[u64],
-    stall: Duration,
-    time_of: impl Fn(u64) -> f64,
-) -> String {
-    let stopped = children.stopped();
-    let (culprits, why) = if stopped.is_empty() {
-        let least = received.iter().copied().min().unwrap_or(0);
-        let behind = (1..=received.len())
-            .filter(|&id| received[id - 1] == least)
-            .collect();
-        (behind, "furthest behind")
-    } else {
-        (stopped, "stopped (SIGSTOP)")
-    };
-    let named: Vec<String> = culprits
-        .iter()
-        .map(|&id| {
-            format!(
-                "segment {id} (pid {}) at step {} (t = {})",
-                pids[id - 1],
-                received[id - 1],
-                time_of(received[id - 1])
-            )
-        })
-        .collect();
-    format!(
-        "the run stalled: no segment reported progress for {} s; {why}: {}",
-        stall.as_secs_f64(),
-        named.join(", ")
-    )
 }
 
 /// Cores available to this process.

@@ -1,30 +1,45 @@
-//! The co-simulation scheme of MODEL.md section 3 with all segments in this process: at
-//! every communication point `t_k` each segment publishes its boundary state, then each
+//! The co-simulation scheme of docs/cosim.md with all segments in this process: at every
+//! communication point `t_k` each segment publishes its boundary state, then each
 //! integrates its own subsystem over `[t_k, t_(k+1)]` with its neighbours' values held
-//! (Jacobi: every segment uses the step-`k` boundaries). The segments call the very same
-//! `segment::local::LocalSegment::step` as the segment processes of `crawler run`.
+//! (Jacobi: every segment uses the step-`k` boundaries). The rounds are
+//! `segment::exchange::in_process::InProcess`, driven by the same segment loop as the
+//! segment processes of `crawler run`.
 
 use std::time::Instant;
 
-use segment::local::{Boundary, IntervalReport, LocalSegment, SegmentSpec, MAX_SAMPLES};
+use segment::exchange::in_process::InProcess;
+use segment::exchange::SegmentLoopError;
+use segment::local::{SegmentSpec, MAX_SAMPLES};
 
-use super::RunResult;
+use super::{Reached, RunResult, Runner, Stop};
 use crate::assemble::Assembler;
-use crate::interrupt::{self, Signal};
+use crate::interrupt;
 use crate::topology::Topology;
 
-/// Why a topology cannot run in the lockstep scheme (a configuration error), if it cannot.
-pub fn check(topo: &Topology) -> Result<(), String> {
+/// A topology the lockstep scheme cannot run (a configuration error).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "{file}: [time] h = {h} is too long for sample_every = {sample_every}: a communication step holds at most {most} trajectory samples (h <= {most} * sample_every)",
+    most = MAX_SAMPLES - 1
+)]
+pub struct LockstepCheckError {
+    /// The topology's file.
+    pub file: String,
+    /// Its communication step.
+    pub h: f64,
+    /// Its sampling interval.
+    pub sample_every: f64,
+}
+
+/// Whether a topology can run in the lockstep scheme.
+pub fn check(topo: &Topology) -> Result<(), LockstepCheckError> {
     let per_step = (MAX_SAMPLES - 1) as f64;
     if topo.time.h > per_step * topo.time.sample_every {
-        return Err(format!(
-            "{}: [time] h = {} is too long for sample_every = {}: a communication step holds at most {} trajectory samples (h <= {} * sample_every)",
-            topo.source,
-            topo.time.h,
-            topo.time.sample_every,
-            MAX_SAMPLES - 1,
-            MAX_SAMPLES - 1
-        ));
+        return Err(LockstepCheckError {
+            file: topo.source.clone(),
+            h: topo.time.h,
+            sample_every: topo.time.sample_every,
+        });
     }
     Ok(())
 }
@@ -51,7 +66,7 @@ pub fn specs(topo: &Topology) -> Vec<SegmentSpec> {
             sample_every: topo.time.sample_every,
             rtol: topo.solver.rtol,
             atol: topo.solver.atol,
-            method: topo.solver.method.tableau().name.to_string(),
+            method: topo.solver.method,
             hold: topo.time.hold,
         })
         .collect()
@@ -60,67 +75,48 @@ pub fn specs(topo: &Topology) -> Vec<SegmentSpec> {
 /// Run the lockstep scheme in this process.
 pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
     let start = Instant::now();
-    let mut segments: Vec<LocalSegment> = specs(topo).into_iter().map(LocalSegment::new).collect();
-    let steps = segments[0].spec().steps();
+    let mut chain = InProcess::new(specs(topo));
+    let steps = chain.segments()[0].spec().steps();
     let mut asm = Assembler::new(
         &topo.v0,
         topo.time.t_end,
         topo.time.sample_every,
         keep_trajectory,
     );
-    let mut bounds: Vec<Boundary> = segments.iter().map(LocalSegment::boundary).collect();
-    let mut inputs: Vec<Boundary> = Vec::new();
-    let mut report = IntervalReport::default();
-    let mut failure = None;
-    let mut interrupted = None;
-    'run: for _ in 0..steps {
+    let mut stop = None;
+    for _ in 0..steps {
         if let Some(signal) = interrupt::requested() {
-            let t = crate::output::shown(segments[0].spec().time_of(asm.completed_steps()));
-            failure = Some(format!("{} at t = {t}", interrupt::stopped_by(signal)));
-            interrupted = Some(signal);
-            break 'run;
+            let t = chain.segments()[0].spec().time_of(asm.completed_steps());
+            stop = Some(Stop::Interrupted {
+                signal,
+                at: Reached::Time(crate::format::shown(t)),
+            });
+            break;
         }
-        for seg in segments.iter_mut() {
-            inputs.clear();
-            inputs.extend(seg.sources().iter().map(|&j| bounds[j - 1]));
-            let result = seg.step(&inputs, &mut report);
-            asm.push(&report);
-            if let Err(e) = result {
-                failure = Some(format!("the lockstep run failed: {e}"));
-                break 'run;
-            }
-        }
-        for (b, seg) in bounds.iter_mut().zip(&segments) {
-            *b = seg.boundary();
+        if let Err(e) = chain.round(|report| asm.push(report)) {
+            let t = chain.segments()[0].spec().time_of(asm.completed_steps());
+            stop = Some(match e {
+                SegmentLoopError::Step(source) => Stop::Step { t, source },
+                SegmentLoopError::Port(e) => Stop::Exchange(e),
+            });
+            break;
         }
     }
     finish(
         topo,
-        "lockstep",
+        Runner::Lockstep,
         asm,
-        Stopped {
-            failure,
-            interrupted,
-        },
+        stop,
         start.elapsed().as_secs_f64(),
     )
-}
-
-/// Why a lockstep run ended before `t_end` (both `None`: it completed).
-#[derive(Clone, Debug, Default)]
-pub struct Stopped {
-    /// What went wrong, or that it was interrupted.
-    pub failure: Option<String>,
-    /// The signal that interrupted it.
-    pub interrupted: Option<Signal>,
 }
 
 /// The run result of an assembled lockstep run (in-process or distributed).
 pub fn finish(
     topo: &Topology,
-    method: &'static str,
+    runner: Runner,
     asm: Assembler,
-    stopped: Stopped,
+    stop: Option<Stop>,
     wall_seconds: f64,
 ) -> RunResult {
     let spec = &specs(topo)[0];
@@ -133,14 +129,13 @@ pub fn finish(
     let state = asm.state(&y0);
     let stats = asm.stats();
     RunResult {
-        method,
+        runner,
         linear_solver: "per segment: fixed-size LU (4 x 4; 6 x 6 for segment 1)".into(),
         record: asm.finish(t),
         t,
         state,
         stats,
         wall_seconds,
-        failure: stopped.failure,
-        interrupted: stopped.interrupted,
+        stop,
     }
 }

@@ -1,27 +1,236 @@
 //! The runners: each integrates a topology and fills a [`crate::analysis::Recorder`].
 //!
-//! - [`coupled`]: the fully coupled chain ODE (MODEL.md section 2) with one adaptive stiff
-//!   solver, in this process.
-//! - [`lockstep`]: the co-simulation scheme of MODEL.md section 3, every segment its own
-//!   stiff subsystem between communication points, in this process.
-//! - [`distributed`]: the same scheme with one OS process per segment over iceoryx2;
-//!   [`neighbour_latency`] measures its neighbour updates from the telemetry.
+//! - [`coupled`]: the fully coupled chain ODE (docs/model.md section 2) with one adaptive
+//!   stiff solver, in this process.
+//! - [`lockstep`]: the co-simulation scheme of docs/cosim.md, every segment its own stiff
+//!   subsystem between communication points, in this process.
+//! - [`distributed`]: the same scheme with one OS process per segment over a transport of
+//!   `segment::exchange`; [`neighbour_latency`] measures its neighbour updates from the
+//!   telemetry.
+//!
+//! Every runner ends with a [`RunResult`]; one that stopped before `t_end` says why in a
+//! typed [`Stop`].
 
 pub mod coupled;
 pub mod distributed;
 pub mod lockstep;
 pub mod neighbour_latency;
 
-use segment::solver::Stats;
+use segment::local::StepError;
+use segment::solver::{SolveError, Stats};
 
 use crate::analysis::Record;
-use crate::interrupt::Signal;
+use crate::format::shown;
+use crate::interrupt::{stopped_by, Signal};
+
+/// Which runner integrated a topology.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Runner {
+    /// The fully coupled ODE with one adaptive stiff solver.
+    Coupled,
+    /// The co-simulation scheme in this process.
+    Lockstep,
+    /// The co-simulation scheme with one process per segment.
+    Distributed,
+}
+
+impl Runner {
+    /// The name in summaries and messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Runner::Coupled => "coupled",
+            Runner::Lockstep => "lockstep",
+            Runner::Distributed => "distributed",
+        }
+    }
+}
+
+impl std::fmt::Display for Runner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How a topology is integrated in this process (`simulate --method`, a sweep's
+/// `method`).
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    Hash,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Scheme {
+    /// The fully coupled ODE with one adaptive stiff solver.
+    #[default]
+    Coupled,
+    /// The co-simulation scheme (each segment its own stiff solver between communication
+    /// points of step h), in this process.
+    Lockstep,
+}
+
+impl Scheme {
+    /// Integrate `topo` this way (`keep_trajectory`: record trajectory rows too).
+    pub fn simulate(self, topo: &crate::topology::Topology, keep_trajectory: bool) -> RunResult {
+        match self {
+            Scheme::Coupled => coupled::simulate(topo, keep_trajectory),
+            Scheme::Lockstep => lockstep::simulate(topo, keep_trajectory),
+        }
+    }
+}
+
+/// A segment named in a stall report.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Laggard {
+    /// Segment id.
+    pub segment: usize,
+    /// Its process id.
+    pub pid: u32,
+    /// Steps it completed.
+    pub step: u64,
+    /// The time it reached.
+    pub t: f64,
+}
+
+/// Why a run stopped before `t_end`.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum Stop {
+    /// The coupled solver failed.
+    #[error("the coupled solver failed: {source}")]
+    Solver {
+        /// The time reached.
+        t: f64,
+        /// What failed.
+        #[source]
+        source: SolveError,
+    },
+    /// A segment's local step failed in the in-process lockstep.
+    #[error("the lockstep run failed: {source}")]
+    Step {
+        /// The time reached.
+        t: f64,
+        /// What failed (names the segment and the step).
+        #[source]
+        source: StepError,
+    },
+    /// A segment process reported that its local solver failed.
+    #[error("segment {segment}: its local solver failed in step {step} (t = {t})")]
+    SegmentSolver {
+        /// The segment.
+        segment: usize,
+        /// The step.
+        step: u64,
+        /// The start of the step's interval.
+        t: f64,
+    },
+    /// A segment process died (killed, crashed) during the run.
+    #[error(
+        "segment process {segment} (pid {pid}) died with {status} after {step} of {steps} steps (t = {}){}",
+        shown(*t),
+        if stderr.is_empty() { String::new() } else { format!(": {stderr}") }
+    )]
+    SegmentDied {
+        /// The segment.
+        segment: usize,
+        /// Its process id.
+        pid: u32,
+        /// How it ended (exit status or signal).
+        status: String,
+        /// The steps it reported.
+        step: u64,
+        /// The steps of the run.
+        steps: u64,
+        /// The time it reached.
+        t: f64,
+        /// The end of what it wrote to stderr.
+        stderr: String,
+    },
+    /// No segment reported progress for the stall deadline.
+    #[error(
+        "the run stalled: no segment reported progress for {} s; {}: {}",
+        stall_seconds,
+        if *stopped { "stopped (SIGSTOP)" } else { "furthest behind" },
+        laggards.iter().map(|l| format!("segment {} (pid {}) at step {} (t = {})", l.segment, l.pid, l.step, shown(l.t))).collect::<Vec<_>>().join(", ")
+    )]
+    Stalled {
+        /// The stall deadline.
+        stall_seconds: f64,
+        /// Whether the named segments are stopped (SIGSTOP); otherwise they are the ones
+        /// furthest behind.
+        stopped: bool,
+        /// The segments named.
+        laggards: Vec<Laggard>,
+    },
+    /// A segment process exited with a failure after the last step.
+    #[error("segment process {segment} exited with {status}: {stderr}")]
+    SegmentExited {
+        /// The segment.
+        segment: usize,
+        /// Its exit status.
+        status: String,
+        /// The end of what it wrote to stderr.
+        stderr: String,
+    },
+    /// The segment processes did not exit after the last step.
+    #[error("segment processes did not exit after the last step")]
+    NoExit,
+    /// The in-process exchange of boundaries failed (a bug: its inputs always match).
+    #[error("the segments' exchange failed: {0}")]
+    Exchange(#[from] segment::exchange::ExchangeError),
+    /// SIGINT or SIGTERM.
+    #[error("{}{}", stopped_by(*signal), match at {
+        Reached::Time(t) => format!(" at t = {t}"),
+        Reached::Steps { done, steps, t } => format!(" after {done} of {steps} steps (t = {})", shown(*t)),
+        Reached::Start => " before the segments started".to_string(),
+    })]
+    Interrupted {
+        /// The signal.
+        signal: Signal,
+        /// Where the run got.
+        at: Reached,
+    },
+}
+
+/// Where an interrupted run got.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Reached {
+    /// This time (one process).
+    Time(f64),
+    /// This many communication steps of every segment.
+    Steps {
+        /// Steps done.
+        done: u64,
+        /// Steps of the run.
+        steps: u64,
+        /// The time reached.
+        t: f64,
+    },
+    /// Nothing was computed: the segments had not started.
+    Start,
+}
+
+impl Stop {
+    /// The signal, when the run was interrupted.
+    pub fn signal(&self) -> Option<Signal> {
+        match self {
+            Stop::Interrupted { signal, .. } => Some(*signal),
+            _ => None,
+        }
+    }
+}
 
 /// What a runner hands back, complete or not.
 #[derive(Clone, Debug)]
 pub struct RunResult {
-    /// `coupled`, `lockstep` or `distributed`.
-    pub method: &'static str,
+    /// Which runner.
+    pub runner: Runner,
     /// The factorisation used (for reports).
     pub linear_solver: String,
     /// Everything recorded up to where the run got.
@@ -35,14 +244,17 @@ pub struct RunResult {
     /// Wall-clock time of the integration.
     pub wall_seconds: f64,
     /// Why the run stopped before `t_end`; `None` when it completed.
-    pub failure: Option<String>,
-    /// The signal that stopped the run, when it was interrupted (then `failure` says so).
-    pub interrupted: Option<Signal>,
+    pub stop: Option<Stop>,
 }
 
 impl RunResult {
     /// Whether the run reached `t_end`.
     pub fn complete(&self) -> bool {
-        self.failure.is_none()
+        self.stop.is_none()
+    }
+
+    /// The signal that stopped the run, when it was interrupted.
+    pub fn interrupted(&self) -> Option<Signal> {
+        self.stop.as_ref().and_then(Stop::signal)
     }
 }

@@ -13,6 +13,7 @@
 
 use serde::Serialize;
 
+use segment::exchange::Stamps;
 use segment::local::IntervalReport;
 
 /// Steps of stamps kept per segment (segments of a lockstep run are never that far apart
@@ -82,12 +83,13 @@ impl NeighbourLatency {
     }
 
     /// Take in the stamps of one report (reports without stamps are ignored).
-    pub fn push(&mut self, r: &IntervalReport) {
-        if r.published_ns == 0 || r.inputs_ns == 0 {
+    pub fn push(&mut self, r: &IntervalReport, stamps: Stamps) {
+        if stamps.published_ns == 0 || stamps.inputs_ns == 0 {
             return;
         }
         let j = r.segment as usize;
-        self.ring[j - 1][r.step as usize % RING] = (r.step + 1, r.published_ns, r.inputs_ns);
+        self.ring[j - 1][r.step as usize % RING] =
+            (r.step + 1, stamps.published_ns, stamps.inputs_ns);
         // This report may complete its own step and those of the segments it feeds.
         for f in 0..self.feeds[j - 1].len() {
             self.measure(self.feeds[j - 1][f]);
@@ -166,14 +168,27 @@ impl NeighbourLatency {
 mod tests {
     use super::*;
 
-    fn report(segment: u64, step: u64, published_ns: u64, inputs_ns: u64) -> IntervalReport {
-        IntervalReport {
-            segment,
-            step,
-            published_ns,
-            inputs_ns,
-            ..IntervalReport::default()
-        }
+    fn report(
+        segment: u64,
+        step: u64,
+        published_ns: u64,
+        inputs_ns: u64,
+    ) -> (IntervalReport, Stamps) {
+        (
+            IntervalReport {
+                segment,
+                step,
+                ..IntervalReport::default()
+            },
+            Stamps {
+                published_ns,
+                inputs_ns,
+            },
+        )
+    }
+
+    fn push(l: &mut NeighbourLatency, (r, s): (IntervalReport, Stamps)) {
+        l.push(&r, s);
     }
 
     #[test]
@@ -192,12 +207,10 @@ mod tests {
                 published[1] + 50_000,
             ];
             for j in (1..=3).rev() {
-                l.push(&report(
-                    j,
-                    k,
-                    published[j as usize - 1],
-                    inputs[j as usize - 1],
-                ));
+                push(
+                    &mut l,
+                    report(j, k, published[j as usize - 1], inputs[j as usize - 1]),
+                );
             }
         }
         let s = l.summary().unwrap();
@@ -210,11 +223,11 @@ mod tests {
     #[test]
     fn reports_without_stamps_and_segments_without_sources_measure_nothing() {
         let mut l = NeighbourLatency::new(vec![vec![]]);
-        l.push(&report(1, 0, 5, 7));
+        push(&mut l, report(1, 0, 5, 7));
         assert_eq!(l.summary(), None);
         let mut l = NeighbourLatency::new(vec![vec![2], vec![1]]);
-        l.push(&report(1, 0, 0, 0));
-        l.push(&report(2, 0, 0, 0));
+        push(&mut l, report(1, 0, 0, 0));
+        push(&mut l, report(2, 0, 0, 0));
         assert_eq!(l.summary(), None);
     }
 }

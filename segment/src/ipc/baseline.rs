@@ -9,13 +9,16 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2::service::Service;
 
-use super::link::{self, Outbox, Peers, Stepped, WaitStrategy};
+use super::error::LinkError;
+use super::housekeeping::{self, CleanupError};
 use super::names::{Kind, RunId};
+use super::ports::{Outbox, Peers, WaitStrategy};
+use crate::exchange::{ExchangeError, Stepped};
 
 /// How long a participant waits for its neighbours to connect.
 pub const CONNECT_DEADLINE: Duration = Duration::from_secs(20);
 /// How long a participant waits for one step's messages (generous: the machine may stall
-/// for a few 100 ms, IPC-NOTES pitfall 8).
+/// for a few 100 ms, docs/transport.md).
 pub const STEP_DEADLINE: Duration = Duration::from_secs(20);
 
 /// The 64-byte baseline message. `data[j]` is a function of (sender, step, j), so a receiver
@@ -86,16 +89,16 @@ pub fn line_neighbours(id: u32, processes: u32) -> Vec<u32> {
 /// The start barrier: the participant's outbox sees all its neighbours' subscribers and its
 /// inboxes see all its neighbours' publishers (bounded by [`CONNECT_DEADLINE`]). Every
 /// received message is checked against [`LineMessage::new`]; a mismatch is
-/// [`LinkError::Corrupt`](link::LinkError::Corrupt).
+/// [`ExchangeError::Corrupt`].
 pub fn line_participant<S: Service>(
     run: &RunId,
     id: u32,
     processes: u32,
     steps: u64,
     strategy: WaitStrategy,
-) -> Result<Duration, link::LinkError> {
+) -> Result<Duration, LinkError> {
     let neighbours = line_neighbours(id, processes);
-    let node = link::node::<S>(run, &format!("line-{id}"))?;
+    let node = housekeeping::node::<S>(run, &format!("line-{id}"))?;
     let mut peers = Peers::<S, LineMessage>::create(&node, run, Kind::Boundary, id, &neighbours)?;
     let outbox = Outbox::<S, LineMessage>::create(&node, run, Kind::Boundary, id, &neighbours)?;
     outbox.wait_for_subscribers(neighbours.len(), CONNECT_DEADLINE)?;
@@ -107,16 +110,30 @@ pub fn line_participant<S: Service>(
         let received = peers.recv_step(k, STEP_DEADLINE, strategy)?;
         for (message, &from) in received.iter().zip(&neighbours) {
             if !message.is(from, k) {
-                return Err(link::LinkError::Corrupt {
+                return Err(ExchangeError::Corrupt {
                     segment: id,
                     source_segment: from,
                     step: k,
                     detail: format!("expected {:?}, got {message:?}", LineMessage::new(from, k)),
-                });
+                }
+                .into());
             }
         }
     }
     Ok(start.elapsed())
+}
+
+/// [`line_participant`] as a separate process (`ipc::Service`), with the transport's
+/// logging set up: what the hidden `crawler baseline` subcommand runs.
+pub fn line_process(
+    run: &RunId,
+    id: u32,
+    processes: u32,
+    steps: u64,
+    strategy: WaitStrategy,
+) -> Result<Duration, LinkError> {
+    housekeeping::init_logging();
+    line_participant::<iceoryx2::prelude::ipc::Service>(run, id, processes, steps, strategy)
 }
 
 /// Failures of [`run_line_in_threads`].
@@ -129,7 +146,7 @@ pub enum BaselineError {
         id: u32,
         /// Its failure.
         #[source]
-        source: link::LinkError,
+        source: LinkError,
     },
     /// A participant's thread panicked.
     #[error("the thread of participant {id} panicked")]
@@ -139,7 +156,7 @@ pub enum BaselineError {
     },
     /// The run's leftovers could not be removed.
     #[error("could not clean up after the run")]
-    Cleanup(#[source] link::CleanupError),
+    Cleanup(#[source] CleanupError),
 }
 
 /// Runs a line of `processes` participants as threads of this process (each with its own
@@ -166,13 +183,15 @@ pub fn run_line_in_threads<S: Service + 'static>(
             Err(_) => errors.push(BaselineError::Panicked { id }),
         }
     }
-    link::cleanup::<S>(&run).map_err(BaselineError::Cleanup)?;
+    housekeeping::cleanup::<S>(&run).map_err(BaselineError::Cleanup)?;
     // When one participant fails its neighbours time out waiting for it: report the cause.
     let is_consequence = |e: &BaselineError| {
         matches!(
             e,
             BaselineError::Participant {
-                source: link::LinkError::Timeout { .. } | link::LinkError::PeerDied { .. },
+                source: LinkError::Exchange(
+                    ExchangeError::Timeout { .. } | ExchangeError::PeerDied { .. },
+                ),
                 ..
             }
         )
@@ -185,4 +204,69 @@ pub fn run_line_in_threads<S: Service + 'static>(
         return Err(errors.swap_remove(i));
     }
     Ok(steps as f64 / slowest.as_secs_f64().max(f64::MIN_POSITIVE))
+}
+
+/// Failures of [`line_of_processes`].
+#[derive(Debug, thiserror::Error)]
+pub enum LineProcessesError {
+    /// A participant could not be started or waited for.
+    #[error("cannot run a baseline participant")]
+    Spawn(#[from] std::io::Error),
+    /// A participant failed.
+    #[error("a baseline participant failed: {0}")]
+    Participant(String),
+    /// A participant printed something that is not its stepping time.
+    #[error("a baseline participant printed {0:?}, not its stepping time in seconds")]
+    Output(String),
+}
+
+/// The bare line of `processes` participants for `steps` steps as child processes
+/// (`exe baseline --run R --id I --processes P --steps K --strategy S`, which calls
+/// [`line_process`]), with the wait strategy a run of `processes + 1` processes would use
+/// (the coordinator counts too). Returns the steps per second of the slowest participant
+/// and the strategy.
+pub fn line_of_processes(
+    exe: &std::path::Path,
+    processes: usize,
+    steps: u64,
+) -> Result<(f64, WaitStrategy), LineProcessesError> {
+    let strategy = WaitStrategy::choose(processes + 1, super::hub::cores());
+    let run = RunId::unique();
+    let children: Vec<_> = (0..processes)
+        .map(|id| {
+            std::process::Command::new(exe)
+                .arg("baseline")
+                .args(["--run", run.as_str()])
+                .args(["--id", &id.to_string()])
+                .args(["--processes", &processes.to_string()])
+                .args(["--steps", &steps.to_string()])
+                .args(["--strategy", &strategy.to_string()])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+        })
+        .collect::<Result<_, _>>()?;
+    let mut slowest = 0.0f64;
+    let mut failure = None;
+    for c in children {
+        let out = c.wait_with_output()?;
+        if !out.status.success() {
+            failure.get_or_insert_with(|| {
+                LineProcessesError::Participant(String::from_utf8_lossy(&out.stderr).into_owned())
+            });
+            continue;
+        }
+        let text = String::from_utf8_lossy(&out.stdout).trim().to_string();
+        match text.parse::<f64>() {
+            Ok(secs) => slowest = slowest.max(secs),
+            Err(_) => {
+                failure.get_or_insert(LineProcessesError::Output(text));
+            }
+        }
+    }
+    let _ = housekeeping::cleanup::<iceoryx2::prelude::ipc::Service>(&run);
+    match failure {
+        Some(e) => Err(e),
+        None => Ok((steps as f64 / slowest, strategy)),
+    }
 }

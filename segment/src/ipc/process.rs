@@ -1,22 +1,26 @@
 //! The segment process: one segment of a distributed run.
 //!
 //! It reads its [`ProcessConfig`] (written by the coordinator), joins the run's services,
-//! waits until its receivers and its sources are connected, then for every communication
-//! step `k`: publishes its step-`k` [`Boundary`], waits (bounded) for the step-`k`
-//! boundaries of its sources, advances its own subsystem with the very same
-//! `LocalSegment::step` the in-process lockstep calls, and sends the interval's telemetry
-//! to the coordinator.
+//! waits until its receivers and its sources are connected and the coordinator says start,
+//! then runs the generic segment loop [`exchange::run_segment`] over a [`ShmPort`]: for
+//! every communication step `k` it publishes its step-`k` [`Boundary`], waits (bounded)
+//! for the step-`k` boundaries of its sources, advances its own subsystem with the very
+//! same `LocalSegment::step` the in-process lockstep calls, and sends the interval's
+//! telemetry to the coordinator.
 
 use std::path::Path;
 use std::time::Duration;
 
-use iceoryx2::prelude::ipc;
+use iceoryx2::prelude::{ipc, Node};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::link::{self, Inbox, LinkCreateError, LinkError, Outbox, Peers, WaitStrategy};
+use super::error::{LinkCreateError, LinkError};
+use super::housekeeping;
 use super::names::{Kind, RunId, RunIdError};
-use super::wire::{Boundary, IntervalReport, Start, COORDINATOR};
+use super::ports::{Inbox, Outbox, Peers, WaitStrategy};
+use super::wire::{Boundary, IntervalReport, Start, Telemetry, COORDINATOR};
+use crate::exchange::{self, SegmentLoopError, SegmentPort};
 use crate::local::{LocalSegment, SegmentSpec, StepError};
 
 /// How often a segment checks that its coordinator is alive.
@@ -156,14 +160,81 @@ pub fn run(cfg: &ProcessConfig) -> Result<(), ProcessError> {
     // nobody else will clean up, so every orphan tries.
     if result.is_err() && std::os::unix::process::parent_id() != cfg.coordinator_pid {
         if let Ok(run) = RunId::new(&cfg.run) {
-            let _ = link::cleanup::<ipc::Service>(&run);
+            let _ = housekeeping::cleanup::<ipc::Service>(&run);
         }
     }
     result
 }
 
+/// A segment process's [`SegmentPort`] over iceoryx2: its boundary outbox, the peers it
+/// receives from, its telemetry outbox, and the coordinator liveness check.
+pub struct ShmPort {
+    segment: usize,
+    outbox: Outbox<ipc::Service, Boundary>,
+    peers: Peers<ipc::Service, Boundary>,
+    telemetry: Outbox<ipc::Service, Telemetry>,
+    strategy: WaitStrategy,
+    deadline: Duration,
+    coordinator_pid: u32,
+    last_check: std::time::Instant,
+    stamps: Telemetry,
+    // Ports before the node: a port keeps the node's resources alive.
+    _node: Node<ipc::Service>,
+}
+
+impl SegmentPort for ShmPort {
+    type Error = ProcessError;
+
+    fn publish(&mut self, boundary: &Boundary) -> Result<(), ProcessError> {
+        self.outbox.publish(boundary).map_err(|e| self.comm(e))?;
+        self.stamps.published_ns = wall_ns();
+        Ok(())
+    }
+
+    fn inputs(&mut self, k: u64) -> Result<&[Boundary], ProcessError> {
+        let segment = self.segment;
+        let inputs = self
+            .peers
+            .recv_step(k, self.deadline, self.strategy)
+            .map_err(|source| ProcessError::Link { segment, source })?;
+        self.stamps.inputs_ns = wall_ns();
+        Ok(inputs)
+    }
+
+    fn report(&mut self, report: &IntervalReport) -> Result<(), ProcessError> {
+        self.stamps.report = *report;
+        self.telemetry
+            .publish(&self.stamps)
+            .map_err(|e| self.comm(e))
+    }
+
+    /// Every [`COORDINATOR_CHECK`]: is the coordinator still this process's parent?
+    fn check(&mut self, k: u64) -> Result<(), ProcessError> {
+        if self.last_check.elapsed() > COORDINATOR_CHECK {
+            self.last_check = std::time::Instant::now();
+            if std::os::unix::process::parent_id() != self.coordinator_pid {
+                return Err(ProcessError::CoordinatorGone {
+                    segment: self.segment,
+                    pid: self.coordinator_pid,
+                    step: k,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl ShmPort {
+    fn comm(&self, source: LinkError) -> ProcessError {
+        ProcessError::Link {
+            segment: self.segment,
+            source,
+        }
+    }
+}
+
 fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
-    link::init_logging();
+    housekeeping::init_logging();
     let run = RunId::new(&cfg.run)?;
     let id = cfg.spec.id;
     let me = id as u32;
@@ -175,20 +246,20 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
         segment: id,
         source,
     };
-    let node = link::node::<ipc::Service>(&run, &format!("segment-{id}")).map_err(create)?;
+    let node =
+        housekeeping::node::<ipc::Service>(&run, &format!("segment-{id}")).map_err(create)?;
     let mut seg = LocalSegment::new(cfg.spec.clone());
     let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
-    let mut peers =
-        Peers::<ipc::Service, Boundary>::create(&node, &run, Kind::Boundary, me, &sources)
-            .map_err(create)?;
+    let peers = Peers::<ipc::Service, Boundary>::create(&node, &run, Kind::Boundary, me, &sources)
+        .map_err(create)?;
     let outbox =
         Outbox::<ipc::Service, Boundary>::create(&node, &run, Kind::Boundary, me, &cfg.receivers)
             .map_err(create)?;
     // Telemetry wakes nobody: the coordinator drains it in short sleeps, so a step costs
-    // no extra wake-up of a third process (measured: waking it every step made a 4-chain
-    // 1.8x slower than the bare transport).
+    // no extra wake-up of a third process (waking it every step made a 4-chain much
+    // slower than the bare transport: BENCHMARKS.md).
     let telemetry =
-        Outbox::<ipc::Service, IntervalReport>::create(&node, &run, Kind::Telemetry, me, &[])
+        Outbox::<ipc::Service, Telemetry>::create(&node, &run, Kind::Telemetry, me, &[])
             .map_err(create)?;
     let start = Inbox::<ipc::Service, Start>::create(&node, &run, Kind::Control, me, COORDINATOR)
         .map_err(create)?;
@@ -209,33 +280,24 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
         }
         std::thread::sleep(Duration::from_micros(200));
     }
+    // `start` stays subscribed until the run ends, as the coordinator expects.
 
-    let strategy = WaitStrategy::from(cfg.strategy);
-    let deadline = Duration::from_millis(cfg.step_timeout_ms);
-    let mut report = IntervalReport::default();
-    let mut last_check = std::time::Instant::now();
-    for k in 0..seg.spec().steps() {
-        if last_check.elapsed() > COORDINATOR_CHECK {
-            last_check = std::time::Instant::now();
-            if std::os::unix::process::parent_id() != cfg.coordinator_pid {
-                return Err(ProcessError::CoordinatorGone {
-                    segment: id,
-                    pid: cfg.coordinator_pid,
-                    step: k,
-                });
-            }
-        }
-        outbox.publish(&seg.boundary()).map_err(comm)?;
-        let published_ns = wall_ns();
-        let inputs = peers.recv_step(k, deadline, strategy).map_err(comm)?;
-        let inputs_ns = wall_ns();
-        let result = seg.step(inputs, &mut report);
-        report.published_ns = published_ns;
-        report.inputs_ns = inputs_ns;
-        telemetry.publish(&report).map_err(comm)?;
-        result?;
-    }
-    Ok(())
+    let mut port = ShmPort {
+        segment: id,
+        outbox,
+        peers,
+        telemetry,
+        strategy: WaitStrategy::from(cfg.strategy),
+        deadline: Duration::from_millis(cfg.step_timeout_ms),
+        coordinator_pid: cfg.coordinator_pid,
+        last_check: std::time::Instant::now(),
+        stamps: Telemetry::default(),
+        _node: node,
+    };
+    exchange::run_segment(&mut seg, &mut port).map_err(|e| match e {
+        SegmentLoopError::Port(e) => e,
+        SegmentLoopError::Step(e) => ProcessError::Step(e),
+    })
 }
 
 /// The wall clock in ns since the Unix epoch (one clock for every process of the machine,

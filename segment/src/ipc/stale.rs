@@ -1,7 +1,7 @@
 //! What crashed earlier runs left behind, and how a new run deals with it.
 //!
 //! A run whose processes were all killed at once (nobody left to call
-//! [`link::cleanup`]) leaves its files in `/dev/shm` and under `/tmp/iceoryx2/`, all named
+//! [`housekeeping::cleanup`]) leaves its files in `/dev/shm` and under `/tmp/iceoryx2/`, all named
 //! with the run's file prefix `crawler.<run>.`. A new run never meets them by accident: its
 //! own run id, and so its prefix and every service name, is new. They are still garbage,
 //! so the coordinator sweeps them ([`sweep`]) before it starts, and refuses a run id that
@@ -20,7 +20,7 @@ use iceoryx2::node::NodeView as _;
 use iceoryx2::prelude::{CallbackProgression, Node, NodeState};
 use iceoryx2::service::Service;
 
-use super::link::{self, CleanupError};
+use super::housekeeping::{self, CleanupError};
 use super::names::RunId;
 
 /// How long the files of a run whose coordinator cannot be identified must have been
@@ -48,9 +48,9 @@ pub struct StateError {
 
 /// Whether a process of `run` is alive, from its node monitors.
 pub fn state<S: Service>(run: &RunId) -> Result<RunState, StateError> {
-    link::init_logging();
+    housekeeping::init_logging();
     let mut live = Vec::new();
-    Node::<S>::list(&link::config(run), |node| {
+    Node::<S>::list(&housekeeping::config(run), |node| {
         match node {
             NodeState::Dead(_) => {}
             NodeState::Alive(v) => live.push(
@@ -100,8 +100,8 @@ fn files() -> Vec<PathBuf> {
             .to_string(),
     );
     let mut found = Vec::new();
-    link::collect_prefixed(Path::new("/dev/shm"), "crawler.", 0, &mut found);
-    link::collect_prefixed(&root, "crawler.", 2, &mut found);
+    housekeeping::collect_prefixed(Path::new("/dev/shm"), "crawler.", 0, &mut found);
+    housekeeping::collect_prefixed(&root, "crawler.", 2, &mut found);
     found
 }
 
@@ -115,7 +115,7 @@ fn is_stale<S: Service>(run: &RunId) -> bool {
             return true;
         }
     }
-    let newest = link::leftovers(run)
+    let newest = housekeeping::leftovers(run)
         .iter()
         .filter_map(|p| std::fs::symlink_metadata(p).and_then(|m| m.modified()).ok())
         .max();
@@ -129,8 +129,8 @@ fn is_stale<S: Service>(run: &RunId) -> bool {
 /// Remove everything `run` left on disk (its dead nodes' resources through iceoryx2, then
 /// any file of its prefix that remains). Only for a run with no live node.
 pub fn remove<S: Service>(run: &RunId) -> Result<Vec<PathBuf>, CleanupError> {
-    let mut removed = link::cleanup::<S>(run)?;
-    for path in link::leftovers(run) {
+    let mut removed = housekeeping::cleanup::<S>(run)?;
+    for path in housekeeping::leftovers(run) {
         let gone = if path.is_dir() {
             std::fs::remove_dir_all(&path)
         } else {

@@ -1,22 +1,22 @@
 //! The messages on the wire: the core's plain `#[repr(C)]` types, declared shared-memory
-//! safe here (the only place that knows iceoryx2).
+//! safe here (the only place that knows iceoryx2), and the transport's own messages.
 //!
 //! - [`Boundary`] (segment -> its receivers, every communication point): the owned state.
-//! - [`IntervalReport`] (segment -> coordinator, every interval): telemetry.
+//! - [`Telemetry`] (segment -> coordinator, every interval): the core's [`IntervalReport`]
+//!   with the transport's timestamps beside it.
+//! - [`Start`] (coordinator -> segments, once).
 //!
-//! Both are `Copy`, `#[repr(C)]`, built only of `u64` and `f64` fields (no padding, no
-//! pointers, no `Drop`), so any bit pattern written by one process is a valid value in
-//! another.
+//! All are `Copy`, `#[repr(C)]`, built of `u64`, `f64` and `bool` fields and arrays of such
+//! structs (no pointers, no `Drop`); they are copied into and out of shared memory whole,
+//! by the same binary on both sides.
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use super::link::Stepped;
+use crate::exchange::{Stamps, Stepped};
 pub use crate::local::{Boundary, IntervalReport};
 
 // SAFETY: #[repr(C)] structs of u64/f64 fields only, no pointers, no Drop.
 unsafe impl ZeroCopySend for Boundary {}
-// SAFETY: #[repr(C)] structs of u64/f64 fields and arrays of such structs only.
-unsafe impl ZeroCopySend for IntervalReport {}
 
 impl Stepped for Boundary {
     fn step(&self) -> u64 {
@@ -24,9 +24,38 @@ impl Stepped for Boundary {
     }
 }
 
-impl Stepped for IntervalReport {
+/// Segment -> coordinator, every interval: the report, and when its step's boundary was
+/// published and its inputs were complete (wall clock, ns since the Unix epoch: one clock
+/// for every process of the machine, so the coordinator can subtract one segment's times
+/// from another's).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Telemetry {
+    /// The interval's report.
+    pub report: IntervalReport,
+    /// When the segment published its step-`k` boundary.
+    pub published_ns: u64,
+    /// When its last step-`k` input had arrived.
+    pub inputs_ns: u64,
+}
+
+impl Telemetry {
+    /// The timestamps, as the transport-independent [`Stamps`].
+    pub fn stamps(&self) -> Stamps {
+        Stamps {
+            published_ns: self.published_ns,
+            inputs_ns: self.inputs_ns,
+        }
+    }
+}
+
+// SAFETY: #[repr(C)], fields of u64/f64/bool and arrays of #[repr(C)] structs of such
+// fields; no pointers, no Drop. Always written whole, by a copy of a valid value.
+unsafe impl ZeroCopySend for Telemetry {}
+
+impl Stepped for Telemetry {
     fn step(&self) -> u64 {
-        self.step
+        self.report.step
     }
 }
 

@@ -17,6 +17,38 @@ pub use linalg::{BandMatrix, BandedLu, DenseLu, FixedLu, LinearSolver};
 pub use rodas::{DenseStep, Flow, Options, Rodas, SolveError, Stats, Tableau, RODAS4, RODAS5P};
 pub use roots::{find_root, SignTracker};
 
+/// A stiff Rosenbrock method, named in topology files and segment configs as `"rodas4"` or
+/// `"rodas5p"`.
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// RODAS, order 4(3) (Hairer & Wanner).
+    #[default]
+    Rodas4,
+    /// Rodas5P, order 5(4) (Steinebach).
+    Rodas5p,
+}
+
+impl Method {
+    /// Every method, in the order of the docs.
+    pub const ALL: [Method; 2] = [Method::Rodas4, Method::Rodas5p];
+
+    /// The coefficients of the method.
+    pub fn tableau(&self) -> &'static Tableau {
+        match self {
+            Method::Rodas4 => &RODAS4,
+            Method::Rodas5p => &RODAS5P,
+        }
+    }
+
+    /// The name used in topology files (the tableau's name).
+    pub fn name(&self) -> &'static str {
+        self.tableau().name
+    }
+}
+
 /// Receives the nonzero entries of a Jacobian. Entries are *added*: the solver zeroes the
 /// storage before asking the system to fill it.
 pub trait JacobianWriter {

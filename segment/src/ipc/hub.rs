@@ -1,0 +1,217 @@
+//! The coordinator's side of the shared-memory transport: [`Shm`] (the [`Transport`]) and
+//! [`ShmHub`] (its [`Hub`]: the telemetry inboxes and the start signal of one run).
+
+use std::time::Duration;
+
+use iceoryx2::prelude::{ipc, Node};
+
+use super::error::{LinkCreateError, LinkError};
+use super::housekeeping::{self, CleanupError};
+use super::names::{Kind, RunId};
+use super::ports::{Inbox, Outbox, WaitStrategy, MAX_RUN_SEGMENTS};
+use super::process::{ProcessConfig, Strategy};
+use super::stale::{self, RunState};
+use super::wire::{Start, Telemetry, COORDINATOR};
+use crate::exchange::{Hub, RunIdInUse, Stamps, Transport};
+use crate::local::{IntervalReport, SegmentSpec};
+
+/// How long the segments may take to connect.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// One process per segment on this machine, over iceoryx2 shared memory.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Shm;
+
+/// Failures of the shared-memory transport's set-up and housekeeping.
+#[derive(Debug, thiserror::Error)]
+pub enum ShmError {
+    /// A node, service or port could not be created.
+    #[error(transparent)]
+    Create(#[from] LinkCreateError),
+    /// Sending, receiving or connecting failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// Files of a dead run could not be removed.
+    #[error(transparent)]
+    Cleanup(#[from] CleanupError),
+    /// A segment config could not be written.
+    #[error("cannot write a segment config")]
+    Config(#[from] serde_json::Error),
+}
+
+/// The cores available to this process.
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+impl Shm {
+    fn strategy(processes: usize) -> WaitStrategy {
+        WaitStrategy::choose(processes, cores())
+    }
+}
+
+impl Transport for Shm {
+    type Hub = ShmHub;
+    type Error = ShmError;
+
+    fn max_segments(&self) -> usize {
+        MAX_RUN_SEGMENTS
+    }
+
+    fn check_run_id(&self, run: &RunId) -> Result<(), RunIdInUse> {
+        match stale::state::<ipc::Service>(run) {
+            Ok(RunState::Live(nodes)) => Err(RunIdInUse {
+                run: run.clone(),
+                nodes,
+            }),
+            Ok(RunState::Dead) => Ok(()),
+            Err(e) => Err(RunIdInUse {
+                run: run.clone(),
+                nodes: vec![e.to_string()],
+            }),
+        }
+    }
+
+    fn sweep(&self, run: &RunId, given: bool) -> Result<Vec<RunId>, ShmError> {
+        housekeeping::init_logging();
+        let mut removed = Vec::new();
+        if given && !housekeeping::leftovers(run).is_empty() {
+            stale::remove::<ipc::Service>(run)?;
+            removed.push(run.clone());
+        }
+        removed.extend(stale::sweep::<ipc::Service>(run));
+        Ok(removed)
+    }
+
+    fn wait_mode(&self, processes: usize) -> String {
+        Self::strategy(processes).to_string()
+    }
+
+    fn segment_config(
+        &self,
+        run: &RunId,
+        spec: &SegmentSpec,
+        receivers: Vec<u32>,
+        processes: usize,
+        step_timeout: Duration,
+    ) -> Result<String, ShmError> {
+        let cfg = ProcessConfig {
+            run: run.as_str().to_string(),
+            spec: spec.clone(),
+            receivers,
+            strategy: Strategy::from(Self::strategy(processes)),
+            connect_timeout_ms: CONNECT_TIMEOUT.as_millis() as u64,
+            step_timeout_ms: step_timeout.as_millis() as u64,
+            coordinator_pid: std::process::id(),
+        };
+        Ok(serde_json::to_string(&cfg)?)
+    }
+
+    fn hub(&self, run: &RunId, segments: usize) -> Result<ShmHub, ShmError> {
+        ShmHub::open(run, segments)
+    }
+
+    fn leftovers(&self, run: &RunId) -> Vec<String> {
+        housekeeping::leftovers(run)
+            .into_iter()
+            .map(|p| p.display().to_string())
+            .collect()
+    }
+}
+
+/// The coordinator's ports of one run: a telemetry inbox per segment and the start signal.
+/// Dropping it drops every port, then the node, then removes the run's files.
+pub struct ShmHub {
+    ports: Option<HubPorts>,
+    run: RunId,
+}
+
+struct HubPorts {
+    inboxes: Vec<Inbox<ipc::Service, Telemetry>>,
+    starter: Outbox<ipc::Service, Start>,
+    connected: Vec<bool>,
+    // Last: a port keeps the node's resources alive.
+    _node: Node<ipc::Service>,
+}
+
+impl ShmHub {
+    fn open(run: &RunId, n: usize) -> Result<Self, ShmError> {
+        // Created first, so whatever fails below still removes what was created.
+        let mut hub = ShmHub {
+            ports: None,
+            run: run.clone(),
+        };
+        let node = housekeeping::node::<ipc::Service>(run, "coordinator")?;
+        let inboxes = (1..=n)
+            .map(|i| Inbox::create(&node, run, Kind::Telemetry, COORDINATOR, i as u32))
+            .collect::<Result<_, _>>()?;
+        let ids: Vec<u32> = (1..=n as u32).collect();
+        let starter =
+            Outbox::<ipc::Service, Start>::create(&node, run, Kind::Control, COORDINATOR, &ids)?;
+        hub.ports = Some(HubPorts {
+            inboxes,
+            starter,
+            connected: vec![false; n],
+            _node: node,
+        });
+        Ok(hub)
+    }
+
+    fn ports(&mut self) -> &mut HubPorts {
+        self.ports
+            .as_mut()
+            .expect("the ports live as long as the hub")
+    }
+}
+
+impl Hub for ShmHub {
+    type Error = ShmError;
+
+    /// A telemetry subscriber that has not connected when its buffer fills loses data:
+    /// each one is connected as soon as its segment's publisher is there.
+    fn unconnected(&mut self) -> Result<Vec<usize>, ShmError> {
+        let p = self.ports();
+        let mut missing = Vec::new();
+        for (i, inbox) in p.inboxes.iter().enumerate() {
+            if p.connected[i] {
+                continue;
+            }
+            if inbox.publishers() > 0 {
+                inbox.connect()?;
+                p.connected[i] = true;
+            } else {
+                missing.push(i + 1);
+            }
+        }
+        Ok(missing)
+    }
+
+    /// A message reaches only subscribers that exist when it is sent: waits (bounded by
+    /// [`CONNECT_TIMEOUT`]) for every segment's subscription first.
+    fn start(&mut self) -> Result<(), ShmError> {
+        let p = self.ports();
+        p.starter
+            .wait_for_subscribers(p.inboxes.len(), CONNECT_TIMEOUT)?;
+        p.starter.publish(&Start { step: 0 })?;
+        Ok(())
+    }
+
+    fn drain(&mut self, sink: &mut dyn FnMut(&IntervalReport, Stamps)) -> Result<usize, ShmError> {
+        let p = self.ports();
+        let mut n = 0;
+        for inbox in &p.inboxes {
+            while let Some(t) = inbox.try_recv()? {
+                sink(&t.report, t.stamps());
+                n += 1;
+            }
+        }
+        Ok(n)
+    }
+}
+
+impl Drop for ShmHub {
+    fn drop(&mut self) {
+        drop(self.ports.take());
+        let _ = housekeeping::cleanup::<ipc::Service>(&self.run);
+    }
+}

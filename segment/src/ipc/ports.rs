@@ -1,0 +1,695 @@
+//! The iceoryx2 ports: [`Outbox`] (publisher + wake-ups), [`Inbox`] (subscriber),
+//! [`Waker`] (the own wake-up listener) and [`Peers`] (the step-matched receive of one
+//! segment, a [`Feed`] for the transport-independent [`StepMatcher`]).
+//!
+//! Everything is generic over the iceoryx2 service type `S`, so the same code runs with
+//! `ipc::Service` between processes and with `local::Service` between threads of one process.
+
+use std::cell::Cell;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo, ReceiveError};
+use iceoryx2::prelude::{
+    CallbackProgression, Config, Node, NodeState, PortFactory as _, ServiceName, ZeroCopySend,
+};
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::service::Service;
+
+use super::error::{LinkCreateError, LinkError};
+use super::housekeeping::retry_transient;
+use super::names::{self, Kind, RunId};
+use crate::exchange::{ExchangeError, Feed, StepMatcher, Stepped};
+
+/// Samples a subscriber can hold (and a late subscriber gets replayed as history). In
+/// lockstep a source is at most about one step ahead of its receiver, so at most 2 of its
+/// messages are ever unread; 8 leaves room for telemetry readers that lag a little.
+pub const BUFFER: usize = 8;
+
+/// Receive buffer of a telemetry subscriber (the coordinator), per segment.
+pub const TELEMETRY_BUFFER: usize = 256;
+
+/// How long a telemetry send waits for room in the coordinator's buffer before failing.
+pub const TELEMETRY_PATIENCE: Duration = Duration::from_secs(30);
+/// The most receivers (subscribers) one data service supports.
+pub const MAX_RECEIVERS: usize = 16;
+/// The most segment processes of one run: every segment subscribes to the coordinator's
+/// control service (the start signal), which is sized for this many.
+pub const MAX_RUN_SEGMENTS: usize = 1024;
+/// The most notifiers one segment's wake-up service supports (one per source and kind; a
+/// coordinator collecting telemetry has one per segment).
+pub const MAX_WAKE_NOTIFIERS: usize = 64;
+/// The most listeners one segment's wake-up service supports: one per [`Peers`] of the
+/// segment (e.g. boundary and control).
+pub const MAX_WAKE_LISTENERS: usize = 4;
+/// Poll period while waiting for connections ([`Outbox::wait_for_subscribers`]).
+const CONNECT_POLL: Duration = Duration::from_millis(1);
+
+/// How [`Peers::recv_step`] waits for missing messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum WaitStrategy {
+    /// Spin on `receive()` with `std::hint::spin_loop()`: the lowest latency, but only while
+    /// every participant has a core of its own; with more busy participants than cores the
+    /// lockstep collapses (BENCHMARKS.md, "Wait strategies").
+    BusyPoll,
+    /// Sleep on the segment's wake-up listener in slices of
+    /// [`WAIT_SLICE`](crate::exchange::WAIT_SLICE), polling the inboxes after every return.
+    /// Degrades gracefully with load; each hop costs a cross-core wake-up
+    /// (BENCHMARKS.md, "Wait strategies").
+    Blocking,
+}
+
+impl WaitStrategy {
+    /// [`BusyPoll`](Self::BusyPoll) only if `processes <= cores`, otherwise
+    /// [`Blocking`](Self::Blocking). `processes` counts every participant that waits this
+    /// way (a coordinator that busy-waits too counts).
+    pub fn choose(processes: usize, cores: usize) -> Self {
+        if processes <= cores {
+            WaitStrategy::BusyPoll
+        } else {
+            WaitStrategy::Blocking
+        }
+    }
+
+    /// [`choose`](Self::choose) with the cores available to this process.
+    pub fn for_this_machine(processes: usize) -> Self {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Self::choose(processes, cores)
+    }
+}
+
+impl std::str::FromStr for WaitStrategy {
+    type Err = String;
+
+    /// `busy-poll` or `blocking`, as [`Display`](std::fmt::Display) writes them.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "busy-poll" => Ok(WaitStrategy::BusyPoll),
+            "blocking" => Ok(WaitStrategy::Blocking),
+            other => Err(format!("unknown strategy {other}")),
+        }
+    }
+}
+
+impl std::fmt::Display for WaitStrategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            WaitStrategy::BusyPoll => "busy-poll",
+            WaitStrategy::Blocking => "blocking",
+        })
+    }
+}
+
+type PubSub<S, T> = publish_subscribe::PortFactory<S, T, ()>;
+
+/// Opens (or creates) the data service of (`kind`, `owner`) with the QoS every participant
+/// uses (one place, so openers always agree with the creator).
+fn open_data<S: Service, T>(
+    node: &Node<S>,
+    run: &RunId,
+    kind: Kind,
+    owner: u32,
+    me: u32,
+) -> Result<(ServiceName, PubSub<S, T>), LinkCreateError>
+where
+    T: Copy + ZeroCopySend + Debug + 'static,
+{
+    if !kind.is_data() {
+        return Err(LinkCreateError::NotADataKind { segment: me, kind });
+    }
+    let name = names::service(run, kind, owner);
+    // The control service reaches every segment of the run; the others a few neighbours.
+    let receivers = if kind == Kind::Control {
+        MAX_RUN_SEGMENTS
+    } else {
+        MAX_RECEIVERS
+    };
+    let factory = retry_transient(
+        || {
+            node.service_builder(&name)
+                .publish_subscribe::<T>()
+                .max_publishers(1)
+                .max_subscribers(receivers)
+                .max_nodes(receivers + 4)
+                .subscriber_max_buffer_size(if kind == Kind::Telemetry {
+                    TELEMETRY_BUFFER
+                } else {
+                    BUFFER
+                })
+                .history_size(BUFFER)
+                .subscriber_max_borrowed_samples(2)
+                // Telemetry is lossless (backpressure); boundary messages of a lockstep never
+                // pile up beyond two per source.
+                .enable_safe_overflow(kind != Kind::Telemetry)
+                .open_or_create()
+        },
+        |e| {
+            use iceoryx2::service::builder::publish_subscribe::{
+                PublishSubscribeCreateError as C, PublishSubscribeOpenError as O,
+            };
+            use PublishSubscribeOpenOrCreateError as E;
+            matches!(
+                e,
+                E::SystemInFlux
+                    | E::PublishSubscribeOpenError(
+                        O::HangsInCreation
+                            | O::DoesNotExist
+                            | O::IsMarkedForDestruction
+                            | O::ServiceInCorruptedState
+                            | O::InternalFailure
+                            | O::Interrupt
+                    )
+                    | E::PublishSubscribeCreateError(
+                        C::IsBeingCreatedByAnotherInstance
+                            | C::HangsInCreation
+                            | C::AlreadyExists
+                            | C::ServiceInCorruptedState
+                            | C::InternalFailure
+                            | C::Interrupt
+                    )
+            )
+        },
+    )
+    .map_err(|source| LinkCreateError::DataService {
+        segment: me,
+        service: name.to_string(),
+        source,
+    })?;
+    Ok((name, factory))
+}
+
+/// Opens (or creates) the wake-up event service of segment `owner`.
+fn open_wake<S: Service>(
+    node: &Node<S>,
+    run: &RunId,
+    owner: u32,
+    me: u32,
+) -> Result<(ServiceName, event::PortFactory<S>), LinkCreateError> {
+    let name = names::service(run, Kind::Wake, owner);
+    let factory = retry_transient(
+        || {
+            node.service_builder(&name)
+                .event()
+                .max_notifiers(MAX_WAKE_NOTIFIERS)
+                .max_listeners(MAX_WAKE_LISTENERS)
+                .max_nodes(MAX_WAKE_NOTIFIERS + 4)
+                .open_or_create()
+        },
+        |e| {
+            use iceoryx2::service::builder::event::{EventCreateError as C, EventOpenError as O};
+            use EventOpenOrCreateError as E;
+            matches!(
+                e,
+                E::SystemInFlux
+                    | E::EventOpenError(
+                        O::HangsInCreation
+                            | O::DoesNotExist
+                            | O::ServiceInCorruptedState
+                            | O::InternalFailure
+                            | O::Interrupt
+                    )
+                    | E::EventCreateError(
+                        C::IsBeingCreatedByAnotherInstance
+                            | C::AlreadyExists
+                            | C::ServiceInCorruptedState
+                            | C::InternalFailure
+                            | C::Interrupt
+                    )
+            )
+        },
+    )
+    .map_err(|source| LinkCreateError::WakeService {
+        segment: me,
+        service: name.to_string(),
+        source,
+    })?;
+    Ok((name, factory))
+}
+
+/// The sending end of one segment's data service of one kind: publishes, then wakes every
+/// receiver.
+///
+/// QoS: one publisher per service (a second one for the same segment and kind in the same
+/// run fails with `ExceedsMaxSupportedPublishers`), up to [`MAX_RECEIVERS`] subscribers,
+/// [`BUFFER`] samples per subscriber and as history, safe overflow (a full subscriber
+/// buffer drops its oldest sample instead of blocking the sender; in lockstep it never
+/// fills). After the outbox is dropped, a subscriber that was connected
+/// ([`Inbox::connect`]) still receives everything sent; one that never connected does not.
+pub struct Outbox<S: Service, T: Copy + ZeroCopySend + Debug + 'static> {
+    segment: u32,
+    name: ServiceName,
+    factory: PubSub<S, T>,
+    publisher: Publisher<S, T, ()>,
+    wakers: Vec<(u32, ServiceName, Notifier<S>)>,
+}
+
+impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T> {
+    /// Publishes on (`kind`, `segment`) and wakes the wake-up services of `receivers` after
+    /// every message.
+    pub fn create(
+        node: &Node<S>,
+        run: &RunId,
+        kind: Kind,
+        segment: u32,
+        receivers: &[u32],
+    ) -> Result<Self, LinkCreateError> {
+        let (name, factory) = open_data::<S, T>(node, run, kind, segment, segment)?;
+        let mut builder = factory.publisher_builder().max_loaned_samples(1);
+        if kind == Kind::Telemetry {
+            // Telemetry must not be lost: a full receiver buffer makes the sender wait (a
+            // slow coordinator slows the run down), but never longer than
+            // TELEMETRY_PATIENCE, after which the send fails instead of hanging. Telemetry
+            // goes to the process that started this one: once that is gone (this process
+            // was re-parented) nobody will drain the buffer, so the send fails at once.
+            let parent = std::os::unix::process::parent_id();
+            builder = builder
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .set_backpressure_handler(move |info: &BackpressureInfo| {
+                    if info.elapsed_time > TELEMETRY_PATIENCE
+                        || std::os::unix::process::parent_id() != parent
+                    {
+                        BackpressureAction::DiscardDataAndFail
+                    } else {
+                        std::thread::sleep(Duration::from_micros(50));
+                        BackpressureAction::Retry
+                    }
+                });
+        }
+        let publisher = builder
+            .create()
+            .map_err(|source| LinkCreateError::Publisher {
+                segment,
+                service: name.to_string(),
+                source,
+            })?;
+        let mut wakers = Vec::with_capacity(receivers.len());
+        for &receiver in receivers {
+            let (wake_name, wake) = open_wake(node, run, receiver, segment)?;
+            let notifier =
+                wake.notifier_builder()
+                    .create()
+                    .map_err(|source| LinkCreateError::Notifier {
+                        segment,
+                        service: wake_name.to_string(),
+                        source,
+                    })?;
+            wakers.push((receiver, wake_name, notifier));
+        }
+        Ok(Self {
+            segment,
+            name,
+            factory,
+            publisher,
+            wakers,
+        })
+    }
+
+    /// Publishes `message` (a copy into shared memory), then notifies every receiver.
+    ///
+    /// Allocates one small object per message inside iceoryx2 0.10 (the loaned sample's
+    /// shared state); nothing else.
+    pub fn publish(&self, message: &T) -> Result<(), LinkError> {
+        let step = message.step();
+        self.publisher
+            .send_copy(*message)
+            .map_err(|source| LinkError::Send {
+                segment: self.segment,
+                service: self.name.to_string(),
+                step,
+                source,
+            })?;
+        for (receiver, wake_name, notifier) in &self.wakers {
+            notifier.notify().map_err(|source| LinkError::Notify {
+                segment: self.segment,
+                receiver: *receiver,
+                service: wake_name.to_string(),
+                step,
+                source,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// The number of subscribers connected to this outbox's service.
+    pub fn subscribers(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+
+    /// Waits (polling every millisecond) until at least `expected` subscribers are connected.
+    pub fn wait_for_subscribers(
+        &self,
+        expected: usize,
+        deadline: Duration,
+    ) -> Result<(), LinkError> {
+        wait_for_count(deadline, || self.subscribers(), expected).map_err(|(found, waited)| {
+            LinkError::ConnectTimeout {
+                segment: self.segment,
+                service: self.name.to_string(),
+                what: "subscribers",
+                expected,
+                found,
+                waited,
+            }
+        })
+    }
+
+    /// The publishing segment.
+    pub fn segment(&self) -> u32 {
+        self.segment
+    }
+
+    /// The receivers woken after every message, in the order given at creation.
+    pub fn receivers(&self) -> Vec<u32> {
+        self.wakers.iter().map(|(r, _, _)| *r).collect()
+    }
+}
+
+fn wait_for_count(
+    deadline: Duration,
+    count: impl Fn() -> usize,
+    expected: usize,
+) -> Result<(), (usize, Duration)> {
+    let start = Instant::now();
+    loop {
+        let found = count();
+        if found >= expected {
+            return Ok(());
+        }
+        let waited = start.elapsed();
+        if waited >= deadline {
+            return Err((found, waited));
+        }
+        std::thread::sleep(CONNECT_POLL);
+    }
+}
+
+/// The receiving end of one source's data service of one kind.
+pub struct Inbox<S: Service, T: Copy + ZeroCopySend + Debug + 'static> {
+    segment: u32,
+    source: u32,
+    name: ServiceName,
+    factory: PubSub<S, T>,
+    subscriber: Subscriber<S, T, ()>,
+    /// Whether a publisher was ever seen connected.
+    connected: Cell<bool>,
+}
+
+impl<S: Service, T: Copy + ZeroCopySend + Debug + 'static> Inbox<S, T> {
+    /// Subscribes segment `segment` to (`kind`, `source`). Up to [`BUFFER`] messages the
+    /// source published before this subscriber connected are replayed on connection.
+    pub fn create(
+        node: &Node<S>,
+        run: &RunId,
+        kind: Kind,
+        segment: u32,
+        source: u32,
+    ) -> Result<Self, LinkCreateError> {
+        let (name, factory) = open_data::<S, T>(node, run, kind, source, segment)?;
+        let subscriber = factory
+            .subscriber_builder()
+            .buffer_size(if kind == Kind::Telemetry {
+                TELEMETRY_BUFFER
+            } else {
+                BUFFER
+            })
+            .create()
+            .map_err(|e| LinkCreateError::Subscriber {
+                segment,
+                service: name.to_string(),
+                source: e,
+            })?;
+        Ok(Self {
+            segment,
+            source,
+            name,
+            factory,
+            subscriber,
+            connected: Cell::new(false),
+        })
+    }
+
+    /// The next queued message, copied out of shared memory, or `None`.
+    pub fn try_recv(&self) -> Result<Option<T>, LinkError> {
+        match self.subscriber.receive() {
+            Ok(sample) => Ok(sample.map(|s| *s.payload())),
+            Err(source) => Err(LinkError::Receive {
+                segment: self.segment,
+                service: self.name.to_string(),
+                source,
+            }),
+        }
+    }
+
+    /// The number of publishers connected to this inbox's service (0 or 1).
+    pub fn publishers(&self) -> usize {
+        let n = self.factory.dynamic_config().number_of_publishers();
+        if n > 0 {
+            self.connected.set(true);
+        }
+        n
+    }
+
+    /// Connects the subscriber to the publishers now registered with the service, without
+    /// receiving anything. A subscriber connects on creation and on every receive; one that
+    /// is not yet connected when the source drops its publisher loses what the source sent
+    /// (iceoryx2 0.10 removes the publisher's data segment with it), while a connected one
+    /// can still receive everything that was sent.
+    pub fn connect(&self) -> Result<(), LinkError> {
+        self.subscriber
+            .has_samples()
+            .map(|_| ())
+            .map_err(|e| LinkError::Receive {
+                segment: self.segment,
+                service: self.name.to_string(),
+                source: ReceiveError::ConnectionFailure(e),
+            })
+    }
+
+    /// Whether [`publishers`](Self::publishers) ever saw the source's publisher (so 0 now
+    /// means it left, not that it has not started yet).
+    pub fn was_connected(&self) -> bool {
+        self.connected.get()
+    }
+
+    /// The source segment.
+    pub fn source(&self) -> u32 {
+        self.source
+    }
+}
+
+/// The listener on a segment's own wake-up service.
+///
+/// Every source and kind notifies the same service, and every [`Peers`] of the segment has
+/// its own listener on it. A wait may thus consume a wake-up meant for another kind; that
+/// is harmless because every wait polls its inboxes before and after sleeping.
+pub struct Waker<S: Service> {
+    segment: u32,
+    name: ServiceName,
+    listener: Listener<S>,
+}
+
+impl<S: Service> Waker<S> {
+    /// Listens on the wake-up service of `segment`.
+    pub fn create(node: &Node<S>, run: &RunId, segment: u32) -> Result<Self, LinkCreateError> {
+        let (name, factory) = open_wake(node, run, segment, segment)?;
+        let listener =
+            factory
+                .listener_builder()
+                .create()
+                .map_err(|source| LinkCreateError::Listener {
+                    segment,
+                    service: name.to_string(),
+                    source,
+                })?;
+        Ok(Self {
+            segment,
+            name,
+            listener,
+        })
+    }
+
+    /// Blocks until a wake-up arrives or `timeout` passes, and consumes every pending
+    /// wake-up. Returns how many notifications were consumed (0 on timeout). A signal
+    /// interrupting the wait counts as a spurious wake-up (returns 0).
+    ///
+    /// A wake-up can be lost or late (IPC-NOTES pitfall 1): callers must poll their inboxes
+    /// after every return and keep `timeout` short.
+    pub fn wait(&self, timeout: Duration) -> Result<u64, LinkError> {
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(n) => Ok(n),
+            Err(ListenerWaitError::InterruptSignal) => Ok(0),
+            Err(source) => Err(LinkError::Wait {
+                segment: self.segment,
+                service: self.name.to_string(),
+                source,
+            }),
+        }
+    }
+}
+
+/// One segment's receiving side of one kind: the inboxes of all its sources, its wake-up
+/// listener, and the step-matched receive [`recv_step`](Self::recv_step).
+pub struct Peers<S: Service, T: Copy + ZeroCopySend + Debug + 'static> {
+    matcher: StepMatcher<T>,
+    feed: PeersFeed<S, T>,
+}
+
+/// What [`Peers`] hands the [`StepMatcher`]: the inboxes, the wake-up listener, the wait
+/// strategy and the run's config (for the liveness check).
+struct PeersFeed<S: Service, T: Copy + ZeroCopySend + Debug + 'static> {
+    segment: u32,
+    inboxes: Vec<Inbox<S, T>>,
+    waker: Waker<S>,
+    strategy: WaitStrategy,
+    config: Config,
+}
+
+impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T> {
+    /// Creates the wake-up listener of `segment`, then one inbox per source (in the given
+    /// order, which is the order of [`recv_step`](Self::recv_step)'s result). The listener
+    /// comes first so a source that sees the subscriber can already wake it.
+    pub fn create(
+        node: &Node<S>,
+        run: &RunId,
+        kind: Kind,
+        segment: u32,
+        sources: &[u32],
+    ) -> Result<Self, LinkCreateError> {
+        let waker = Waker::create(node, run, segment)?;
+        let inboxes = sources
+            .iter()
+            .map(|&source| Inbox::create(node, run, kind, segment, source))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            matcher: StepMatcher::new(segment, sources),
+            feed: PeersFeed {
+                segment,
+                inboxes,
+                waker,
+                strategy: WaitStrategy::Blocking,
+                config: node.config().clone(),
+            },
+        })
+    }
+
+    /// The source segments, in result order.
+    pub fn sources(&self) -> &[u32] {
+        self.matcher.sources()
+    }
+
+    /// Waits (polling every millisecond) until every source's publisher is connected, and
+    /// connects each subscriber to it ([`Inbox::connect`]).
+    pub fn wait_for_publishers(&self, deadline: Duration) -> Result<(), LinkError> {
+        let start = Instant::now();
+        for inbox in &self.feed.inboxes {
+            let left = deadline.saturating_sub(start.elapsed());
+            wait_for_count(left, || inbox.publishers(), 1).map_err(|(found, _)| {
+                LinkError::ConnectTimeout {
+                    segment: self.feed.segment,
+                    service: inbox.name.to_string(),
+                    what: "publishers",
+                    expected: 1,
+                    found,
+                    waited: start.elapsed(),
+                }
+            })?;
+            inbox.connect()?;
+        }
+        Ok(())
+    }
+
+    /// Returns the step-`k` message of every source, in source order: the transport-
+    /// independent [`StepMatcher::recv_step`] over this segment's inboxes.
+    ///
+    /// `Blocking` sleeps on the wake-up listener; `BusyPoll` spins. The liveness check of
+    /// a long wait lists the run's nodes (`Node::list` under the run's prefix: only this
+    /// run's nodes, a directory listing and a few small file reads); a killed one gives
+    /// [`ExchangeError::PeerDied`] after its stale resources were removed, a vanished
+    /// source publisher [`ExchangeError::PeerGone`].
+    ///
+    /// Allocates nothing while no wait lasts [`LIVENESS_PERIOD`](crate::exchange::LIVENESS_PERIOD)
+    /// (tested in `tests/ipc_no_alloc.rs`); the liveness check and the errors allocate.
+    pub fn recv_step(
+        &mut self,
+        k: u64,
+        deadline: Duration,
+        strategy: WaitStrategy,
+    ) -> Result<&[T], LinkError> {
+        self.feed.strategy = strategy;
+        self.matcher.recv_step(&mut self.feed, k, deadline)
+    }
+}
+
+impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Feed<T> for PeersFeed<S, T> {
+    type Error = LinkError;
+
+    fn try_recv(&mut self, i: usize) -> Result<Option<T>, LinkError> {
+        self.inboxes[i].try_recv()
+    }
+
+    fn wait(&mut self, slice: Duration) -> Result<(), LinkError> {
+        match self.strategy {
+            WaitStrategy::BusyPoll => std::hint::spin_loop(),
+            WaitStrategy::Blocking => {
+                self.waker.wait(slice)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Lists the run's nodes: a node that is dead and still has its details file was
+    /// killed (a node exiting cleanly removes its details before it releases its monitor,
+    /// and shows as dead for a moment in between: not reported); its stale resources are
+    /// removed and it is reported as [`ExchangeError::PeerDied`]. Then a missing source
+    /// whose publisher was connected and is gone gives [`ExchangeError::PeerGone`].
+    fn check_liveness(&mut self, k: u64, missing: &[bool]) -> Result<(), LinkError> {
+        let mut dead = Vec::new();
+        Node::<S>::list(&self.config, |state| {
+            if let NodeState::Dead(view) = state {
+                if let Some(details) = view.details() {
+                    dead.push(details.name().as_str().to_owned());
+                    // Best effort: another survivor may be cleaning up the same node.
+                    let _ = view.try_remove_stale_resources();
+                }
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|source| LinkError::NodeList {
+            segment: self.segment,
+            step: k,
+            source,
+        })?;
+        if !dead.is_empty() {
+            return Err(ExchangeError::PeerDied {
+                segment: self.segment,
+                step: k,
+                dead,
+            }
+            .into());
+        }
+        let gone: Vec<u32> = self
+            .inboxes
+            .iter()
+            .zip(missing)
+            .filter(|(inbox, &missing)| missing && inbox.was_connected() && inbox.publishers() == 0)
+            .map(|(inbox, _)| inbox.source)
+            .collect();
+        if !gone.is_empty() {
+            return Err(ExchangeError::PeerGone {
+                segment: self.segment,
+                step: k,
+                sources: gone,
+            }
+            .into());
+        }
+        Ok(())
+    }
+}
