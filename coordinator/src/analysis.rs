@@ -1,4 +1,4 @@
-//! Gait measures (MODEL.md section 4), computed online from the solver's dense output.
+//! Gait measures (docs/model.md section 4), computed online from the solver's dense output.
 //!
 //! - Switch events: sign changes of every `V_i`, located by root-finding on the dense
 //!   output of the step in which they happen.
@@ -296,7 +296,7 @@ pub struct SegmentMetrics {
     pub max_abs_strain: Option<f64>,
 }
 
-/// The gait measures of MODEL.md section 4.
+/// The gait measures of docs/model.md section 4.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Metrics {
     /// Whether a measuring window exists (segment 1 has at least 5 upward switches).

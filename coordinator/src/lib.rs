@@ -3,7 +3,7 @@
 //! - [`topology`]: topology files (TOML), strictly parsed, then validated into a checked
 //!   [`topology::Topology`] with located errors.
 //! - [`run`]: the runners (the coupled stiff solver in this process).
-//! - [`analysis`]: switch events and gait measures (MODEL.md section 4).
+//! - [`analysis`]: switch events and gait measures (docs/model.md section 4).
 //! - [`assemble`]: segment interval reports -> the same record as a coupled run.
 //! - [`output`]: `summary.json`, `trajectory.csv`, `events.csv`.
 //! - [`sweep`]: parallel parameter sweeps and the onset refinement.

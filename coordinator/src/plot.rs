@@ -1,6 +1,7 @@
 //! `crawler plot DIR`: SVG figures of an output directory, written into `DIR/figures/`.
 //!
-//! A **run** directory (`summary.json`, `trajectory.csv`, `events.csv`; INTERFACE.md) gives
+//! A **run** directory (`summary.json`, `trajectory.csv`, `events.csv`; docs/interface.md)
+//! gives
 //!
 //! - `positions.svg`, `velocities.svg`: `x_j(t)`, `v_j(t)` of every mass `j = 0..N`
 //!   (for N = 1 the tail `x_0` and the head `x_1`, as in Fig. 2a of the paper);

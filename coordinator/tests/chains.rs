@@ -1,6 +1,6 @@
-//! Chains of N segments (MODEL.md section 2) in the coupled solver: the one-segment chain
-//! written in other ways, zero-gain edges, the banded factorisation against the dense one,
-//! stimuli, and the mirror symmetry.
+//! Chains of N segments (docs/model.md section 2) in the coupled solver: the one-segment
+//! chain written in other ways, zero-gain edges, the banded factorisation against the dense
+//! one, stimuli, and the mirror symmetry.
 //!
 //! Mirror symmetry: renumbering masses `j -> N - j` and segments `i -> N + 1 - i`,
 //! reversing every edge and flipping the sign of every voltage and stimulus maps
@@ -143,7 +143,7 @@ fn a_stimulus_pulse_starts_a_resting_chain() {
     );
 }
 
-/// The mirror image of a topology (MODEL.md section 2).
+/// The mirror image of a topology (docs/model.md section 2).
 fn mirror(t: &Topology) -> Topology {
     let n = t.segments;
     let m = |i: usize| n + 1 - i;

@@ -1,4 +1,4 @@
-//! The co-simulation scheme (MODEL.md section 3) in one process against the coupled ODE.
+//! The co-simulation scheme (docs/cosim.md) in one process against the coupled ODE.
 //!
 //! With one segment there are no neighbours, so the scheme differs from the coupled solver
 //! only by the forced step ends at every communication point: the period must agree to

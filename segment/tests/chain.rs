@@ -1,5 +1,5 @@
-//! The chain ODE against the paper: with N = 1 the chain is the paper's 4-state closed
-//! loop `(V, v_com, s, v_s)` (MODEL.md sections 1 and 2), and the analytic Jacobian of any
+//! The chain ODE against the paper: with N = 1 the chain is the paper's 4-state closed loop
+//! `(V, v_com, s, v_s)` (docs/model.md sections 1 and 2), and the analytic Jacobian of any
 //! chain matches central finite differences.
 
 #![allow(clippy::needless_range_loop)]

@@ -16,7 +16,7 @@ use segment::ipc::baseline::{line_neighbours, line_participant, run_line_in_thre
 use segment::ipc::link::{self, LinkError, Outbox, Peers, Stepped, WaitStrategy};
 use segment::ipc::names::{Kind, RunId};
 
-/// Generous bound for one step (the machine may stall, IPC-NOTES pitfall 8).
+/// Generous bound for one step (the machine may stall, docs/transport.md pitfall 8).
 const STEP: Duration = Duration::from_secs(20);
 /// Generous bound for connecting.
 const CONNECT: Duration = Duration::from_secs(20);
@@ -331,9 +331,9 @@ fn runs_are_isolated_ipc() {
     runs_are_isolated::<ipc::Service>();
 }
 
-/// After all ports and nodes of a run are dropped, exactly one file of the run is left:
-/// the 16-byte `*.global_mgmt` segment in /dev/shm (IPC-NOTES pitfall 5); `cleanup` removes
-/// it. While the run is alive its files are found by `leftovers`.
+/// After all ports and nodes of a run are dropped, exactly one file of the run is left: the
+/// 16-byte `*.global_mgmt` segment in /dev/shm (docs/transport.md pitfall 5); `cleanup`
+/// removes it. While the run is alive its files are found by `leftovers`.
 #[test]
 fn after_a_run_no_shared_memory_file_is_left() {
     let run = RunId::unique();

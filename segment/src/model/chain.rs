@@ -1,4 +1,4 @@
-//! The chain of N segments (MODEL.md section 2); N = 1 is the paper's single segment.
+//! The chain of N segments (docs/model.md section 2); N = 1 is the paper's single segment.
 //!
 //! Masses `j = 0..=N` at positions `x_j` with velocities `v_j`; segment `i = 1..=N` joins
 //! tail mass `i-1` and head mass `i`, with strain `S_i = x_i - x_(i-1)` and strain rate
@@ -313,7 +313,7 @@ impl OdeSystem for Chain {
     }
 }
 
-/// The paper's 4-state closed loop `(V, v_com, s, v_s)` of one segment (MODEL.md
+/// The paper's 4-state closed loop `(V, v_com, s, v_s)` of one segment (docs/model.md
 /// section 1), written independently of [`Chain`] so that the two can be compared.
 pub fn paper_rhs(p: &Params, state: [f64; 4]) -> [f64; 4] {
     let [v, v_com, s, v_s] = state;

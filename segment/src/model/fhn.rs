@@ -1,4 +1,4 @@
-//! The FitzHugh-Nagumo "flip-flop" of one segment (dimensionless, MODEL.md section 1):
+//! The FitzHugh-Nagumo "flip-flop" of one segment (dimensionless, docs/model.md section 1):
 //!
 //! ```text
 //! V' = -pi_c V^3 + pi_l V - pi_s s + C + I

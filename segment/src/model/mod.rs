@@ -1,5 +1,5 @@
-//! The physics of the excitable crawler (MODEL.md sections 1 and 2). Nothing here knows
-//! about processes or IPC.
+//! The physics of the excitable crawler (docs/model.md sections 1 and 2). Nothing here
+//! knows about processes or IPC.
 
 pub mod chain;
 pub mod fhn;

@@ -1,7 +1,7 @@
 //! Parameters of one segment: the eight dimensionless groups of the paper's Table 1, and
 //! their derivation from dimensional (SI) parameters.
 //!
-//! Scales (MODEL.md section 1): `l* = l0`, `t* = sqrt(m / (2k))`,
+//! Scales (docs/model.md section 1): `l* = l0`, `t* = sqrt(m / (2k))`,
 //! `V* = 100 sqrt(c / (t* alpha))`. With that choice of `V*` the cubic group
 //! `pi_c = alpha V*^2 t* / c` is always `1e4`.
 
@@ -105,7 +105,7 @@ impl Params {
     }
 }
 
-/// Dimensional parameters of one segment, SI units (MODEL.md section 1).
+/// Dimensional parameters of one segment, SI units (docs/model.md section 1).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Dimensional {
     /// Mass of each of the two masses, kg.
