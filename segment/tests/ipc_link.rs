@@ -19,7 +19,7 @@ use segment::ipc::housekeeping as link;
 use segment::ipc::names::{Kind, RunId};
 use segment::ipc::{LinkCreateError, LinkError, Outbox, Peers, WaitStrategy};
 
-/// Generous bound for one step (the machine may stall, IPC-NOTES pitfall 8).
+/// Generous bound for one step (the machine may stall, docs/transport.md pitfall 8).
 const STEP: Duration = Duration::from_secs(20);
 /// Generous bound for connecting.
 const CONNECT: Duration = Duration::from_secs(20);
@@ -334,9 +334,9 @@ fn runs_are_isolated_ipc() {
     runs_are_isolated::<ipc::Service>();
 }
 
-/// After all ports and nodes of a run are dropped, exactly one file of the run is left:
-/// the 16-byte `*.global_mgmt` segment in /dev/shm (IPC-NOTES pitfall 5); `cleanup` removes
-/// it. While the run is alive its files are found by `leftovers`.
+/// After all ports and nodes of a run are dropped, exactly one file of the run is left: the
+/// 16-byte `*.global_mgmt` segment in /dev/shm (docs/transport.md pitfall 5); `cleanup`
+/// removes it. While the run is alive its files are found by `leftovers`.
 #[test]
 fn after_a_run_no_shared_memory_file_is_left() {
     let run = RunId::unique();
