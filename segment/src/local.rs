@@ -1,4 +1,5 @@
-//! One segment's own stiff subsystem over one communication interval (MODEL.md section 3).
+//! One segment's own stiff subsystem over one communication interval (docs/model.md
+//! section 3; the scheme: docs/cosim.md).
 //!
 //! Segment `i` owns its head mass `i` and its voltage `V_i` (segment 1 also owns mass 0).
 //! Over `[t_k, t_k + h]` it integrates

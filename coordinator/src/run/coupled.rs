@@ -1,4 +1,4 @@
-//! The fully coupled chain ODE of MODEL.md section 2, integrated by one adaptive
+//! The fully coupled chain ODE of docs/model.md section 2, integrated by one adaptive
 //! Rosenbrock solver with the analytic Jacobian. External stimuli are piecewise constant:
 //! the integration is split at every pulse edge, so no step straddles one.
 

@@ -4,7 +4,7 @@
 //! isolated from every other run twice over: its services carry the run id in their names
 //! (`crawler/<run>/<kind>/<segment>`), and its iceoryx2 config uses a file prefix built from
 //! the run id ([`file_prefix`]), so two concurrent runs with the same segment ids share
-//! neither a service nor a shared-memory file (IPC-NOTES pitfall 3).
+//! neither a service nor a shared-memory file (docs/transport.md pitfall 3).
 
 use std::fmt;
 

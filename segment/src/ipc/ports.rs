@@ -520,7 +520,7 @@ impl<S: Service> Waker<S> {
     /// wake-up. Returns how many notifications were consumed (0 on timeout). A signal
     /// interrupting the wait counts as a spurious wake-up (returns 0).
     ///
-    /// A wake-up can be lost or late (IPC-NOTES pitfall 1): callers must poll their inboxes
+    /// A wake-up can be lost or late (docs/transport.md pitfall 1): callers must poll their inboxes
     /// after every return and keep `timeout` short.
     pub fn wait(&self, timeout: Duration) -> Result<u64, LinkError> {
         match self.listener.timed_wait(|_| {}, timeout) {
