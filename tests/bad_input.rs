@@ -188,7 +188,7 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
         ),
         (
             v(&["bench", "frobnicate"]),
-            vec!["invalid value 'frobnicate' for '<KIND>'"],
+            vec!["unrecognized subcommand 'frobnicate'"],
         ),
         (
             v(&["bench", "wave", "--gains="]),
@@ -221,7 +221,7 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
         ),
         (
             v(&["bench"]),
-            vec!["required arguments were not provided", "<KIND>"],
+            vec!["Usage: crawler bench <COMMAND>"],
         ),
         // The benchmark's own checks, each naming its flag.
         (

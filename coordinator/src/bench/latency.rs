@@ -12,9 +12,12 @@
 //! function of it ([`message`]). The echo side checks every message it receives (consecutive
 //! sequence numbers, exact payload) before echoing it; the measuring side checks every echo.
 //! Any mismatch is an error, so no number can come from skipped work. Warm-up round trips
-//! are excluded from the statistics; percentiles are nearest-rank on the sorted samples.
+//! are excluded from the statistics. The round trips are counted into a bounded histogram
+//! ([`RoundTrips`], 3 significant digits) instead of being kept: the percentiles are
+//! nearest-rank on it (within 0.1%), the minimum, maximum and mean are exact.
 
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::os::unix::net::UnixDatagram;
@@ -23,6 +26,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, ensure, Context};
+use hdrhistogram::Histogram;
 use iceoryx2::prelude::ipc;
 use serde::Serialize;
 
@@ -38,6 +42,13 @@ pub const CONNECT: Duration = Duration::from_secs(10);
 /// Payload size in bytes.
 pub const PAYLOAD_BYTES: usize = std::mem::size_of::<Boundary>();
 const _: () = assert!(PAYLOAD_BYTES == 64);
+
+/// The most measured round trips per transport. The samples are not kept (a
+/// [`RoundTrips`] histogram takes the same few hundred KiB at any count), so the limit is
+/// one of time: at 5 to 50 us per round trip this many take one to eight minutes per
+/// transport, four transports one after the other, and a longer run is a soak, not a
+/// latency benchmark.
+pub const MAX_ROUND_TRIPS: usize = 10_000_000;
 
 /// The measuring side's segment id on the iceoryx2 services.
 const ME: u32 = 0;
@@ -102,7 +113,7 @@ pub struct Stats {
     pub warmup: usize,
 }
 
-pub use super::all::Machine;
+pub use super::Machine;
 
 /// The benchmark's output.
 #[derive(Debug, Clone, Serialize)]
@@ -204,8 +215,8 @@ trait PingPong {
     fn recv(&mut self, k: u64) -> anyhow::Result<Boundary>;
 }
 
-fn ping_pong(p: &mut dyn PingPong, round_trips: usize, warmup: usize) -> anyhow::Result<Vec<f64>> {
-    let mut samples = Vec::with_capacity(round_trips);
+fn ping_pong(p: &mut dyn PingPong, round_trips: usize, warmup: usize) -> anyhow::Result<RoundTrips> {
+    let mut samples = RoundTrips::with_capacity(round_trips);
     for k in 0..(warmup + round_trips) as u64 {
         let m = message(k);
         let t0 = Instant::now();
@@ -442,13 +453,13 @@ fn spawn(
     Ok(ChildGuard(Some(child)))
 }
 
-/// Measure one transport against a fresh child: the samples in microseconds.
+/// Measure one transport against a fresh child: its round trips.
 fn measure(
     exe: &Path,
     t: Transport,
     round_trips: usize,
     warmup: usize,
-) -> anyhow::Result<Vec<f64>> {
+) -> anyhow::Result<RoundTrips> {
     let run = RunId::unique();
     let result = match t {
         Transport::Iceoryx2Spin | Transport::Iceoryx2Blocking => {
@@ -521,7 +532,7 @@ fn measure(
 }
 
 /// On success wait for the child's clean exit; on failure kill it and attach its stderr.
-fn finish(child: ChildGuard, r: anyhow::Result<Vec<f64>>) -> anyhow::Result<Vec<f64>> {
+fn finish(child: ChildGuard, r: anyhow::Result<RoundTrips>) -> anyhow::Result<RoundTrips> {
     match r {
         Ok(samples) => {
             child.finish()?;
@@ -539,26 +550,81 @@ fn finish(child: ChildGuard, r: anyhow::Result<Vec<f64>>) -> anyhow::Result<Vec<
     }
 }
 
-/// Nearest-rank percentile `p` (0 < p <= 1) of sorted samples.
-pub fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let rank = (p * sorted.len() as f64).ceil() as usize;
-    sorted[rank.clamp(1, sorted.len()) - 1]
+/// The round trips of one transport: a histogram of nanoseconds (1 ns to an hour, 3
+/// significant digits, a few hundred KiB whatever the count) and the exact minimum,
+/// maximum and sum.
+#[derive(Debug, Clone)]
+pub struct RoundTrips {
+    histogram: Histogram<u64>,
+    min_ns: u64,
+    max_ns: u64,
+    sum_ns: u128,
 }
 
-/// Statistics of samples in microseconds.
-pub fn stats(mut samples: Vec<f64>, warmup: usize) -> Stats {
-    samples.sort_by(f64::total_cmp);
+impl RoundTrips {
+    /// Slowest round trip the histogram resolves (slower ones count as this).
+    pub const HIGHEST_NS: u64 = 3_600_000_000_000;
+
+    /// An empty record (the histogram's size does not depend on `_round_trips`: the
+    /// argument is the count the caller expects).
+    pub fn with_capacity(_round_trips: usize) -> Self {
+        RoundTrips {
+            histogram: Histogram::new_with_bounds(1, Self::HIGHEST_NS, 3)
+                .expect("1 ns to an hour at 3 digits is a valid histogram"),
+            min_ns: u64::MAX,
+            max_ns: 0,
+            sum_ns: 0,
+        }
+    }
+
+    /// Count one round trip of `us` microseconds.
+    pub fn push(&mut self, us: f64) {
+        let ns = (us * 1e3).round().clamp(1.0, Self::HIGHEST_NS as f64) as u64;
+        self.histogram.saturating_record(ns);
+        self.min_ns = self.min_ns.min(ns);
+        self.max_ns = self.max_ns.max(ns);
+        self.sum_ns += u128::from(ns);
+    }
+
+    /// Round trips counted.
+    pub fn len(&self) -> usize {
+        self.histogram.len() as usize
+    }
+
+    /// Whether none was counted.
+    pub fn is_empty(&self) -> bool {
+        self.histogram.is_empty()
+    }
+
+    /// Nearest-rank percentile `q` (0 < q <= 1) in microseconds, within 0.1% and never
+    /// outside the exact minimum and maximum (NaN when empty).
+    pub fn percentile_us(&self, q: f64) -> f64 {
+        if self.is_empty() {
+            return f64::NAN;
+        }
+        let ns = self
+            .histogram
+            .value_at_quantile(q)
+            .clamp(self.min_ns, self.max_ns);
+        ns as f64 / 1e3
+    }
+}
+
+/// Statistics of round trips in microseconds.
+pub fn stats(samples: &RoundTrips, warmup: usize) -> Stats {
     let n = samples.len();
+    let (min, max) = if n == 0 {
+        (f64::NAN, f64::NAN)
+    } else {
+        (samples.min_ns as f64 / 1e3, samples.max_ns as f64 / 1e3)
+    };
     Stats {
-        p50_us: percentile(&samples, 0.5),
-        p99_us: percentile(&samples, 0.99),
-        p999_us: percentile(&samples, 0.999),
-        max_us: samples.last().copied().unwrap_or(f64::NAN),
-        min_us: samples.first().copied().unwrap_or(f64::NAN),
-        mean_us: samples.iter().sum::<f64>() / n as f64,
+        p50_us: samples.percentile_us(0.5),
+        p99_us: samples.percentile_us(0.99),
+        p999_us: samples.percentile_us(0.999),
+        max_us: max,
+        min_us: min,
+        mean_us: samples.sum_ns as f64 / 1e3 / n as f64,
         round_trips: n,
         warmup,
     }
@@ -577,7 +643,7 @@ pub fn run(exe: &Path, round_trips: usize, warmup: usize) -> anyhow::Result<Repo
     let mut transports = BTreeMap::new();
     for t in Transport::ALL {
         let samples = measure(exe, t, round_trips, warmup)?;
-        transports.insert(t.name(), stats(samples, warmup));
+        transports.insert(t.name(), stats(&samples, warmup));
     }
     Ok(Report {
         bench: "latency",
@@ -587,17 +653,84 @@ pub fn run(exe: &Path, round_trips: usize, warmup: usize) -> anyhow::Result<Repo
     })
 }
 
+
+/// The terminal table of a report.
+pub fn table(r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{} ({} cores), kernel {}; {}-byte message, round trips",
+        r.machine.cpu, r.machine.cores, r.machine.kernel, r.payload_bytes
+    );
+    let _ = writeln!(
+        s,
+        "{:>18} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>7}",
+        "transport", "min us", "p50 us", "mean us", "p99 us", "p99.9 us", "max us", "n"
+    );
+    for t in Transport::ALL {
+        let Some(st) = r.transports.get(t.name()) else {
+            continue;
+        };
+        let _ = writeln!(
+            s,
+            "{:>18} {:>8.2} {:>8.2} {:>8.2} {:>9.2} {:>9.1} {:>9.1} {:>7}",
+            t.name(),
+            st.min_us,
+            st.p50_us,
+            st.mean_us,
+            st.p99_us,
+            st.p999_us,
+            st.max_us,
+            st.round_trips
+        );
+    }
+    s
+}
+
+/// The Markdown table of a report (BENCHMARKS.md).
+pub fn markdown(r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "### Round-trip latency, 64-byte segment message, two processes\n"
+    );
+    let _ = writeln!(
+        s,
+        "| transport | p50 us | p99 us | p99.9 us | max us | round trips |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- |");
+    for (name, t) in &r.transports {
+        let _ = writeln!(
+            s,
+            "| {name} | {:.2} | {:.2} | {:.1} | {:.0} | {} |",
+            t.p50_us, t.p99_us, t.p999_us, t.max_us, t.round_trips
+        );
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn nearest_rank() {
-        let v: Vec<f64> = (1..=1000).map(f64::from).collect();
-        assert_eq!(percentile(&v, 0.5), 500.0);
-        assert_eq!(percentile(&v, 0.99), 990.0);
-        assert_eq!(percentile(&v, 0.999), 999.0);
-        assert_eq!(percentile(&[7.0], 0.999), 7.0);
+    fn nearest_rank_within_a_thousandth() {
+        let mut r = RoundTrips::with_capacity(1000);
+        // 1 to 1000 us, in a scrambled order.
+        for k in 0..1000u32 {
+            r.push(f64::from((k * 617) % 1000 + 1));
+        }
+        let s = stats(&r, 3);
+        assert_eq!((s.round_trips, s.warmup), (1000, 3));
+        for (got, want) in [(s.p50_us, 500.0), (s.p99_us, 990.0), (s.p999_us, 999.0)] {
+            assert!((got / want - 1.0).abs() <= 1e-3, "{got} vs {want}");
+        }
+        assert_eq!((s.min_us, s.max_us), (1.0, 1000.0));
+        assert!((s.mean_us - 500.5).abs() < 1e-9, "{}", s.mean_us);
+        let mut one = RoundTrips::with_capacity(1);
+        one.push(7.0);
+        assert_eq!(one.percentile_us(0.999), 7.0);
+        assert!(stats(&RoundTrips::with_capacity(0), 0).p50_us.is_nan());
     }
 
     #[test]

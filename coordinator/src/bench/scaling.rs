@@ -5,6 +5,7 @@
 //! in phase). Both start from alternating voltages +-2. A segment-period is one upward
 //! switch of one segment.
 
+use std::fmt::Write as _;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -105,4 +106,63 @@ pub fn run(sizes: &[usize], gain: f64, t_end: f64) -> Vec<Point> {
         out.push(measure("mechanical", &chain(n, None, t_end)));
     }
     out
+}
+
+/// The JSON object of `bench scaling`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// `scaling`.
+    pub bench: &'static str,
+    /// One per family and size.
+    pub points: Vec<Point>,
+}
+
+/// The terminal table.
+pub fn table(points: &[Point]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:>13} {:>5} {:>9} {:>9} {:>8} {:>12} {:>10} {:>9}  linear solver",
+        "family", "N", "wall s", "steps", "seg-per", "us/seg-per", "steps/s-p", "us/step"
+    );
+    for p in points {
+        let _ = writeln!(
+            s,
+            "{:>13} {:>5} {:>9.3} {:>9} {:>8} {:>12.1} {:>10.1} {:>9.2}  {}",
+            p.family,
+            p.segments,
+            p.wall_seconds,
+            p.steps,
+            p.segment_periods,
+            p.us_per_segment_period,
+            p.steps_per_segment_period,
+            p.us_per_step,
+            p.linear_solver
+        );
+    }
+    s
+}
+
+/// The Markdown table (BENCHMARKS.md).
+pub fn markdown(points: &[Point]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "### Coupled solver scaling: cost per segment-period\n");
+    let _ = writeln!(
+        s,
+        "| N | family | steps | steps per segment-period | us per step | ms per segment-period |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- |");
+    for p in points {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.0} | {:.2} | {:.2} |",
+            p.segments,
+            p.family,
+            p.steps,
+            p.steps_per_segment_period,
+            p.us_per_step,
+            p.us_per_segment_period / 1e3
+        );
+    }
+    s
 }

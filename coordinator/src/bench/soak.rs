@@ -48,7 +48,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use super::all::Machine;
+use super::Machine;
 use crate::analysis::{Bin, Event};
 use crate::run::lockstep;
 use crate::topology::{self, Topology};

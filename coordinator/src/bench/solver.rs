@@ -2,6 +2,8 @@
 //! `t in [0, 100]`: median wall time of one solve, cost counters, and the max state
 //! error at `t = 100` against the project's own tight-tolerance solution.
 
+use std::fmt::Write as _;
+
 use anyhow::Context as _;
 use serde::Serialize;
 
@@ -228,4 +230,81 @@ pub fn chains(sizes: &[usize]) -> Vec<ChainPoint> {
             }
         })
         .collect()
+}
+
+/// The terminal table of a report.
+pub fn table(r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "{}", r.problem);
+    let _ = writeln!(
+        s,
+        "{:>8} {:>8} {:>8} {:>11} {:>7} {:>6} {:>8} {:>10}",
+        "method", "rtol", "atol", "median ms", "steps", "rej", "rhs", "max err"
+    );
+    for p in std::iter::once(&r.main).chain(&r.work_precision) {
+        let _ = writeln!(
+            s,
+            "{:>8} {:>8.0e} {:>8.0e} {:>11.4} {:>7} {:>6} {:>8} {:>10.2e}",
+            p.method,
+            p.rtol,
+            p.atol,
+            p.median_seconds * 1e3,
+            p.steps,
+            p.rejected,
+            p.rhs_evals,
+            p.max_state_error
+        );
+    }
+    let _ = writeln!(
+        s,
+        "reference: {} rtol {:e} atol {:e}, {} steps",
+        r.reference.method, r.reference.rtol, r.reference.atol, r.reference.steps
+    );
+    s
+}
+
+/// The Markdown tables of a report (BENCHMARKS.md): the tolerances, then the chains.
+pub fn markdown(r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "### Solver: the paper case over t in [0, 100]\n");
+    let _ = writeln!(
+        s,
+        "| method | rtol | atol | median ms | steps | RHS evals | max state error |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- |");
+    for p in std::iter::once(&r.main).chain(&r.work_precision) {
+        let _ = writeln!(
+            s,
+            "| {} | {:.0e} | {:.0e} | {:.3} | {} | {} | {:.1e} |",
+            p.method,
+            p.rtol,
+            p.atol,
+            p.median_seconds * 1e3,
+            p.steps,
+            p.rhs_evals,
+            p.max_state_error
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n### Solver: chains (wave coupling), t in [0, 100], default tolerances\n"
+    );
+    let _ = writeln!(
+        s,
+        "| N | median ms | steps | RHS evals | max state error (vs rtol 1e-9) | linear solver |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- |");
+    for c in &r.chains {
+        let _ = writeln!(
+            s,
+            "| {} | {:.1} | {} | {} | {:.1e} | {} |",
+            c.segments,
+            c.median_seconds * 1e3,
+            c.steps,
+            c.rhs_evals,
+            c.max_state_error,
+            c.linear_solver
+        );
+    }
+    s
 }

@@ -2,6 +2,7 @@
 //! (every edge gain scaled by a factor), measured by the coupled solver and by the
 //! distributed run, with the wall time each needed.
 
+use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
@@ -158,4 +159,70 @@ pub fn run(
         }
     }
     Ok(out)
+}
+
+/// The JSON object of `bench wave`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// `wave`.
+    pub bench: &'static str,
+    /// One per topology and gain factor.
+    pub points: Vec<Point>,
+}
+
+/// The terminal table (one line per point).
+pub fn table(points: &[Point]) -> String {
+    let mut s = String::new();
+    for p in points {
+        let _ = writeln!(
+            s,
+            "{:<20} x{:<4} coupled: period {:?} crawl {:?} wave {:?} ({:.2} s){}",
+            p.topology,
+            p.gain_scale,
+            p.coupled.period,
+            p.coupled.crawl_speed,
+            p.coupled.wave_speed,
+            p.coupled.wall_seconds,
+            p.distributed.as_ref().map_or(String::new(), |d| format!(
+                "; distributed: period {:?} ({:.2} s)",
+                d.period, d.wall_seconds
+            ))
+        );
+    }
+    s
+}
+
+fn o(v: Option<f64>, d: usize) -> String {
+    v.map_or("-".into(), |v| format!("{v:.d$}"))
+}
+
+/// The Markdown table (BENCHMARKS.md).
+pub fn markdown(points: &[Point]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "### Waves: bundled chains across gain factors (coupled / distributed)\n"
+    );
+    let _ = writeln!(s, "| topology | gain factor | period | crawl speed | wave speed | lags | wall s coupled | wall s distributed |");
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- | --- |");
+    for p in points {
+        let lags: Vec<String> = p.coupled.phase_lags.iter().map(|l| o(*l, 3)).collect();
+        let d = p.distributed.as_ref();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} / {} | {} / {} | {} / {} | {} | {:.2} | {} |",
+            p.topology,
+            p.gain_scale,
+            o(p.coupled.period, 4),
+            o(d.and_then(|d| d.period), 4),
+            o(p.coupled.crawl_speed, 4),
+            o(d.and_then(|d| d.crawl_speed), 4),
+            o(p.coupled.wave_speed, 3),
+            o(d.and_then(|d| d.wave_speed), 3),
+            lags.join(" "),
+            p.coupled.wall_seconds,
+            d.map_or("-".into(), |d| format!("{:.2}", d.wall_seconds))
+        );
+    }
+    s
 }
