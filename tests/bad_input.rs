@@ -451,3 +451,55 @@ fn sweep_jobs_0_means_one_thread_per_core() {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get() as u64));
     assert_eq!(threads, expected, "{}", run.explain());
 }
+
+/// `crawler bench <kind>`: the flags of each benchmark (`--help` is clap's own).
+const BENCH_FLAGS: [(&str, &[&str]); 7] = [
+    ("solver", &["--json", "--topology", "--sweep", "--chains"]),
+    ("scaling", &["--json", "--sizes", "--gain", "--t-end"]),
+    ("lockstep", &["--json", "--sizes", "--t-end"]),
+    (
+        "wave",
+        &["--json", "--gains", "--t-end", "--topologies", "--coupled-only"],
+    ),
+    ("latency", &["--json", "--round-trips"]),
+    ("soak", &["--json", "--steps", "--sample-ms"]),
+    ("all", &["--json", "--out", "--smoke", "--topologies"]),
+];
+
+/// Every `crawler bench <kind> --help` exits 0 and lists exactly its own flags (none of
+/// another benchmark's), and every other benchmark's flag given to it is clap's usage
+/// error (exit code 2, naming the flag), never a panic and never ignored.
+#[test]
+fn every_bench_kind_has_only_its_own_flags() {
+    let tmp = tempfile::tempdir().unwrap();
+    let every: std::collections::BTreeSet<&str> = BENCH_FLAGS
+        .iter()
+        .flat_map(|(_, f)| f.iter().copied())
+        .collect();
+    for (kind, own) in BENCH_FLAGS {
+        let help = crawler(tmp.path(), &["bench", kind, "--help"]);
+        help.expect_code(0);
+        assert!(
+            help.stdout.contains(&format!("Usage: crawler bench {kind}")),
+            "{}",
+            help.explain()
+        );
+        // The flags the help shows: every `--word` token.
+        let shown: std::collections::BTreeSet<&str> = help
+            .stdout
+            .split(|c: char| !(c.is_ascii_alphanumeric() || c == '-'))
+            .filter(|w| w.starts_with("--") && w.len() > 2)
+            .collect();
+        let mut want: std::collections::BTreeSet<&str> = own.iter().copied().collect();
+        want.insert("--help");
+        assert_eq!(shown, want, "bench {kind} --help\n{}", help.explain());
+        for foreign in every.iter().filter(|f| !own.contains(f)) {
+            crawler(tmp.path(), &["bench", kind, foreign, "5"])
+                .expect(2, &[&format!("unexpected argument '{foreign}'")]);
+        }
+    }
+    // And the exact example of the brief: a latency flag given to the solver.
+    crawler(tmp.path(), &["bench", "solver", "--round-trips", "5"])
+        .expect(2, &["unexpected argument '--round-trips'", "crawler bench solver"]);
+    assert!(!tmp.path().join("out").exists(), "no benchmark ran");
+}
