@@ -9,8 +9,10 @@
 //! One clock serves every process of the machine, so the difference needs no offset.
 //!
 //! Memory is constant: a ring of the last [`RING`] steps' stamps per segment and a
-//! log-spaced histogram (16 bins per octave, about 4% resolution).
+//! bounded HDR histogram (1 ns to [`HIGHEST_NS`], 3 significant digits: percentiles within
+//! 0.1%, the maximum exact).
 
+use hdrhistogram::Histogram;
 use serde::Serialize;
 
 use segment::local::IntervalReport;
@@ -18,10 +20,9 @@ use segment::local::IntervalReport;
 /// Steps of stamps kept per segment (segments of a lockstep run are never that far apart
 /// in the order the coordinator drains their reports).
 const RING: usize = 4096;
-/// Histogram bins per doubling of the latency.
-const PER_OCTAVE: f64 = 16.0;
-/// Bins: 1 ns to about 2^40 ns (18 minutes).
-const BINS: usize = 40 * PER_OCTAVE as usize;
+/// The largest latency the histogram resolves, in ns (an hour; larger ones count as this,
+/// the maximum stays exact).
+const HIGHEST_NS: u64 = 3_600_000_000_000;
 
 /// Percentiles of the neighbour-update latency of a run, microseconds.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -52,8 +53,7 @@ pub struct NeighbourLatency {
     ring: Vec<Vec<(u64, u64, u64)>>,
     /// Next step to measure, per segment.
     next: Vec<u64>,
-    bins: Vec<u64>,
-    samples: u64,
+    histogram: Histogram<u64>,
     max_ns: u64,
     dropped: u64,
 }
@@ -74,8 +74,8 @@ impl NeighbourLatency {
             feeds,
             ring: vec![vec![(0, 0, 0); RING]; n],
             next: vec![0; n],
-            bins: vec![0; BINS],
-            samples: 0,
+            histogram: Histogram::new_with_bounds(1, HIGHEST_NS, 3)
+                .expect("1 ns to an hour at 3 digits is a valid histogram"),
             max_ns: 0,
             dropped: 0,
         }
@@ -128,31 +128,22 @@ impl NeighbourLatency {
     }
 
     fn record(&mut self, ns: u64) {
-        let bin = ((ns.max(1) as f64).log2() * PER_OCTAVE) as usize;
-        self.bins[bin.min(BINS - 1)] += 1;
-        self.samples += 1;
+        // 0 (the receiver looked before the publish's clock tick) counts as 1 ns.
+        self.histogram.saturating_record(ns.clamp(1, HIGHEST_NS));
         self.max_ns = self.max_ns.max(ns);
     }
 
     /// The percentiles so far (`None` before the first measurement).
     pub fn summary(&self) -> Option<LatencySummary> {
-        if self.samples == 0 {
+        if self.histogram.is_empty() {
             return None;
         }
+        // Nearest rank on the histogram, never above the exact maximum.
         let quantile = |q: f64| -> f64 {
-            let rank = (q * self.samples as f64).ceil().max(1.0) as u64;
-            let mut seen = 0;
-            for (b, &c) in self.bins.iter().enumerate() {
-                seen += c;
-                if seen >= rank {
-                    // The bin's geometric middle.
-                    return 2f64.powf((b as f64 + 0.5) / PER_OCTAVE) / 1e3;
-                }
-            }
-            self.max_ns as f64 / 1e3
+            self.histogram.value_at_quantile(q).min(self.max_ns) as f64 / 1e3
         };
         Some(LatencySummary {
-            samples: self.samples,
+            samples: self.histogram.len(),
             p50_us: quantile(0.5),
             p99_us: quantile(0.99),
             p999_us: quantile(0.999),
@@ -203,8 +194,49 @@ mod tests {
         let s = l.summary().unwrap();
         assert_eq!(s.samples, 300);
         assert_eq!(s.dropped, 0);
-        assert!((s.p50_us / 50.0 - 1.0).abs() < 0.03, "{s:?}");
+        assert!((s.p50_us / 50.0 - 1.0).abs() <= 1e-3, "{s:?}");
         assert!((s.max_us - 50.0).abs() < 1e-9, "{s:?}");
+    }
+
+    #[test]
+    fn percentiles_resolve_three_digits_and_count_every_sample() {
+        // Two segments feeding each other; segment 2's inputs complete 1..=1000 us after
+        // segment 1's publish, segment 1's always 7 us after segment 2's.
+        let mut l = NeighbourLatency::new(vec![vec![2], vec![1]]);
+        let base = 1_000_000_000u64;
+        for k in 0..1000u64 {
+            let t = base + k * 10_000_000;
+            let lat2 = ((k * 617) % 1000 + 1) * 1000;
+            // Segment 2's report first: segment 1's step-k stamp is not in yet.
+            l.push(&report(2, k, t, t + lat2));
+            l.push(&report(1, k, t, t + 7_000));
+        }
+        let s = l.summary().unwrap();
+        assert_eq!((s.samples, s.dropped), (2000, 0), "{s:?}");
+        // 1000 of 7 us and 1..=1000 us: the median is 7 us, the 99th percentile 980 us.
+        assert!((s.p50_us / 7.0 - 1.0).abs() <= 1e-3, "{s:?}");
+        assert!((s.p99_us / 980.0 - 1.0).abs() <= 1e-3, "{s:?}");
+        assert!((s.p999_us / 998.0 - 1.0).abs() <= 1e-3, "{s:?}");
+        assert_eq!(s.max_us, 1000.0, "{s:?}");
+    }
+
+    #[test]
+    fn overwritten_stamps_are_dropped_not_measured() {
+        // Segment 1 runs RING + 10 steps ahead before segment 2 reports at all: the first
+        // steps of segment 1's ring are overwritten, so segment 2's early steps cannot be
+        // measured against them.
+        let mut l = NeighbourLatency::new(vec![vec![], vec![1]]);
+        let ahead = RING as u64 + 10;
+        for k in 0..ahead {
+            l.push(&report(1, k, 1_000 + k, 2_000 + k));
+        }
+        for k in 0..ahead {
+            l.push(&report(2, k, 5_000 + k, 1_000 + k + 3_000));
+        }
+        let s = l.summary().unwrap();
+        assert_eq!(s.samples + s.dropped, ahead, "{s:?}");
+        assert_eq!(s.dropped, 10, "{s:?}");
+        assert!((s.max_us - 3.0).abs() < 1e-9, "{s:?}");
     }
 
     #[test]
