@@ -555,11 +555,20 @@ fn sweep_output_does_not_depend_on_the_thread_count() {
         );
     }
     assert_eq!(csvs[0], csvs[1]);
-    let lines: Vec<&str> = csvs[0].lines().collect();
+    let records = coordinator::output::read_csv(&csvs[0]).expect("sweep.csv is CSV");
+    let lines: Vec<Vec<&str>> = records.iter().map(|(_, r)| r.iter().collect()).collect();
     assert_eq!(lines.len(), 11, "header + 5 x 2 points");
-    assert!(lines[0].starts_with("index,params.pi_s,params.zeta,status,oscillating,period"));
+    assert_eq!(
+        lines[0][..6],
+        ["index", "params.pi_s", "params.zeta", "status", "oscillating", "period"]
+    );
     // A non-oscillating point is a row with its reason, not an aborted sweep.
-    assert!(lines[1].contains("no oscillation"), "{}", lines[1]);
+    let reason = lines[0].iter().position(|&c| c == "reason").unwrap();
+    assert!(
+        lines[1][reason].contains("no oscillation"),
+        "{:?}",
+        lines[1]
+    );
     let bad = tmp.path().join("bad.toml");
     std::fs::write(
         &bad,

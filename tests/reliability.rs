@@ -477,11 +477,8 @@ fn interrupts_stop_simulate_run_and_sweep_gracefully() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(130), "{stderr}");
     let csv = read(&out.join("sweep.csv"));
-    let status: Vec<&str> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(2).unwrap())
-        .collect();
+    let records = coordinator::output::read_csv(&csv).expect("sweep.csv is CSV");
+    let status: Vec<&str> = records.iter().skip(1).map(|(_, r)| &r[2]).collect();
     assert_eq!(
         status,
         ["ok", "interrupted", "skipped", "skipped"],

@@ -170,6 +170,46 @@ pub fn num(out: &mut String, v: f64) {
     }
 }
 
+/// A CSV writer into memory (sweep.csv): LF line ends, a field quoted only where it must be
+/// (a comma, a quote or a line break in it), so ordinary rows are plain `a,b,c` lines.
+pub fn csv_writer() -> csv::Writer<Vec<u8>> {
+    csv::WriterBuilder::new()
+        .has_headers(false)
+        .terminator(csv::Terminator::Any(b'\n'))
+        .quote_style(csv::QuoteStyle::Necessary)
+        .from_writer(Vec::new())
+}
+
+/// The records of a CSV text, header first, each with the 1-based line it starts on:
+/// quoted fields (commas, quotes, line breaks inside), LF or CRLF line ends, fields as
+/// written (not trimmed), rows of any length (the caller checks them against the header).
+/// Blank lines are skipped.
+pub fn read_csv(text: &str) -> Result<Vec<(usize, csv::StringRecord)>, csv::Error> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(text.as_bytes());
+    let mut out = Vec::new();
+    for record in reader.records() {
+        let record = record?;
+        if record.iter().all(|f| f.trim().is_empty()) {
+            continue;
+        }
+        // The reader's position is where the previous record ended: the line breaks of
+        // blank lines (and a CRLF's LF) before this record come after it.
+        let line = record.position().map_or(0, |p| {
+            let skipped = text.as_bytes()[p.byte() as usize..]
+                .iter()
+                .take_while(|&&b| b == b'\n' || b == b'\r')
+                .filter(|&&b| b == b'\n')
+                .count();
+            p.line() as usize + skipped
+        });
+        out.push((line, record));
+    }
+    Ok(out)
+}
+
 /// The default output directory of a topology, `out/<name>`.
 pub fn default_dir(topo: &Topology) -> PathBuf {
     Path::new("out").join(&topo.name)

@@ -156,22 +156,25 @@ fn read_text(path: &Path) -> Result<String, PlotError> {
     })
 }
 
-/// The non-empty lines of a CSV file, numbered from 1, with the header split off.
+/// The records of a CSV file ([`crate::output::read_csv`]: the csv crate, quoted fields
+/// allowed), each with the line it starts on, the header split off. Fields are trimmed
+/// here (a figure needs numbers and keywords only).
 struct Csv<'a> {
     path: &'a Path,
-    header: Vec<&'a str>,
+    header: Vec<String>,
     header_line: usize,
-    rows: Vec<(usize, &'a str)>,
+    rows: Vec<(usize, csv::StringRecord)>,
 }
 
 impl<'a> Csv<'a> {
-    fn parse(path: &'a Path, text: &'a str) -> Result<Self, PlotError> {
-        let mut lines = text
-            .lines()
-            .enumerate()
-            .map(|(k, l)| (k + 1, l.trim_end_matches('\r')))
-            .filter(|(_, l)| !l.trim().is_empty());
-        let Some((header_line, header)) = lines.next() else {
+    fn parse(path: &'a Path, text: &str) -> Result<Self, PlotError> {
+        let records = crate::output::read_csv(text).map_err(|e| PlotError::Csv {
+            path: path.to_path_buf(),
+            line: e.position().map_or(1, |p| p.line() as usize),
+            what: format!("not valid CSV: {e}"),
+        })?;
+        let mut records = records.into_iter();
+        let Some((header_line, header)) = records.next() else {
             return Err(PlotError::Csv {
                 path: path.to_path_buf(),
                 line: 1,
@@ -180,9 +183,9 @@ impl<'a> Csv<'a> {
         };
         Ok(Csv {
             path,
-            header: header.split(',').map(str::trim).collect(),
+            header: header.iter().map(|f| f.trim().to_string()).collect(),
             header_line,
-            rows: lines.collect(),
+            rows: records.collect(),
         })
     }
 
@@ -195,8 +198,8 @@ impl<'a> Csv<'a> {
     }
 
     /// The fields of a row, checked against the header's length.
-    fn fields(&self, line: usize, row: &'a str) -> Result<Vec<&'a str>, PlotError> {
-        let fields: Vec<&str> = row.split(',').map(str::trim).collect();
+    fn fields<'r>(&self, line: usize, row: &'r csv::StringRecord) -> Result<Vec<&'r str>, PlotError> {
+        let fields: Vec<&str> = row.iter().map(str::trim).collect();
         if fields.len() != self.header.len() {
             return Err(self.error(
                 line,
@@ -217,7 +220,7 @@ impl<'a> Csv<'a> {
                 line,
                 format!(
                     "column `{}`: `{field}` is not a number",
-                    self.header.get(col).copied().unwrap_or("?")
+                    self.header.get(col).map_or("?", String::as_str)
                 ),
             )
         })
@@ -238,13 +241,29 @@ mod tests {
     #[test]
     fn csv_rows_are_numbered_from_the_file_start() {
         let p = Path::new("x.csv");
-        let csv = Csv::parse(p, "\na,b\r\n1,2\n\n3,x\n").unwrap();
+        let csv = Csv::parse(p, "\na,b\r\n1,2\n\n3,x\n\"4\n5\",\" y\"\n6,z\n").unwrap();
         assert_eq!(csv.header, ["a", "b"]);
         assert_eq!(csv.header_line, 2);
-        assert_eq!(csv.rows, [(3, "1,2"), (5, "3,x")]);
+        let rows: Vec<(usize, Vec<&str>)> = csv
+            .rows
+            .iter()
+            .map(|(l, r)| (*l, r.iter().collect()))
+            .collect();
+        // A quoted field may span lines: the next record's line number counts them.
+        assert_eq!(
+            rows,
+            [
+                (3, vec!["1", "2"]),
+                (5, vec!["3", "x"]),
+                (6, vec!["4\n5", " y"]),
+                (8, vec!["6", "z"])
+            ]
+        );
+        assert_eq!(csv.fields(6, &csv.rows[2].1).unwrap(), ["4\n5", "y"]);
         let e = csv.number(5, 1, "x").unwrap_err().to_string();
         assert_eq!(e, "x.csv, line 5: column `b`: `x` is not a number");
-        let e = csv.fields(3, "1,2,3").unwrap_err().to_string();
+        let three = csv::StringRecord::from(vec!["1", "2", "3"]);
+        let e = csv.fields(3, &three).unwrap_err().to_string();
         assert!(e.contains("line 3: 3 fields, expected 2"), "{e}");
         assert!(Csv::parse(p, "  \n").is_err());
     }

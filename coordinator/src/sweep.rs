@@ -757,64 +757,83 @@ pub fn refine_onset(s: &Sweep, rows: &[Row], tol: f64) -> Option<Onset> {
     })
 }
 
-/// `sweep.csv`: `index`, the keys, `status` (`ok`/`failed`), `oscillating`, `period`,
-/// `crawl_speed`, `stride`, `max_abs_voltage`, `max_abs_strain`, `wave_speed`, `locked`,
-/// `phase_lags` (space-separated), `reason`; empty fields where a measure does not exist.
-pub fn csv(s: &Sweep, rows: &[Row]) -> String {
+/// The columns of sweep.csv after the swept keys.
+pub const CSV_TAIL: [&str; 11] = [
+    "status",
+    "oscillating",
+    "period",
+    "crawl_speed",
+    "stride",
+    "max_abs_voltage",
+    "max_abs_strain",
+    "wave_speed",
+    "locked",
+    "phase_lags",
+    "reason",
+];
+
+/// The header of sweep.csv: `index`, the keys, [`CSV_TAIL`].
+pub fn csv_header(s: &Sweep) -> Vec<String> {
+    std::iter::once("index".to_string())
+        .chain(s.keys.iter().map(|k| k.name.clone()))
+        .chain(CSV_TAIL.iter().map(|c| c.to_string()))
+        .collect()
+}
+
+/// The fields of row `index` of sweep.csv: numbers in the shortest round-trip form
+/// ([`crate::output::num`]), empty where a measure does not exist, the phase lags
+/// space-separated (`nan` for a missing one), the reason as it is.
+pub fn csv_fields(index: usize, r: &Row) -> Vec<String> {
     use crate::output::num;
-    let mut out = String::from("index");
-    for k in &s.keys {
-        out.push(',');
-        out.push_str(&k.name);
-    }
-    out.push_str(",status,oscillating,period,crawl_speed,stride,max_abs_voltage,max_abs_strain,wave_speed,locked,phase_lags,reason\n");
-    let opt = |out: &mut String, v: Option<f64>| {
-        out.push(',');
-        if let Some(v) = v {
-            num(out, v);
-        }
+    let n = |v: f64| {
+        let mut s = String::new();
+        num(&mut s, v);
+        s
     };
-    for (i, r) in rows.iter().enumerate() {
-        out.push_str(&i.to_string());
-        for &v in &r.values {
-            out.push(',');
-            num(&mut out, v);
-        }
-        let m = &r.metrics;
-        out.push(',');
-        out.push_str(r.status.name());
-        out.push(',');
-        out.push_str(if m.oscillating { "true" } else { "false" });
-        opt(&mut out, m.period);
-        opt(&mut out, m.crawl_speed);
-        opt(&mut out, m.stride);
-        opt(&mut out, m.max_abs_voltage);
-        opt(&mut out, m.max_abs_strain);
-        opt(&mut out, m.wave_speed);
-        out.push(',');
-        if let Some(l) = m.locked {
-            out.push_str(if l { "true" } else { "false" });
-        }
-        out.push(',');
-        let lags: Vec<String> = m
-            .phase_lags
-            .iter()
-            .map(|l| {
-                let mut s = String::new();
-                if let Some(l) = l {
-                    num(&mut s, *l);
-                } else {
-                    s.push_str("nan");
-                }
-                s
-            })
-            .collect();
-        out.push_str(&lags.join(" "));
-        out.push(',');
-        if let Some(reason) = &r.reason {
-            out.push_str(&reason.replace([',', '\n'], ";"));
-        }
-        out.push('\n');
+    let opt = |v: Option<f64>| v.map(n).unwrap_or_default();
+    let flag = |b: bool| if b { "true" } else { "false" }.to_string();
+    let m = &r.metrics;
+    let mut f = vec![index.to_string()];
+    f.extend(r.values.iter().map(|&v| n(v)));
+    f.push(r.status.name().to_string());
+    f.push(flag(m.oscillating));
+    for v in [
+        m.period,
+        m.crawl_speed,
+        m.stride,
+        m.max_abs_voltage,
+        m.max_abs_strain,
+        m.wave_speed,
+    ] {
+        f.push(opt(v));
     }
-    out
+    f.push(m.locked.map(flag).unwrap_or_default());
+    let lags: Vec<String> = m
+        .phase_lags
+        .iter()
+        .map(|l| l.map_or_else(|| "nan".to_string(), n))
+        .collect();
+    f.push(lags.join(" "));
+    f.push(r.reason.clone().unwrap_or_default());
+    f
+}
+
+/// `sweep.csv`: `index`, the keys, `status` (`ok`/`failed`/`interrupted`/`skipped`),
+/// `oscillating`, `period`, `crawl_speed`, `stride`, `max_abs_voltage`, `max_abs_strain`,
+/// `wave_speed`, `locked`, `phase_lags` (space-separated), `reason`; empty fields where a
+/// measure does not exist. Written with the csv crate: a field is quoted only when it
+/// holds a comma, a quote or a line break (a failure reason can), so it reads back as it
+/// was ([`crate::output::read_csv`]).
+pub fn csv(s: &Sweep, rows: &[Row]) -> String {
+    let mut w = crate::output::csv_writer();
+    let write = |w: &mut csv::Writer<Vec<u8>>, fields: Vec<String>| {
+        w.write_record(&fields)
+            .expect("writing CSV into memory cannot fail");
+    };
+    write(&mut w, csv_header(s));
+    for (i, r) in rows.iter().enumerate() {
+        write(&mut w, csv_fields(i, r));
+    }
+    let bytes = w.into_inner().expect("flushing into memory cannot fail");
+    String::from_utf8(bytes).expect("CSV of UTF-8 fields is UTF-8")
 }

@@ -119,3 +119,45 @@ fn every_bundled_sweep_loads() {
     }
     assert!(n >= 3, "{n} bundled sweeps");
 }
+
+/// sweep.csv is real CSV: a failure reason with a comma, a quote and a line break is
+/// quoted on writing and reads back equal (as do the other fields), while ordinary rows
+/// stay plain `a,b,c` lines.
+#[test]
+fn a_reason_with_comma_quote_and_newline_round_trips_through_sweep_csv() {
+    let tmp = tempfile::tempdir().unwrap();
+    single(tmp.path());
+    let file = write(
+        tmp.path(),
+        "s.toml",
+        "base = \"single.toml\"\n[[key]]\nname = \"params.zeta\"\nvalues = [4.7, 12.0]\n\
+         [[key]]\nname = \"time.t_end\"\nvalues = [20.0]\n",
+    );
+    let s = sweep::load(&file).unwrap();
+    let mut rows = s.run(|| {});
+    assert_eq!(rows.len(), 2);
+    let nasty = "the solver failed at t = 3.5, step 1e-12: \"singular\" matrix\nsee segment 1";
+    rows[1].status = sweep::Status::Failed;
+    rows[1].reason = Some(nasty.to_string());
+    let text = sweep::csv(&s, &rows);
+
+    let records = coordinator::output::read_csv(&text).unwrap();
+    assert_eq!(records.len(), 3, "header and two rows\n{text}");
+    let fields = |k: usize| -> Vec<String> { records[k].1.iter().map(String::from).collect() };
+    assert_eq!(fields(0), sweep::csv_header(&s));
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(fields(k + 1), sweep::csv_fields(k, row), "row {k}\n{text}");
+    }
+    let status = 1 + s.keys.len();
+    let reason = status + sweep::CSV_TAIL.iter().position(|&c| c == "reason").unwrap();
+    assert_eq!(&records[2].1[status], "failed");
+    assert_eq!(&records[2].1[reason], nasty);
+    // The header and the ordinary row are plain lines; only the reason is quoted.
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), sweep::csv_header(&s).join(","));
+    assert_eq!(lines.next().unwrap(), sweep::csv_fields(0, &rows[0]).join(","));
+    assert!(
+        text.contains("\"the solver failed at t = 3.5, step 1e-12: \"\"singular\"\" matrix\nsee segment 1\"\n"),
+        "{text}"
+    );
+}

@@ -137,7 +137,8 @@ impl Trajectory {
             v: vec![Vec::with_capacity(csv.rows.len()); n + 1],
             volt: vec![Vec::with_capacity(csv.rows.len()); n],
         };
-        for &(line, row) in &csv.rows {
+        for (line, row) in &csv.rows {
+            let line = *line;
             let f = csv.fields(line, row)?;
             let num = |c: usize| csv.number(line, c, f[c]);
             let t = num(0)?;
@@ -197,7 +198,8 @@ fn read_events(path: &Path, n: usize) -> Result<Vec<Event>, PlotError> {
         ));
     }
     let mut events = Vec::with_capacity(csv.rows.len());
-    for &(line, row) in &csv.rows {
+    for (line, row) in &csv.rows {
+            let line = *line;
         let f = csv.fields(line, row)?;
         let segment = match f[0].parse::<usize>() {
             Ok(i) if (1..=n).contains(&i) => i,

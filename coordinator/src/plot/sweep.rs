@@ -10,6 +10,8 @@ use super::draw::{
     extent, fmt_num, padded, palette, render, Cell, CellMap, ColourScale, LineChart, Marker, Series,
 };
 use super::{read_text, sanitize, Csv, PlotError};
+// The columns after the swept keys, in order (what the sweep writes).
+use crate::sweep::CSV_TAIL as TAIL;
 
 /// A gait measure of `sweep.csv`: column name and axis label.
 struct Metric {
@@ -48,20 +50,6 @@ const METRICS: [Metric; 6] = [
 /// The measures drawn as heatmaps over a two-key grid.
 const HEATMAP_METRICS: [&str; 3] = ["period", "crawl_speed", "wave_speed"];
 
-/// The columns after the swept keys, in order.
-const TAIL: [&str; 11] = [
-    "status",
-    "oscillating",
-    "period",
-    "crawl_speed",
-    "stride",
-    "max_abs_voltage",
-    "max_abs_strain",
-    "wave_speed",
-    "locked",
-    "phase_lags",
-    "reason",
-];
 
 /// One swept key's values: numbers, or (when any value is not a number) categories in
 /// order of first appearance.
@@ -172,10 +160,10 @@ impl SweepInput {
         let csv = Csv::parse(&csv_path, &text)?;
         let h = &csv.header;
         let hl = csv.header_line;
-        if h.first() != Some(&"index") {
+        if h.first().map(String::as_str) != Some("index") {
             return Err(csv.error(hl, "the first column must be `index`"));
         }
-        let Some(status) = h.iter().position(|&c| c == "status") else {
+        let Some(status) = h.iter().position(|c| c == "status") else {
             return Err(csv.error(hl, "no `status` column"));
         };
         if h[status..] != TAIL {
@@ -205,7 +193,8 @@ impl SweepInput {
 
         let mut raw: Vec<Vec<String>> = vec![Vec::with_capacity(csv.rows.len()); keys.len()];
         let mut points = Vec::with_capacity(csv.rows.len());
-        for &(line, row) in &csv.rows {
+        for (line, row) in &csv.rows {
+            let line = *line;
             let f = csv.fields(line, row)?;
             for (k, r) in raw.iter_mut().enumerate() {
                 r.push(f[1 + k].to_string());
