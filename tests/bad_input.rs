@@ -219,10 +219,7 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
             v(&["plot"]),
             vec!["required arguments were not provided", "<DIR>"],
         ),
-        (
-            v(&["bench"]),
-            vec!["Usage: crawler bench <COMMAND>"],
-        ),
+        (v(&["bench"]), vec!["Usage: crawler bench <COMMAND>"]),
         // The benchmark's own checks, each naming its flag.
         (
             v(&["bench", "lockstep", "--sizes", "0"]),
@@ -459,7 +456,13 @@ const BENCH_FLAGS: [(&str, &[&str]); 7] = [
     ("lockstep", &["--json", "--sizes", "--t-end"]),
     (
         "wave",
-        &["--json", "--gains", "--t-end", "--topologies", "--coupled-only"],
+        &[
+            "--json",
+            "--gains",
+            "--t-end",
+            "--topologies",
+            "--coupled-only",
+        ],
     ),
     ("latency", &["--json", "--round-trips"]),
     ("soak", &["--json", "--steps", "--sample-ms"]),
@@ -480,7 +483,8 @@ fn every_bench_kind_has_only_its_own_flags() {
         let help = crawler(tmp.path(), &["bench", kind, "--help"]);
         help.expect_code(0);
         assert!(
-            help.stdout.contains(&format!("Usage: crawler bench {kind}")),
+            help.stdout
+                .contains(&format!("Usage: crawler bench {kind}")),
             "{}",
             help.explain()
         );
@@ -499,7 +503,12 @@ fn every_bench_kind_has_only_its_own_flags() {
         }
     }
     // And the exact example of the brief: a latency flag given to the solver.
-    crawler(tmp.path(), &["bench", "solver", "--round-trips", "5"])
-        .expect(2, &["unexpected argument '--round-trips'", "crawler bench solver"]);
+    crawler(tmp.path(), &["bench", "solver", "--round-trips", "5"]).expect(
+        2,
+        &[
+            "unexpected argument '--round-trips'",
+            "crawler bench solver",
+        ],
+    );
     assert!(!tmp.path().join("out").exists(), "no benchmark ran");
 }

@@ -1,4 +1,4 @@
-//! Smoke tests of `crawler bench`: the output has every key of INTERFACE.md and
+//! Smoke tests of `crawler bench`: the output has every key of docs/interface.md and
 //! BENCHMARKS.md and the statistics are consistent. No timing thresholds, and no
 //! assertion that the soak is flat (a benchmark, not a test).
 

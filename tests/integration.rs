@@ -1,5 +1,5 @@
 //! End-to-end tests of the `crawler` binary: every test spawns the real CLI in its own
-//! temporary directory and checks the files and exit codes of INTERFACE.md. On failure the
+//! temporary directory and checks the files and exit codes of docs/interface.md. On failure the
 //! command, its exit status, stdout and stderr are printed.
 
 use std::path::{Path, PathBuf};
@@ -560,7 +560,14 @@ fn sweep_output_does_not_depend_on_the_thread_count() {
     assert_eq!(lines.len(), 11, "header + 5 x 2 points");
     assert_eq!(
         lines[0][..6],
-        ["index", "params.pi_s", "params.zeta", "status", "oscillating", "period"]
+        [
+            "index",
+            "params.pi_s",
+            "params.zeta",
+            "status",
+            "oscillating",
+            "period"
+        ]
     );
     // A non-oscillating point is a row with its reason, not an aborted sweep.
     let reason = lines[0].iter().position(|&c| c == "reason").unwrap();
@@ -608,7 +615,7 @@ fn plot_draws_a_run_and_rejects_other_directories() {
 }
 
 /// `crawler bench all --smoke`: every benchmark runs briefly and its JSON has every key
-/// INTERFACE.md lists (no timing is asserted).
+/// docs/interface.md lists (no timing is asserted).
 #[test]
 fn every_benchmark_runs_in_smoke_mode_with_the_interface_keys() {
     let tmp = tempfile::tempdir().unwrap();

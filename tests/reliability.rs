@@ -637,7 +637,7 @@ fn segments_stop_when_the_coordinator_is_killed() {
     std::thread::sleep(Duration::from_millis(500));
     let run = run_id_of(kids[0]);
     // Shared memory of a live run is owner-only (the 16-byte node-id counter
-    // `*.global_mgmt` is iceoryx2's one world-readable file, see IPC-NOTES).
+    // `*.global_mgmt` is iceoryx2's one world-readable file, see docs/transport.md).
     use std::os::unix::fs::PermissionsExt;
     let prefix = format!("crawler.{run}.");
     let mut data = 0;

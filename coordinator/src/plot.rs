@@ -1,6 +1,6 @@
 //! `crawler plot DIR`: SVG figures of an output directory, written into `DIR/figures/`.
 //!
-//! A **run** directory (`summary.json`, `trajectory.csv`, `events.csv`; INTERFACE.md) gives
+//! A **run** directory (`summary.json`, `trajectory.csv`, `events.csv`; docs/interface.md) gives
 //!
 //! - `positions.svg`, `velocities.svg`: `x_j(t)`, `v_j(t)` of every mass `j = 0..N`
 //!   (for N = 1 the tail `x_0` and the head `x_1`, as in Fig. 2a of the paper);
@@ -198,7 +198,11 @@ impl<'a> Csv<'a> {
     }
 
     /// The fields of a row, checked against the header's length.
-    fn fields<'r>(&self, line: usize, row: &'r csv::StringRecord) -> Result<Vec<&'r str>, PlotError> {
+    fn fields<'r>(
+        &self,
+        line: usize,
+        row: &'r csv::StringRecord,
+    ) -> Result<Vec<&'r str>, PlotError> {
         let fields: Vec<&str> = row.iter().map(str::trim).collect();
         if fields.len() != self.header.len() {
             return Err(self.error(

@@ -155,7 +155,10 @@ fn a_reason_with_comma_quote_and_newline_round_trips_through_sweep_csv() {
     // The header and the ordinary row are plain lines; only the reason is quoted.
     let mut lines = text.lines();
     assert_eq!(lines.next().unwrap(), sweep::csv_header(&s).join(","));
-    assert_eq!(lines.next().unwrap(), sweep::csv_fields(0, &rows[0]).join(","));
+    assert_eq!(
+        lines.next().unwrap(),
+        sweep::csv_fields(0, &rows[0]).join(",")
+    );
     assert!(
         text.contains("\"the solver failed at t = 3.5, step 1e-12: \"\"singular\"\" matrix\nsee segment 1\"\n"),
         "{text}"

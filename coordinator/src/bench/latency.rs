@@ -215,7 +215,11 @@ trait PingPong {
     fn recv(&mut self, k: u64) -> anyhow::Result<Boundary>;
 }
 
-fn ping_pong(p: &mut dyn PingPong, round_trips: usize, warmup: usize) -> anyhow::Result<RoundTrips> {
+fn ping_pong(
+    p: &mut dyn PingPong,
+    round_trips: usize,
+    warmup: usize,
+) -> anyhow::Result<RoundTrips> {
     let mut samples = RoundTrips::with_capacity(round_trips);
     for k in 0..(warmup + round_trips) as u64 {
         let m = message(k);
@@ -652,7 +656,6 @@ pub fn run(exe: &Path, round_trips: usize, warmup: usize) -> anyhow::Result<Repo
         transports,
     })
 }
-
 
 /// The terminal table of a report.
 pub fn table(r: &Report) -> String {

@@ -52,7 +52,10 @@ const TAB10: [(u8, u8, u8); 10] = [
     (23, 190, 207),
 ];
 
-/// viridis at five anchors, interpolated linearly.
+/// viridis at five anchors, interpolated linearly. (plotters 0.3.7's `colormaps` feature
+/// has a `ViridisRGB`, but with eight anchors and an end of (254, 232, 37), so its colours
+/// differ from these, and it panics on NaN; it has no blue-white-red map for
+/// [`diverging`]. The hand-written maps stay.)
 const VIRIDIS: [(u8, u8, u8); 5] = [
     (68, 1, 84),
     (59, 82, 139),

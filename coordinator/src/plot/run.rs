@@ -199,7 +199,7 @@ fn read_events(path: &Path, n: usize) -> Result<Vec<Event>, PlotError> {
     }
     let mut events = Vec::with_capacity(csv.rows.len());
     for (line, row) in &csv.rows {
-            let line = *line;
+        let line = *line;
         let f = csv.fields(line, row)?;
         let segment = match f[0].parse::<usize>() {
             Ok(i) if (1..=n).contains(&i) => i,

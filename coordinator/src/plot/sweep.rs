@@ -50,7 +50,6 @@ const METRICS: [Metric; 6] = [
 /// The measures drawn as heatmaps over a two-key grid.
 const HEATMAP_METRICS: [&str; 3] = ["period", "crawl_speed", "wave_speed"];
 
-
 /// One swept key's values: numbers, or (when any value is not a number) categories in
 /// order of first appearance.
 #[derive(Clone, Debug, PartialEq)]

@@ -139,9 +139,8 @@ impl NeighbourLatency {
             return None;
         }
         // Nearest rank on the histogram, never above the exact maximum.
-        let quantile = |q: f64| -> f64 {
-            self.histogram.value_at_quantile(q).min(self.max_ns) as f64 / 1e3
-        };
+        let quantile =
+            |q: f64| -> f64 { self.histogram.value_at_quantile(q).min(self.max_ns) as f64 / 1e3 };
         Some(LatencySummary {
             samples: self.histogram.len(),
             p50_us: quantile(0.5),
