@@ -227,3 +227,97 @@ fn bench_soak_json_samples_every_process() {
         assert!(v[k].is_boolean(), "{k}");
     }
 }
+
+/// `crawler bench <args>`: stdout of a successful run.
+fn bench(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .arg("bench")
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("crawler runs");
+    assert!(
+        out.status.success(),
+        "crawler bench {} failed: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("UTF-8 output")
+}
+
+/// The subcommands of `crawler bench` as documented (short sizes and times): each prints
+/// its table, or with `--json` one object `{"bench": kind, "points": [...]}` whose points
+/// have the keys of BENCHMARKS.md.
+#[test]
+fn bench_subcommands_print_their_tables_and_json() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let table = bench(&["lockstep", "--sizes", "1,2", "--t-end", "1"]);
+    assert!(table.contains("distributed/s"), "{table}");
+    assert_eq!(
+        table.lines().count(),
+        3,
+        "a header and one line per size\n{table}"
+    );
+    let json = |args: &[&str], kind: &str, keys: &[&str], points: usize| {
+        let text = bench(args);
+        let v: serde_json::Value = serde_json::from_str(&text).expect("one JSON object");
+        assert_eq!(v["bench"], kind, "{v}");
+        let p = v["points"].as_array().expect("points");
+        assert_eq!(p.len(), points, "{v}");
+        for k in keys {
+            assert!(!p[0][k].is_null(), "{kind}: points[0].{k} missing in {v}");
+        }
+    };
+    json(
+        &["lockstep", "--json", "--sizes", "2", "--t-end", "1"],
+        "lockstep",
+        &[
+            "segments",
+            "steps",
+            "wait_strategy",
+            "distributed_steps_per_s",
+            "in_process_steps_per_s",
+            "bare_ipc_steps_per_s",
+            "distributed_over_bare",
+            "neighbour_latency_p50_us",
+            "neighbour_latency_p99_us",
+        ],
+        1,
+    );
+    json(
+        &["scaling", "--json", "--sizes", "1,4", "--t-end", "20"],
+        "scaling",
+        &[
+            "family",
+            "segments",
+            "steps",
+            "us_per_segment_period",
+            "linear_solver",
+        ],
+        4,
+    );
+    json(
+        &[
+            "wave",
+            "--json",
+            "--coupled-only",
+            "--gains",
+            "1",
+            "--t-end",
+            "20",
+        ],
+        "wave",
+        &["topology", "segments", "gain_scale", "t_end", "coupled"],
+        bundled_chains(),
+    );
+    let table = bench(&["scaling", "--sizes", "1", "--t-end", "20"]);
+    assert!(table.contains("us/seg-per"), "{table}");
+}
+
+/// The chain topologies `bench wave` finds in topologies/.
+fn bundled_chains() -> usize {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("topologies");
+    coordinator::bench::wave::bundled_chains(&dir)
+        .expect("the bundled topologies load")
+        .len()
+}
