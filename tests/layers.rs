@@ -67,7 +67,11 @@ fn only_the_transport_module_of_segment_names_the_shared_memory_library() {
     let coordinator = all_files(&repo().join("coordinator"));
     assert!(coordinator.len() > 20, "{} files", coordinator.len());
     let found = hits(&coordinator, &name);
-    assert!(found.is_empty(), "coordinator/ names it:\n{}", found.join("\n"));
+    assert!(
+        found.is_empty(),
+        "coordinator/ names it:\n{}",
+        found.join("\n")
+    );
 
     let src = repo().join("segment/src");
     let core: Vec<PathBuf> = rust_files(&src)
@@ -95,7 +99,10 @@ fn module_of(src: &Path, file: &Path) -> String {
         .components()
         .map(|c| c.as_os_str().to_string_lossy().into_owned())
         .collect();
-    if matches!(parts.last().map(String::as_str), Some("mod" | "lib" | "main")) {
+    if matches!(
+        parts.last().map(String::as_str),
+        Some("mod" | "lib" | "main")
+    ) {
         parts.pop();
     }
     parts.join("::")
@@ -161,9 +168,8 @@ fn parent(module: &str) -> Vec<String> {
 fn graph(src: &Path, within: &[&str], depth: usize) -> BTreeMap<String, BTreeSet<String>> {
     let mut g: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     let node = |path: &[String]| -> Option<String> {
-        (path.len() > within.len() + depth - 1
-            && path.iter().zip(within).all(|(a, b)| a == b))
-        .then(|| path[..within.len() + depth].join("::"))
+        (path.len() > within.len() + depth - 1 && path.iter().zip(within).all(|(a, b)| a == b))
+            .then(|| path[..within.len() + depth].join("::"))
     };
     for file in rust_files(src) {
         let module = module_of(src, &file);
@@ -227,7 +233,10 @@ fn no_module_of_the_coordinator_imports_back_up_the_layers() {
     for within in ["run", "bench", "plot", "command"] {
         let g = graph(&src, &[within], 1);
         if let Some(c) = cycle(&g) {
-            panic!("{within}: modules import each other: {}\n{g:#?}", c.join(" -> "));
+            panic!(
+                "{within}: modules import each other: {}\n{g:#?}",
+                c.join(" -> ")
+            );
         }
     }
 }
@@ -248,7 +257,10 @@ fn the_cycle_finder_finds_cycles() {
     acyclic.get_mut("c").unwrap().clear();
     assert_eq!(cycle(&acyclic), None);
     assert_eq!(
-        references("use super::{lockstep, Reached};\nlet x = crate::format::shown(t);", "run::distributed"),
+        references(
+            "use super::{lockstep, Reached};\nlet x = crate::format::shown(t);",
+            "run::distributed"
+        ),
         vec![
             vec!["run".to_string(), "lockstep".into()],
             vec!["run".to_string(), "Reached".into()],
