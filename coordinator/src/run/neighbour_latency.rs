@@ -220,8 +220,8 @@ mod tests {
             let t = base + k * 10_000_000;
             let lat2 = ((k * 617) % 1000 + 1) * 1000;
             // Segment 2's report first: segment 1's step-k stamp is not in yet.
-            l.push(&report(2, k, t, t + lat2));
-            l.push(&report(1, k, t, t + 7_000));
+            push(&mut l, report(2, k, t, t + lat2));
+            push(&mut l, report(1, k, t, t + 7_000));
         }
         let s = l.summary().unwrap();
         assert_eq!((s.samples, s.dropped), (2000, 0), "{s:?}");
@@ -240,10 +240,10 @@ mod tests {
         let mut l = NeighbourLatency::new(vec![vec![], vec![1]]);
         let ahead = RING as u64 + 10;
         for k in 0..ahead {
-            l.push(&report(1, k, 1_000 + k, 2_000 + k));
+            push(&mut l, report(1, k, 1_000 + k, 2_000 + k));
         }
         for k in 0..ahead {
-            l.push(&report(2, k, 5_000 + k, 1_000 + k + 3_000));
+            push(&mut l, report(2, k, 5_000 + k, 1_000 + k + 3_000));
         }
         let s = l.summary().unwrap();
         assert_eq!(s.samples + s.dropped, ahead, "{s:?}");
