@@ -21,7 +21,7 @@ enum Command {
     /// Integrate a topology in this process and write summary.json, trajectory.csv and
     /// events.csv.
     Simulate(command::simulate::Args),
-    /// Run the lockstep scheme with one OS process per segment (iceoryx2 shared memory)
+    /// Run the lockstep scheme with one OS process per segment (shared memory)
     /// and write the same outputs as simulate.
     Run(command::run::Args),
     /// One segment process of a run (started by `crawler run`).

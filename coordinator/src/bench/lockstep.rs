@@ -142,7 +142,7 @@ pub fn markdown(points: &[Point]) -> String {
     let _ = writeln!(s, "### Lockstep steps per second\n");
     let _ = writeln!(
         s,
-        "| N | waits | distributed | in-process | bare iceoryx2 | distributed / bare cost | neighbour update p50 / p99 (us) |"
+        "| N | waits | distributed | in-process | bare transport | distributed / bare cost | neighbour update p50 / p99 (us) |"
     );
     let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- |");
     for p in points {

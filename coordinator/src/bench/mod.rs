@@ -5,7 +5,8 @@
 //! - [`lockstep`]: steps per second distributed, in-process and of the bare transport.
 //! - [`wave`]: the gait of every bundled chain across coupling gains, coupled and
 //!   distributed.
-//! - [`latency`]: round-trip latency of iceoryx2 (spin, blocking), Unix datagram and TCP.
+//! - [`latency`]: round-trip latency of the shared-memory transport (spin, blocking), Unix
+//!   datagram and TCP.
 //! - [`soak`]: a million-step distributed chain of 8, RSS, open files and shared memory of
 //!   every process sampled from outside (not part of [`all`]: it takes minutes).
 

@@ -104,7 +104,7 @@ pub struct ProcessReport {
     pub rss_peak_kib: u64,
     /// VmRSS at start and end split as /proc does: `RssAnon` (heap, stacks), `RssFile`
     /// (mapped files: the binary, libraries) and `RssShmem` (touched shared memory: the
-    /// iceoryx2 data segments), KiB.
+    /// the transport's data segments), KiB.
     pub rss_split_kib: RssSplit,
     /// Least-squares slope of VmRSS against the estimated progress, KiB per million steps.
     pub rss_slope_kib_per_million_steps: f64,

@@ -51,12 +51,15 @@
 //! - [`wire`]: the segment-to-segment, telemetry and control messages.
 //! - [`process`]: the segment process (config, connection barrier, the segment loop).
 //! - [`hub`]: the coordinator's end (telemetry, start signal, clean-up).
-//! - [`baseline`]: the bare transport baselines the benchmarks compare against.
+//! - [`baseline`], [`latency`]: the bare transport baselines the benchmarks compare against
+//!   (a neighbour lockstep without physics; round trips over this transport, Unix datagrams
+//!   and TCP).
 
 pub mod baseline;
 pub mod error;
 pub mod housekeeping;
 pub mod hub;
+pub mod latency;
 pub mod names;
 pub mod ports;
 pub mod process;

@@ -40,12 +40,12 @@ enum Kind {
     Solver(solver::Args),
     /// The coupled solver's cost per segment-period for N = 1, 4, 16, 64, 256.
     Scaling(scaling::Args),
-    /// Lockstep steps per second: distributed, in-process, and the bare iceoryx2 baseline.
+    /// Lockstep steps per second: distributed, in-process, and the bare transport baseline.
     Lockstep(lockstep::Args),
     /// The gait of every bundled chain across coupling gains, coupled and distributed.
     Wave(wave::Args),
-    /// Round-trip latency of a 64-byte message to a child process: iceoryx2 busy-poll,
-    /// iceoryx2 blocking, Unix datagram, TCP loopback.
+    /// Round-trip latency of a 64-byte message to a child process: shared memory busy-poll,
+    /// shared memory blocking, Unix datagram, TCP loopback.
     Latency(latency::Args),
     /// A long distributed chain of 8 (1e6 steps by default) with RSS, open files and
     /// shared memory of every process sampled from outside.
