@@ -50,7 +50,9 @@ fn chain_terms(c: &mut Criterion) {
 fn segment_step(c: &mut Criterion) {
     use coordinator::run::lockstep;
     use segment::local::{Boundary, IntervalReport, LocalSegment};
-    let topo = coordinator::bench::scaling::chain(4, Some(20000.0), 10.0);
+    let topo = coordinator::bench::scaling::chain(4, Some(20000.0), 10.0)
+        .check()
+        .expect("a valid chain");
     let specs = lockstep::specs(&topo);
     // Advance the whole chain to t = 5 to get realistic inputs and step sizes.
     let mut segs: Vec<LocalSegment> = specs.into_iter().map(LocalSegment::new).collect();

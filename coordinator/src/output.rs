@@ -125,15 +125,15 @@ impl Summary {
     pub fn new(topo: &Topology, run: &RunResult) -> Self {
         let l = run.record.layout();
         let y = &run.state;
-        let p = &topo.params[0];
+        let p = &topo.params()[0];
         Summary {
-            topology: topo.name.clone(),
-            source: topo.source.clone(),
-            segments: topo.segments,
+            topology: topo.name().clone(),
+            source: topo.source().clone(),
+            segments: topo.segments(),
             method: run.method,
-            t_end: topo.time.t_end,
-            h: topo.time.h,
-            sample_every: topo.time.sample_every,
+            t_end: topo.time().t_end,
+            h: topo.time().h,
+            sample_every: topo.time().sample_every,
             metrics: run.record.metrics(),
             final_state: FinalState {
                 t: run.t,
@@ -143,9 +143,9 @@ impl Summary {
             },
             stats: StatsOut::new(&run.stats, run.wall_seconds),
             solver: SolverOut {
-                method: topo.solver.method.tableau().name,
-                rtol: topo.solver.rtol,
-                atol: topo.solver.atol,
+                method: topo.solver().method.tableau().name,
+                rtol: topo.solver().rtol,
+                atol: topo.solver().atol,
                 linear: run.linear_solver.clone(),
             },
             closed_form: ClosedForm {
@@ -172,7 +172,7 @@ pub fn num(out: &mut String, v: f64) {
 
 /// The default output directory of a topology, `out/<name>`.
 pub fn default_dir(topo: &Topology) -> PathBuf {
-    Path::new("out").join(&topo.name)
+    Path::new("out").join(&topo.name())
 }
 
 fn create(dir: &Path, name: &str) -> io::Result<BufWriter<fs::File>> {

@@ -28,11 +28,11 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 use toml::Spanned;
 
-use segment::model::Params;
+use segment::model::Group;
 
 use crate::analysis::Metrics;
 use crate::run::{coupled, lockstep};
-use crate::topology::{self, line_col, Table, Tables, Topology, TopologyError};
+use crate::topology::{self, line_col, Draft, Table, Tables, Topology, TopologyError};
 
 /// The most points a sweep may have (the product of the value counts for `grid`, the
 /// common count for `zip`). Each point is a whole simulation, so a larger sweep is a typo
@@ -172,9 +172,9 @@ enum Scale {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub enum Target {
     /// A group of every segment.
-    Param(String),
+    Param(Group),
     /// A group of one segment (1-based).
-    SegmentParam(usize, String),
+    SegmentParam(usize, Group),
     /// The initial voltage of one segment.
     V0(usize),
     /// The gain of edge n (1-based, file order).
@@ -267,15 +267,9 @@ pub struct Row {
 
 fn target(name: &str, base: &Topology) -> Result<Target, String> {
     let parts: Vec<&str> = name.split('.').collect();
-    let group = |g: &str| -> Result<String, String> {
-        if Params::NAMES.contains(&g) {
-            Ok(g.to_string())
-        } else {
-            Err(format!(
-                "unknown group {g:?}, expected one of {:?}",
-                Params::NAMES
-            ))
-        }
+    let group = |g: &str| -> Result<Group, String> {
+        Group::from_name(g)
+            .ok_or_else(|| format!("unknown group {g:?}, expected one of {:?}", Group::NAMES))
     };
     let index = |s: &str, what: &str, max: usize| -> Result<usize, String> {
         // Digits only: `usize::from_str` would also take "+1".
@@ -293,11 +287,11 @@ fn target(name: &str, base: &Topology) -> Result<Target, String> {
     };
     match parts.as_slice() {
         ["params", g] => Ok(Target::Param(group(g)?)),
-        ["segment", id, "v0"] => Ok(Target::V0(index(id, "segment", base.segments)?)),
-        ["segment", id, g] => Ok(Target::SegmentParam(index(id, "segment", base.segments)?, group(g)?)),
-        ["edge", n, "gain"] => Ok(Target::EdgeGain(index(n, "edge", base.edges.len())?)),
+        ["segment", id, "v0"] => Ok(Target::V0(index(id, "segment", base.segments())?)),
+        ["segment", id, g] => Ok(Target::SegmentParam(index(id, "segment", base.segments())?, group(g)?)),
+        ["edge", n, "gain"] => Ok(Target::EdgeGain(index(n, "edge", base.edges().len())?)),
         ["edges", "scale"] => Ok(Target::EdgeScale),
-        ["stimulus", n, "current"] => Ok(Target::StimulusCurrent(index(n, "stimulus", base.stimuli.len())?)),
+        ["stimulus", n, "current"] => Ok(Target::StimulusCurrent(index(n, "stimulus", base.stimuli().len())?)),
         ["time", "h"] => Ok(Target::H),
         ["time", "t_end"] => Ok(Target::TEnd),
         _ => Err("expected params.<group>, segment.<id>.<group>, segment.<id>.v0, edge.<n>.gain, edges.scale, stimulus.<n>.current, time.h or time.t_end".into()),
@@ -362,7 +356,7 @@ fn values(k: &RawKey) -> Result<(Vec<f64>, bool), String> {
 ///
 /// Besides the file's own rules, every value of every key must give a valid topology
 /// (a swept `params.pi_eps` must stay positive, a swept `time.h` must not exceed
-/// `t_end`, ...: the rules of [`Topology::problems`]), and so must every point of a sweep
+/// `t_end`, ...: the rules of [`Draft::problems`]), and so must every point of a sweep
 /// with several keys; with `method = "lockstep"` every point must also be one the
 /// lockstep scheme can run ([`lockstep::check`]). So a sweep that loads never hands a
 /// runner a topology a topology file could not describe.
@@ -418,7 +412,7 @@ pub fn load(path: &Path) -> Result<Sweep, SweepError> {
         let (values, log) = values(k).map_err(err)?;
         // Each value alone on the base topology: the file rules of what it sets.
         for (n, &v) in values.iter().enumerate() {
-            let mut t = base.clone();
+            let mut t = base.draft();
             apply(&mut t, &target, v);
             let problems = t.problems();
             if !problems.is_empty() {
@@ -527,13 +521,11 @@ impl Sweep {
             return Ok(());
         }
         for (i, p) in self.points().iter().enumerate() {
-            let t = self.topology_at(p);
-            let mut problems = if several { t.problems() } else { Vec::new() };
-            if self.method == Method::Lockstep {
-                if let Err(e) = lockstep::check(&t) {
-                    problems.push(e);
-                }
-            }
+            let problems = match self.topology_at(p) {
+                Err(e) => e.messages(),
+                Ok(t) if self.method == Method::Lockstep => lockstep::check(&t).err().into_iter().collect(),
+                Ok(_) => Vec::new(),
+            };
             if !problems.is_empty() {
                 let at: Vec<String> = self
                     .keys
@@ -589,18 +581,26 @@ impl Sweep {
         }
     }
 
-    /// The base topology with the keys set to `values`.
-    pub fn topology_at(&self, values: &[f64]) -> Topology {
-        let mut t = self.base.clone();
-        for (k, &v) in self.keys.iter().zip(values) {
-            apply(&mut t, &k.target, v);
-        }
-        t
+    /// The base topology with the keys set to `values`, checked by the rules of a
+    /// topology file: `Err` names the item of every rule the point breaks.
+    pub fn topology_at(&self, values: &[f64]) -> Result<Topology, TopologyError> {
+        self.base.modify(|t| {
+            for (k, &v) in self.keys.iter().zip(values) {
+                apply(t, &k.target, v);
+            }
+        })
     }
 
-    /// Run one point.
+    /// Run one point; a point that breaks a rule of a topology (only possible for points
+    /// [`load`] did not check, such as refinement midpoints) is a failed row naming it.
     pub fn run_point(&self, values: &[f64]) -> Row {
-        let t = self.topology_at(values);
+        let t = match self.topology_at(values) {
+            Ok(t) => t,
+            Err(e) => {
+                let reason = format!("invalid topology: {}", summarize(&e.messages()));
+                return self.unrun(values, Status::Failed, reason);
+            }
+        };
         let r = match self.method {
             Method::Coupled => coupled::simulate(&t, false),
             // A topology the lockstep cannot run fails in its first step: a failed row.
@@ -651,7 +651,13 @@ impl Sweep {
 
     /// The row of a point the sweep did not start.
     fn skipped(&self, values: &[f64], signal: crate::interrupt::Signal) -> Row {
-        let n = self.base.segments;
+        let reason = format!("not run: {}", crate::interrupt::stopped_by(signal));
+        self.unrun(values, Status::Skipped, reason)
+    }
+
+    /// The row of a point that was not run, with its status and why.
+    fn unrun(&self, values: &[f64], status: Status, reason: String) -> Row {
+        let n = self.base.segments();
         let layout = segment::model::Layout { segments: n };
         let empty = crate::analysis::Record::from_parts(
             layout,
@@ -662,23 +668,23 @@ impl Sweep {
         );
         Row {
             values: values.to_vec(),
-            status: Status::Skipped,
+            status,
             complete: false,
             metrics: empty.metrics(),
-            reason: Some(format!("not run: {}", crate::interrupt::stopped_by(signal))),
+            reason: Some(reason),
             wall_seconds: 0.0,
         }
     }
 }
 
-fn apply(t: &mut Topology, target: &Target, v: f64) {
+fn apply(t: &mut Draft, target: &Target, v: f64) {
     match target {
         Target::Param(g) => {
             for p in &mut t.params {
-                *p.get_mut(g).expect("a checked group") = v;
+                g.set(p, v);
             }
         }
-        Target::SegmentParam(i, g) => *t.params[i - 1].get_mut(g).expect("a checked group") = v,
+        Target::SegmentParam(i, g) => g.set(&mut t.params[i - 1], v),
         Target::V0(i) => t.v0[i - 1] = v,
         Target::EdgeGain(n) => t.edges[n - 1].gain = v,
         Target::EdgeScale => {

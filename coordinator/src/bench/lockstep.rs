@@ -118,6 +118,7 @@ pub fn run(exe: &Path, sizes: &[usize], t_end: f64) -> anyhow::Result<Vec<Point>
             "bench lockstep: a chain of {n} segments over t_end {t_end}: {}",
             problems.join("; ")
         );
+        let topo = topo.check()?;
         let steps = lockstep::specs(&topo)[0].steps();
         let start = Instant::now();
         let local = lockstep::simulate(&topo, false);

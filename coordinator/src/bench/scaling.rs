@@ -12,7 +12,7 @@ use serde::Serialize;
 use segment::model::{Edge, Params, Signal};
 
 use crate::run::coupled;
-use crate::topology::{SolverSpec, TimeSpec, Topology};
+use crate::topology::{Draft, SolverSpec, TimeSpec, Topology};
 
 /// One chain size of one family.
 #[derive(Debug, Clone, Serialize)]
@@ -40,16 +40,16 @@ pub struct Point {
 }
 
 /// A chain of `n` segments with the wave coupling of gain `g` (none when `None`),
-/// started from alternating voltages +-2. It is valid ([`Topology::problems`]) for `n` in
-/// `1..=MAX_SEGMENTS`, a finite gain and `t_end >= 0.01` (the default step `h`).
-pub fn chain(n: usize, gain: Option<f64>, t_end: f64) -> Topology {
+/// started from alternating voltages +-2. It is valid ([`Draft::problems`], [`Draft::check`])
+/// for `n` in `1..=MAX_SEGMENTS`, a finite gain and `t_end >= 0.01` (the default step `h`).
+pub fn chain(n: usize, gain: Option<f64>, t_end: f64) -> Draft {
     let edge = |from, to, gain| Edge {
         from,
         to,
         signal: Signal::Strain,
         gain,
     };
-    Topology {
+    Draft {
         name: format!("chain{n}"),
         source: "<bench>".into(),
         segments: n,
@@ -84,8 +84,8 @@ fn measure(family: &'static str, topo: &Topology) -> Point {
         .count();
     Point {
         family,
-        segments: topo.segments,
-        t_end: topo.time.t_end,
+        segments: topo.segments(),
+        t_end: topo.time().t_end,
         wall_seconds: wall,
         steps: r.stats.steps,
         segment_periods: ups,
@@ -101,8 +101,9 @@ fn measure(family: &'static str, topo: &Topology) -> Point {
 pub fn run(sizes: &[usize], gain: f64, t_end: f64) -> Vec<Point> {
     let mut out = Vec::new();
     for &n in sizes {
-        out.push(measure("wave", &chain(n, Some(gain), t_end)));
-        out.push(measure("mechanical", &chain(n, None, t_end)));
+        let checked = |chain: Draft| chain.check().expect("the command checks the chains");
+        out.push(measure("wave", &checked(chain(n, Some(gain), t_end))));
+        out.push(measure("mechanical", &checked(chain(n, None, t_end))));
     }
     out
 }

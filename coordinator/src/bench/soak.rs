@@ -249,7 +249,7 @@ pub struct Report {
 pub fn topology(steps: u64) -> anyhow::Result<(String, Topology)> {
     anyhow::ensure!(steps >= 1, "a soak needs at least one step");
     let base = topology::parse(CHAIN8, "chain8_direct.toml")?;
-    let h = base.time.h;
+    let h = base.time().h;
     let t_end = steps as f64 * h;
     let sample_every = (t_end / TRAJECTORY_ROWS).max(h);
     let time = format!("[time]\nt_end = {t_end:?}\nh = {h:?}\nsample_every = {sample_every:?}\n");
@@ -665,9 +665,9 @@ pub fn run(exe: &Path, steps: u64, sample_ms: u64) -> anyhow::Result<Report> {
         topology: "chain8_direct".into(),
         segments: SEGMENTS,
         steps,
-        h: topo.time.h,
-        t_end: topo.time.t_end,
-        sample_every: topo.time.sample_every,
+        h: topo.time().h,
+        t_end: topo.time().t_end,
+        sample_every: topo.time().sample_every,
         sample_ms,
         warmup_seconds,
         samples_total: ticks.len(),
@@ -710,9 +710,9 @@ fn recording(out: &Path, topo: &Topology, steps: u64) -> anyhow::Result<Recordin
         .skip(1)
         .filter(|l| l.starts_with("1,") && l.ends_with(",up"))
         .count() as u64;
-    let n = topo.segments;
+    let n = topo.segments();
     let columns = 1 + 2 * (n + 1) + n;
-    let rows_alloc = (topo.time.t_end / topo.time.sample_every * (1.0 + 1e-12)).floor() as u64 + 1;
+    let rows_alloc = (topo.time().t_end / topo.time().sample_every * (1.0 + 1e-12)).floor() as u64 + 1;
     let bin = std::mem::size_of::<Bin>() + 2 * (8 * n + 16);
     let bytes = (rows_alloc * columns as u64 * 8) as f64
         + events as f64 * std::mem::size_of::<Event>() as f64

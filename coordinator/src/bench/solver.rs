@@ -203,10 +203,15 @@ pub fn chains(sizes: &[usize]) -> Vec<ChainPoint> {
     sizes
         .iter()
         .map(|&n| {
-            let topo = super::scaling::chain(n, Some(20000.0), T_END);
-            let mut fine = topo.clone();
-            fine.solver.rtol = 1e-9;
-            fine.solver.atol = 1e-12;
+            let topo = super::scaling::chain(n, Some(20000.0), T_END)
+                .check()
+                .expect("a valid chain");
+            let fine = topo
+                .modify(|fine| {
+                    fine.solver.rtol = 1e-9;
+                    fine.solver.atol = 1e-12;
+                })
+                .expect("valid tolerances");
             let reference = crate::run::coupled::simulate(&fine, false).state;
             let r = crate::run::coupled::simulate(&topo, false);
             let times = time_runs(3, 0.5, || {

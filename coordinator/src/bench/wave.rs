@@ -9,7 +9,7 @@ use anyhow::Context as _;
 use serde::Serialize;
 
 use crate::run::{coupled, distributed};
-use crate::topology::{self, Topology};
+use crate::topology::{self, Draft, Topology};
 
 /// The gait of one topology at one gain factor by one method.
 #[derive(Debug, Clone, Serialize)]
@@ -78,7 +78,7 @@ pub fn bundled_chains(dir: &Path) -> anyhow::Result<Vec<Topology>> {
             .path();
         if p.extension().is_some_and(|x| x == "toml") {
             let t = topology::load(&p)?;
-            if t.segments > 1 {
+            if t.segments() > 1 {
                 out.push(t);
             }
         }
@@ -88,13 +88,13 @@ pub fn bundled_chains(dir: &Path) -> anyhow::Result<Vec<Topology>> {
         "{}: no chain topology (a *.toml file with segments > 1) to measure",
         dir.display()
     );
-    out.sort_by(|a, b| a.name.cmp(&b.name));
+    out.sort_by(|a, b| a.name().cmp(&b.name()));
     Ok(out)
 }
 
 /// `base` with every edge gain scaled by `gain` and, when given, the end time `t_end`.
-pub fn variant(base: &Topology, gain: f64, t_end: Option<f64>) -> Topology {
-    let mut t = base.clone();
+pub fn variant(base: &Topology, gain: f64, t_end: Option<f64>) -> Draft {
+    let mut t = base.draft();
     for e in &mut t.edges {
         e.gain *= gain;
     }
@@ -115,7 +115,7 @@ pub fn check(topologies: &[Topology], gains: &[f64], t_end: Option<f64>) -> anyh
             anyhow::ensure!(
                 problems.is_empty(),
                 "{} at gain factor {g:?}{}: {}",
-                base.source,
+                base.source(),
                 t_end.map_or(String::new(), |t| format!(" and t_end {t:?}")),
                 problems.join("; ")
             );
@@ -135,7 +135,7 @@ pub fn run(
     let mut out = Vec::new();
     for base in topologies {
         for &g in gains {
-            let t = variant(base, g, t_end);
+            let t = variant(base, g, t_end).check()?;
             let start = Instant::now();
             let c = coupled::simulate(&t, false);
             let coupled = gait("coupled", &c, start.elapsed().as_secs_f64());
@@ -148,10 +148,10 @@ pub fn run(
                 None => None,
             };
             out.push(Point {
-                topology: t.name.clone(),
-                segments: t.segments,
+                topology: t.name().clone(),
+                segments: t.segments(),
                 gain_scale: g,
-                t_end: t.time.t_end,
+                t_end: t.time().t_end,
                 coupled,
                 distributed,
             });

@@ -183,11 +183,11 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                 Some(p) => {
                     let t = topology::load(p).map_err(config)?;
                     (
-                        t.params[0],
-                        t.v0[0],
-                        t.solver.rtol,
-                        t.solver.atol,
-                        t.solver.method.tableau(),
+                        t.params()[0],
+                        t.v0()[0],
+                        t.solver().rtol,
+                        t.solver().atol,
+                        t.solver().method.tableau(),
                     )
                 }
                 None => (

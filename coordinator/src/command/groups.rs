@@ -42,8 +42,8 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         "  scales   l* = {:.6e} m   t* = {:.6e} s   V* = {:.6e} V",
         sc.l_star, sc.t_star, sc.v_star
     );
-    for name in segment::model::Params::NAMES {
-        println!("  {name:<8} = {:.6e}", g.get(name).expect("a known name"));
+    for group in segment::model::Group::ALL {
+        println!("  {:<8} = {:.6e}", group.name(), group.get(g));
     }
     println!(
         "  closed forms: V_switch- = {:.6}  V_switch+ = {:.6}  s_switch = {:.6}",

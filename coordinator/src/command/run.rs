@@ -48,11 +48,11 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     let topo = topology::load(&args.topology).map_err(config)?;
     run::lockstep::check(&topo).map_err(|e| config(anyhow::anyhow!(e)))?;
     let most = segment::ipc::link::MAX_RUN_SEGMENTS;
-    if topo.segments > most {
+    if topo.segments() > most {
         return Err(config(anyhow::anyhow!(
             "{}: segments = {}: `crawler run` starts at most {most} segment processes (use `crawler simulate` for larger chains)",
-            topo.source,
-            topo.segments
+            topo.source(),
+            topo.segments()
         )));
     }
     if let Some(id) = &args.run_id {
@@ -78,7 +78,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     let mut summary = Summary::new(&topo, &result);
     println!(
         "{} segment processes, {} waits, run id {}",
-        topo.segments, info.wait_strategy, info.run_id
+        topo.segments(), info.wait_strategy, info.run_id
     );
     if let Some(l) = &info.neighbour_latency {
         println!(

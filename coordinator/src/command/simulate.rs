@@ -88,15 +88,15 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
     let _ = writeln!(
         o,
         "{}: {} segment{}, {} ({} rtol {:e} atol {:e}, {}), t in [0, {}]",
-        topo.name,
-        topo.segments,
-        if topo.segments == 1 { "" } else { "s" },
+        topo.name(),
+        topo.segments(),
+        if topo.segments() == 1 { "" } else { "s" },
         s.method,
         s.solver.method,
         s.solver.rtol,
         s.solver.atol,
         s.solver.linear,
-        topo.time.t_end
+        topo.time().t_end
     );
     match m.window {
         Some([a, b]) => {
@@ -129,7 +129,7 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
         opt(m.max_abs_strain, 6),
         s.closed_form.s_switch
     );
-    if topo.segments > 1 {
+    if topo.segments() > 1 {
         let _ = writeln!(
             o,
             "  wave speed {}   locked {}",

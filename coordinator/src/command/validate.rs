@@ -21,14 +21,14 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             Ok(t) => println!(
                 "ok: {} ({}: {} segment{}, {} edge{}, {} stimul{}, t_end {})",
                 f.display(),
-                t.name,
-                t.segments,
-                if t.segments == 1 { "" } else { "s" },
-                t.edges.len(),
-                if t.edges.len() == 1 { "" } else { "s" },
-                t.stimuli.len(),
-                if t.stimuli.len() == 1 { "us" } else { "i" },
-                t.time.t_end
+                t.name(),
+                t.segments(),
+                if t.segments() == 1 { "" } else { "s" },
+                t.edges().len(),
+                if t.edges().len() == 1 { "" } else { "s" },
+                t.stimuli().len(),
+                if t.stimuli().len() == 1 { "us" } else { "i" },
+                t.time().t_end
             ),
             Err(e) => {
                 bad += 1;

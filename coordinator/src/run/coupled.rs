@@ -14,15 +14,15 @@ use crate::topology::Topology;
 
 /// The chain ODE of a topology (parameters and edges; currents start at zero).
 pub fn chain_of(topo: &Topology) -> Chain {
-    Chain::new(topo.params.clone(), topo.edges.clone())
+    Chain::new(topo.params().clone(), topo.edges().clone())
 }
 
 /// The solver options of a topology.
 pub fn options_of(topo: &Topology) -> Options {
     Options {
-        rtol: topo.solver.rtol,
-        atol: topo.solver.atol,
-        method: topo.solver.method.tableau(),
+        rtol: topo.solver().rtol,
+        atol: topo.solver().atol,
+        method: topo.solver().method.tableau(),
         ..Options::default()
     }
 }
@@ -118,18 +118,18 @@ fn simulate_with<L: LinearSolver>(
     keep_trajectory: bool,
 ) -> RunResult {
     let layout = chain.layout();
-    let mut y = layout.initial_state(&topo.v0);
-    let t_end = topo.time.t_end;
-    let sample = keep_trajectory.then_some(topo.time.sample_every);
+    let mut y = layout.initial_state(&topo.v0());
+    let t_end = topo.time().t_end;
+    let sample = keep_trajectory.then_some(topo.time().sample_every);
     let mut recorder = Recorder::new(layout, &y, t_end, sample);
     let mut solver = Rodas::new(chain.dim(), options_of(topo), lin);
-    let mut currents = vec![0.0; topo.segments];
+    let mut currents = vec![0.0; topo.segments()];
     let mut t = 0.0;
     let mut failure = None;
     let mut interrupted = None;
     let start = Instant::now();
-    for end in piece_ends(&topo.stimuli, t_end) {
-        currents_at(&topo.stimuli, topo.segments, 0.5 * (t + end), &mut currents);
+    for end in piece_ends(&topo.stimuli(), t_end) {
+        currents_at(&topo.stimuli(), topo.segments(), 0.5 * (t + end), &mut currents);
         chain.set_currents(&currents);
         let res = solver.integrate(&chain, &mut t, &mut y, end, |step| {
             recorder.on_step(step);

@@ -156,10 +156,10 @@ pub fn run(
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
     link::init_logging();
     anyhow::ensure!(
-        topo.segments <= link::MAX_RUN_SEGMENTS,
+        topo.segments() <= link::MAX_RUN_SEGMENTS,
         "a distributed run starts at most {} segment processes, not {}",
         link::MAX_RUN_SEGMENTS,
-        topo.segments
+        topo.segments()
     );
     let run = opts.run_id.clone().unwrap_or_else(RunId::unique);
     let mut removed = Vec::new();
@@ -195,7 +195,7 @@ fn run_in(
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
     let start = Instant::now();
     let stall = opts.stall_timeout;
-    let n = topo.segments;
+    let n = topo.segments();
     let specs = lockstep::specs(topo);
     let steps = specs[0].steps();
     let strategy = WaitStrategy::choose(n + 1, cores());
@@ -258,9 +258,9 @@ fn run_in(
         b
     });
     let mut asm = Assembler::new(
-        &topo.v0,
-        topo.time.t_end,
-        topo.time.sample_every,
+        &topo.v0(),
+        topo.time().t_end,
+        topo.time().sample_every,
         opts.keep_trajectory,
     );
     let mut received = vec![0u64; n];

@@ -16,12 +16,12 @@ use crate::topology::Topology;
 /// Why a topology cannot run in the lockstep scheme (a configuration error), if it cannot.
 pub fn check(topo: &Topology) -> Result<(), String> {
     let per_step = (MAX_SAMPLES - 1) as f64;
-    if topo.time.h > per_step * topo.time.sample_every {
+    if topo.time().h > per_step * topo.time().sample_every {
         return Err(format!(
             "{}: [time] h = {} is too long for sample_every = {}: a communication step holds at most {} trajectory samples (h <= {} * sample_every)",
-            topo.source,
-            topo.time.h,
-            topo.time.sample_every,
+            topo.source(),
+            topo.time().h,
+            topo.time().sample_every,
             MAX_SAMPLES - 1,
             MAX_SAMPLES - 1
         ));
@@ -31,28 +31,28 @@ pub fn check(topo: &Topology) -> Result<(), String> {
 
 /// The spec of every segment of a topology (index `i - 1`).
 pub fn specs(topo: &Topology) -> Vec<SegmentSpec> {
-    let n = topo.segments;
+    let n = topo.segments();
     (1..=n)
         .map(|i| SegmentSpec {
             id: i,
             segments: n,
-            params: topo.params[i - 1],
-            ahead_params: (i < n).then(|| topo.params[i]),
-            edges_in: topo.edges.iter().filter(|e| e.to == i).copied().collect(),
+            params: topo.params()[i - 1],
+            ahead_params: (i < n).then(|| topo.params()[i]),
+            edges_in: topo.edges().iter().filter(|e| e.to == i).copied().collect(),
             stimuli: topo
-                .stimuli
+                .stimuli()
                 .iter()
                 .filter(|s| s.segment == i)
                 .copied()
                 .collect(),
-            v0: topo.v0[i - 1],
-            t_end: topo.time.t_end,
-            h: topo.time.h,
-            sample_every: topo.time.sample_every,
-            rtol: topo.solver.rtol,
-            atol: topo.solver.atol,
-            method: topo.solver.method.tableau().name.to_string(),
-            hold: topo.time.hold,
+            v0: topo.v0()[i - 1],
+            t_end: topo.time().t_end,
+            h: topo.time().h,
+            sample_every: topo.time().sample_every,
+            rtol: topo.solver().rtol,
+            atol: topo.solver().atol,
+            method: topo.solver().method.tableau().name.to_string(),
+            hold: topo.time().hold,
         })
         .collect()
 }
@@ -63,9 +63,9 @@ pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
     let mut segments: Vec<LocalSegment> = specs(topo).into_iter().map(LocalSegment::new).collect();
     let steps = segments[0].spec().steps();
     let mut asm = Assembler::new(
-        &topo.v0,
-        topo.time.t_end,
-        topo.time.sample_every,
+        &topo.v0(),
+        topo.time().t_end,
+        topo.time().sample_every,
         keep_trajectory,
     );
     let mut bounds: Vec<Boundary> = segments.iter().map(LocalSegment::boundary).collect();
@@ -127,9 +127,9 @@ pub fn finish(
     let done = asm.completed_steps();
     let t = spec.time_of(done);
     let y0 = segment::model::Layout {
-        segments: topo.segments,
+        segments: topo.segments(),
     }
-    .initial_state(&topo.v0);
+    .initial_state(&topo.v0());
     let state = asm.state(&y0);
     let stats = asm.stats();
     RunResult {

@@ -1,4 +1,4 @@
-//! The physics of the excitable crawler (MODEL.md sections 1 and 2). Nothing here knows
+//! The physics of the excitable crawler (docs/model.md sections 1 and 2). Nothing here knows
 //! about processes or IPC.
 
 pub mod chain;
@@ -8,4 +8,4 @@ pub mod params;
 
 pub use chain::{paper_rhs, Chain, Edge, Layout, Signal, Stimulus};
 pub use friction::Friction;
-pub use params::{ConvertError, Dimensional, Params, Scales};
+pub use params::{ConvertError, Dimensional, Group, Params, Scales};

@@ -1,7 +1,7 @@
 //! Parameters of one segment: the eight dimensionless groups of the paper's Table 1, and
 //! their derivation from dimensional (SI) parameters.
 //!
-//! Scales (MODEL.md section 1): `l* = l0`, `t* = sqrt(m / (2k))`,
+//! Scales (docs/model.md section 1): `l* = l0`, `t* = sqrt(m / (2k))`,
 //! `V* = 100 sqrt(c / (t* alpha))`. With that choice of `V*` the cubic group
 //! `pi_c = alpha V*^2 t* / c` is always `1e4`.
 
@@ -53,41 +53,6 @@ impl Params {
         pi_s: 2.0e4,
     };
 
-    /// The names of the eight groups, in declaration order (the keys of `[params]`).
-    pub const NAMES: [&'static str; 8] = [
-        "zeta", "pi_f", "pi_v", "pi_eps", "nf", "pi_c", "pi_l", "pi_s",
-    ];
-
-    /// A group by its name (one of [`Params::NAMES`]).
-    pub fn get(&self, name: &str) -> Option<f64> {
-        Some(match name {
-            "zeta" => self.zeta,
-            "pi_f" => self.pi_f,
-            "pi_v" => self.pi_v,
-            "pi_eps" => self.pi_eps,
-            "nf" => self.nf,
-            "pi_c" => self.pi_c,
-            "pi_l" => self.pi_l,
-            "pi_s" => self.pi_s,
-            _ => return None,
-        })
-    }
-
-    /// Mutable access to a group by its name (one of [`Params::NAMES`]).
-    pub fn get_mut(&mut self, name: &str) -> Option<&mut f64> {
-        Some(match name {
-            "zeta" => &mut self.zeta,
-            "pi_f" => &mut self.pi_f,
-            "pi_v" => &mut self.pi_v,
-            "pi_eps" => &mut self.pi_eps,
-            "nf" => &mut self.nf,
-            "pi_c" => &mut self.pi_c,
-            "pi_l" => &mut self.pi_l,
-            "pi_s" => &mut self.pi_s,
-            _ => return None,
-        })
-    }
-
     /// Fold of the slow manifold, `V_switch- = sqrt(pi_l / (3 pi_c))` (singular limit).
     pub fn v_fold(&self) -> f64 {
         (self.pi_l / (3.0 * self.pi_c)).sqrt()
@@ -105,7 +70,89 @@ impl Params {
     }
 }
 
-/// Dimensional parameters of one segment, SI units (MODEL.md section 1).
+/// One of the eight dimensionless groups of [`Params`]: the one place where the groups
+/// are named (the keys of `[params]` and `[[segment]]`, the sweep keys `params.<group>`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Group {
+    /// `zeta`, the damping ratio.
+    Zeta,
+    /// `pi_f`, the friction force scale.
+    PiF,
+    /// `pi_v`, the actuator gain.
+    PiV,
+    /// `pi_eps`, the friction sharpness.
+    PiEps,
+    /// `nf`, the friction asymmetry offset.
+    Nf,
+    /// `pi_c`, the FHN cubic gain.
+    PiC,
+    /// `pi_l`, the FHN linear gain.
+    PiL,
+    /// `pi_s`, the proprioceptive strain feedback gain.
+    PiS,
+}
+
+impl Group {
+    /// Every group, in the order of the fields of [`Params`].
+    pub const ALL: [Group; 8] = [
+        Group::Zeta,
+        Group::PiF,
+        Group::PiV,
+        Group::PiEps,
+        Group::Nf,
+        Group::PiC,
+        Group::PiL,
+        Group::PiS,
+    ];
+
+    /// The names of [`Group::ALL`], in the same order (`NAMES[g as usize] == g.name()`).
+    pub const NAMES: [&'static str; 8] = [
+        "zeta", "pi_f", "pi_v", "pi_eps", "nf", "pi_c", "pi_l", "pi_s",
+    ];
+
+    /// The name used in topology and sweep files (`"pi_eps"`).
+    pub const fn name(self) -> &'static str {
+        Group::NAMES[self as usize]
+    }
+
+    /// The group named `name` (one of [`Group::NAMES`]).
+    pub fn from_name(name: &str) -> Option<Group> {
+        Group::ALL.into_iter().find(|g| g.name() == name)
+    }
+
+    /// The value of this group in `p`.
+    pub fn get(self, p: &Params) -> f64 {
+        let mut copy = *p;
+        *self.field(&mut copy)
+    }
+
+    /// Set this group of `p` to `x`.
+    pub fn set(self, p: &mut Params, x: f64) {
+        *self.field(p) = x;
+    }
+
+    fn field(self, p: &mut Params) -> &mut f64 {
+        match self {
+            Group::Zeta => &mut p.zeta,
+            Group::PiF => &mut p.pi_f,
+            Group::PiV => &mut p.pi_v,
+            Group::PiEps => &mut p.pi_eps,
+            Group::Nf => &mut p.nf,
+            Group::PiC => &mut p.pi_c,
+            Group::PiL => &mut p.pi_l,
+            Group::PiS => &mut p.pi_s,
+        }
+    }
+}
+
+impl std::fmt::Display for Group {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Dimensional parameters of one segment, SI units (docs/model.md section 1).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Dimensional {
     /// Mass of each of the two masses, kg.
@@ -207,17 +254,51 @@ impl Dimensional {
         })
     }
 
+    /// Every SI value by name, with whether it must be positive (otherwise it must only be
+    /// finite), in field order.
+    pub fn entries(&self) -> [(&'static str, f64, bool); 12] {
+        [
+            ("m", self.m, true),
+            ("l0", self.l0, true),
+            ("k", self.k, true),
+            ("b", self.b, false),
+            ("f_max", self.f_max, false),
+            ("k_v", self.k_v, false),
+            ("c", self.c, true),
+            ("alpha", self.alpha, true),
+            ("beta", self.beta, false),
+            ("gamma", self.gamma, false),
+            ("eps_f", self.eps_f, true),
+            ("nf", self.nf, false),
+        ]
+    }
+
+    /// Every SI value outside its domain, in field order (all of them, in one pass;
+    /// [`Dimensional::to_groups`] fails with the first).
+    pub fn problems(&self) -> Vec<ConvertError> {
+        self.entries()
+            .into_iter()
+            .filter_map(|(name, value, must_be_positive)| {
+                let checked = if must_be_positive {
+                    positive(name, value)
+                } else {
+                    finite(name, value)
+                };
+                checked.err()
+            })
+            .collect()
+    }
+
     /// The eight dimensionless groups and the scales used to form them.
     pub fn to_groups(&self) -> Result<(Params, Scales), ConvertError> {
+        if let Some(e) = self.problems().into_iter().next() {
+            return Err(e);
+        }
         let sc = self.scales()?;
         let (m, k, c) = (self.m, self.k, self.c);
-        let b = finite("b", self.b)?;
-        let f_max = finite("f_max", self.f_max)?;
-        let k_v = finite("k_v", self.k_v)?;
-        let beta = finite("beta", self.beta)?;
-        let gamma = finite("gamma", self.gamma)?;
-        let eps_f = positive("eps_f", self.eps_f)?;
-        let nf = finite("nf", self.nf)?;
+        let (b, f_max, k_v, beta, gamma, eps_f, nf) = (
+            self.b, self.f_max, self.k_v, self.beta, self.gamma, self.eps_f, self.nf,
+        );
         let Scales {
             l_star,
             t_star,
@@ -322,9 +403,9 @@ mod tests {
         let p = Params::PAPER_FIG2;
         let d = Dimensional::from_groups(&p, 0.3, 7.0, 0.05, 2e-6, 3.0).unwrap();
         let (q, _) = d.to_groups().unwrap();
-        for name in Params::NAMES {
-            let (a, b) = (p.get(name).unwrap(), q.get(name).unwrap());
-            assert!((a - b).abs() <= 1e-12 * a.abs(), "{name}: {a} -> {b}");
+        for g in Group::ALL {
+            let (a, b) = (g.get(&p), g.get(&q));
+            assert!((a - b).abs() <= 1e-12 * a.abs(), "{g}: {a} -> {b}");
         }
         let d2 = Dimensional::from_groups(&q, 0.3, 7.0, 0.05, 2e-6, 3.0).unwrap();
         for (a, b) in [
@@ -356,5 +437,58 @@ mod tests {
                 value: -1.0
             }
         );
+    }
+
+    #[test]
+    fn every_bad_dimensional_value_is_named_in_one_pass() {
+        let mut d = Dimensional::from_groups(&Params::PAPER_FIG2, 1.0, 1.0, 1.0, 1.0, 1.0).unwrap();
+        (d.m, d.b, d.eps_f) = (0.0, f64::INFINITY, -1.0);
+        assert_eq!(
+            d.problems(),
+            vec![
+                ConvertError::NotPositive {
+                    name: "m",
+                    value: 0.0
+                },
+                ConvertError::NotFinite {
+                    name: "b",
+                    value: f64::INFINITY
+                },
+                ConvertError::NotPositive {
+                    name: "eps_f",
+                    value: -1.0
+                },
+            ]
+        );
+        assert_eq!(d.to_groups().unwrap_err(), d.problems()[0]);
+    }
+
+    #[test]
+    fn groups_are_named_once_and_address_their_fields() {
+        let mut p = Params::PAPER_FIG2;
+        for (i, g) in Group::ALL.into_iter().enumerate() {
+            assert_eq!(g.name(), Group::NAMES[i]);
+            assert_eq!(Group::from_name(g.name()), Some(g));
+            g.set(&mut p, i as f64);
+        }
+        assert_eq!(Group::from_name("pi_x"), None);
+        let want = Params {
+            zeta: 0.0,
+            pi_f: 1.0,
+            pi_v: 2.0,
+            pi_eps: 3.0,
+            nf: 4.0,
+            pi_c: 5.0,
+            pi_l: 6.0,
+            pi_s: 7.0,
+        };
+        assert_eq!(p, want);
+        for (i, g) in Group::ALL.into_iter().enumerate() {
+            assert_eq!(g.get(&p), i as f64, "{g}");
+        }
+        // The serde names are the file names.
+        let json = serde_json::to_string(&Group::ALL).unwrap();
+        let names: Vec<String> = Group::NAMES.iter().map(|n| format!("{n:?}")).collect();
+        assert_eq!(json, format!("[{}]", names.join(",")));
     }
 }

@@ -1,0 +1,337 @@
+//! The checked [`Topology`]: valid by construction. Its fields are private; it is read
+//! through accessors named like them and changed only through a [`Draft`], which is
+//! checked again ([`Draft::check`], [`Topology::modify`]) by the same rules as a file.
+
+use segment::local::Hold;
+use segment::model::{Dimensional, Edge, Params, Scales, Stimulus};
+use segment::solver::{Tableau, RODAS4, RODAS5P};
+use serde::{Deserialize, Serialize};
+
+use super::error::{Problem, TopologyError};
+use super::rules;
+
+/// A validated topology: every id is in range, every number is finite and in its domain.
+///
+/// Built by [`super::load`] / [`super::parse`] or by [`Draft::check`]; there is no other
+/// way to make or change one, so a `Topology` always satisfies every rule.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Topology {
+    pub(super) name: String,
+    pub(super) source: String,
+    pub(super) segments: usize,
+    pub(super) time: TimeSpec,
+    pub(super) params: Vec<Params>,
+    pub(super) v0: Vec<f64>,
+    pub(super) edges: Vec<Edge>,
+    pub(super) stimuli: Vec<Stimulus>,
+    pub(super) solver: SolverSpec,
+    pub(super) dimensional: Option<DimensionalSpec>,
+}
+
+impl Topology {
+    /// The `name` key; default: the file stem (or `"topology"` for strings).
+    pub fn name(&self) -> &String {
+        &self.name
+    }
+
+    /// The file path as given (or `"<string>"`), used in error messages.
+    pub fn source(&self) -> &String {
+        &self.source
+    }
+
+    /// Number of segments `N`, `1..=MAX_SEGMENTS`.
+    pub fn segments(&self) -> usize {
+        self.segments
+    }
+
+    /// `[time]`.
+    pub fn time(&self) -> &TimeSpec {
+        &self.time
+    }
+
+    /// The groups of each segment, index `i - 1`: [`Params::PAPER_FIG2`], overridden by
+    /// `[params]` or `[dimensional]`, overridden by the segment's `[[segment]]` entry.
+    pub fn params(&self) -> &Vec<Params> {
+        &self.params
+    }
+
+    /// Initial voltage of each segment, index `i - 1`; default 0.
+    pub fn v0(&self) -> &Vec<f64> {
+        &self.v0
+    }
+
+    /// `[[edge]]`, in file order (1-based segment ids).
+    pub fn edges(&self) -> &Vec<Edge> {
+        &self.edges
+    }
+
+    /// `[[stimulus]]`, in file order (1-based segment ids); pulses on one segment never
+    /// overlap.
+    pub fn stimuli(&self) -> &Vec<Stimulus> {
+        &self.stimuli
+    }
+
+    /// `[solver]`.
+    pub fn solver(&self) -> &SolverSpec {
+        &self.solver
+    }
+
+    /// The SI values, scales and derived groups; `Some` when the file had `[dimensional]`.
+    pub fn dimensional(&self) -> Option<&DimensionalSpec> {
+        self.dimensional.as_ref()
+    }
+
+    /// An editable copy of this topology.
+    pub fn draft(&self) -> Draft {
+        self.clone().into_draft()
+    }
+
+    /// This topology as an editable [`Draft`].
+    pub fn into_draft(self) -> Draft {
+        let Topology {
+            name,
+            source,
+            segments,
+            time,
+            params,
+            v0,
+            edges,
+            stimuli,
+            solver,
+            dimensional,
+        } = self;
+        Draft {
+            name,
+            source,
+            segments,
+            time,
+            params,
+            v0,
+            edges,
+            stimuli,
+            solver,
+            dimensional,
+        }
+    }
+
+    /// This topology changed by `change`, checked again: `Err(Invalid)` names the item of
+    /// every rule the change breaks (`edge 2: gain: must be a finite number, found inf`).
+    pub fn modify(&self, change: impl FnOnce(&mut Draft)) -> Result<Topology, TopologyError> {
+        let mut draft = self.draft();
+        change(&mut draft);
+        draft.check()
+    }
+}
+
+/// A topology being built or changed in code (sweep points, benchmark chains, scaled
+/// gains): the fields of [`Topology`], public and unchecked. [`Draft::check`] turns it into
+/// a `Topology` when it satisfies every rule of a topology file.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Draft {
+    /// See [`Topology::name`].
+    pub name: String,
+    /// See [`Topology::source`].
+    pub source: String,
+    /// See [`Topology::segments`].
+    pub segments: usize,
+    /// See [`Topology::time`].
+    pub time: TimeSpec,
+    /// See [`Topology::params`]; one entry per segment.
+    pub params: Vec<Params>,
+    /// See [`Topology::v0`]; one entry per segment.
+    pub v0: Vec<f64>,
+    /// See [`Topology::edges`].
+    pub edges: Vec<Edge>,
+    /// See [`Topology::stimuli`].
+    pub stimuli: Vec<Stimulus>,
+    /// See [`Topology::solver`].
+    pub solver: SolverSpec,
+    /// See [`Topology::dimensional`]; only a record of where the groups came from, not
+    /// re-derived.
+    pub dimensional: Option<DimensionalSpec>,
+}
+
+impl Draft {
+    /// Every rule of a topology file this draft breaks, each naming its item
+    /// (`"edge 2: gain: must be a finite number, found inf"`); empty when it is valid.
+    ///
+    /// The rules and their messages are those of the file checker ([`super::rules`]);
+    /// only the item names differ where the file has its own (`[params] pi_s` there,
+    /// `segment 1: pi_s` here).
+    pub fn problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Some(m) = rules::name(&self.name) {
+            out.push(format!("name: {m}"));
+        }
+        let segments = i64::try_from(self.segments).unwrap_or(i64::MAX);
+        if let Some(m) = rules::segments(segments) {
+            out.push(format!("segments: {m}"));
+        }
+        let n = rules::valid_count(self.segments);
+        for v in rules::time(&self.time) {
+            out.push(format!("[time] {}", v.message));
+        }
+        for v in rules::solver(&self.solver) {
+            out.push(format!("[solver] {}", v.message));
+        }
+        for (what, len) in [("params", self.params.len()), ("v0", self.v0.len())] {
+            if len != self.segments {
+                out.push(format!(
+                    "{what}: {len} entries for {} segments",
+                    self.segments
+                ));
+            }
+        }
+        for (i, p) in self.params.iter().enumerate() {
+            for m in rules::groups(p) {
+                out.push(format!("segment {}: {m}", i + 1));
+            }
+        }
+        for (i, &v) in self.v0.iter().enumerate() {
+            if let Some(m) = rules::v0(v) {
+                out.push(format!("segment {}: {m}", i + 1));
+            }
+        }
+        for (k, e) in self.edges.iter().enumerate() {
+            for v in rules::edge(rules::id(e.from), rules::id(e.to), e.gain, n) {
+                out.push(format!("edge {}: {}", k + 1, v.message));
+            }
+        }
+        let pulses: Vec<rules::Pulse> = self.stimuli.iter().map(rules::Pulse::from).collect();
+        for (i, v) in rules::stimuli(&pulses, n) {
+            out.push(format!("stimulus {}: {}", i + 1, v.message));
+        }
+        out
+    }
+
+    /// The checked topology, or `Err(Invalid)` (named by `source`) listing every
+    /// [`Draft::problems`].
+    pub fn check(self) -> Result<Topology, TopologyError> {
+        let problems = self.problems();
+        if !problems.is_empty() {
+            return Err(TopologyError::Invalid {
+                path: self.source,
+                problems: problems
+                    .into_iter()
+                    .map(|message| Problem {
+                        line: None,
+                        column: None,
+                        message,
+                    })
+                    .collect(),
+            });
+        }
+        let Draft {
+            name,
+            source,
+            segments,
+            time,
+            params,
+            v0,
+            edges,
+            stimuli,
+            solver,
+            dimensional,
+        } = self;
+        Ok(Topology {
+            name,
+            source,
+            segments,
+            time,
+            params,
+            v0,
+            edges,
+            stimuli,
+            solver,
+            dimensional,
+        })
+    }
+}
+
+/// The `[time]` table (dimensionless time).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct TimeSpec {
+    /// End of the simulation, `> 0`. Default 200.
+    pub t_end: f64,
+    /// Communication step of the lockstep scheme, `0 < h <= t_end`. Default 0.01.
+    pub h: f64,
+    /// Sampling interval of `trajectory.csv`, `> 0`. Default 0.05.
+    pub sample_every: f64,
+    /// How the lockstep scheme holds neighbours' values over a communication step:
+    /// `"zoh"` (constant), `"linear"` (extrapolated) or `"continuous"` (extrapolated
+    /// without a jump at the communication points). Default `"linear"`.
+    pub hold: Hold,
+}
+
+impl Default for TimeSpec {
+    fn default() -> Self {
+        TimeSpec {
+            t_end: 200.0,
+            h: 0.01,
+            sample_every: 0.05,
+            hold: Hold::Linear,
+        }
+    }
+}
+
+/// The `[solver]` table: tolerances and method of the stiff integrators.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SolverSpec {
+    /// Relative tolerance, in `(0, 1)`. Default 1e-6.
+    pub rtol: f64,
+    /// Absolute tolerance, `> 0`. Default 1e-9.
+    pub atol: f64,
+    /// The Rosenbrock method. Default [`Method::Rodas4`].
+    pub method: Method,
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        SolverSpec {
+            rtol: 1e-6,
+            atol: 1e-9,
+            method: Method::Rodas4,
+        }
+    }
+}
+
+/// A stiff Rosenbrock method, named in TOML as `"rodas4"` or `"rodas5p"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// RODAS, order 4(3) (Hairer & Wanner).
+    #[default]
+    Rodas4,
+    /// Rodas5P, order 5(4) (Steinebach).
+    Rodas5p,
+}
+
+impl Method {
+    /// The coefficients of the method.
+    pub fn tableau(&self) -> &'static Tableau {
+        match self {
+            Method::Rodas4 => &RODAS4,
+            Method::Rodas5p => &RODAS5P,
+        }
+    }
+
+    /// The name used in topology files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Rodas4 => "rodas4",
+            Method::Rodas5p => "rodas5p",
+        }
+    }
+}
+
+/// A `[dimensional]` table: SI values, the scales they define and the groups they give.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct DimensionalSpec {
+    /// The SI values as written.
+    pub values: Dimensional,
+    /// `l*`, `t*`, `V*`.
+    pub scales: Scales,
+    /// The eight groups derived from `values` (before any `[[segment]]` override).
+    pub groups: Params,
+}
+
