@@ -861,13 +861,13 @@ mod tests {
     fn the_soak_topology_has_the_steps_and_few_rows() {
         for steps in [1, 300, 20_000, 1_000_000] {
             let (_, t) = topology(steps).unwrap();
-            assert_eq!(t.segments, SEGMENTS);
-            assert_eq!(t.edges.len(), 14);
+            assert_eq!(t.segments(), SEGMENTS);
+            assert_eq!(t.edges().len(), 14);
             assert_eq!(lockstep::specs(&t)[0].steps(), steps);
-            assert!(t.time.t_end / t.time.sample_every <= TRAJECTORY_ROWS * (1.0 + 1e-12));
-            assert!(t.time.sample_every >= t.time.h);
+            assert!(t.time().t_end / t.time().sample_every <= TRAJECTORY_ROWS * (1.0 + 1e-12));
+            assert!(t.time().sample_every >= t.time().h);
         }
-        assert_eq!(topology(1_000_000).unwrap().1.time.sample_every, 5.0);
+        assert_eq!(topology(1_000_000).unwrap().1.time().sample_every, 5.0);
     }
 
     #[test]
