@@ -216,9 +216,10 @@ fn groups_converts_the_dimensional_paper_case() {
     let v: Value =
         serde_json::from_str(&run.stdout).unwrap_or_else(|e| panic!("{e}\n{}", run.explain()));
     let paper = segment::model::Params::PAPER_FIG2;
-    for name in segment::model::Params::NAMES {
+    for g in segment::model::Group::ALL {
+        let name = g.name();
         let got = v["groups"][name].as_f64().unwrap();
-        let want = paper.get(name).unwrap();
+        let want = g.get(&paper);
         assert!((got / want - 1.0).abs() < 1e-9, "{name}: {got} vs {want}");
     }
     assert!((v["scales"]["t_star"].as_f64().unwrap() - 0.1).abs() < 1e-12);

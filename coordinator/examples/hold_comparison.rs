@@ -13,9 +13,12 @@ fn main() {
         let (p, c) = (r.period.unwrap(), r.crawl_speed.unwrap());
         for h in [0.02, 0.01, 0.005] {
             for hold in [Hold::Linear, Hold::Continuous] {
-                let mut t = base.clone();
-                t.time.h = h;
-                t.time.hold = hold;
+                let t = base
+                    .modify(|t| {
+                        t.time.h = h;
+                        t.time.hold = hold;
+                    })
+                    .unwrap();
                 let s = std::time::Instant::now();
                 let l = lockstep::simulate(&t, false);
                 let w = s.elapsed().as_secs_f64();

@@ -1,4 +1,4 @@
-//! Chains of N segments (MODEL.md section 2) in the coupled solver: the one-segment chain
+//! Chains of N segments (docs/model.md section 2) in the coupled solver: the one-segment chain
 //! written in other ways, zero-gain edges, the banded factorisation against the dense one,
 //! stimuli, and the mirror symmetry.
 //!
@@ -55,7 +55,7 @@ fn one_segment_written_through_overrides_is_the_paper_case() {
         "name = \"single\"\nsegments = 1\n[time]\nt_end = 200.0\n[[segment]]\nid = 1\nv0 = 2.0\n\
          zeta = 4.7\npi_f = 2.5\npi_v = 0.5\npi_eps = 4700.0\nnf = 1.5\npi_c = 1e4\npi_l = 2e4\npi_s = 2e4\n",
     );
-    assert_eq!(base.params, overrides.params);
+    assert_eq!(base.params(), overrides.params());
     let (a, ma) = run(&base);
     let (b, mb) = run(&overrides);
     assert_eq!(ma, mb, "identical gait measures");
@@ -66,9 +66,8 @@ fn one_segment_written_through_overrides_is_the_paper_case() {
 #[test]
 fn zero_gain_edges_change_nothing() {
     let plain = strain_chain(4, 0.0, 150.0, 1e-6);
-    let mut no_edges = plain.clone();
-    no_edges.edges.clear();
-    let mut all_kinds = plain.clone();
+    let no_edges = plain.modify(|d| d.edges.clear()).unwrap();
+    let mut all_kinds = plain.draft();
     for (i, signal) in [
         (1, Signal::Voltage),
         (2, Signal::Diffusive),
@@ -87,6 +86,7 @@ fn zero_gain_edges_change_nothing() {
             gain: 0.0,
         });
     }
+    let all_kinds = all_kinds.check().unwrap();
     let (a, ma) = run(&plain);
     let (b, mb) = run(&no_edges);
     let (c, mc) = run(&all_kinds);
@@ -143,15 +143,15 @@ fn a_stimulus_pulse_starts_a_resting_chain() {
     );
 }
 
-/// The mirror image of a topology (MODEL.md section 2).
+/// The mirror image of a topology (docs/model.md section 2).
 fn mirror(t: &Topology) -> Topology {
-    let n = t.segments;
+    let n = t.segments();
     let m = |i: usize| n + 1 - i;
-    let mut out = t.clone();
-    out.params = t.params.iter().rev().copied().collect();
-    out.v0 = t.v0.iter().rev().map(|v| -v).collect();
+    let mut out = t.draft();
+    out.params = t.params().iter().rev().copied().collect();
+    out.v0 = t.v0().iter().rev().map(|v| -v).collect();
     out.edges = t
-        .edges
+        .edges()
         .iter()
         .map(|e| Edge {
             from: m(e.from),
@@ -163,14 +163,14 @@ fn mirror(t: &Topology) -> Topology {
         s.segment = m(s.segment);
         s.current = -s.current;
     }
-    out
+    out.check().unwrap()
 }
 
 #[test]
 fn a_chain_and_its_mirror_image_crawl_alike() {
     let original = strain_chain(4, -5000.0, 300.0, 1e-9);
     let image = mirror(&original);
-    assert_eq!(image.edges[0].from, 4);
+    assert_eq!(image.edges()[0].from, 4);
     let (a, ma) = run(&original);
     let (b, mb) = run(&image);
     let (pa, pb) = (ma.period.unwrap(), mb.period.unwrap());
@@ -178,7 +178,7 @@ fn a_chain_and_its_mirror_image_crawl_alike() {
     println!("period {pa} vs {pb}; crawl speed {ca} vs {cb}");
     assert!((pa / pb - 1.0).abs() < 1e-6, "periods {pa} vs {pb}");
     assert!((ca / cb - 1.0).abs() < 1e-6, "crawl speeds {ca} vs {cb}");
-    let n = original.segments;
+    let n = original.segments();
     let mut worst = 0.0f64;
     for i in 1..=n {
         let ups: Vec<f64> = a
@@ -236,9 +236,12 @@ fn bundled_chains_show_their_patterns() {
 #[test]
 fn a_chain_of_eight_converges_under_tolerance_refinement() {
     let coarse = bundled("chain8_direct.toml");
-    let mut fine = coarse.clone();
-    fine.solver.rtol = 1e-9;
-    fine.solver.atol = 1e-12;
+    let fine = coarse
+        .modify(|d| {
+            d.solver.rtol = 1e-9;
+            d.solver.atol = 1e-12;
+        })
+        .unwrap();
     let (_, a) = run(&coarse);
     let (_, b) = run(&fine);
     let (pa, pb) = (a.period.unwrap(), b.period.unwrap());

@@ -1,7 +1,7 @@
 //! The paper's single segment (Fig. 2 case) against its closed forms and its symmetry,
 //! and the coupled solver against itself under tolerance refinement.
 //!
-//! Singular perturbation (MODEL.md section 1) predicts that on the limit cycle the voltage
+//! Singular perturbation (docs/model.md section 1) predicts that on the limit cycle the voltage
 //! lands at `V_switch+ = 2 sqrt(pi_l / (3 pi_c))` after each jump and the strain peaks at
 //! `s_switch = 2 pi_l^(3/2) / (3 sqrt(3) pi_c^(1/2) pi_s)` where the voltage leaves the
 //! fold. The orbit is symmetric under `(V, v_com, s, v_s) -> (-V, v_com, -s, -v_s)`, so

@@ -24,7 +24,7 @@ use proptest::test_runner::RngSeed;
 use coordinator::run::{coupled, lockstep};
 use coordinator::sweep::{self, SweepError, MAX_POINTS};
 use coordinator::topology::{self, DimensionalSpec, Topology, TopologyError, MAX_SEGMENTS};
-use segment::model::Params;
+use segment::model::Group;
 
 /// The seed of the default run (any fixed value: it only makes runs repeat).
 const SEED: u64 = 0x00c7_a171_e5ee_d007;
@@ -576,14 +576,14 @@ fn positive(x: f64) -> bool {
 }
 
 /// What the runners rely on, checked independently of the library's own rules; then the
-/// library's re-check ([`Topology::problems`]) must agree, and the runners' set-up (the
+/// library's re-check ([`topology::Draft::problems`]) must agree, and the runners' set-up (the
 /// coupled chain, the lockstep specs) must accept it.
 fn assert_runnable(t: &Topology) -> Result<(), TestCaseError> {
-    let n = t.segments;
+    let n = t.segments();
     prop_assert!((1..=MAX_SEGMENTS).contains(&n), "segments = {}", n);
-    prop_assert_eq!(t.params.len(), n);
-    prop_assert_eq!(t.v0.len(), n);
-    let name = t.name.as_str();
+    prop_assert_eq!(t.params().len(), n);
+    prop_assert_eq!(t.v0().len(), n);
+    let name = t.name().as_str();
     prop_assert!(
         !name.trim().is_empty()
             && !["..", "."].contains(&name)
@@ -591,19 +591,19 @@ fn assert_runnable(t: &Topology) -> Result<(), TestCaseError> {
         "name {:?}",
         name
     );
-    let time = &t.time;
+    let time = t.time();
     prop_assert!(
         positive(time.t_end) && positive(time.h) && positive(time.sample_every),
         "{:?}",
         time
     );
     prop_assert!(time.h <= time.t_end, "{:?}", time);
-    prop_assert!(t.solver.rtol > 0.0 && t.solver.rtol < 1.0, "{:?}", t.solver);
-    prop_assert!(positive(t.solver.atol), "{:?}", t.solver);
-    for (i, p) in t.params.iter().enumerate() {
-        for g in Params::NAMES {
+    prop_assert!(t.solver().rtol > 0.0 && t.solver().rtol < 1.0, "{:?}", t.solver());
+    prop_assert!(positive(t.solver().atol), "{:?}", t.solver());
+    for (i, p) in t.params().iter().enumerate() {
+        for g in Group::ALL {
             prop_assert!(
-                p.get(g).unwrap().is_finite(),
+                g.get(p).is_finite(),
                 "segment {}: {} in {:?}",
                 i + 1,
                 g,
@@ -618,8 +618,8 @@ fn assert_runnable(t: &Topology) -> Result<(), TestCaseError> {
         );
         prop_assert!(p.zeta >= 0.0 && p.pi_f >= 0.0, "segment {}: {:?}", i + 1, p);
     }
-    prop_assert!(t.v0.iter().all(|v| v.is_finite()), "v0 {:?}", t.v0);
-    for e in &t.edges {
+    prop_assert!(t.v0().iter().all(|v| v.is_finite()), "v0 {:?}", t.v0());
+    for e in t.edges() {
         prop_assert!(
             (1..=n).contains(&e.from) && (1..=n).contains(&e.to),
             "{:?}",
@@ -627,7 +627,7 @@ fn assert_runnable(t: &Topology) -> Result<(), TestCaseError> {
         );
         prop_assert!(e.from != e.to && e.gain.is_finite(), "{:?}", e);
     }
-    for (k, s) in t.stimuli.iter().enumerate() {
+    for (k, s) in t.stimuli().iter().enumerate() {
         prop_assert!((1..=n).contains(&s.segment), "{:?}", s);
         prop_assert!(
             s.start >= 0.0 && s.start < s.end && s.end.is_finite(),
@@ -635,7 +635,7 @@ fn assert_runnable(t: &Topology) -> Result<(), TestCaseError> {
             s
         );
         prop_assert!(s.current.is_finite(), "{:?}", s);
-        for o in &t.stimuli[..k] {
+        for o in &t.stimuli()[..k] {
             prop_assert!(
                 o.segment != s.segment || s.end <= o.start || o.end <= s.start,
                 "overlapping pulses {:?} and {:?}",
@@ -644,10 +644,10 @@ fn assert_runnable(t: &Topology) -> Result<(), TestCaseError> {
             );
         }
     }
-    if let Some(d) = &t.dimensional {
+    if let Some(d) = t.dimensional() {
         assert_dimensional(d)?;
     }
-    prop_assert_eq!(t.problems(), Vec::<String>::new());
+    prop_assert_eq!(t.draft().problems(), Vec::<String>::new());
     let chain = coupled::chain_of(t);
     prop_assert_eq!(chain.segments(), n);
     let specs = lockstep::specs(t);
@@ -668,7 +668,7 @@ fn assert_runnable(t: &Topology) -> Result<(), TestCaseError> {
 fn assert_dimensional(d: &DimensionalSpec) -> Result<(), TestCaseError> {
     let g = &d.groups;
     prop_assert!(
-        Params::NAMES.iter().all(|n| g.get(n).unwrap().is_finite()),
+        Group::ALL.iter().all(|n| n.get(g).is_finite()),
         "{:?}",
         d
     );
@@ -701,7 +701,7 @@ fn check_topology_text(text: &str, source: &str) -> Result<(), TestCaseError> {
     }
     // A valid topology's [dimensional] table is exactly what `crawler groups` shows.
     if let Ok(t) = &full {
-        match (&t.dimensional, &dim) {
+        match (t.dimensional(), &dim) {
             (Some(d), Ok(only)) => prop_assert_eq!(d, only),
             (None, Err(_)) => {}
             (d, only) => prop_assert!(false, "topology {:?} but groups {:?}", d, only),
@@ -770,7 +770,10 @@ fn assert_sweep_runnable(s: &sweep::Sweep) -> Result<(), TestCaseError> {
     assert_runnable(&s.base)?;
     let stride = points.len().div_ceil(64);
     for p in points.iter().step_by(stride).chain(points.last()) {
-        assert_runnable(&s.topology_at(p))?;
+        match s.topology_at(p) {
+            Ok(t) => assert_runnable(&t)?,
+            Err(e) => prop_assert!(false, "point {:?} of a loaded sweep: {}", p, e),
+        }
     }
     Ok(())
 }
@@ -896,7 +899,7 @@ proptest! {
         let dim = topology::parse_dimensional(&text, source);
         prop_assert_eq!(full.is_ok(), dim.is_ok(), "{:?} vs {:?}", full, dim);
         if let (Ok(t), Ok(d)) = (&full, &dim) {
-            prop_assert!(t.params.iter().all(|p| *p == d.groups));
+            prop_assert!(t.params().iter().all(|p| *p == d.groups));
         }
     }
 }
@@ -907,7 +910,7 @@ proptest! {
 fn the_generators_reach_both_outcomes() {
     for (name, text) in topologies() {
         let t = topology::parse(text, name).unwrap_or_else(|e| panic!("{e}"));
-        assert!(t.problems().is_empty());
+        assert!(t.draft().problems().is_empty());
     }
     for (name, text) in sweeps() {
         load_sweep(name, text).unwrap_or_else(|e| panic!("{}", full_message(&e)));

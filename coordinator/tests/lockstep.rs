@@ -1,4 +1,4 @@
-//! The co-simulation scheme (MODEL.md section 3) in one process against the coupled ODE.
+//! The co-simulation scheme (docs/model.md section 3) in one process against the coupled ODE.
 //!
 //! With one segment there are no neighbours, so the scheme differs from the coupled solver
 //! only by the forced step ends at every communication point: the period must agree to
@@ -42,8 +42,7 @@ fn one_segment_lockstep_reproduces_the_coupled_solution() {
 #[test]
 fn lockstep_runs_are_deterministic() {
     let t = bundled("chain4_direct.toml");
-    let mut short = t.clone();
-    short.time.t_end = 40.0;
+    let short = t.modify(|d| d.time.t_end = 40.0).unwrap();
     let a = lockstep::simulate(&short, true);
     let b = lockstep::simulate(&short, true);
     assert_eq!(a.record, b.record);
@@ -61,9 +60,12 @@ fn lockstep_converges_to_the_coupled_solution_as_h_falls() {
     let mut period_err = Vec::new();
     let mut crawl_err = Vec::new();
     for h in hs {
-        let mut t = base.clone();
-        t.time.h = h;
-        t.time.hold = Hold::Linear;
+        let t = base
+            .modify(|d| {
+                d.time.h = h;
+                d.time.hold = Hold::Linear;
+            })
+            .unwrap();
         let r = lockstep::simulate(&t, false);
         assert!(r.complete(), "{:?}", r.failure);
         let m = r.record.metrics();
@@ -71,7 +73,7 @@ fn lockstep_converges_to_the_coupled_solution_as_h_falls() {
         crawl_err.push((m.crawl_speed.unwrap() / c_ref - 1.0).abs());
     }
     let order = |e: &[f64]| -> f64 {
-        let xs: Vec<f64> = hs.iter().map(|h| h.ln()).collect();
+        let xs: Vec<f64> = hs.iter().map(|h: &f64| h.ln()).collect();
         let ys: Vec<f64> = e.iter().map(|e| e.ln()).collect();
         let (mx, my) = (xs.iter().sum::<f64>() / 3.0, ys.iter().sum::<f64>() / 3.0);
         let num: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
@@ -98,8 +100,7 @@ fn continuous_hold_rejects_fewer_steps_at_the_same_accuracy() {
     let reference = coupled::simulate(&base, false).record.metrics();
     let (p_ref, c_ref) = (reference.period.unwrap(), reference.crawl_speed.unwrap());
     let run = |hold: Hold| {
-        let mut t = base.clone();
-        t.time.hold = hold;
+        let t = base.modify(|d| d.time.hold = hold).unwrap();
         let r = lockstep::simulate(&t, false);
         assert!(r.complete(), "{hold:?}: {:?}", r.failure);
         let m = r.record.metrics();

@@ -39,7 +39,7 @@ fn rows_equal_the_single_runs_of_their_points() {
         "grid order: first key outermost"
     );
     for r in &rows {
-        let t = s.topology_at(&r.values);
+        let t = s.topology_at(&r.values).unwrap_or_else(|e| panic!("{e}"));
         let single = coupled::simulate(&t, false);
         assert_eq!(r.metrics, single.record.metrics(), "point {:?}", r.values);
         assert!(r.complete);
