@@ -1,5 +1,5 @@
 //! End-to-end tests of the `crawler` binary: every test spawns the real CLI in its own
-//! temporary directory and checks the files and exit codes of INTERFACE.md. On failure the
+//! temporary directory and checks the files and exit codes of docs/interface.md. On failure the
 //! command, its exit status, stdout and stderr are printed.
 
 use std::path::{Path, PathBuf};
@@ -600,7 +600,7 @@ fn plot_draws_a_run_and_rejects_other_directories() {
 }
 
 /// `crawler bench all --smoke`: every benchmark runs briefly and its JSON has every key
-/// INTERFACE.md lists (no timing is asserted).
+/// docs/interface.md lists (no timing is asserted).
 #[test]
 fn every_benchmark_runs_in_smoke_mode_with_the_interface_keys() {
     let tmp = tempfile::tempdir().unwrap();

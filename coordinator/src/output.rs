@@ -1,4 +1,4 @@
-//! The output directory of a run (INTERFACE.md): `summary.json`, `trajectory.csv`,
+//! The output directory of a run (docs/interface.md): `summary.json`, `trajectory.csv`,
 //! `events.csv`. Numbers are written in Rust's shortest round-trip form, so equal results
 //! give byte-identical files.
 
@@ -58,7 +58,7 @@ impl StatsOut {
     }
 }
 
-/// The singular-perturbation predictions for segment 1's parameters (MODEL.md section 1).
+/// The singular-perturbation predictions for segment 1's parameters (docs/model.md section 1).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ClosedForm {
     /// Fold of the slow manifold `sqrt(pi_l / (3 pi_c))`.

@@ -523,7 +523,9 @@ impl Sweep {
         for (i, p) in self.points().iter().enumerate() {
             let problems = match self.topology_at(p) {
                 Err(e) => e.messages(),
-                Ok(t) if self.method == Method::Lockstep => lockstep::check(&t).err().into_iter().collect(),
+                Ok(t) if self.method == Method::Lockstep => {
+                    lockstep::check(&t).err().into_iter().collect()
+                }
                 Ok(_) => Vec::new(),
             };
             if !problems.is_empty() {

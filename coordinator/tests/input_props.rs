@@ -194,21 +194,14 @@ fn value() -> impl Strategy<Value = String> {
 
 /// A key: one the schemas know (in some table), a near miss, or nonsense.
 fn key() -> impl Strategy<Value = String> {
-    select(vec![
+    let mut keys = Group::NAMES.to_vec();
+    keys.extend([
         "name",
         "segments",
         "t_end",
         "h",
         "sample_every",
         "hold",
-        "zeta",
-        "pi_f",
-        "pi_v",
-        "pi_eps",
-        "nf",
-        "pi_c",
-        "pi_l",
-        "pi_s",
         "m",
         "l0",
         "k",
@@ -248,8 +241,8 @@ fn key() -> impl Strategy<Value = String> {
         "time.t_end",
         "params.zeta",
         "a.b.c",
-    ])
-    .prop_map(str::to_string)
+    ]);
+    select(keys).prop_map(str::to_string)
 }
 
 /// A table header, known or not.
@@ -598,17 +591,15 @@ fn assert_runnable(t: &Topology) -> Result<(), TestCaseError> {
         time
     );
     prop_assert!(time.h <= time.t_end, "{:?}", time);
-    prop_assert!(t.solver().rtol > 0.0 && t.solver().rtol < 1.0, "{:?}", t.solver());
+    prop_assert!(
+        t.solver().rtol > 0.0 && t.solver().rtol < 1.0,
+        "{:?}",
+        t.solver()
+    );
     prop_assert!(positive(t.solver().atol), "{:?}", t.solver());
     for (i, p) in t.params().iter().enumerate() {
         for g in Group::ALL {
-            prop_assert!(
-                g.get(p).is_finite(),
-                "segment {}: {} in {:?}",
-                i + 1,
-                g,
-                p
-            );
+            prop_assert!(g.get(p).is_finite(), "segment {}: {} in {:?}", i + 1, g, p);
         }
         prop_assert!(
             positive(p.pi_eps) && positive(p.pi_c),
@@ -667,11 +658,7 @@ fn assert_runnable(t: &Topology) -> Result<(), TestCaseError> {
 /// scales.
 fn assert_dimensional(d: &DimensionalSpec) -> Result<(), TestCaseError> {
     let g = &d.groups;
-    prop_assert!(
-        Group::ALL.iter().all(|n| n.get(g).is_finite()),
-        "{:?}",
-        d
-    );
+    prop_assert!(Group::ALL.iter().all(|n| n.get(g).is_finite()), "{:?}", d);
     prop_assert!(
         positive(g.pi_eps) && positive(g.pi_c) && g.zeta >= 0.0 && g.pi_f >= 0.0,
         "{:?}",

@@ -712,7 +712,8 @@ fn recording(out: &Path, topo: &Topology, steps: u64) -> anyhow::Result<Recordin
         .count() as u64;
     let n = topo.segments();
     let columns = 1 + 2 * (n + 1) + n;
-    let rows_alloc = (topo.time().t_end / topo.time().sample_every * (1.0 + 1e-12)).floor() as u64 + 1;
+    let rows_alloc =
+        (topo.time().t_end / topo.time().sample_every * (1.0 + 1e-12)).floor() as u64 + 1;
     let bin = std::mem::size_of::<Bin>() + 2 * (8 * n + 16);
     let bytes = (rows_alloc * columns as u64 * 8) as f64
         + events as f64 * std::mem::size_of::<Event>() as f64

@@ -78,7 +78,9 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     let mut summary = Summary::new(&topo, &result);
     println!(
         "{} segment processes, {} waits, run id {}",
-        topo.segments(), info.wait_strategy, info.run_id
+        topo.segments(),
+        info.wait_strategy,
+        info.run_id
     );
     if let Some(l) = &info.neighbour_latency {
         println!(

@@ -1,4 +1,4 @@
-//! The fully coupled chain ODE of MODEL.md section 2, integrated by one adaptive
+//! The fully coupled chain ODE of docs/model.md section 2, integrated by one adaptive
 //! Rosenbrock solver with the analytic Jacobian. External stimuli are piecewise constant:
 //! the integration is split at every pulse edge, so no step straddles one.
 
@@ -129,7 +129,12 @@ fn simulate_with<L: LinearSolver>(
     let mut interrupted = None;
     let start = Instant::now();
     for end in piece_ends(&topo.stimuli(), t_end) {
-        currents_at(&topo.stimuli(), topo.segments(), 0.5 * (t + end), &mut currents);
+        currents_at(
+            &topo.stimuli(),
+            topo.segments(),
+            0.5 * (t + end),
+            &mut currents,
+        );
         chain.set_currents(&currents);
         let res = solver.integrate(&chain, &mut t, &mut y, end, |step| {
             recorder.on_step(step);

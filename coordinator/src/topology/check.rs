@@ -112,7 +112,8 @@ impl<'a> Checker<'a> {
         let Some(raw) = raw else {
             return d;
         };
-        let value = |v: &Option<Spanned<f64>>, default| v.as_ref().map_or(default, |v| *v.get_ref());
+        let value =
+            |v: &Option<Spanned<f64>>, default| v.as_ref().map_or(default, |v| *v.get_ref());
         let time = TimeSpec {
             t_end: value(&raw.t_end, d.t_end),
             h: value(&raw.h, d.h),
@@ -130,7 +131,8 @@ impl<'a> Checker<'a> {
         let Some(raw) = raw else {
             return d;
         };
-        let value = |v: &Option<Spanned<f64>>, default| v.as_ref().map_or(default, |v| *v.get_ref());
+        let value =
+            |v: &Option<Spanned<f64>>, default| v.as_ref().map_or(default, |v| *v.get_ref());
         let solver = SolverSpec {
             rtol: value(&raw.rtol, d.rtol),
             atol: value(&raw.atol, d.atol),

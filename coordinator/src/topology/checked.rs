@@ -334,4 +334,3 @@ pub struct DimensionalSpec {
     /// The eight groups derived from `values` (before any `[[segment]]` override).
     pub groups: Params,
 }
-

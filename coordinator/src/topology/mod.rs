@@ -140,4 +140,3 @@ fn check(text: &str, source: &str, default_name: &str) -> Result<Topology, Topol
     // keeps a drift between the two from ever handing out a topology that breaks one.
     topology.into_draft().check()
 }
-

@@ -402,4 +402,3 @@ impl RawDimensional {
         Some(v.span())
     }
 }
-

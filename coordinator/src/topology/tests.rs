@@ -86,9 +86,9 @@ fn toml_files(dir: &Path) -> Vec<PathBuf> {
 
 #[test]
 fn interface_example_parses_to_the_expected_values() {
-    let t = parse(INTERFACE_EXAMPLE, "INTERFACE.md").unwrap_or_else(|e| panic!("{e}"));
+    let t = parse(INTERFACE_EXAMPLE, "docs/interface.md").unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(t.name(), "chain4");
-    assert_eq!(t.source(), "INTERFACE.md");
+    assert_eq!(t.source(), "docs/interface.md");
     assert_eq!(t.segments(), 4);
     assert_eq!(
         *t.time(),
@@ -375,7 +375,12 @@ fn both_single_files_describe_the_paper_case() {
 fn problems_recheck_topologies_changed_in_code() {
     for file in toml_files(&manifest_dir().join("../topologies")) {
         let t = load(&file).unwrap_or_else(|e| panic!("{}", full_message(&e)));
-        assert_eq!(t.draft().problems(), Vec::<String>::new(), "{}", file.display());
+        assert_eq!(
+            t.draft().problems(),
+            Vec::<String>::new(),
+            "{}",
+            file.display()
+        );
     }
     let base = parse(INTERFACE_EXAMPLE, STRING_SOURCE)
         .unwrap_or_else(|e| panic!("{e}"))
