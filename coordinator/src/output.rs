@@ -172,7 +172,7 @@ pub fn num(out: &mut String, v: f64) {
 
 /// The default output directory of a topology, `out/<name>`.
 pub fn default_dir(topo: &Topology) -> PathBuf {
-    Path::new("out").join(&topo.name())
+    Path::new("out").join(topo.name())
 }
 
 fn create(dir: &Path, name: &str) -> io::Result<BufWriter<fs::File>> {

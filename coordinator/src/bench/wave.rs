@@ -88,7 +88,7 @@ pub fn bundled_chains(dir: &Path) -> anyhow::Result<Vec<Topology>> {
         "{}: no chain topology (a *.toml file with segments > 1) to measure",
         dir.display()
     );
-    out.sort_by(|a, b| a.name().cmp(&b.name()));
+    out.sort_by(|a, b| a.name().cmp(b.name()));
     Ok(out)
 }
 

@@ -118,7 +118,7 @@ fn simulate_with<L: LinearSolver>(
     keep_trajectory: bool,
 ) -> RunResult {
     let layout = chain.layout();
-    let mut y = layout.initial_state(&topo.v0());
+    let mut y = layout.initial_state(topo.v0());
     let t_end = topo.time().t_end;
     let sample = keep_trajectory.then_some(topo.time().sample_every);
     let mut recorder = Recorder::new(layout, &y, t_end, sample);
@@ -128,9 +128,9 @@ fn simulate_with<L: LinearSolver>(
     let mut failure = None;
     let mut interrupted = None;
     let start = Instant::now();
-    for end in piece_ends(&topo.stimuli(), t_end) {
+    for end in piece_ends(topo.stimuli(), t_end) {
         currents_at(
-            &topo.stimuli(),
+            topo.stimuli(),
             topo.segments(),
             0.5 * (t + end),
             &mut currents,

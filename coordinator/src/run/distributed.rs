@@ -258,7 +258,7 @@ fn run_in(
         b
     });
     let mut asm = Assembler::new(
-        &topo.v0(),
+        topo.v0(),
         topo.time().t_end,
         topo.time().sample_every,
         opts.keep_trajectory,

@@ -63,7 +63,7 @@ pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
     let mut segments: Vec<LocalSegment> = specs(topo).into_iter().map(LocalSegment::new).collect();
     let steps = segments[0].spec().steps();
     let mut asm = Assembler::new(
-        &topo.v0(),
+        topo.v0(),
         topo.time().t_end,
         topo.time().sample_every,
         keep_trajectory,
@@ -129,7 +129,7 @@ pub fn finish(
     let y0 = segment::model::Layout {
         segments: topo.segments(),
     }
-    .initial_state(&topo.v0());
+    .initial_state(topo.v0());
     let state = asm.state(&y0);
     let stats = asm.stats();
     RunResult {
