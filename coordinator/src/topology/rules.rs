@@ -187,12 +187,17 @@ pub(super) fn v0(x: f64) -> Option<String> {
 /// An edge (item `edge k`): its ends exist and differ, its gain is finite.
 pub(super) fn edge(from: i64, to: i64, gain: f64, n: Option<usize>) -> Vec<Violation> {
     let mut out = Vec::new();
-    let from_ok = segment_id("`from`", from, n).map(|m| out.push(Violation::new(&["from"], m)));
-    let to_ok = segment_id("`to`", to, n).map(|m| out.push(Violation::new(&["to"], m)));
+    let mut ends_exist = true;
+    for (key, label, id) in [("from", "`from`", from), ("to", "`to`", to)] {
+        if let Some(m) = segment_id(label, id, n) {
+            ends_exist = false;
+            out.push(Violation::new(&[key], m));
+        }
+    }
     if let Some(m) = number("gain", gain, Domain::Finite) {
         out.push(Violation::new(&["gain"], m));
     }
-    if from_ok.is_none() && to_ok.is_none() && from == to {
+    if ends_exist && from == to {
         out.push(Violation::new(
             &[],
             format!(
