@@ -119,3 +119,32 @@ fn every_bundled_sweep_loads() {
     }
     assert!(n >= 3, "{n} bundled sweeps");
 }
+
+/// A point goes through the checked path: one that breaks a rule of a topology (here a
+/// point `load` did not check, as refinement midpoints are not) is refused with the
+/// rule's message and runs nothing.
+#[test]
+fn a_point_that_breaks_a_rule_is_refused_with_the_rules_message() {
+    let tmp = tempfile::tempdir().unwrap();
+    single(tmp.path());
+    let file = write(
+        tmp.path(),
+        "s.toml",
+        "base = \"single.toml\"\n[[key]]\nname = \"params.pi_eps\"\nvalues = [4700.0]\n",
+    );
+    let s = sweep::load(&file).unwrap();
+    let err = s.topology_at(&[-1.0]).expect_err("pi_eps must be positive");
+    assert_eq!(
+        err.messages(),
+        vec!["segment 1: pi_eps: must be a positive finite number, found -1".to_string()]
+    );
+    let row = s.run_point(&[-1.0]);
+    assert_eq!(row.status, sweep::Status::Failed);
+    assert!(!row.complete);
+    assert_eq!(
+        row.reason.as_deref(),
+        Some("invalid topology: segment 1: pi_eps: must be a positive finite number, found -1")
+    );
+    let ok = s.topology_at(&[4700.0]).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(ok.params()[0].pi_eps, 4700.0);
+}
