@@ -39,7 +39,7 @@ fn rows_equal_the_single_runs_of_their_points() {
         "grid order: first key outermost"
     );
     for r in &rows {
-        let t = s.topology_at(&r.values);
+        let t = s.topology_at(&r.values).unwrap_or_else(|e| panic!("{e}"));
         let single = coupled::simulate(&t, false);
         assert_eq!(r.metrics, single.record.metrics(), "point {:?}", r.values);
         assert!(r.complete);
@@ -163,4 +163,33 @@ fn a_reason_with_comma_quote_and_newline_round_trips_through_sweep_csv() {
         text.contains("\"the solver failed at t = 3.5, step 1e-12: \"\"singular\"\" matrix\nsee segment 1\"\n"),
         "{text}"
     );
+}
+
+/// A point goes through the checked path: one that breaks a rule of a topology (here a
+/// point `load` did not check, as refinement midpoints are not) is refused with the
+/// rule's message and runs nothing.
+#[test]
+fn a_point_that_breaks_a_rule_is_refused_with_the_rules_message() {
+    let tmp = tempfile::tempdir().unwrap();
+    single(tmp.path());
+    let file = write(
+        tmp.path(),
+        "s.toml",
+        "base = \"single.toml\"\n[[key]]\nname = \"params.pi_eps\"\nvalues = [4700.0]\n",
+    );
+    let s = sweep::load(&file).unwrap();
+    let err = s.topology_at(&[-1.0]).expect_err("pi_eps must be positive");
+    assert_eq!(
+        err.messages(),
+        vec!["segment 1: pi_eps: must be a positive finite number, found -1".to_string()]
+    );
+    let row = s.run_point(&[-1.0]);
+    assert_eq!(row.status, sweep::Status::Failed);
+    assert!(!row.complete);
+    assert_eq!(
+        row.reason.as_deref(),
+        Some("invalid topology: segment 1: pi_eps: must be a positive finite number, found -1")
+    );
+    let ok = s.topology_at(&[4700.0]).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(ok.params()[0].pi_eps, 4700.0);
 }

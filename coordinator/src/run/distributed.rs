@@ -117,7 +117,7 @@ pub fn max_segments() -> usize {
 /// Whether `crawler run` can run `topo` (the one place that checks the segment limit).
 pub fn check(topo: &Topology) -> Result<(), DistributedCheckError> {
     lockstep::check(topo)?;
-    check_size(&topo.source, topo.segments)
+    check_size(topo.source(), topo.segments())
 }
 
 /// Whether a chain of `segments` fits one distributed run.
@@ -190,7 +190,7 @@ pub fn run_over<T: Transport>(
     exe: &Path,
     opts: &Options,
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
-    check_size(&topo.source, topo.segments)?;
+    check_size(topo.source(), topo.segments())?;
     let given = opts.run_id.is_some();
     let run = opts.run_id.clone().unwrap_or_else(RunId::unique);
     if given {
@@ -252,7 +252,7 @@ impl<'t, T: Transport> Session<'t, T> {
         run: RunId,
     ) -> anyhow::Result<Self> {
         let started = Instant::now();
-        let n = topo.segments;
+        let n = topo.segments();
         let specs = lockstep::specs(topo);
         let steps = specs[0].steps();
         let dir = RunDir::create(&run)?;
@@ -332,9 +332,9 @@ impl<'t, T: Transport> Session<'t, T> {
     ) -> anyhow::Result<(RunResult, DistributedInfo)> {
         let stepping = Instant::now();
         let mut asm = Assembler::new(
-            &topo.v0,
-            topo.time.t_end,
-            topo.time.sample_every,
+            topo.v0(),
+            topo.time().t_end,
+            topo.time().sample_every,
             opts.keep_trajectory,
         );
         let mut latency = NeighbourLatency::new(self.specs.iter().map(|s| s.sources()).collect());
@@ -381,7 +381,7 @@ impl<'t, T: Transport> Session<'t, T> {
         );
         let info = DistributedInfo {
             run_id: run.as_str().to_string(),
-            wait_strategy: transport.wait_mode(topo.segments + 1),
+            wait_strategy: transport.wait_mode(topo.segments() + 1),
             pids,
             leftovers,
             stepping_seconds,

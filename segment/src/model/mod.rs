@@ -8,4 +8,4 @@ pub mod params;
 
 pub use chain::{paper_rhs, Chain, Edge, Layout, Signal, Stimulus};
 pub use friction::Friction;
-pub use params::{ConvertError, Dimensional, Params, Scales};
+pub use params::{ConvertError, Dimensional, Group, Params, Scales};
