@@ -31,7 +31,7 @@ use toml::Spanned;
 use segment::model::Group;
 
 use crate::analysis::Metrics;
-use crate::run::{coupled, lockstep};
+use crate::run::{lockstep, Scheme};
 use crate::topology::{self, line_col, Draft, Table, Tables, Topology, TopologyError};
 
 /// The most points a sweep may have (the product of the value counts for `grid`, the
@@ -114,7 +114,7 @@ struct RawSweep {
     #[serde(default)]
     mode: Mode,
     #[serde(default)]
-    method: Method,
+    method: Scheme,
     #[serde(rename = "key", default)]
     keys: Tables<Spanned<Table<RawKey>>>,
     refine: Option<Spanned<Table<RawRefine>>>,
@@ -147,17 +147,6 @@ pub enum Mode {
     Grid,
     /// The i-th values of all keys together.
     Zip,
-}
-
-/// Which runner computes a point.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Method {
-    /// The coupled solver.
-    #[default]
-    Coupled,
-    /// The in-process lockstep scheme.
-    Lockstep,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
@@ -214,7 +203,7 @@ pub struct Sweep {
     /// Grid or zip.
     pub mode: Mode,
     /// Runner.
-    pub method: Method,
+    pub method: Scheme,
     /// The keys.
     pub keys: Vec<Key>,
     /// Relative bracket width of the onset refinement, when asked for.
@@ -526,13 +515,13 @@ impl Sweep {
     /// lockstep scheme needs, checked at every point.
     fn check_points(&self) -> Result<(), SweepError> {
         let several = self.keys.len() > 1;
-        if !several && self.method != Method::Lockstep {
+        if !several && self.method != Scheme::Lockstep {
             return Ok(());
         }
         for (i, p) in self.points().iter().enumerate() {
             let problems = match self.topology_at(p) {
                 Err(e) => e.messages(),
-                Ok(t) if self.method == Method::Lockstep => lockstep::check(&t)
+                Ok(t) if self.method == Scheme::Lockstep => lockstep::check(&t)
                     .err()
                     .map(|e| e.to_string())
                     .into_iter()
@@ -614,11 +603,8 @@ impl Sweep {
                 return self.unrun(values, Status::Failed, reason);
             }
         };
-        let r = match self.method {
-            Method::Coupled => coupled::simulate(&t, false),
-            // A topology the lockstep cannot run fails in its first step: a failed row.
-            Method::Lockstep => lockstep::simulate(&t, false),
-        };
+        // A topology the lockstep cannot run fails in its first step: a failed row.
+        let r = self.method.simulate(&t, false);
         let metrics = r.record.metrics();
         let status = Status::of(r.stop.as_ref());
         let reason = match (&r.stop, metrics.oscillating) {

@@ -47,8 +47,8 @@ pub enum Hold {
     /// Constant at the value published at `t_k` (zero-order hold).
     Zoh,
     /// Extrapolated linearly from the values published at `t_(k-1)` and `t_k` (the
-    /// default: at h = 0.01 its period error on the bundled chains is ~1e-4, against
-    /// ~1e-3 for the zero-order hold, and its smooth inputs need 6x fewer local steps).
+    /// default: more accurate than the zero-order hold at the same `h`, and its smooth
+    /// inputs need fewer local steps; measured in the README's hold table).
     #[default]
     Linear,
     /// Continuous in value: from where the previous interval's held input ended, linearly

@@ -34,8 +34,8 @@
 //!
 //! Every process's `RssShmem` also creeps up: a page of the run's shared-memory files
 //! counts once the process first touches it, most likely the telemetry ring's deeper
-//! slots, reached only when the coordinator falls behind for a moment (measured: up to
-//! ~150-220 KiB per segment and about the sum of those in the coordinator). That is
+//! slots, reached only when the coordinator falls behind for a moment (BENCHMARKS.md,
+//! "Soak", has the measured sizes). That is
 //! bounded by the run's /dev/shm files, whose number and size must not grow
 //! (`shm_flat`), so the RSS verdict leaves it out:
 //! `unexplained = ΔVmRSS - ΔRssShmem - expected` must stay within
