@@ -252,7 +252,7 @@ fn bench(args: &[&str]) -> String {
 fn bench_subcommands_print_their_tables_and_json() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let table = bench(&["lockstep", "--sizes", "1,2", "--t-end", "1"]);
-    assert!(table.contains("distributed/s"), "{table}");
+    assert!(table.contains("distributed steps/s"), "{table}");
     assert_eq!(
         table.lines().count(),
         3,

@@ -12,7 +12,6 @@
 //! also give the latency of a neighbour update inside the running chain
 //! ([`crate::run::neighbour_latency`]).
 
-use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
@@ -96,68 +95,45 @@ pub fn run(exe: &Path, sizes: &[usize], t_end: f64) -> anyhow::Result<Vec<Point>
     Ok(out)
 }
 
-/// The JSON object of `bench lockstep`.
-#[derive(Debug, Clone, Serialize)]
-pub struct Report {
-    /// `lockstep`.
-    pub bench: &'static str,
-    /// One per chain size.
-    pub points: Vec<Point>,
+/// The JSON object of `bench lockstep`: one point per chain size.
+pub type Report = super::Points<Point>;
+
+/// The measured points as one table.
+pub fn rows(points: &[Point]) -> super::Table {
+    let mut t = super::Table::new(&[
+        "N",
+        "steps",
+        "waits",
+        "distributed steps/s",
+        "in-process steps/s",
+        "bare transport steps/s",
+        "distributed / bare cost",
+        "neighbour update p50 / p99 (us)",
+    ]);
+    for p in points {
+        t.row(vec![
+            p.segments.to_string(),
+            p.steps.to_string(),
+            p.wait_strategy.clone(),
+            format!("{:.0}", p.distributed_steps_per_s),
+            format!("{:.0}", p.in_process_steps_per_s),
+            format!("{:.0}", p.bare_ipc_steps_per_s),
+            format!("{:.2}", p.distributed_over_bare),
+            latency_cell(p),
+        ]);
+    }
+    t
 }
 
 /// The terminal table.
 pub fn table(points: &[Point]) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "{:>4} {:>7} {:>10} {:>14} {:>14} {:>14} {:>8} {:>22}",
-        "N",
-        "steps",
-        "waits",
-        "distributed/s",
-        "in-process/s",
-        "bare ipc/s",
-        "d/bare",
-        "neighbour p50/p99 us"
-    );
-    for p in points {
-        let _ = writeln!(
-            s,
-            "{:>4} {:>7} {:>10} {:>14.0} {:>14.0} {:>14.0} {:>8.2} {:>22}",
-            p.segments,
-            p.steps,
-            p.wait_strategy,
-            p.distributed_steps_per_s,
-            p.in_process_steps_per_s,
-            p.bare_ipc_steps_per_s,
-            p.distributed_over_bare,
-            latency_cell(p)
-        );
-    }
-    s
+    rows(points).text()
 }
 
 /// The Markdown table (BENCHMARKS.md).
 pub fn markdown(points: &[Point]) -> String {
-    let mut s = String::new();
-    let _ = writeln!(s, "### Lockstep steps per second\n");
-    let _ = writeln!(
-        s,
-        "| N | waits | distributed | in-process | bare transport | distributed / bare cost | neighbour update p50 / p99 (us) |"
-    );
-    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- |");
-    for p in points {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {:.0} | {:.0} | {:.0} | {:.2} | {} |",
-            p.segments,
-            p.wait_strategy,
-            p.distributed_steps_per_s,
-            p.in_process_steps_per_s,
-            p.bare_ipc_steps_per_s,
-            p.distributed_over_bare,
-            latency_cell(p)
-        );
-    }
-    s
+    format!(
+        "### Lockstep steps per second\n\n{}",
+        rows(points).markdown()
+    )
 }

@@ -20,6 +20,16 @@ pub mod wave;
 
 use std::time::Instant;
 
+/// The JSON object of a benchmark that measures a list of points (`lockstep`, `scaling`,
+/// `wave`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Points<P> {
+    /// The benchmark's name.
+    pub bench: &'static str,
+    /// The measured points.
+    pub points: Vec<P>,
+}
+
 use serde::Serialize;
 
 /// The machine the figures come from.
@@ -85,4 +95,81 @@ pub fn time_runs<F: FnMut()>(min_runs: usize, min_seconds: f64, mut f: F) -> Vec
         }
     }
     times
+}
+
+/// A table of a benchmark, written once and shown two ways: aligned for the terminal and
+/// as Markdown for BENCHMARKS.md.
+#[derive(Debug, Clone, Default)]
+pub struct Table {
+    header: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    /// A table with these column titles.
+    pub fn new(header: &[&str]) -> Self {
+        Table {
+            header: header.iter().map(|h| h.to_string()).collect(),
+            rows: Vec::new(),
+        }
+    }
+
+    /// Add a row (one cell per column).
+    pub fn row(&mut self, cells: Vec<String>) {
+        debug_assert_eq!(cells.len(), self.header.len());
+        self.rows.push(cells);
+    }
+
+    /// Right-aligned columns separated by two spaces, one line per row after the header.
+    pub fn text(&self) -> String {
+        let widths: Vec<usize> = (0..self.header.len())
+            .map(|c| {
+                std::iter::once(&self.header)
+                    .chain(&self.rows)
+                    .map(|r| r[c].chars().count())
+                    .max()
+                    .unwrap_or(0)
+            })
+            .collect();
+        let line = |cells: &[String]| {
+            let padded: Vec<String> = cells
+                .iter()
+                .zip(&widths)
+                .map(|(c, &w)| format!("{c:>w$}"))
+                .collect();
+            padded.join("  ") + "\n"
+        };
+        std::iter::once(&self.header)
+            .chain(&self.rows)
+            .map(|r| line(r))
+            .collect()
+    }
+
+    /// A Markdown table: header, separator, rows.
+    pub fn markdown(&self) -> String {
+        let line = |cells: &[String]| format!("| {} |\n", cells.join(" | "));
+        let mut s = line(&self.header);
+        s += &line(&vec!["---".to_string(); self.header.len()]);
+        for r in &self.rows {
+            s += &line(r);
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod table_tests {
+    use super::Table;
+
+    #[test]
+    fn one_table_two_renderings() {
+        let mut t = Table::new(&["N", "steps/s"]);
+        t.row(vec!["1".into(), "123456".into()]);
+        t.row(vec!["16".into(), "7".into()]);
+        assert_eq!(t.text(), " N  steps/s\n 1   123456\n16        7\n");
+        assert_eq!(
+            t.markdown(),
+            "| N | steps/s |\n| --- | --- |\n| 1 | 123456 |\n| 16 | 7 |\n"
+        );
+    }
 }

@@ -5,7 +5,6 @@
 //! in phase). Both start from alternating voltages +-2. A segment-period is one upward
 //! switch of one segment.
 
-use std::fmt::Write as _;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -109,61 +108,47 @@ pub fn run(sizes: &[usize], gain: f64, t_end: f64) -> Vec<Point> {
     out
 }
 
-/// The JSON object of `bench scaling`.
-#[derive(Debug, Clone, Serialize)]
-pub struct Report {
-    /// `scaling`.
-    pub bench: &'static str,
-    /// One per family and size.
-    pub points: Vec<Point>,
+/// The JSON object of `bench scaling`: one point per family and size.
+pub type Report = super::Points<Point>;
+
+/// The measured points as one table.
+pub fn rows(points: &[Point]) -> super::Table {
+    let mut t = super::Table::new(&[
+        "N",
+        "family",
+        "wall s",
+        "steps",
+        "segment-periods",
+        "steps per segment-period",
+        "us per step",
+        "us/seg-per",
+        "linear solver",
+    ]);
+    for p in points {
+        t.row(vec![
+            p.segments.to_string(),
+            p.family.to_string(),
+            format!("{:.3}", p.wall_seconds),
+            p.steps.to_string(),
+            p.segment_periods.to_string(),
+            format!("{:.0}", p.steps_per_segment_period),
+            format!("{:.2}", p.us_per_step),
+            format!("{:.1}", p.us_per_segment_period),
+            p.linear_solver.clone(),
+        ]);
+    }
+    t
 }
 
 /// The terminal table.
 pub fn table(points: &[Point]) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "{:>13} {:>5} {:>9} {:>9} {:>8} {:>12} {:>10} {:>9}  linear solver",
-        "family", "N", "wall s", "steps", "seg-per", "us/seg-per", "steps/s-p", "us/step"
-    );
-    for p in points {
-        let _ = writeln!(
-            s,
-            "{:>13} {:>5} {:>9.3} {:>9} {:>8} {:>12.1} {:>10.1} {:>9.2}  {}",
-            p.family,
-            p.segments,
-            p.wall_seconds,
-            p.steps,
-            p.segment_periods,
-            p.us_per_segment_period,
-            p.steps_per_segment_period,
-            p.us_per_step,
-            p.linear_solver
-        );
-    }
-    s
+    rows(points).text()
 }
 
 /// The Markdown table (BENCHMARKS.md).
 pub fn markdown(points: &[Point]) -> String {
-    let mut s = String::new();
-    let _ = writeln!(s, "### Coupled solver scaling: cost per segment-period\n");
-    let _ = writeln!(
-        s,
-        "| N | family | steps | steps per segment-period | us per step | ms per segment-period |"
-    );
-    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- |");
-    for p in points {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {:.0} | {:.2} | {:.2} |",
-            p.segments,
-            p.family,
-            p.steps,
-            p.steps_per_segment_period,
-            p.us_per_step,
-            p.us_per_segment_period / 1e3
-        );
-    }
-    s
+    format!(
+        "### Coupled solver scaling: cost per segment-period\n\n{}",
+        rows(points).markdown()
+    )
 }

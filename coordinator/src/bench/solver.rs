@@ -237,59 +237,52 @@ pub fn chains(sizes: &[usize]) -> Vec<ChainPoint> {
         .collect()
 }
 
+/// The tolerance runs of a report (the main one, then the work-precision sweep) as one
+/// table.
+pub fn rows(r: &Report) -> super::Table {
+    let mut t = super::Table::new(&[
+        "method",
+        "rtol",
+        "atol",
+        "median ms",
+        "steps",
+        "rejected",
+        "RHS evals",
+        "max state error",
+    ]);
+    for p in std::iter::once(&r.main).chain(&r.work_precision) {
+        t.row(vec![
+            p.method.to_string(),
+            format!("{:.0e}", p.rtol),
+            format!("{:.0e}", p.atol),
+            format!("{:.4}", p.median_seconds * 1e3),
+            p.steps.to_string(),
+            p.rejected.to_string(),
+            p.rhs_evals.to_string(),
+            format!("{:.2e}", p.max_state_error),
+        ]);
+    }
+    t
+}
+
 /// The terminal table of a report.
 pub fn table(r: &Report) -> String {
-    let mut s = String::new();
-    let _ = writeln!(s, "{}", r.problem);
-    let _ = writeln!(
-        s,
-        "{:>8} {:>8} {:>8} {:>11} {:>7} {:>6} {:>8} {:>10}",
-        "method", "rtol", "atol", "median ms", "steps", "rej", "rhs", "max err"
-    );
-    for p in std::iter::once(&r.main).chain(&r.work_precision) {
-        let _ = writeln!(
-            s,
-            "{:>8} {:>8.0e} {:>8.0e} {:>11.4} {:>7} {:>6} {:>8} {:>10.2e}",
-            p.method,
-            p.rtol,
-            p.atol,
-            p.median_seconds * 1e3,
-            p.steps,
-            p.rejected,
-            p.rhs_evals,
-            p.max_state_error
-        );
-    }
-    let _ = writeln!(
-        s,
-        "reference: {} rtol {:e} atol {:e}, {} steps",
-        r.reference.method, r.reference.rtol, r.reference.atol, r.reference.steps
-    );
-    s
+    format!(
+        "{}\n{}reference: {} rtol {:e} atol {:e}, {} steps\n",
+        r.problem,
+        rows(r).text(),
+        r.reference.method,
+        r.reference.rtol,
+        r.reference.atol,
+        r.reference.steps
+    )
 }
 
 /// The Markdown tables of a report (BENCHMARKS.md): the tolerances, then the chains.
 pub fn markdown(r: &Report) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "### Solver: the paper case over t in [0, 100]\n");
-    let _ = writeln!(
-        s,
-        "| method | rtol | atol | median ms | steps | RHS evals | max state error |"
-    );
-    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- |");
-    for p in std::iter::once(&r.main).chain(&r.work_precision) {
-        let _ = writeln!(
-            s,
-            "| {} | {:.0e} | {:.0e} | {:.3} | {} | {} | {:.1e} |",
-            p.method,
-            p.rtol,
-            p.atol,
-            p.median_seconds * 1e3,
-            p.steps,
-            p.rhs_evals,
-            p.max_state_error
-        );
-    }
+    s += &rows(r).markdown();
     let _ = writeln!(
         s,
         "\n### Solver: chains (wave coupling), t in [0, 100], default tolerances\n"

@@ -161,14 +161,8 @@ pub fn run(
     Ok(out)
 }
 
-/// The JSON object of `bench wave`.
-#[derive(Debug, Clone, Serialize)]
-pub struct Report {
-    /// `wave`.
-    pub bench: &'static str,
-    /// One per topology and gain factor.
-    pub points: Vec<Point>,
-}
+/// The JSON object of `bench wave`: one point per topology and gain factor.
+pub type Report = super::Points<Point>;
 
 /// The terminal table (one line per point).
 pub fn table(points: &[Point]) -> String {

@@ -6,7 +6,7 @@ use std::ops::Range;
 use segment::model::{Edge, Params, Stimulus};
 use toml::Spanned;
 
-use super::checked::{DimensionalSpec, SolverSpec, TimeSpec, Topology};
+use super::checked::{DimensionalSpec, Draft, SolverSpec, TimeSpec, Topology};
 use super::error::{line_col, Problem, TopologyError};
 use super::raw::{RawDimensional, RawSolver, RawTime, RawTopology, Table};
 use super::rules::{self, Violation};
@@ -304,7 +304,7 @@ impl<'a> Checker<'a> {
             })
             .collect();
 
-        Topology {
+        Topology(Draft {
             name,
             source: source.to_string(),
             segments: count,
@@ -315,6 +315,6 @@ impl<'a> Checker<'a> {
             stimuli,
             solver,
             dimensional,
-        }
+        })
     }
 }

@@ -14,70 +14,60 @@ use super::rules;
 /// Built by [`super::load`] / [`super::parse`] or by [`Draft::check`]; there is no other
 /// way to make or change one, so a `Topology` always satisfies every rule.
 #[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Topology {
-    pub(super) name: String,
-    pub(super) source: String,
-    pub(super) segments: usize,
-    pub(super) time: TimeSpec,
-    pub(super) params: Vec<Params>,
-    pub(super) v0: Vec<f64>,
-    pub(super) edges: Vec<Edge>,
-    pub(super) stimuli: Vec<Stimulus>,
-    pub(super) solver: SolverSpec,
-    pub(super) dimensional: Option<DimensionalSpec>,
-}
+#[serde(transparent)]
+pub struct Topology(pub(super) Draft);
 
 impl Topology {
     /// The `name` key; default: the file stem (or `"topology"` for strings).
     pub fn name(&self) -> &String {
-        &self.name
+        &self.0.name
     }
 
     /// The file path as given (or `"<string>"`), used in error messages.
     pub fn source(&self) -> &String {
-        &self.source
+        &self.0.source
     }
 
     /// Number of segments `N`, `1..=MAX_SEGMENTS`.
     pub fn segments(&self) -> usize {
-        self.segments
+        self.0.segments
     }
 
     /// `[time]`.
     pub fn time(&self) -> &TimeSpec {
-        &self.time
+        &self.0.time
     }
 
     /// The groups of each segment, index `i - 1`: [`Params::PAPER_FIG2`], overridden by
     /// `[params]` or `[dimensional]`, overridden by the segment's `[[segment]]` entry.
     pub fn params(&self) -> &Vec<Params> {
-        &self.params
+        &self.0.params
     }
 
     /// Initial voltage of each segment, index `i - 1`; default 0.
     pub fn v0(&self) -> &Vec<f64> {
-        &self.v0
+        &self.0.v0
     }
 
     /// `[[edge]]`, in file order (1-based segment ids).
     pub fn edges(&self) -> &Vec<Edge> {
-        &self.edges
+        &self.0.edges
     }
 
     /// `[[stimulus]]`, in file order (1-based segment ids); pulses on one segment never
     /// overlap.
     pub fn stimuli(&self) -> &Vec<Stimulus> {
-        &self.stimuli
+        &self.0.stimuli
     }
 
     /// `[solver]`.
     pub fn solver(&self) -> &SolverSpec {
-        &self.solver
+        &self.0.solver
     }
 
     /// The SI values, scales and derived groups; `Some` when the file had `[dimensional]`.
     pub fn dimensional(&self) -> Option<&DimensionalSpec> {
-        self.dimensional.as_ref()
+        self.0.dimensional.as_ref()
     }
 
     /// An editable copy of this topology.
@@ -87,30 +77,7 @@ impl Topology {
 
     /// This topology as an editable [`Draft`].
     pub fn into_draft(self) -> Draft {
-        let Topology {
-            name,
-            source,
-            segments,
-            time,
-            params,
-            v0,
-            edges,
-            stimuli,
-            solver,
-            dimensional,
-        } = self;
-        Draft {
-            name,
-            source,
-            segments,
-            time,
-            params,
-            v0,
-            edges,
-            stimuli,
-            solver,
-            dimensional,
-        }
+        self.0
     }
 
     /// This topology changed by `change`, checked again: `Err(Invalid)` names the item of
@@ -220,30 +187,7 @@ impl Draft {
                     .collect(),
             });
         }
-        let Draft {
-            name,
-            source,
-            segments,
-            time,
-            params,
-            v0,
-            edges,
-            stimuli,
-            solver,
-            dimensional,
-        } = self;
-        Ok(Topology {
-            name,
-            source,
-            segments,
-            time,
-            params,
-            v0,
-            edges,
-            stimuli,
-            solver,
-            dimensional,
-        })
+        Ok(Topology(self))
     }
 }
 

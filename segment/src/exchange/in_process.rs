@@ -89,25 +89,22 @@ impl InProcess {
         &mut self,
         mut sink: impl FnMut(&IntervalReport),
     ) -> Result<(), SegmentLoopError<ExchangeError>> {
-        for (i, seg) in self.segments.iter().enumerate() {
-            let mut port = Port {
-                me: i + 1,
-                sources: &self.sources[i],
-                bounds: &mut self.bounds,
-                inputs: &mut self.inputs,
-                sink: &mut sink,
-            };
-            publish(seg, &mut port).map_err(SegmentLoopError::Port)?;
-        }
-        for i in 0..self.segments.len() {
-            let mut port = Port {
-                me: i + 1,
-                sources: &self.sources[i],
-                bounds: &mut self.bounds,
-                inputs: &mut self.inputs,
-                sink: &mut sink,
-            };
-            advance(&mut self.segments[i], &mut port, &mut self.report)?;
+        // Jacobi: every segment publishes its step-k boundary before any segment advances.
+        for advancing in [false, true] {
+            for (i, seg) in self.segments.iter_mut().enumerate() {
+                let mut port = Port {
+                    me: i + 1,
+                    sources: &self.sources[i],
+                    bounds: &mut self.bounds,
+                    inputs: &mut self.inputs,
+                    sink: &mut sink,
+                };
+                if advancing {
+                    advance(seg, &mut port, &mut self.report)?;
+                } else {
+                    publish(seg, &mut port).map_err(SegmentLoopError::Port)?;
+                }
+            }
         }
         Ok(())
     }

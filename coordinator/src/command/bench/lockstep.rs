@@ -28,7 +28,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     check_t_end(Some(args.t_end))?;
     check_chains("lockstep", &args.sizes, 20000.0, args.t_end)?;
     let exe = exe()?;
-    let r = bench::lockstep::Report {
+    let r = bench::Points {
         bench: "lockstep",
         points: bench::lockstep::run(&exe, &args.sizes, args.t_end).map_err(failed)?,
     };

@@ -32,7 +32,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         ));
     }
     check_chains("scaling", &args.sizes, args.gain, args.t_end)?;
-    let r = bench::scaling::Report {
+    let r = bench::Points {
         bench: "scaling",
         points: bench::scaling::run(&args.sizes, args.gain, args.t_end),
     };

@@ -43,7 +43,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     })?;
     let exe = exe()?;
     let exe = (!args.coupled_only).then_some(exe.as_path());
-    let r = bench::wave::Report {
+    let r = bench::Points {
         bench: "wave",
         points: bench::wave::run(&chains, &args.gains, args.t_end, exe).map_err(failed)?,
     };
