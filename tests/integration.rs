@@ -75,6 +75,7 @@ fn simulate_single_writes_the_interface_outputs() {
     }
     assert_eq!(summary["complete"], true);
     assert_eq!(summary["method"], "coupled");
+    assert!(summary.get("coupling").is_none(), "one solver, no exchange");
     assert_eq!(summary["oscillating"], true);
     assert_eq!(summary["phase_lags"].as_array().unwrap().len(), 0);
     assert_eq!(summary["final"]["x"].as_array().unwrap().len(), 2);
@@ -353,10 +354,14 @@ fn nothing_left(summary: &Value) {
 #[test]
 fn run_and_in_process_lockstep_write_identical_outputs() {
     let tmp = tempfile::tempdir().unwrap();
-    for (name, t_end) in [
-        ("single.toml", 60.0),
-        ("chain4_direct.toml", 60.0),
-        ("chain8_retrograde.toml", 40.0),
+    // Boundary messages per round (docs/model.md section 3): segment i needs the segments
+    // i - 1 and i + 1 for its masses, and for a strain edge from j also the owner of mass
+    // j - 1. With strain edges between all neighbours: segment 1 needs {2}, segment 2
+    // {1, 3}, segment i >= 3 {i - 2, i - 1, i + 1}, segment N {N - 2, N - 1}.
+    for (name, t_end, per_round) in [
+        ("single.toml", 60.0, 0),
+        ("chain4_direct.toml", 60.0, 1 + 2 + 3 + 2),
+        ("chain8_retrograde.toml", 40.0, 1 + 2 + 3 * 5 + 2),
     ] {
         let topo = shortened(tmp.path(), name, t_end);
         let lock = tmp.path().join(format!("{name}.lockstep"));
@@ -379,13 +384,23 @@ fn run_and_in_process_lockstep_write_identical_outputs() {
         let s: Value = serde_json::from_str(&read(&dist.join("summary.json"))).unwrap();
         assert_eq!(s["method"], "distributed");
         nothing_left(&s);
+        let steps = (t_end / 0.01_f64).round() as u64;
+        let l: Value = serde_json::from_str(&read(&lock.join("summary.json"))).unwrap();
+        let c = &s["coupling"];
+        assert_eq!(c, &l["coupling"], "run and lockstep exchange alike");
+        assert_eq!(
+            (&c["scheme"], &c["hold"]),
+            (&"jacobi".into(), &"linear".into())
+        );
+        assert_eq!(c["rounds"].as_u64(), Some(steps), "{c}");
+        assert_eq!(c["messages"].as_u64(), Some(steps * per_round), "{c}");
+        assert_eq!(c["bytes"].as_u64(), Some(64 * steps * per_round), "{c}");
         // Every segment of a chain has neighbours: one latency per segment and step.
         let n = s["segments"].as_u64().unwrap();
         let lat = &s["distributed"]["neighbour_latency"];
         if n == 1 {
             assert!(lat.is_null(), "{lat}");
         } else {
-            let steps = (t_end / 0.01_f64).round() as u64;
             assert_eq!(lat["samples"].as_u64(), Some(n * steps), "{lat}");
             assert_eq!(lat["dropped"], 0, "{lat}");
             let (p50, p99) = (

@@ -214,6 +214,14 @@ impl Assembler {
             .unwrap_or(0)
     }
 
+    /// The intervals each segment has reported (failed ones included), index `i - 1`.
+    pub fn reported_steps(&self) -> Vec<u64> {
+        self.last
+            .iter()
+            .map(|r| r.map_or(0, |r| r.step + 1))
+            .collect()
+    }
+
     /// Sum of the segments' solver counters.
     pub fn stats(&self) -> Stats {
         let mut s = Stats::default();

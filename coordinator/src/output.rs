@@ -117,6 +117,9 @@ pub struct Summary {
     pub complete: bool,
     /// Why it did not, when it did not.
     pub failure: Option<String>,
+    /// How the segments exchanged their boundaries (lockstep and distributed runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coupling: Option<crate::run::Coupling>,
     /// Run id, wait strategy, processes and leftovers of a distributed run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub distributed: Option<crate::run::distributed::DistributedInfo>,
@@ -157,6 +160,7 @@ impl Summary {
             },
             complete: run.complete(),
             failure: run.stop.as_ref().map(ToString::to_string),
+            coupling: run.coupling.clone(),
             distributed: None,
         }
     }

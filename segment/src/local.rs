@@ -57,6 +57,17 @@ pub enum Hold {
     Continuous,
 }
 
+impl Hold {
+    /// The name used in topology files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Hold::Zoh => "zoh",
+            Hold::Linear => "linear",
+            Hold::Continuous => "continuous",
+        }
+    }
+}
+
 /// What one segment needs to know to run: its own part of the topology.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SegmentSpec {

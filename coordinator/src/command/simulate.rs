@@ -152,6 +152,19 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
         st.jacobian_evals,
         run.wall_seconds * 1e3
     );
+    if let Some(c) = &s.coupling {
+        let _ = writeln!(
+            o,
+            "  coupling: {} with {} hold, h {}: {} rounds per segment, {} messages of {} bytes ({:.1} MB)",
+            c.scheme,
+            c.hold.name(),
+            c.h,
+            c.rounds,
+            c.messages,
+            c.message_bytes,
+            c.bytes as f64 / 1e6
+        );
+    }
     if !run.complete() {
         let _ = writeln!(
             o,

@@ -167,6 +167,7 @@ fn simulate_with<L: LinearSolver>(
         stats: solver.stats(),
         wall_seconds: start.elapsed().as_secs_f64(),
         stop,
+        coupling: None,
     }
 }
 

@@ -11,7 +11,7 @@ use segment::exchange::in_process::InProcess;
 use segment::exchange::SegmentLoopError;
 use segment::local::{SegmentSpec, MAX_SAMPLES};
 
-use super::{Reached, RunResult, Runner, Stop};
+use super::{Coupling, Reached, RunResult, Runner, Stop};
 use crate::assemble::Assembler;
 use crate::interrupt;
 use crate::topology::Topology;
@@ -119,15 +119,31 @@ pub fn finish(
     stop: Option<Stop>,
     wall_seconds: f64,
 ) -> RunResult {
-    let spec = &specs(topo)[0];
+    let specs = specs(topo);
     let done = asm.completed_steps();
-    let t = spec.time_of(done);
+    let t = specs[0].time_of(done);
     let y0 = segment::model::Layout {
         segments: topo.segments(),
     }
     .initial_state(topo.v0());
     let state = asm.state(&y0);
     let stats = asm.stats();
+    let reported = asm.reported_steps();
+    let message_bytes = std::mem::size_of::<segment::local::Boundary>() as u64;
+    let messages: u64 = specs
+        .iter()
+        .zip(&reported)
+        .map(|(s, &k)| k * s.sources().len() as u64)
+        .sum();
+    let coupling = Coupling {
+        scheme: "jacobi",
+        hold: topo.time().hold,
+        h: topo.time().h,
+        rounds: reported.iter().copied().max().unwrap_or(0),
+        messages,
+        bytes: messages * message_bytes,
+        message_bytes,
+    };
     RunResult {
         runner,
         linear_solver: "per segment: fixed-size LU (4 x 4; 6 x 6 for segment 1)".into(),
@@ -137,5 +153,6 @@ pub fn finish(
         stats,
         wall_seconds,
         stop,
+        coupling: Some(coupling),
     }
 }

@@ -226,6 +226,29 @@ impl Stop {
     }
 }
 
+/// How the segments of a co-simulation exchanged their boundaries (summary.json
+/// `coupling`; `None` for the coupled solver).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Coupling {
+    /// `jacobi`: every segment integrates interval `k` with its sources' step-`k`
+    /// boundaries, held as `hold` says.
+    pub scheme: &'static str,
+    /// How the neighbours' values are held between communication points.
+    pub hold: segment::local::Hold,
+    /// The communication step.
+    pub h: f64,
+    /// Exchanges per segment (intervals integrated with received inputs), the maximum
+    /// over segments.
+    pub rounds: u64,
+    /// Boundary messages delivered between segments: one per source per receiver per
+    /// round.
+    pub messages: u64,
+    /// Their payload, bytes.
+    pub bytes: u64,
+    /// Payload of one message, bytes.
+    pub message_bytes: u64,
+}
+
 /// What a runner hands back, complete or not.
 #[derive(Clone, Debug)]
 pub struct RunResult {
@@ -245,6 +268,8 @@ pub struct RunResult {
     pub wall_seconds: f64,
     /// Why the run stopped before `t_end`; `None` when it completed.
     pub stop: Option<Stop>,
+    /// How the segments exchanged their boundaries (co-simulation runners only).
+    pub coupling: Option<Coupling>,
 }
 
 impl RunResult {
