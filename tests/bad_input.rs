@@ -464,7 +464,7 @@ const BENCH_FLAGS: [(&str, &[&str]); 7] = [
             "--coupled-only",
         ],
     ),
-    ("latency", &["--json", "--round-trips"]),
+    ("latency", &["--json", "--round-trips", "--payloads"]),
     ("soak", &["--json", "--steps", "--sample-ms"]),
     ("all", &["--json", "--out", "--smoke", "--topologies"]),
 ];

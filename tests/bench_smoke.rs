@@ -20,7 +20,15 @@ const TRANSPORTS: [&str; 4] = [
 fn bench_latency_json_has_every_transport_and_key() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let out = Command::new(env!("CARGO_BIN_EXE_crawler"))
-        .args(["bench", "latency", "--json", "--round-trips", "200"])
+        .args([
+            "bench",
+            "latency",
+            "--json",
+            "--round-trips",
+            "200",
+            "--payloads",
+            "64,5000,65536",
+        ])
         .output()
         .expect("crawler runs");
     assert!(
@@ -49,13 +57,52 @@ fn bench_latency_json_has_every_transport_and_key() {
             "{t}: p50 {p50} p99 {p99} p99.9 {p999} max {max}"
         );
     }
+    // The payload sweep: every size with the three transports, in order.
+    let sweep = v["payloads"].as_array().expect("payloads");
+    let got: Vec<(u64, &str)> = sweep
+        .iter()
+        .map(|p| {
+            (
+                p["bytes"].as_u64().unwrap(),
+                p["transport"].as_str().unwrap(),
+            )
+        })
+        .collect();
+    let mut want = Vec::new();
+    for bytes in [64, 5000, 65536] {
+        for t in ["iceoryx2_loan", "unix_datagram", "tcp_loopback"] {
+            want.push((bytes, t));
+        }
+    }
+    assert_eq!(got, want);
+    for p in sweep {
+        assert_eq!(p["round_trips"], 200, "{p}");
+        let (p50, p99) = (p["p50_us"].as_f64().unwrap(), p["p99_us"].as_f64().unwrap());
+        assert!(0.0 < p50 && p50 <= p99, "{p}");
+    }
+}
+
+#[test]
+fn bench_latency_refuses_messages_beyond_64_kib() {
+    let out = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(["bench", "latency", "--payloads", "64,65537"])
+        .output()
+        .expect("crawler runs");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--payloads: a message has 1 to 65536 bytes, found 65537"),
+        "{err}"
+    );
 }
 
 #[test]
 fn latency_run_checks_and_counts() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let r = coordinator::bench::latency::run(Path::new(env!("CARGO_BIN_EXE_crawler")), 200, 20)
-        .expect("latency benchmark runs");
+    let r =
+        coordinator::bench::latency::run(Path::new(env!("CARGO_BIN_EXE_crawler")), 200, 20, &[])
+            .expect("latency benchmark runs");
+    assert!(r.payloads.is_empty());
     assert_eq!(r.transports.len(), TRANSPORTS.len());
     for t in TRANSPORTS {
         let s = &r.transports[t];

@@ -55,9 +55,9 @@ pub fn run(exe: &Path, chains: &[Topology], smoke: bool) -> anyhow::Result<AllRe
         wave::run(chains, &[0.8, 1.0, 1.2], None, Some(exe))?
     };
     let latency = if smoke {
-        latency::run(exe, 200, 20)?
+        latency::run(exe, 200, 20, &latency::PAYLOADS)?
     } else {
-        latency::run(exe, 20000, 2000)?
+        latency::run(exe, 20000, 2000, &latency::PAYLOADS)?
     };
     Ok(AllReport {
         bench: "all",

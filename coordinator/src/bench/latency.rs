@@ -59,9 +59,27 @@ pub struct Report {
     pub payload_bytes: usize,
     /// Where it ran.
     pub machine: Machine,
-    /// Per transport name.
+    /// Per transport name, the 64-byte segment message.
     pub transports: BTreeMap<&'static str, Stats>,
+    /// The payload sweep: per message size and transport (shared-memory loans, Unix
+    /// datagrams, TCP), in measurement order.
+    pub payloads: Vec<PayloadStats>,
 }
+
+/// One transport at one message size.
+#[derive(Debug, Clone, Serialize)]
+pub struct PayloadStats {
+    /// Message size, bytes.
+    pub bytes: usize,
+    /// The transport's name.
+    pub transport: &'static str,
+    /// Its round trips.
+    #[serde(flatten)]
+    pub stats: Stats,
+}
+
+/// The message sizes of the payload sweep by default: 64 B to 64 KiB.
+pub const PAYLOADS: [usize; 4] = [64, 1024, 16 * 1024, 64 * 1024];
 
 /// Arguments of the hidden `crawler latency-peer` (the echo side).
 #[derive(Debug, Clone, clap::Args)]
@@ -78,6 +96,9 @@ pub struct PeerArgs {
     /// Warm-up round trips.
     #[arg(long)]
     pub warmup: usize,
+    /// Message size in bytes.
+    #[arg(long, default_value_t = PAYLOAD_BYTES)]
+    pub payload: usize,
     /// Socket directory (unix_datagram) or host:port (tcp_loopback).
     #[arg(long)]
     pub addr: Option<String>,
@@ -170,7 +191,12 @@ pub fn machine() -> Machine {
 
 /// Measure all four transports, `round_trips` measured round trips each after `warmup`
 /// warm-up ones, each against a fresh `exe latency-peer` child.
-pub fn run(exe: &Path, round_trips: usize, warmup: usize) -> anyhow::Result<Report> {
+pub fn run(
+    exe: &Path,
+    round_trips: usize,
+    warmup: usize,
+    payloads: &[usize],
+) -> anyhow::Result<Report> {
     ensure!(round_trips > 0, "round_trips must be positive");
     let mut transports = BTreeMap::new();
     for t in Transport::ALL {
@@ -178,12 +204,54 @@ pub fn run(exe: &Path, round_trips: usize, warmup: usize) -> anyhow::Result<Repo
         latency::measure(exe, t, round_trips, warmup, &mut |us| samples.push(us))?;
         transports.insert(t.name(), stats(&samples, warmup));
     }
+    let mut sweep = Vec::new();
+    for &bytes in payloads {
+        for t in Transport::PAYLOAD {
+            let mut samples = RoundTrips::with_capacity(round_trips);
+            latency::measure_payload(exe, t, bytes, round_trips, warmup, &mut |us| {
+                samples.push(us)
+            })?;
+            sweep.push(PayloadStats {
+                bytes,
+                transport: t.name(),
+                stats: stats(&samples, warmup),
+            });
+        }
+    }
     Ok(Report {
         bench: "latency",
         payload_bytes: PAYLOAD_BYTES,
         machine: machine(),
         transports,
+        payloads: sweep,
     })
+}
+
+/// The payload sweep as one table: p50 and p99 of every transport per message size.
+pub fn payload_rows(r: &Report) -> super::Table {
+    let mut header = vec!["bytes".to_string()];
+    for t in Transport::PAYLOAD {
+        header.push(format!("{} p50 / p99 us", t.name()));
+    }
+    let titles: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut table = super::Table::new(&titles);
+    let mut sizes: Vec<usize> = r.payloads.iter().map(|p| p.bytes).collect();
+    sizes.dedup();
+    for bytes in sizes {
+        let mut row = vec![bytes.to_string()];
+        for t in Transport::PAYLOAD {
+            row.push(
+                r.payloads
+                    .iter()
+                    .find(|p| p.bytes == bytes && p.transport == t.name())
+                    .map_or("-".into(), |p| {
+                        format!("{:.2} / {:.2}", p.stats.p50_us, p.stats.p99_us)
+                    }),
+            );
+        }
+        table.row(row);
+    }
+    table
 }
 
 /// The terminal table of a report.
@@ -216,6 +284,10 @@ pub fn table(r: &Report) -> String {
             st.round_trips
         );
     }
+    if !r.payloads.is_empty() {
+        s += "round trips by message size (shared memory: loaned samples, receivers spin):\n";
+        s += &payload_rows(r).text();
+    }
     s
 }
 
@@ -238,6 +310,13 @@ pub fn markdown(r: &Report) -> String {
             t.p50_us, t.p99_us, t.p999_us, t.max_us, t.round_trips
         );
     }
+    if !r.payloads.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n### Round-trip latency by message size, two processes\n\n(shared memory: each message written into a loaned sample and checked in place by the receiver, receivers spin; Unix datagram and TCP: blocking, every byte copied and checked)\n"
+        );
+        s += &payload_rows(r).markdown();
+    }
     s
 }
 
@@ -249,6 +328,7 @@ pub fn peer(a: PeerArgs) -> anyhow::Result<()> {
         round_trips: a.round_trips,
         warmup: a.warmup,
         addr: a.addr,
+        payload: a.payload,
     })
 }
 

@@ -51,6 +51,10 @@ pub enum Transport {
     Iceoryx2Spin,
     /// iceoryx2 publish-subscribe with event-service wake-ups.
     Iceoryx2Blocking,
+    /// iceoryx2 publish-subscribe of byte slices of any size: the sender writes into a
+    /// loaned shared-memory sample, the receiver checks the sample in place; receivers
+    /// busy-poll. Only in the payload sweep.
+    Iceoryx2Loan,
     /// Unix datagram sockets.
     UnixDatagram,
     /// TCP on 127.0.0.1 with TCP_NODELAY.
@@ -59,6 +63,14 @@ pub enum Transport {
 
 impl Transport {
     /// All transports, in measurement order.
+    /// The transports of the payload sweep, in measurement order.
+    pub const PAYLOAD: [Transport; 3] = [
+        Transport::Iceoryx2Loan,
+        Transport::UnixDatagram,
+        Transport::TcpLoopback,
+    ];
+
+    /// The transports of the 64-byte segment message, in measurement order.
     pub const ALL: [Transport; 4] = [
         Transport::Iceoryx2Spin,
         Transport::Iceoryx2Blocking,
@@ -71,6 +83,7 @@ impl Transport {
         match self {
             Transport::Iceoryx2Spin => "iceoryx2_spin",
             Transport::Iceoryx2Blocking => "iceoryx2_blocking",
+            Transport::Iceoryx2Loan => "iceoryx2_loan",
             Transport::UnixDatagram => "unix_datagram",
             Transport::TcpLoopback => "tcp_loopback",
         }
@@ -84,9 +97,14 @@ impl std::str::FromStr for Transport {
     fn from_str(s: &str) -> Result<Self, String> {
         Transport::ALL
             .into_iter()
+            .chain([Transport::Iceoryx2Loan])
             .find(|t| t.name() == s)
             .ok_or_else(|| {
-                let names: Vec<&str> = Transport::ALL.iter().map(|t| t.name()).collect();
+                let names: Vec<&str> = Transport::ALL
+                    .iter()
+                    .chain(&[Transport::Iceoryx2Loan])
+                    .map(|t| t.name())
+                    .collect();
                 format!("unknown transport {s:?} (one of {})", names.join(", "))
             })
     }
@@ -127,6 +145,7 @@ fn encode(m: &Boundary) -> [u8; PAYLOAD_BYTES] {
     out
 }
 
+#[cfg(test)]
 fn decode(b: &[u8; PAYLOAD_BYTES]) -> Boundary {
     let w = |i: usize| u64::from_ne_bytes(b[8 * i..8 * i + 8].try_into().expect("8 bytes"));
     Boundary {
@@ -152,26 +171,58 @@ fn check(side: &str, k: u64, got: &Boundary) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One transport's ping-pong: `send(k)` then `recv(k)` (which waits for and checks the
-/// echo), timed per round trip.
+/// Byte `j` of message `k` when it is longer than the segment message: the 64 bytes of
+/// [`message`]`(k)`, then bytes that are a function of `(k, j)`.
+fn fill(k: u64, out: &mut [u8]) {
+    let head = encode(&message(k));
+    let n = head.len().min(out.len());
+    out[..n].copy_from_slice(&head[..n]);
+    for (j, b) in out.iter_mut().enumerate().skip(n) {
+        *b = pattern(k, j);
+    }
+}
+
+fn pattern(k: u64, j: usize) -> u8 {
+    (k.wrapping_mul(31) ^ (j as u64).wrapping_mul(7) ^ (j as u64 >> 8)) as u8
+}
+
+/// Error unless `got` is exactly message `k` of its length.
+fn verify(side: &str, k: u64, got: &[u8], len: usize) -> anyhow::Result<()> {
+    ensure!(
+        got.len() == len,
+        "{side}: message {k} has {} bytes, not {len}",
+        got.len()
+    );
+    let head = encode(&message(k));
+    let n = head.len().min(len);
+    let bad = (0..len).find(|&j| got[j] != if j < n { head[j] } else { pattern(k, j) });
+    ensure!(
+        bad.is_none(),
+        "{side}: message {k} differs at byte {}",
+        bad.unwrap_or(0)
+    );
+    Ok(())
+}
+
+/// One transport's ping-pong of messages of `len` bytes: `send(k)` then `recv(k)` (which
+/// waits for message `k` and checks every byte of it).
 trait PingPong {
-    fn send(&mut self, m: &Boundary) -> anyhow::Result<()>;
-    fn recv(&mut self, k: u64) -> anyhow::Result<Boundary>;
+    fn send(&mut self, k: u64, len: usize) -> anyhow::Result<()>;
+    fn recv(&mut self, k: u64, len: usize, side: &str) -> anyhow::Result<()>;
 }
 
 fn ping_pong(
     p: &mut dyn PingPong,
+    len: usize,
     round_trips: usize,
     warmup: usize,
     samples: &mut dyn FnMut(f64),
 ) -> anyhow::Result<()> {
     for k in 0..(warmup + round_trips) as u64 {
-        let m = message(k);
         let t0 = Instant::now();
-        p.send(&m)?;
-        let echo = p.recv(k)?;
+        p.send(k, len)?;
+        p.recv(k, len, "measuring side")?;
         let dt = t0.elapsed();
-        check("measuring side", k, &echo)?;
         if k as usize >= warmup {
             samples(dt.as_secs_f64() * 1e6);
         }
@@ -179,16 +230,16 @@ fn ping_pong(
     Ok(())
 }
 
-fn echo(p: &mut dyn PingPong, total: usize) -> anyhow::Result<()> {
+fn echo(p: &mut dyn PingPong, len: usize, total: usize) -> anyhow::Result<()> {
     for k in 0..total as u64 {
-        let m = p.recv(k)?;
-        check("echo side", k, &m)?;
-        p.send(&m)?;
+        p.recv(k, len, "echo side")?;
+        p.send(k, len)?;
     }
     Ok(())
 }
 
-/// iceoryx2: the project's outbox to the other side and its peers (one source).
+/// iceoryx2: the project's outbox to the other side and its peers (one source); the
+/// segment message only.
 struct Iox {
     outbox: Outbox<ipc::Service, Boundary>,
     peers: Peers<ipc::Service, Boundary>,
@@ -214,45 +265,131 @@ impl Iox {
 }
 
 impl PingPong for Iox {
-    fn send(&mut self, m: &Boundary) -> anyhow::Result<()> {
-        Ok(self.outbox.publish(m)?)
+    fn send(&mut self, k: u64, len: usize) -> anyhow::Result<()> {
+        ensure!(
+            len == PAYLOAD_BYTES,
+            "the segment message has {PAYLOAD_BYTES} bytes"
+        );
+        Ok(self.outbox.publish(&message(k))?)
     }
 
-    fn recv(&mut self, k: u64) -> anyhow::Result<Boundary> {
+    fn recv(&mut self, k: u64, _len: usize, side: &str) -> anyhow::Result<()> {
         let got = self.peers.recv_step(k, WAIT, self.strategy)?;
         ensure!(
             got.len() == 1,
             "expected one message of step {k}, got {}",
             got.len()
         );
-        Ok(got[0])
+        check(side, k, &got[0])
+    }
+}
+
+type Bytes = [u8];
+
+/// iceoryx2 byte slices: a publisher that writes each message into a loaned sample and a
+/// subscriber that checks each sample in place.
+struct IoxSlice {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Bytes, ()>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, Bytes, ()>,
+    // Dropped last: the ports above belong to it.
+    _node: iceoryx2::prelude::Node<ipc::Service>,
+}
+
+impl IoxSlice {
+    fn connect(run: &RunId, me: u32, other: u32, len: usize) -> anyhow::Result<Self> {
+        use iceoryx2::prelude::PortFactory as _;
+        let node = housekeeping::node::<ipc::Service>(run, &format!("latency-{me}"))?;
+        let open = |owner: u32| {
+            node.service_builder(&super::names::service(run, Kind::Boundary, owner))
+                .publish_subscribe::<Bytes>()
+                .max_publishers(1)
+                .max_subscribers(1)
+                .subscriber_max_buffer_size(2)
+                .history_size(0)
+                .open_or_create()
+        };
+        let mine = open(me)?;
+        let theirs = open(other)?;
+        let publisher = mine
+            .publisher_builder()
+            .initial_max_slice_len(len)
+            .create()?;
+        let subscriber = theirs.subscriber_builder().create()?;
+        let start = Instant::now();
+        while mine.dynamic_config().number_of_subscribers() < 1
+            || theirs.dynamic_config().number_of_publishers() < 1
+        {
+            ensure!(
+                start.elapsed() < CONNECT,
+                "the peer did not connect within {CONNECT:?}"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        // Connect the subscriber to the publisher now there (see `Inbox::connect`).
+        subscriber.has_samples()?;
+        Ok(Self {
+            publisher,
+            subscriber,
+            _node: node,
+        })
+    }
+}
+
+impl PingPong for IoxSlice {
+    fn send(&mut self, k: u64, len: usize) -> anyhow::Result<()> {
+        let mut sample = self.publisher.loan_slice_uninit(len)?;
+        let head = encode(&message(k));
+        let n = head.len().min(len);
+        for (j, b) in sample.payload_mut().iter_mut().enumerate() {
+            b.write(if j < n { head[j] } else { pattern(k, j) });
+        }
+        // SAFETY: every byte of the payload was written just above.
+        let sample = unsafe { sample.assume_init() };
+        sample.send()?;
+        Ok(())
+    }
+
+    fn recv(&mut self, k: u64, len: usize, side: &str) -> anyhow::Result<()> {
+        let start = Instant::now();
+        loop {
+            if let Some(sample) = self.subscriber.receive()? {
+                return verify(side, k, sample.payload(), len);
+            }
+            ensure!(
+                start.elapsed() < WAIT,
+                "{side}: message {k} did not arrive within {WAIT:?}"
+            );
+            std::hint::spin_loop();
+        }
     }
 }
 
 struct Datagram {
     socket: UnixDatagram,
     to: PathBuf,
+    buf: Vec<u8>,
 }
 
 impl PingPong for Datagram {
-    fn send(&mut self, m: &Boundary) -> anyhow::Result<()> {
-        let n = self.socket.send_to(&encode(m), &self.to)?;
-        ensure!(n == PAYLOAD_BYTES, "sent {n} of {PAYLOAD_BYTES} bytes");
+    fn send(&mut self, k: u64, len: usize) -> anyhow::Result<()> {
+        self.buf.resize(len + 1, 0);
+        fill(k, &mut self.buf[..len]);
+        let n = self.socket.send_to(&self.buf[..len], &self.to)?;
+        ensure!(n == len, "sent {n} of {len} bytes");
         Ok(())
     }
 
-    fn recv(&mut self, k: u64) -> anyhow::Result<Boundary> {
-        let mut buf = [0u8; PAYLOAD_BYTES + 1];
+    fn recv(&mut self, k: u64, len: usize, side: &str) -> anyhow::Result<()> {
+        self.buf.resize(len + 1, 0);
         let n = self
             .socket
-            .recv(&mut buf)
+            .recv(&mut self.buf)
             .with_context(|| format!("waiting for datagram {k}"))?;
-        ensure!(n == PAYLOAD_BYTES, "datagram {k} has {n} bytes");
-        Ok(decode(buf[..PAYLOAD_BYTES].try_into().expect("64 bytes")))
+        verify(side, k, &self.buf[..n], len)
     }
 }
 
-struct Tcp(TcpStream);
+struct Tcp(TcpStream, Vec<u8>);
 
 impl Tcp {
     fn new(stream: TcpStream) -> anyhow::Result<Self> {
@@ -260,21 +397,23 @@ impl Tcp {
         stream.set_nodelay(true)?;
         stream.set_read_timeout(Some(WAIT))?;
         stream.set_write_timeout(Some(WAIT))?;
-        Ok(Self(stream))
+        Ok(Self(stream, Vec::new()))
     }
 }
 
 impl PingPong for Tcp {
-    fn send(&mut self, m: &Boundary) -> anyhow::Result<()> {
-        Ok(self.0.write_all(&encode(m))?)
+    fn send(&mut self, k: u64, len: usize) -> anyhow::Result<()> {
+        self.1.resize(len, 0);
+        fill(k, &mut self.1);
+        Ok(self.0.write_all(&self.1)?)
     }
 
-    fn recv(&mut self, k: u64) -> anyhow::Result<Boundary> {
-        let mut buf = [0u8; PAYLOAD_BYTES];
+    fn recv(&mut self, k: u64, len: usize, side: &str) -> anyhow::Result<()> {
+        self.1.resize(len, 0);
         self.0
-            .read_exact(&mut buf)
+            .read_exact(&mut self.1)
             .with_context(|| format!("waiting for TCP message {k}"))?;
-        Ok(decode(&buf))
+        verify(side, k, &self.1, len)
     }
 }
 
@@ -291,6 +430,8 @@ pub struct Peer {
     pub warmup: usize,
     /// Socket directory (unix_datagram) or host:port (tcp_loopback).
     pub addr: Option<String>,
+    /// Message size in bytes ([`PAYLOAD_BYTES`] for the segment message).
+    pub payload: usize,
 }
 
 /// The echo side, `crawler latency-peer`: connect, echo `warmup + round_trips` checked
@@ -312,7 +453,12 @@ pub fn peer(a: Peer) -> anyhow::Result<()> {
                 WaitStrategy::Blocking
             };
             let mut p = Iox::connect(&run, PEER, ME, strategy)?;
-            echo(&mut p, total)
+            echo(&mut p, a.payload, total)
+        }
+        Transport::Iceoryx2Loan => {
+            let run = RunId::new(&a.run)?;
+            let mut p = IoxSlice::connect(&run, PEER, ME, a.payload)?;
+            echo(&mut p, a.payload, total)
         }
         Transport::UnixDatagram => {
             let dir = PathBuf::from(addr()?);
@@ -321,15 +467,16 @@ pub fn peer(a: Peer) -> anyhow::Result<()> {
             let mut p = Datagram {
                 socket,
                 to: dir.join("main.sock"),
+                buf: Vec::new(),
             };
             // Hello: tells the measuring side this socket is bound.
             p.socket.send_to(&[0], &p.to)?;
-            echo(&mut p, total)
+            echo(&mut p, a.payload, total)
         }
         Transport::TcpLoopback => {
             let stream = TcpStream::connect_timeout(&addr()?.parse()?, WAIT)?;
             let mut p = Tcp::new(stream)?;
-            echo(&mut p, total)
+            echo(&mut p, a.payload, total)
         }
     }
 }
@@ -393,6 +540,7 @@ fn spawn(
     run: &RunId,
     round_trips: usize,
     warmup: usize,
+    payload: usize,
     addr: Option<&str>,
 ) -> anyhow::Result<ChildGuard> {
     let mut cmd = Command::new(exe);
@@ -404,7 +552,8 @@ fn spawn(
         run.as_str(),
     ])
     .args(["--round-trips", &round_trips.to_string()])
-    .args(["--warmup", &warmup.to_string()]);
+    .args(["--warmup", &warmup.to_string()])
+    .args(["--payload", &payload.to_string()]);
     if let Some(addr) = addr {
         cmd.args(["--addr", addr]);
     }
@@ -417,8 +566,9 @@ fn spawn(
     Ok(ChildGuard(Some(child)))
 }
 
-/// Measure one transport against a fresh `exe latency-peer` child: every measured round
-/// trip (warm-up ones excluded), in microseconds, goes to `samples`.
+/// Measure one transport with the 64-byte segment message against a fresh
+/// `exe latency-peer` child: every measured round trip (warm-up ones excluded), in
+/// microseconds, goes to `samples`.
 pub fn measure(
     exe: &Path,
     t: Transport,
@@ -426,6 +576,28 @@ pub fn measure(
     warmup: usize,
     samples: &mut dyn FnMut(f64),
 ) -> anyhow::Result<()> {
+    measure_payload(exe, t, PAYLOAD_BYTES, round_trips, warmup, samples)
+}
+
+/// The largest message of the payload sweep: 64 KiB (a Unix datagram's default limit is
+/// a little above).
+pub const MAX_PAYLOAD: usize = 64 * 1024;
+
+/// Measure one transport with messages of `payload` bytes (the shared-memory transports
+/// of the segment message take exactly [`PAYLOAD_BYTES`]; [`Transport::Iceoryx2Loan`],
+/// Unix datagrams and TCP take 1 to [`MAX_PAYLOAD`]).
+pub fn measure_payload(
+    exe: &Path,
+    t: Transport,
+    payload: usize,
+    round_trips: usize,
+    warmup: usize,
+    samples: &mut dyn FnMut(f64),
+) -> anyhow::Result<()> {
+    ensure!(
+        (1..=MAX_PAYLOAD).contains(&payload),
+        "a message has 1 to {MAX_PAYLOAD} bytes, not {payload}"
+    );
     let run = RunId::unique();
     let result = match t {
         Transport::Iceoryx2Spin | Transport::Iceoryx2Blocking => {
@@ -434,9 +606,19 @@ pub fn measure(
             } else {
                 WaitStrategy::Blocking
             };
-            let child = spawn(exe, t, &run, round_trips, warmup, None)?;
+            let child = spawn(exe, t, &run, round_trips, warmup, payload, None)?;
             let r = Iox::connect(&run, ME, PEER, strategy)
-                .and_then(|mut p| ping_pong(&mut p, round_trips, warmup, samples));
+                .and_then(|mut p| ping_pong(&mut p, payload, round_trips, warmup, samples));
+            let r = finish(child, r);
+            let c = housekeeping::cleanup::<ipc::Service>(&run);
+            r?;
+            c.context("iceoryx2 cleanup")?;
+            Ok(())
+        }
+        Transport::Iceoryx2Loan => {
+            let child = spawn(exe, t, &run, round_trips, warmup, payload, None)?;
+            let r = IoxSlice::connect(&run, ME, PEER, payload)
+                .and_then(|mut p| ping_pong(&mut p, payload, round_trips, warmup, samples));
             let r = finish(child, r);
             let c = housekeeping::cleanup::<ipc::Service>(&run);
             r?;
@@ -450,7 +632,7 @@ pub fn measure(
                 let socket = UnixDatagram::bind(dir.join("main.sock"))?;
                 socket.set_read_timeout(Some(WAIT))?;
                 let dir_str = dir.to_str().context("temp dir is not UTF-8")?;
-                let child = spawn(exe, t, &run, round_trips, warmup, Some(dir_str))?;
+                let child = spawn(exe, t, &run, round_trips, warmup, payload, Some(dir_str))?;
                 let r = (|| {
                     let mut hello = [0u8; 8];
                     let n = socket
@@ -460,8 +642,9 @@ pub fn measure(
                     let mut p = Datagram {
                         socket,
                         to: dir.join("peer.sock"),
+                        buf: Vec::new(),
                     };
-                    ping_pong(&mut p, round_trips, warmup, samples)
+                    ping_pong(&mut p, payload, round_trips, warmup, samples)
                 })();
                 finish(child, r)
             })();
@@ -471,7 +654,7 @@ pub fn measure(
         Transport::TcpLoopback => {
             let listener = TcpListener::bind("127.0.0.1:0")?;
             let addr = listener.local_addr()?.to_string();
-            let child = spawn(exe, t, &run, round_trips, warmup, Some(&addr))?;
+            let child = spawn(exe, t, &run, round_trips, warmup, payload, Some(&addr))?;
             let r = (|| {
                 listener.set_nonblocking(true)?;
                 let start = Instant::now();
@@ -489,7 +672,7 @@ pub fn measure(
                     }
                 };
                 let mut p = Tcp::new(stream)?;
-                ping_pong(&mut p, round_trips, warmup, samples)
+                ping_pong(&mut p, payload, round_trips, warmup, samples)
             })();
             finish(child, r)
         }
