@@ -931,5 +931,15 @@ mod tests {
         spec.t_end = 1.005;
         assert_eq!(spec.steps(), 101);
         assert_eq!(spec.time_of(101), 1.005);
+
+        // The method is a named enum in the config a segment process reads: an unknown
+        // one is refused, not run as some default.
+        spec.method = Method::Rodas5p;
+        let json = serde_json::to_string(&spec).unwrap();
+        assert!(json.contains("\"method\":\"rodas5p\""), "{json}");
+        assert_eq!(serde_json::from_str::<SegmentSpec>(&json).unwrap(), spec);
+        let unknown = json.replace("rodas5p", "rodas9");
+        let err = serde_json::from_str::<SegmentSpec>(&unknown).unwrap_err();
+        assert!(err.to_string().contains("rodas9"), "{err}");
     }
 }
