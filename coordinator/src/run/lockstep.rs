@@ -76,7 +76,7 @@ pub fn specs(topo: &Topology) -> Vec<SegmentSpec> {
 pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
     let start = Instant::now();
     let mut chain = InProcess::new(specs(topo));
-    let steps = chain.segments()[0].spec().steps();
+    let steps = chain.segment(1).spec().steps();
     let mut asm = Assembler::new(
         topo.v0(),
         topo.time().t_end,
@@ -86,7 +86,7 @@ pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
     let mut stop = None;
     for _ in 0..steps {
         if let Some(signal) = interrupt::requested() {
-            let t = chain.segments()[0].spec().time_of(asm.completed_steps());
+            let t = chain.segment(1).spec().time_of(asm.completed_steps());
             stop = Some(Stop::Interrupted {
                 signal,
                 at: Reached::Time(crate::format::shown(t)),
@@ -94,7 +94,7 @@ pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
             break;
         }
         if let Err(e) = chain.round(|report| asm.push(report)) {
-            let t = chain.segments()[0].spec().time_of(asm.completed_steps());
+            let t = chain.segment(1).spec().time_of(asm.completed_steps());
             stop = Some(match e {
                 SegmentLoopError::Step(source) => Stop::Step { t, source },
                 SegmentLoopError::Port(e) => Stop::Exchange(e),

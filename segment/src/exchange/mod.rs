@@ -53,7 +53,7 @@ pub trait SegmentPort {
 }
 
 /// Why a segment's loop stopped.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SegmentLoopError<E: std::error::Error + 'static> {
     /// The transport failed (or a peer died, or the coordinator is gone).
     #[error(transparent)]
