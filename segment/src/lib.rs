@@ -27,4 +27,5 @@ pub mod exchange;
 pub mod ipc;
 pub mod local;
 pub mod model;
+pub mod overlap;
 pub mod solver;

@@ -1,0 +1,1179 @@
+//! A prototype of overlapping waveform relaxation (issue 12): every segment of a chain in
+//! one process, exchanging *waveforms over windows* instead of boundary values every `h`.
+//!
+//! # The extended subsystem
+//!
+//! Segment `i` of an N-chain integrates the sub-chain of segments `a..=b`,
+//! `a = max(1, i-1)`, `b = min(N, i+1)`, with masses `a-1..=b` (docs/model.md section 2,
+//! built as a [`Chain`] of `b - a + 1` segments plus boundary terms):
+//!
+//! - mass `a-1` is integrated only when `a = 1` (mass 0); otherwise its `x, v` are inputs
+//!   (the waveforms of its owner, segment `a-1`);
+//! - the force of segment `b+1` on mass `b` uses input waveforms of `x, v, V` of segment
+//!   `b+1` with mass `b`'s live `x_b, v_b` (as the lockstep's `F_(i+1)`, docs/cosim.md);
+//! - coupling edges into `a..=b` from segments outside it take the source's signal from
+//!   input waveforms (a strain `S_j = x_j - x_(j-1)` uses the live position of any mass the
+//!   subsystem integrates and the owner's waveform of any other; voltages are waveforms;
+//!   the `-kappa V_to` of a diffusive edge is live).
+//!
+//! Only the own block (`x_i, v_i, V_i`, and `x_0, v_0` for segment 1) is kept; the
+//! neighbours' blocks are ghosts, restarted at every window start from the owners'
+//! accepted states there (the last node of the owner's final waveform of the previous
+//! window, so no extra message). The clock `tau = t - T` is a state, as in the lockstep.
+//!
+//! # Windows and sweeps (Jacobi)
+//!
+//! Time is cut into windows `[T, T + H]`. In sweep `k = 1..=K` every segment integrates its
+//! extended subsystem over the window from the same start state and solver state, with the
+//! inputs taken from the sweep-`k-1` waveforms of its sources (sweep 1: the previous
+//! window's final waveforms *extrapolated* over the window, [`Extrapolation`]), and
+//! publishes its own waveform for sweep `k`. A round is one such publication: `K` rounds
+//! per window. The accepted own state at `T + H` is the last sweep's. Every input of a
+//! sweep is published data, so a distributed version computes the same bits.
+//!
+//! # Waveforms
+//!
+//! What a segment publishes for one window: its owned components at nodes with their time
+//! derivatives (the right-hand side of the extended subsystem at the node), read as a
+//! piecewise cubic Hermite ([`Waveform`]). Stimuli are not supported by the prototype
+//! ([`OverlapError::Stimuli`]).
+
+use std::cell::RefCell;
+
+use crate::local::{IntervalReport, OwnSample, OwnState, SwitchEvent, MAX_EVENTS, MAX_SAMPLES};
+use crate::model::{Chain, Edge, Layout, Params, Signal, Stimulus};
+use crate::solver::{
+    DenseLu, DenseStep, Flow, JacobianWriter, Method, OdeSystem, Options, Rodas, SignTracker,
+    SolveError, Stats,
+};
+
+/// Components of a published waveform: head `x`, head `v`, `V`, and for segment 1 `x_0`,
+/// `v_0`.
+pub const COMPONENTS: usize = 5;
+const X: usize = 0;
+const V: usize = 1;
+const VOLT: usize = 2;
+const X_TAIL: usize = 3;
+const V_TAIL: usize = 4;
+
+/// Interior points of every local step at which the extrema are sampled (as the lockstep).
+const EXTREMA_SAMPLES: usize = 8;
+
+/// How a window's waveform is represented in a message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Waveform {
+    /// Values and derivatives at `pieces + 1` evenly spaced nodes (fixed size).
+    Hermite {
+        /// Number of Hermite pieces per window.
+        pieces: usize,
+    },
+    /// Values and derivatives at the window start and every accepted step end of the
+    /// publisher's last integration (variable size; a diagnostic upper bound of accuracy).
+    Steps,
+}
+
+/// How sweep 1 continues the previous window's final waveform over the new window.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Extrapolation {
+    /// Constant at the value at `T`.
+    Hold,
+    /// `y(T) + y'(T) tau`.
+    Tangent,
+    /// The cubic Hermite through the previous window's two ends (value and derivative at
+    /// `T - H` and `T`), evaluated beyond `T`.
+    WindowCubic,
+    /// The waveform's last Hermite piece, evaluated beyond `T`.
+    LastPiece,
+}
+
+/// The scheme's settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OverlapConfig {
+    /// Window length `H`.
+    pub window: f64,
+    /// Sweeps per window `K >= 1`.
+    pub sweeps: usize,
+    /// Waveform representation.
+    pub waveform: Waveform,
+    /// First-sweep extrapolation.
+    pub extrapolation: Extrapolation,
+    /// Telemetry reports per window and segment (sub-intervals of `H / reports`): the
+    /// gait measures interpolate `x_com` over a report's interval, so reports of about the
+    /// lockstep's `h` keep that part identical in accuracy. Not a round: telemetry only.
+    pub reports: usize,
+}
+
+impl Default for OverlapConfig {
+    fn default() -> Self {
+        OverlapConfig {
+            window: 0.1,
+            sweeps: 2,
+            waveform: Waveform::Hermite { pieces: 10 },
+            extrapolation: Extrapolation::WindowCubic,
+            reports: 10,
+        }
+    }
+}
+
+/// The chain to run: what the scheme needs of a topology.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChainSpec {
+    /// Per-segment parameters (index `i - 1`).
+    pub params: Vec<Params>,
+    /// Coupling edges.
+    pub edges: Vec<Edge>,
+    /// Stimuli (must be empty in the prototype).
+    pub stimuli: Vec<Stimulus>,
+    /// Initial voltages.
+    pub v0: Vec<f64>,
+    /// End time.
+    pub t_end: f64,
+    /// Trajectory sampling interval.
+    pub sample_every: f64,
+    /// Local relative tolerance.
+    pub rtol: f64,
+    /// Local absolute tolerance.
+    pub atol: f64,
+    /// Rosenbrock method.
+    pub method: Method,
+}
+
+/// Why the scheme cannot run or stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OverlapError {
+    /// The prototype does not cut windows at stimulus edges.
+    #[error("the overlap prototype does not support stimuli")]
+    Stimuli,
+    /// A setting is out of range.
+    #[error("bad overlap setting: {0}")]
+    Config(&'static str),
+    /// A local integration failed.
+    #[error("segment {segment}: local solver failed in window {window}, sweep {sweep}: {source}")]
+    Solver {
+        /// Segment id.
+        segment: usize,
+        /// Window index.
+        window: u64,
+        /// Sweep (1-based).
+        sweep: usize,
+        /// What failed.
+        #[source]
+        source: SolveError,
+    },
+    /// A report interval got more events or samples than a report holds.
+    #[error("segment {segment}: more than the report's {what} in window {window}")]
+    Overflow {
+        /// Segment id.
+        segment: usize,
+        /// Window.
+        window: u64,
+        /// What overflowed.
+        what: &'static str,
+    },
+}
+
+/// One segment's published waveform for one window (and sweep).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Wave {
+    /// Node times (ascending; the first is the window start).
+    pub times: Vec<f64>,
+    /// Owned components at the nodes.
+    pub values: Vec<[f64; COMPONENTS]>,
+    /// Their time derivatives.
+    pub slopes: Vec<[f64; COMPONENTS]>,
+}
+
+impl Wave {
+    fn clear(&mut self) {
+        self.times.clear();
+        self.values.clear();
+        self.slopes.clear();
+    }
+    fn push(&mut self, t: f64, y: [f64; COMPONENTS], d: [f64; COMPONENTS]) {
+        self.times.push(t);
+        self.values.push(y);
+        self.slopes.push(d);
+    }
+    /// The size of this waveform as a message of a segment with `components` owned
+    /// components: a 32-byte header (segment, window, sweep, node count) plus, per node,
+    /// value and derivative of every component, and the node time unless the nodes are
+    /// evenly spaced.
+    pub fn message_bytes(&self, components: usize, even: bool) -> usize {
+        let per_node = 16 * components + if even { 0 } else { 8 };
+        32 + self.times.len() * per_node
+    }
+}
+
+/// An input of an extended subsystem over the current window: one component of one
+/// source's waveform, as a polynomial in `t - t_ref` or a piecewise cubic Hermite.
+#[derive(Clone, Debug)]
+enum Track {
+    Poly { t_ref: f64, c: [f64; 4] },
+    Pieces { times: Vec<f64>, y: Vec<f64>, d: Vec<f64> },
+}
+
+impl Track {
+    #[inline]
+    fn eval(&self, t: f64) -> (f64, f64) {
+        match self {
+            Track::Poly { t_ref, c } => {
+                let u = t - t_ref;
+                (
+                    c[0] + u * (c[1] + u * (c[2] + u * c[3])),
+                    c[1] + u * (2.0 * c[2] + 3.0 * u * c[3]),
+                )
+            }
+            Track::Pieces { times, y, d } => {
+                let n = times.len();
+                let k = times.partition_point(|&x| x <= t).clamp(1, n - 1);
+                hermite(t, times[k - 1], y[k - 1], d[k - 1], times[k], y[k], d[k])
+            }
+        }
+    }
+
+    /// Component `c` of `w` read inside its window.
+    fn inside(w: &Wave, c: usize) -> Track {
+        Track::Pieces {
+            times: w.times.clone(),
+            y: w.values.iter().map(|v| v[c]).collect(),
+            d: w.slopes.iter().map(|v| v[c]).collect(),
+        }
+    }
+
+    /// Component `c` of `w` continued beyond its last node.
+    fn beyond(w: &Wave, c: usize, e: Extrapolation) -> Track {
+        let n = w.times.len();
+        let (t1, y1, d1) = (w.times[n - 1], w.values[n - 1][c], w.slopes[n - 1][c]);
+        let e = if n < 2 { Extrapolation::Hold } else { e };
+        let c = match e {
+            Extrapolation::Hold => [y1, 0.0, 0.0, 0.0],
+            Extrapolation::Tangent => [y1, d1, 0.0, 0.0],
+            Extrapolation::WindowCubic | Extrapolation::LastPiece => {
+                let j = if e == Extrapolation::WindowCubic {
+                    0
+                } else {
+                    n - 2
+                };
+                let (t0, y0, d0) = (w.times[j], w.values[j][c], w.slopes[j][c]);
+                let h = t1 - t0;
+                // Second and third derivative of the Hermite cubic at its right end.
+                let p2 = (6.0 * y0 + 2.0 * h * d0 - 6.0 * y1 + 4.0 * h * d1) / (h * h);
+                let p3 = (12.0 * y0 + 6.0 * h * d0 - 12.0 * y1 + 6.0 * h * d1) / (h * h * h);
+                [y1, d1, p2 / 2.0, p3 / 6.0]
+            }
+        };
+        Track::Poly { t_ref: t1, c }
+    }
+}
+
+/// Value and derivative at `t` of the cubic Hermite through `(t0, y0, d0)`, `(t1, y1, d1)`.
+#[inline]
+fn hermite(t: f64, t0: f64, y0: f64, d0: f64, t1: f64, y1: f64, d1: f64) -> (f64, f64) {
+    let h = t1 - t0;
+    let s = (t - t0) / h;
+    let (s2, s3) = (s * s, s * s * s);
+    let value = (2.0 * s3 - 3.0 * s2 + 1.0) * y0
+        + (s3 - 2.0 * s2 + s) * h * d0
+        + (-2.0 * s3 + 3.0 * s2) * y1
+        + (s3 - s2) * h * d1;
+    let slope = ((6.0 * s2 - 6.0 * s) * y0
+        + (3.0 * s2 - 4.0 * s + 1.0) * h * d0
+        + (-6.0 * s2 + 6.0 * s) * y1
+        + (3.0 * s2 - 2.0 * s) * h * d1)
+        / h;
+    (value, slope)
+}
+
+/// Where a mass position comes from in an extended subsystem.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Pos {
+    /// A live state (compact index).
+    Live(usize),
+    /// An input track.
+    Input(usize),
+}
+
+/// A coupling edge into the sub-chain from a segment outside it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct OuterEdge {
+    /// Compact index of the target's voltage.
+    row: usize,
+    signal: Signal,
+    gain: f64,
+    /// Strain: head and tail positions of the source.
+    head: Pos,
+    tail: Pos,
+    /// Voltage / diffusive: the source voltage track.
+    volt: usize,
+}
+
+/// The inputs of an extended subsystem: `(source segment, component)`.
+type Channel = (usize, usize);
+
+/// The index of channel `c` in `channels`, added if new.
+fn channel(channels: &mut Vec<Channel>, c: Channel) -> usize {
+    match channels.iter().position(|&x| x == c) {
+        Some(p) => p,
+        None => {
+            channels.push(c);
+            channels.len() - 1
+        }
+    }
+}
+
+/// The extended subsystem of one segment (module docs).
+#[derive(Clone, Debug)]
+struct ExtSystem {
+    chain: Chain,
+    /// Segments `a..=b` (global ids).
+    a: usize,
+    /// Local segments `b - a + 1`.
+    nl: usize,
+    /// Offset of the compact state in the chain's layout: 0 when mass `a-1` is live
+    /// (`a = 1`), 2 when it is an input.
+    off: usize,
+    /// Tracks of `x_(a-1)`, `v_(a-1)` when `off == 2`.
+    tail: Option<[usize; 2]>,
+    /// Parameters of segment `b+1` and the tracks of its `x, v, V`.
+    ahead: Option<(Params, [usize; 3])>,
+    outer: Vec<OuterEdge>,
+    channels: Vec<Channel>,
+    tracks: Vec<Track>,
+    /// Window start (`tau = 0`).
+    t_start: f64,
+    scratch: RefCell<(Vec<f64>, Vec<f64>)>,
+}
+
+impl ExtSystem {
+    /// The extended subsystem of segment `i` of a chain with `params` and `edges`.
+    fn new(i: usize, params: &[Params], edges: &[Edge]) -> Self {
+        let n = params.len();
+        let a = i.saturating_sub(1).max(1);
+        let b = (i + 1).min(n);
+        let nl = b - a + 1;
+        let inside = |j: usize| (a..=b).contains(&j);
+        let local_edges: Vec<Edge> = edges
+            .iter()
+            .filter(|e| inside(e.from) && inside(e.to))
+            .map(|e| Edge {
+                from: e.from - a + 1,
+                to: e.to - a + 1,
+                ..*e
+            })
+            .collect();
+        let chain = Chain::new(params[a - 1..b].to_vec(), local_edges);
+        let off = if a == 1 { 0 } else { 2 };
+        let mut channels: Vec<Channel> = Vec::new();
+        let tail = (a > 1).then(|| {
+            [
+                channel(&mut channels, (a - 1, X)),
+                channel(&mut channels, (a - 1, V)),
+            ]
+        });
+        let ahead = (b < n).then(|| {
+            (
+                params[b],
+                [
+                    channel(&mut channels, (b + 1, X)),
+                    channel(&mut channels, (b + 1, V)),
+                    channel(&mut channels, (b + 1, VOLT)),
+                ],
+            )
+        });
+        let l = Layout { segments: nl };
+        // Mass m (global): live in the subsystem or an input.
+        let position = |channels: &mut Vec<Channel>, m: usize| -> Pos {
+            if inside(m) || (m + 1 == a && off == 0) {
+                Pos::Live(l.x(m + 1 - a) - off)
+            } else if m == 0 {
+                Pos::Input(channel(channels, (1, X_TAIL)))
+            } else {
+                Pos::Input(channel(channels, (m, X)))
+            }
+        };
+        let mut outer = Vec::new();
+        for e in edges.iter().filter(|e| inside(e.to) && !inside(e.from)) {
+            let row = l.voltage(e.to - a + 1) - off;
+            let (head, tail, volt) = match e.signal {
+                Signal::Strain => (
+                    position(&mut channels, e.from),
+                    position(&mut channels, e.from - 1),
+                    0,
+                ),
+                Signal::Voltage | Signal::Diffusive => (
+                    Pos::Live(0),
+                    Pos::Live(0),
+                    channel(&mut channels, (e.from, VOLT)),
+                ),
+            };
+            outer.push(OuterEdge {
+                row,
+                signal: e.signal,
+                gain: e.gain,
+                head,
+                tail,
+                volt,
+            });
+        }
+        let full = l.dim();
+        let tracks = vec![
+            Track::Poly {
+                t_ref: 0.0,
+                c: [0.0; 4]
+            };
+            channels.len()
+        ];
+        ExtSystem {
+            chain,
+            a,
+            nl,
+            off,
+            tail,
+            ahead,
+            outer,
+            channels,
+            tracks,
+            t_start: 0.0,
+            scratch: RefCell::new((vec![0.0; full], vec![0.0; full])),
+        }
+    }
+
+    fn layout(&self) -> Layout {
+        Layout { segments: self.nl }
+    }
+
+    /// Index of `tau`.
+    fn tau(&self) -> usize {
+        self.layout().dim() - self.off
+    }
+
+    /// Compact index of the chain-layout index `k` (`k >= off`).
+    fn at(&self, k: usize) -> usize {
+        k - self.off
+    }
+
+    /// Compact indices of segment `j`'s `x, v, V` (global id, `a..=b`).
+    fn block(&self, j: usize) -> [usize; 3] {
+        let (l, jl) = (self.layout(), j + 1 - self.a);
+        [
+            self.at(l.x(jl)),
+            self.at(l.v(jl)),
+            self.at(l.voltage(jl)),
+        ]
+    }
+
+    /// The owned components of segment `i` in the compact state `y`.
+    fn own(&self, i: usize, y: &[f64]) -> [f64; COMPONENTS] {
+        let [x, v, volt] = self.block(i);
+        let mut o = [y[x], y[v], y[volt], 0.0, 0.0];
+        if i == 1 {
+            o[X_TAIL] = y[0];
+            o[V_TAIL] = y[1];
+        }
+        o
+    }
+
+    #[inline]
+    fn input(&self, k: usize, t: f64) -> (f64, f64) {
+        self.tracks[k].eval(t)
+    }
+
+    #[inline]
+    fn pos(&self, p: Pos, y: &[f64], t: f64) -> (f64, f64) {
+        match p {
+            Pos::Live(k) => (y[k], 0.0),
+            Pos::Input(k) => self.input(k, t),
+        }
+    }
+}
+
+impl OdeSystem for ExtSystem {
+    fn dim(&self) -> usize {
+        self.tau() + 1
+    }
+
+    fn rhs(&self, y: &[f64], dy: &mut [f64]) {
+        let l = self.layout();
+        let it = self.tau();
+        let t = self.t_start + y[it];
+        let mut scratch = self.scratch.borrow_mut();
+        let (full, dfull) = &mut *scratch;
+        full[self.off..].copy_from_slice(&y[..it]);
+        if let Some([cx, cv]) = self.tail {
+            full[0] = self.input(cx, t).0;
+            full[1] = self.input(cv, t).0;
+        }
+        self.chain.rhs(full, dfull);
+        if let Some((q, [cx, cv, cvolt])) = &self.ahead {
+            let (xa, va, volta) = (
+                self.input(*cx, t).0,
+                self.input(*cv, t).0,
+                self.input(*cvolt, t).0,
+            );
+            let (xb, vb) = (full[l.x(self.nl)], full[l.v(self.nl)]);
+            let force = -0.5 * (xa - xb) - q.zeta * (va - vb) + q.pi_v * volta;
+            dfull[l.v(self.nl)] -= force;
+        }
+        dy[..it].copy_from_slice(&dfull[self.off..]);
+        for e in &self.outer {
+            dy[e.row] += match e.signal {
+                Signal::Strain => {
+                    e.gain * (self.pos(e.head, y, t).0 - self.pos(e.tail, y, t).0)
+                }
+                Signal::Voltage => e.gain * self.input(e.volt, t).0,
+                Signal::Diffusive => e.gain * (self.input(e.volt, t).0 - y[e.row]),
+            };
+        }
+        dy[it] = 1.0;
+    }
+
+    fn jacobian<J: JacobianWriter>(&self, y: &[f64], jac: &mut J) {
+        let l = self.layout();
+        let it = self.tau();
+        let t = self.t_start + y[it];
+        {
+            let mut scratch = self.scratch.borrow_mut();
+            let (full, _) = &mut *scratch;
+            full[self.off..].copy_from_slice(&y[..it]);
+            let mut dtail = [0.0; 2];
+            if let Some([cx, cv]) = self.tail {
+                let (x, dx) = self.input(cx, t);
+                let (v, dv) = self.input(cv, t);
+                full[0] = x;
+                full[1] = v;
+                dtail = [dx, dv];
+            }
+            let mut mapped = Mapped {
+                inner: jac,
+                off: self.off,
+                tau: it,
+                dtail,
+            };
+            self.chain.jacobian(full, &mut mapped);
+        }
+        if let Some((q, [cx, cv, cvolt])) = &self.ahead {
+            let row = self.at(l.v(self.nl));
+            let (dx, dv, dvolt) = (
+                self.input(*cx, t).1,
+                self.input(*cv, t).1,
+                self.input(*cvolt, t).1,
+            );
+            // -F_(b+1) = (x_a - x_b)/2 + zeta (v_a - v_b) - pi_v V_a.
+            jac.add(row, self.at(l.x(self.nl)), -0.5);
+            jac.add(row, self.at(l.v(self.nl)), -q.zeta);
+            jac.add(row, it, 0.5 * dx + q.zeta * dv - q.pi_v * dvolt);
+        }
+        for e in &self.outer {
+            match e.signal {
+                Signal::Strain => {
+                    for (p, sign) in [(e.head, 1.0), (e.tail, -1.0)] {
+                        match p {
+                            Pos::Live(k) => jac.add(e.row, k, sign * e.gain),
+                            Pos::Input(k) => jac.add(e.row, it, sign * e.gain * self.input(k, t).1),
+                        }
+                    }
+                }
+                Signal::Voltage => jac.add(e.row, it, e.gain * self.input(e.volt, t).1),
+                Signal::Diffusive => {
+                    jac.add(e.row, it, e.gain * self.input(e.volt, t).1);
+                    jac.add(e.row, e.row, -e.gain);
+                }
+            }
+        }
+    }
+}
+
+/// Maps the chain's Jacobian onto the compact state: rows of an input mass are dropped,
+/// its columns go to the `tau` column times the input's derivative.
+struct Mapped<'a, J> {
+    inner: &'a mut J,
+    off: usize,
+    tau: usize,
+    dtail: [f64; 2],
+}
+
+impl<J: JacobianWriter> JacobianWriter for Mapped<'_, J> {
+    #[inline]
+    fn add(&mut self, row: usize, col: usize, value: f64) {
+        if row < self.off {
+            return;
+        }
+        if col < self.off {
+            self.inner
+                .add(row - self.off, self.tau, value * self.dtail[col]);
+        } else {
+            self.inner.add(row - self.off, col - self.off, value);
+        }
+    }
+}
+
+/// One segment of the scheme.
+#[derive(Clone, Debug)]
+struct Member {
+    id: usize,
+    sys: ExtSystem,
+    solver: Rodas<DenseLu>,
+    y: Vec<f64>,
+    scratch: Vec<f64>,
+    dy: Vec<f64>,
+    tracker: SignTracker,
+    next_sample: u64,
+    stats: Stats,
+}
+
+/// Every segment of a chain running the overlapping waveform relaxation in one process.
+#[derive(Clone, Debug)]
+pub struct Overlap {
+    spec: ChainSpec,
+    cfg: OverlapConfig,
+    members: Vec<Member>,
+    /// Accepted owned states at the current window start.
+    states: Vec<[f64; COMPONENTS]>,
+    /// Final waveforms of the previous window (sweep 1's inputs, extrapolated).
+    previous: Vec<Wave>,
+    /// The last sweep's waveforms.
+    current: Vec<Wave>,
+    next: Vec<Wave>,
+    window: u64,
+    windows: u64,
+    largest_wave: usize,
+}
+
+impl Overlap {
+    /// The scheme for `spec` with settings `cfg`, at rest with voltages `spec.v0`.
+    pub fn new(spec: ChainSpec, cfg: OverlapConfig) -> Result<Self, OverlapError> {
+        if !spec.stimuli.is_empty() {
+            return Err(OverlapError::Stimuli);
+        }
+        if cfg.sweeps == 0 || cfg.reports == 0 || cfg.window.is_nan() || cfg.window <= 0.0 {
+            return Err(OverlapError::Config("need sweeps >= 1, reports >= 1, window > 0"));
+        }
+        if let Waveform::Hermite { pieces: 0 } = cfg.waveform {
+            return Err(OverlapError::Config("need pieces >= 1"));
+        }
+        let n = spec.params.len();
+        let opts = Options {
+            rtol: spec.rtol,
+            atol: spec.atol,
+            method: spec.method.tableau(),
+            ..Options::default()
+        };
+        let members = (1..=n)
+            .map(|i| {
+                let sys = ExtSystem::new(i, &spec.params, &spec.edges);
+                let d = sys.dim();
+                Member {
+                    id: i,
+                    solver: Rodas::new(d, opts, DenseLu::new(d)),
+                    y: vec![0.0; d],
+                    scratch: vec![0.0; d],
+                    dy: vec![0.0; d],
+                    tracker: SignTracker::new(spec.v0[i - 1]),
+                    next_sample: 1,
+                    stats: Stats::default(),
+                    sys,
+                }
+            })
+            .collect();
+        let states: Vec<[f64; COMPONENTS]> =
+            spec.v0.iter().map(|&v| [0.0, 0.0, v, 0.0, 0.0]).collect();
+        let previous = states
+            .iter()
+            .map(|s| Wave {
+                times: vec![0.0],
+                values: vec![*s],
+                slopes: vec![[0.0; COMPONENTS]],
+            })
+            .collect();
+        let windows = windows(spec.t_end, cfg.window);
+        Ok(Overlap {
+            members,
+            states,
+            previous,
+            current: vec![Wave::default(); n],
+            next: vec![Wave::default(); n],
+            window: 0,
+            windows,
+            largest_wave: 0,
+            spec,
+            cfg,
+        })
+    }
+
+    /// Number of windows of the run.
+    pub fn windows(&self) -> u64 {
+        self.windows
+    }
+
+    /// Windows done.
+    pub fn windows_done(&self) -> u64 {
+        self.window
+    }
+
+    /// Rounds per segment so far (one per sweep).
+    pub fn rounds(&self) -> u64 {
+        self.window * self.cfg.sweeps as u64
+    }
+
+    /// The largest waveform message so far, in bytes (for segment 1, which owns 5
+    /// components, or another segment, whichever is larger).
+    pub fn largest_message(&self) -> usize {
+        self.largest_wave
+    }
+
+    /// The start time of window `w`.
+    pub fn time_of(&self, w: u64) -> f64 {
+        if w >= self.windows {
+            self.spec.t_end
+        } else {
+            w as f64 * self.cfg.window
+        }
+    }
+
+    /// The accepted owned state of segment `i` (1-based) at the current window start.
+    pub fn own_state(&self, i: usize) -> OwnState {
+        to_own(&self.states[i - 1])
+    }
+
+    /// Sum of the local solvers' counters.
+    pub fn stats(&self) -> Stats {
+        let mut s = Stats::default();
+        for m in &self.members {
+            s += m.stats;
+        }
+        s
+    }
+
+    /// Run one window: `K` sweeps of every segment, then accept the last. The telemetry
+    /// of the last sweep goes to `sink`, `reports` intervals per segment, segment by
+    /// segment (each segment's in time order).
+    pub fn window(&mut self, mut sink: impl FnMut(&IntervalReport)) -> Result<(), OverlapError> {
+        let w = self.window;
+        let (t0, t1) = (self.time_of(w), self.time_of(w + 1));
+        let n = self.members.len();
+        let mut saved: Vec<Rodas<DenseLu>> = self.members.iter().map(|m| m.solver.clone()).collect();
+        let mut reports: Vec<IntervalReport> = Vec::new();
+        let mut ends = vec![[0.0; COMPONENTS]; n];
+        for sweep in 1..=self.cfg.sweeps {
+            let last = sweep == self.cfg.sweeps;
+            for idx in 0..n {
+                let inputs = if sweep == 1 {
+                    &self.previous
+                } else {
+                    &self.current
+                };
+                let member = &mut self.members[idx];
+                member.solver.clone_from(&saved[idx]);
+                let out = &mut self.next[idx];
+                let r = run_member(
+                    member,
+                    &self.spec,
+                    &self.cfg,
+                    &self.states,
+                    inputs,
+                    sweep,
+                    (w, t0, t1),
+                    out,
+                    last.then_some(&mut reports),
+                );
+                let end = r?;
+                if last {
+                    ends[idx] = end;
+                }
+                let comps = if member.id == 1 { 5 } else { 3 };
+                let even = matches!(self.cfg.waveform, Waveform::Hermite { .. });
+                self.largest_wave = self.largest_wave.max(out.message_bytes(comps, even));
+            }
+            std::mem::swap(&mut self.current, &mut self.next);
+        }
+        // The last sweep's solvers carry on.
+        saved.clear();
+        self.states = ends;
+        std::mem::swap(&mut self.previous, &mut self.current);
+        for r in &reports {
+            sink(r);
+        }
+        self.window += 1;
+        Ok(())
+    }
+}
+
+fn diff(a: Stats, b: Stats) -> Stats {
+    Stats {
+        steps: a.steps - b.steps,
+        rejected: a.rejected - b.rejected,
+        rhs_evals: a.rhs_evals - b.rhs_evals,
+        jacobian_evals: a.jacobian_evals - b.jacobian_evals,
+        factorizations: a.factorizations - b.factorizations,
+        solves: a.solves - b.solves,
+    }
+}
+
+fn to_own(o: &[f64; COMPONENTS]) -> OwnState {
+    OwnState {
+        x: o[X],
+        v: o[V],
+        voltage: o[VOLT],
+        x_tail: o[X_TAIL],
+        v_tail: o[V_TAIL],
+    }
+}
+
+/// Number of windows: `ceil(t_end / H)`, the last one possibly shorter (as
+/// `SegmentSpec::steps`).
+fn windows(t_end: f64, h: f64) -> u64 {
+    let k = (t_end / h).ceil();
+    if ((k - 1.0) * h - t_end).abs() <= 1e-9 * t_end {
+        (k - 1.0) as u64
+    } else {
+        k as u64
+    }
+}
+
+/// Telemetry of the last sweep of one segment in one window.
+struct Probe<'a> {
+    reports: &'a mut Vec<IntervalReport>,
+    /// Index of this segment's first report of the window in `reports`.
+    first: usize,
+    /// Sub-interval ends.
+    ends: Vec<f64>,
+    overflow: Option<&'static str>,
+}
+
+impl Probe<'_> {
+    /// The report whose interval holds `t` (`t` in `(t0, t1]`; `t0` itself goes to the first).
+    fn at(&mut self, t: f64) -> &mut IntervalReport {
+        let k = self.ends.partition_point(|&e| e < t).min(self.ends.len() - 1);
+        &mut self.reports[self.first + k]
+    }
+}
+
+/// One sweep of one member over `[t0, t1]`; returns its owned state at `t1`.
+#[allow(clippy::too_many_arguments)]
+fn run_member(
+    m: &mut Member,
+    spec: &ChainSpec,
+    cfg: &OverlapConfig,
+    states: &[[f64; COMPONENTS]],
+    inputs: &[Wave],
+    sweep: usize,
+    (w, t0, t1): (u64, f64, f64),
+    out: &mut Wave,
+    reports: Option<&mut Vec<IntervalReport>>,
+) -> Result<[f64; COMPONENTS], OverlapError> {
+    let i = m.id;
+    let extrapolate = sweep == 1;
+    // Inputs.
+    for (k, &(src, comp)) in m.sys.channels.iter().enumerate() {
+        let wave = &inputs[src - 1];
+        m.sys.tracks[k] = if extrapolate {
+            Track::beyond(wave, comp, cfg.extrapolation)
+        } else {
+            Track::inside(wave, comp)
+        };
+    }
+    m.sys.t_start = t0;
+    // Start state: own block and ghosts from the accepted states at t0.
+    let (a, b) = (m.sys.a, m.sys.a + m.sys.nl - 1);
+    for j in a..=b {
+        let [x, v, volt] = m.sys.block(j);
+        let s = &states[j - 1];
+        m.y[x] = s[X];
+        m.y[v] = s[V];
+        m.y[volt] = s[VOLT];
+    }
+    if m.sys.off == 0 {
+        m.y[0] = states[0][X_TAIL];
+        m.y[1] = states[0][V_TAIL];
+    }
+    let it = m.sys.tau();
+    m.y[it] = 0.0;
+    // Waveform nodes.
+    out.clear();
+    m.sys.rhs(&m.y, &mut m.dy);
+    out.push(t0, m.sys.own(i, &m.y), m.sys.own(i, &m.dy));
+    let pieces = match cfg.waveform {
+        Waveform::Hermite { pieces } => Some(pieces),
+        Waveform::Steps => None,
+    };
+    let node_time = |j: usize| -> f64 {
+        let p = pieces.expect("even nodes");
+        if j == p {
+            t1
+        } else {
+            t0 + (t1 - t0) * j as f64 / p as f64
+        }
+    };
+    let mut next_node = 1usize;
+    // Telemetry.
+    let mut probe = reports.map(|reports| {
+        let first = reports.len();
+        let r = cfg.reports;
+        let ends: Vec<f64> = (1..=r)
+            .map(|s| {
+                if s == r {
+                    t1
+                } else {
+                    t0 + (t1 - t0) * s as f64 / r as f64
+                }
+            })
+            .collect();
+        for s in 0..r {
+            reports.push(IntervalReport {
+                step: w * r as u64 + s as u64,
+                segment: i as u64,
+                t0: if s == 0 { t0 } else { ends[s - 1] },
+                t1: ends[s],
+                ..IntervalReport::default()
+            });
+        }
+        Probe {
+            reports,
+            first,
+            ends,
+            overflow: None,
+        }
+    });
+    let volt_index = m.sys.block(i)[2];
+    let strain = |sys: &ExtSystem, y: &[f64]| -> f64 {
+        let l = sys.layout();
+        let head = sys.at(l.x(i + 1 - sys.a));
+        // The tail mass i-1 is live in every extended subsystem.
+        let tail = sys.at(l.x(i - sys.a));
+        y[head] - y[tail]
+    };
+    let sys = &m.sys;
+    let scratch = &mut m.scratch;
+    let dy = &mut m.dy;
+    let tracker = &mut m.tracker;
+    let next_sample = &mut m.next_sample;
+    let sample_every = spec.sample_every;
+    let t_end = spec.t_end;
+    let observer = |st: &DenseStep<'_>| {
+        // Waveform nodes in (st.t0, st.t1].
+        match pieces {
+            Some(p) => {
+                while next_node <= p && node_time(next_node) <= st.t1 {
+                    let tn = node_time(next_node);
+                    let y: &[f64] = if tn >= st.t1 {
+                        st.y1
+                    } else {
+                        st.eval_into(tn, scratch);
+                        scratch
+                    };
+                    sys.rhs(y, dy);
+                    out.push(tn, sys.own(i, y), sys.own(i, dy));
+                    next_node += 1;
+                }
+            }
+            None => {
+                sys.rhs(st.y1, dy);
+                out.push(st.t1, sys.own(i, st.y1), sys.own(i, dy));
+            }
+        }
+        if let Some(probe) = probe.as_mut() {
+            if let Some((t, up)) = tracker.crossing(st, volt_index) {
+                let r = probe.at(t);
+                let k = r.n_events as usize;
+                if k < MAX_EVENTS {
+                    r.events[k] = SwitchEvent { t, up };
+                    r.n_events += 1;
+                } else {
+                    probe.overflow = Some("switch events");
+                }
+            }
+            for s in 1..=EXTREMA_SAMPLES {
+                let ts = st.t0 + (st.t1 - st.t0) * s as f64 / EXTREMA_SAMPLES as f64;
+                let y: &[f64] = if s == EXTREMA_SAMPLES {
+                    st.y1
+                } else {
+                    st.eval_into(ts, scratch);
+                    scratch
+                };
+                let (volt, strain) = (y[volt_index].abs(), strain(sys, y).abs());
+                let r = probe.at(ts);
+                r.max_abs_voltage = r.max_abs_voltage.max(volt);
+                r.max_abs_strain = r.max_abs_strain.max(strain);
+            }
+            loop {
+                let ts = *next_sample as f64 * sample_every;
+                if ts > st.t1 || ts > t_end * (1.0 + 1e-12) {
+                    break;
+                }
+                let y: &[f64] = if ts >= st.t1 {
+                    st.y1
+                } else {
+                    st.eval_into(ts, scratch);
+                    scratch
+                };
+                let state = to_own(&sys.own(i, y));
+                let index = *next_sample;
+                let r = probe.at(ts);
+                let k = r.n_samples as usize;
+                if k < MAX_SAMPLES {
+                    r.samples[k] = OwnSample { index, state };
+                    r.n_samples += 1;
+                } else {
+                    probe.overflow = Some("samples");
+                }
+                *next_sample += 1;
+            }
+            // End states of the report intervals.
+            for k in 0..probe.ends.len() {
+                let e = probe.ends[k];
+                if e > st.t0 && e <= st.t1 {
+                    let y: &[f64] = if e >= st.t1 {
+                        st.y1
+                    } else {
+                        st.eval_into(e, scratch);
+                        scratch
+                    };
+                    probe.reports[probe.first + k].end = to_own(&sys.own(i, y));
+                }
+            }
+        }
+        Flow::Continue
+    };
+    let mut t = t0;
+    let before = m.solver.stats();
+    let result = m.solver.integrate(sys, &mut t, &mut m.y, t1, observer);
+    m.stats += diff(m.solver.stats(), before);
+    if let Err(source) = result {
+        return Err(OverlapError::Solver {
+            segment: i,
+            window: w,
+            sweep,
+            source,
+        });
+    }
+    let end = m.sys.own(i, &m.y);
+    if let Some(probe) = probe {
+        if let Some(what) = probe.overflow {
+            return Err(OverlapError::Overflow {
+                segment: i,
+                window: w,
+                what,
+            });
+        }
+        let stats = m.stats;
+        for r in &mut probe.reports[probe.first..] {
+            r.steps = stats.steps;
+            r.rejected = stats.rejected;
+            r.rhs_evals = stats.rhs_evals;
+            r.jacobian_evals = stats.jacobian_evals;
+        }
+    }
+    Ok(end)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::DenseMatrix;
+
+    fn poly(c: [f64; 4]) -> Track {
+        Track::Poly { t_ref: 0.3, c }
+    }
+
+    fn check_jacobian(mut sys: ExtSystem) {
+        for (k, tr) in sys.tracks.iter_mut().enumerate() {
+            let f = k as f64;
+            *tr = poly([0.1 + 0.2 * f, 0.3 - 0.1 * f, 0.5 * f, -0.2 + 0.05 * f]);
+        }
+        sys.t_start = 0.5;
+        let n = sys.dim();
+        let y: Vec<f64> = (0..n)
+            .map(|k| [0.3, 2e-4, 0.8, -1e-4, 1.1, 0.04, 0.7, -0.5][k % 8])
+            .collect();
+        let mut an = DenseMatrix::zeros(n);
+        sys.jacobian(&y, &mut an);
+        let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+        for c in 0..n {
+            let h = 1e-7 * y[c].abs().max(1e-2);
+            let (mut yp, mut ym) = (y.clone(), y.clone());
+            yp[c] += h;
+            ym[c] -= h;
+            sys.rhs(&yp, &mut fp);
+            sys.rhs(&ym, &mut fm);
+            for r in 0..n {
+                let fd = (fp[r] - fm[r]) / (2.0 * h);
+                let row: f64 = (0..n).map(|cc| an.get(r, cc).abs()).fold(1.0, f64::max);
+                assert!(
+                    (fd - an.get(r, c)).abs() <= 1e-6 * row,
+                    "a={} nl={}: d f{r}/d y{c}: analytic {} fd {fd}",
+                    sys.a,
+                    sys.nl,
+                    an.get(r, c)
+                );
+            }
+        }
+    }
+
+    fn params(n: usize) -> Vec<Params> {
+        (0..n)
+            .map(|k| {
+                let mut p = Params::PAPER_FIG2;
+                p.zeta += 0.3 * k as f64;
+                p.pi_v += 0.05 * k as f64;
+                p
+            })
+            .collect()
+    }
+
+    fn edge(from: usize, to: usize, signal: Signal, gain: f64) -> Edge {
+        Edge {
+            from,
+            to,
+            signal,
+            gain,
+        }
+    }
+
+    #[test]
+    fn extended_jacobian_matches_finite_differences() {
+        let edges = vec![
+            edge(1, 2, Signal::Strain, 2e4),
+            edge(3, 2, Signal::Strain, -2e4),
+            edge(2, 3, Signal::Strain, 1e3),
+            edge(5, 3, Signal::Strain, 700.0),
+            edge(1, 3, Signal::Strain, 500.0),
+            edge(5, 2, Signal::Voltage, 300.0),
+            edge(1, 4, Signal::Diffusive, 200.0),
+            edge(6, 4, Signal::Diffusive, 90.0),
+            edge(4, 2, Signal::Diffusive, 40.0),
+        ];
+        for (n, i) in [(1, 1), (2, 1), (2, 2), (4, 1), (4, 2), (6, 3), (6, 5), (6, 6)] {
+            let e: Vec<Edge> = edges
+                .iter()
+                .filter(|e| e.from <= n && e.to <= n)
+                .copied()
+                .collect();
+            let sys = ExtSystem::new(i, &params(n), &e);
+            check_jacobian(sys);
+        }
+    }
+
+    #[test]
+    fn extrapolations_reproduce_polynomials_they_are_exact_for() {
+        // A cubic in t: the window cubic and the last piece continue it exactly.
+        let f = |t: f64| 0.5 - 0.3 * t + 0.7 * t * t - 0.2 * t * t * t;
+        let df = |t: f64| -0.3 + 1.4 * t - 0.6 * t * t;
+        let mut w = Wave::default();
+        for j in 0..=4 {
+            let t = 1.0 + 0.025 * j as f64;
+            w.push(t, [f(t); COMPONENTS], [df(t); COMPONENTS]);
+        }
+        for e in [Extrapolation::WindowCubic, Extrapolation::LastPiece] {
+            let tr = Track::beyond(&w, 2, e);
+            for t in [1.1, 1.15, 1.2] {
+                let (v, d) = tr.eval(t);
+                assert!((v - f(t)).abs() < 1e-12 && (d - df(t)).abs() < 1e-11, "{e:?} {t}");
+            }
+        }
+        let tr = Track::inside(&w, 0);
+        for t in [1.0, 1.01, 1.037, 1.1] {
+            let (v, d) = tr.eval(t);
+            assert!((v - f(t)).abs() < 1e-13 && (d - df(t)).abs() < 1e-12, "{t}");
+        }
+    }
+}
