@@ -60,7 +60,7 @@ const V_TAIL: usize = 4;
 const EXTREMA_SAMPLES: usize = 8;
 
 /// How a window's waveform is represented in a message.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Waveform {
     /// Values and derivatives at `pieces + 1` evenly spaced nodes (fixed size).
     Hermite {
@@ -70,6 +70,16 @@ pub enum Waveform {
     /// Values and derivatives at the window start and every accepted step end of the
     /// publisher's last integration (variable size; a diagnostic upper bound of accuracy).
     Steps,
+    /// A subset of the step ends, chosen greedily so that the Hermite pieces between
+    /// them reproduce every dropped step end and every step's dense-output midpoint to
+    /// `tol` (absolute, every component); at most `max_nodes` nodes (bounded size): when
+    /// more would be needed the tolerance is relaxed 4x at a time until they fit.
+    Adaptive {
+        /// Absolute interpolation tolerance.
+        tol: f64,
+        /// Largest number of nodes in a message.
+        max_nodes: usize,
+    },
 }
 
 /// How sweep 1 continues the previous window's final waveform over the new window.
@@ -84,6 +94,10 @@ pub enum Extrapolation {
     WindowCubic,
     /// The waveform's last Hermite piece, evaluated beyond `T`.
     LastPiece,
+    /// [`Extrapolation::WindowCubic`] for positions (smooth: their derivative is the
+    /// velocity), [`Extrapolation::Tangent`] for velocities (kinks at stick-slip) and
+    /// voltages (jumps), where a cubic through a kink or a jump overshoots.
+    Mixed,
 }
 
 /// The scheme's settings.
@@ -244,10 +258,15 @@ impl Track {
     fn beyond(w: &Wave, c: usize, e: Extrapolation) -> Track {
         let n = w.times.len();
         let (t1, y1, d1) = (w.times[n - 1], w.values[n - 1][c], w.slopes[n - 1][c]);
-        let e = if n < 2 { Extrapolation::Hold } else { e };
+        let e = match e {
+            _ if n < 2 => Extrapolation::Hold,
+            Extrapolation::Mixed if c == X || c == X_TAIL => Extrapolation::WindowCubic,
+            Extrapolation::Mixed => Extrapolation::Tangent,
+            e => e,
+        };
         let c = match e {
             Extrapolation::Hold => [y1, 0.0, 0.0, 0.0],
-            Extrapolation::Tangent => [y1, d1, 0.0, 0.0],
+            Extrapolation::Tangent | Extrapolation::Mixed => [y1, d1, 0.0, 0.0],
             Extrapolation::WindowCubic | Extrapolation::LastPiece => {
                 let j = if e == Extrapolation::WindowCubic {
                     0
@@ -619,6 +638,10 @@ struct Member {
     tracker: SignTracker,
     next_sample: u64,
     stats: Stats,
+    /// Dense-output midpoints of the accepted steps (checks for [`Waveform::Adaptive`]).
+    checks: Vec<(f64, [f64; COMPONENTS])>,
+    /// Windows whose waveform needed a relaxed tolerance to fit `max_nodes`.
+    relaxed: u64,
 }
 
 /// Every segment of a chain running the overlapping waveform relaxation in one process.
@@ -648,8 +671,12 @@ impl Overlap {
         if cfg.sweeps == 0 || cfg.reports == 0 || cfg.window.is_nan() || cfg.window <= 0.0 {
             return Err(OverlapError::Config("need sweeps >= 1, reports >= 1, window > 0"));
         }
-        if let Waveform::Hermite { pieces: 0 } = cfg.waveform {
-            return Err(OverlapError::Config("need pieces >= 1"));
+        match cfg.waveform {
+            Waveform::Hermite { pieces: 0 } => return Err(OverlapError::Config("need pieces >= 1")),
+            Waveform::Adaptive { tol, max_nodes } if !(tol > 0.0) || max_nodes < 2 => {
+                return Err(OverlapError::Config("need tol > 0 and max_nodes >= 2"))
+            }
+            _ => {}
         }
         let n = spec.params.len();
         let opts = Options {
@@ -671,6 +698,8 @@ impl Overlap {
                     tracker: SignTracker::new(spec.v0[i - 1]),
                     next_sample: 1,
                     stats: Stats::default(),
+                    checks: Vec::new(),
+                    relaxed: 0,
                     sys,
                 }
             })
@@ -733,6 +762,11 @@ impl Overlap {
     /// The accepted owned state of segment `i` (1-based) at the current window start.
     pub fn own_state(&self, i: usize) -> OwnState {
         to_own(&self.states[i - 1])
+    }
+
+    /// Waveforms (segment-sweeps) that needed a relaxed tolerance to fit the node cap.
+    pub fn relaxed(&self) -> u64 {
+        self.members.iter().map(|m| m.relaxed).sum()
     }
 
     /// Sum of the local solvers' counters.
@@ -894,8 +928,10 @@ fn run_member(
     out.push(t0, m.sys.own(i, &m.y), m.sys.own(i, &m.dy));
     let pieces = match cfg.waveform {
         Waveform::Hermite { pieces } => Some(pieces),
-        Waveform::Steps => None,
+        Waveform::Steps | Waveform::Adaptive { .. } => None,
     };
+    let adaptive = matches!(cfg.waveform, Waveform::Adaptive { .. });
+    m.checks.clear();
     let node_time = |j: usize| -> f64 {
         let p = pieces.expect("even nodes");
         if j == p {
@@ -943,6 +979,7 @@ fn run_member(
         y[head] - y[tail]
     };
     let sys = &m.sys;
+    let checks = &mut m.checks;
     let scratch = &mut m.scratch;
     let dy = &mut m.dy;
     let tracker = &mut m.tracker;
@@ -967,6 +1004,11 @@ fn run_member(
                 }
             }
             None => {
+                if adaptive {
+                    let tm = 0.5 * (st.t0 + st.t1);
+                    st.eval_into(tm, scratch);
+                    checks.push((tm, sys.own(i, scratch)));
+                }
                 sys.rhs(st.y1, dy);
                 out.push(st.t1, sys.own(i, st.y1), sys.own(i, dy));
             }
@@ -1047,6 +1089,12 @@ fn run_member(
         });
     }
     let end = m.sys.own(i, &m.y);
+    if let Waveform::Adaptive { tol, max_nodes } = cfg.waveform {
+        let comps = if i == 1 { COMPONENTS } else { 3 };
+        if thin(out, &m.checks, comps, tol, max_nodes) {
+            m.relaxed += 1;
+        }
+    }
     if let Some(probe) = probe {
         if let Some(what) = probe.overflow {
             return Err(OverlapError::Overflow {
@@ -1064,6 +1112,79 @@ fn run_member(
         }
     }
     Ok(end)
+}
+
+/// Keep a subset of the nodes of `w` (always the first and the last) such that the
+/// Hermite pieces between kept nodes reproduce every dropped node and every check point to
+/// `tol` in the first `comps` components, with at most `max_nodes` nodes; relax `tol` 4x at
+/// a time until they fit. Returns whether it had to relax.
+fn thin(
+    w: &mut Wave,
+    checks: &[(f64, [f64; COMPONENTS])],
+    comps: usize,
+    tol: f64,
+    max_nodes: usize,
+) -> bool {
+    let n = w.times.len();
+    if n <= 2 {
+        return false;
+    }
+    let fits = |s: usize, e: usize, tol: f64| -> bool {
+        let (ts, te) = (w.times[s], w.times[e]);
+        let ok = |t: f64, y: &[f64; COMPONENTS]| {
+            (0..comps).all(|c| {
+                let (v, _) = hermite(
+                    t,
+                    ts,
+                    w.values[s][c],
+                    w.slopes[s][c],
+                    te,
+                    w.values[e][c],
+                    w.slopes[e][c],
+                );
+                (v - y[c]).abs() <= tol
+            })
+        };
+        (s + 1..e).all(|j| ok(w.times[j], &w.values[j]))
+            && checks
+                .iter()
+                .skip(checks.partition_point(|c| c.0 <= ts))
+                .take_while(|c| c.0 < te)
+                .all(|c| ok(c.0, &c.1))
+    };
+    let mut tol = tol;
+    let mut relaxed = false;
+    let mut keep: Vec<usize> = Vec::new();
+    loop {
+        keep.clear();
+        keep.push(0);
+        let mut s = 0;
+        while s < n - 1 {
+            let mut e = s + 1;
+            while e + 1 < n && fits(s, e + 1, tol) {
+                e += 1;
+            }
+            keep.push(e);
+            s = e;
+            if keep.len() > max_nodes {
+                break;
+            }
+        }
+        if keep.len() <= max_nodes {
+            break;
+        }
+        tol *= 4.0;
+        relaxed = true;
+    }
+    for (k, &j) in keep.iter().enumerate() {
+        w.times[k] = w.times[j];
+        w.values[k] = w.values[j];
+        w.slopes[k] = w.slopes[j];
+    }
+    w.times.truncate(keep.len());
+    w.values.truncate(keep.len());
+    w.slopes.truncate(keep.len());
+    relaxed
 }
 
 #[cfg(test)]

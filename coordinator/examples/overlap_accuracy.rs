@@ -1,0 +1,225 @@
+//! Accuracy of the overlapping waveform relaxation prototype (`segment::overlap`, issue
+//! 12) against the coupled solver at rtol 1e-9 / atol 1e-12, next to the coupled solver
+//! at the topology's tolerances and the default lockstep (h = 0.01, linear hold).
+//!
+//!     cargo run --release --example overlap_accuracy [-- TOPOLOGY...]
+//!
+//! Default topologies: topologies/chain4_direct.toml and topologies/chain8_direct.toml.
+//! `OVERLAP_SETTINGS="H:K:PIECES:EXTRAPOLATION,..."` replaces the built-in list of settings
+//! (EXTRAPOLATION: hold, tangent, cubic, last, mixed; PIECES 0 = the solver's steps as nodes);
+//! a fifth field `:TOL` selects the adaptive waveform with at most PIECES nodes.
+//!
+//! The overlap runs feed one `IntervalReport` per segment per sub-interval of about the
+//! topology's h (telemetry only, not rounds) into the same `Assembler` the lockstep
+//! runners use, so the gait measures are computed by the same code.
+
+use std::time::Instant;
+
+use coordinator::analysis::Metrics;
+use coordinator::assemble::Assembler;
+use coordinator::run::{coupled, lockstep};
+use coordinator::topology::Topology;
+use segment::overlap::{ChainSpec, Extrapolation, Overlap, OverlapConfig, Waveform};
+
+struct Row {
+    scheme: String,
+    h: f64,
+    k: usize,
+    rounds: u64,
+    metrics: Metrics,
+    wall: f64,
+    note: String,
+}
+
+fn overlap(topo: &Topology, cfg: OverlapConfig) -> Result<(Metrics, u64, f64, String), String> {
+    let start = Instant::now();
+    let spec = ChainSpec {
+        params: topo.params().clone(),
+        edges: topo.edges().clone(),
+        stimuli: topo.stimuli().clone(),
+        v0: topo.v0().clone(),
+        t_end: topo.time().t_end,
+        sample_every: topo.time().sample_every,
+        rtol: topo.solver().rtol,
+        atol: topo.solver().atol,
+        method: topo.solver().method,
+    };
+    let mut run = Overlap::new(spec, cfg).map_err(|e| e.to_string())?;
+    let mut asm = Assembler::new(
+        topo.v0(),
+        topo.time().t_end,
+        topo.time().sample_every,
+        false,
+    );
+    for _ in 0..run.windows() {
+        run.window(|r| asm.push(r)).map_err(|e| e.to_string())?;
+    }
+    let metrics = asm.finish(topo.time().t_end).metrics();
+    let stats = run.stats();
+    let note = format!(
+        "msg <= {} B, relaxed {}, steps {} rej {}",
+        run.largest_message(),
+        run.relaxed(),
+        stats.steps,
+        stats.rejected
+    );
+    Ok((metrics, run.rounds(), start.elapsed().as_secs_f64(), note))
+}
+
+fn settings() -> Vec<OverlapConfig> {
+    let parse = |s: &str| -> OverlapConfig {
+        let f: Vec<&str> = s.split(':').collect();
+        let window: f64 = f[0].parse().expect("H");
+        let sweeps: usize = f.get(1).map_or(2, |k| k.parse().expect("K"));
+        let pieces: usize = f.get(2).map_or(10, |p| p.parse().expect("PIECES"));
+        let tol: Option<f64> = f.get(4).map(|t| t.parse().expect("TOL"));
+        let extrapolation = match f.get(3).copied().unwrap_or("cubic") {
+            "hold" => Extrapolation::Hold,
+            "tangent" => Extrapolation::Tangent,
+            "cubic" => Extrapolation::WindowCubic,
+            "last" => Extrapolation::LastPiece,
+            "mixed" => Extrapolation::Mixed,
+            other => panic!("unknown extrapolation {other}"),
+        };
+        OverlapConfig {
+            window,
+            sweeps,
+            waveform: if let Some(tol) = tol {
+                Waveform::Adaptive {
+                    tol,
+                    max_nodes: pieces,
+                }
+            } else if pieces == 0 {
+                Waveform::Steps
+            } else {
+                Waveform::Hermite { pieces }
+            },
+            extrapolation,
+            reports: 1,
+        }
+    };
+    match std::env::var("OVERLAP_SETTINGS") {
+        Ok(s) => s.split(',').map(parse).collect(),
+        Err(_) => ["0.1:2:10:cubic", "0.1:2:20:cubic", "0.1:2:0:cubic", "0.1:2:10:tangent"]
+            .iter()
+            .map(|s| parse(s))
+            .collect(),
+    }
+}
+
+fn describe(cfg: &OverlapConfig) -> String {
+    let w = match cfg.waveform {
+        Waveform::Hermite { pieces } => format!("hermite{pieces}"),
+        Waveform::Steps => "steps".into(),
+        Waveform::Adaptive { tol, max_nodes } => format!("adaptive tol {tol:e} <= {max_nodes} nodes"),
+    };
+    let e = match cfg.extrapolation {
+        Extrapolation::Hold => "hold",
+        Extrapolation::Tangent => "tangent",
+        Extrapolation::WindowCubic => "cubic",
+        Extrapolation::LastPiece => "last",
+        Extrapolation::Mixed => "mixed",
+    };
+    format!("overlap {w} {e}")
+}
+
+fn main() {
+    let mut names: Vec<String> = std::env::args().skip(1).collect();
+    if names.is_empty() {
+        names = vec![
+            "topologies/chain4_direct.toml".into(),
+            "topologies/chain8_direct.toml".into(),
+        ];
+    }
+    for name in names {
+        let topo = coordinator::topology::load(std::path::Path::new(&name)).unwrap();
+        let tight = topo
+            .modify(|t| {
+                t.solver.rtol = 1e-9;
+                t.solver.atol = 1e-12;
+            })
+            .unwrap();
+        let s = Instant::now();
+        let reference = coupled::simulate(&tight, false).record.metrics();
+        let ref_wall = s.elapsed().as_secs_f64();
+        let t_end = topo.time().t_end;
+        let mut rows = vec![Row {
+            scheme: "coupled rtol 1e-9 (reference)".into(),
+            h: 0.0,
+            k: 0,
+            rounds: 0,
+            metrics: reference.clone(),
+            wall: ref_wall,
+            note: String::new(),
+        }];
+        let s = Instant::now();
+        let c = coupled::simulate(&topo, false);
+        rows.push(Row {
+            scheme: "coupled (topology tolerances)".into(),
+            h: 0.0,
+            k: 0,
+            rounds: 0,
+            metrics: c.record.metrics(),
+            wall: s.elapsed().as_secs_f64(),
+            note: String::new(),
+        });
+        let s = Instant::now();
+        let l = lockstep::simulate(&topo, false);
+        rows.push(Row {
+            scheme: format!("lockstep {:?}", topo.time().hold).to_lowercase(),
+            h: topo.time().h,
+            k: 1,
+            rounds: (t_end / topo.time().h).round() as u64,
+            metrics: l.record.metrics(),
+            wall: s.elapsed().as_secs_f64(),
+            note: format!("steps {} rej {}", l.stats.steps, l.stats.rejected),
+        });
+        for mut cfg in settings() {
+            cfg.reports = ((cfg.window / topo.time().h).round() as usize).max(1);
+            match overlap(&topo, cfg) {
+                Ok((metrics, rounds, wall, note)) => rows.push(Row {
+                    scheme: describe(&cfg),
+                    h: cfg.window,
+                    k: cfg.sweeps,
+                    rounds,
+                    metrics,
+                    wall,
+                    note,
+                }),
+                Err(e) => println!("{name}: {} H {} K {}: {e}", describe(&cfg), cfg.window, cfg.sweeps),
+            }
+        }
+        println!(
+            "\n{} (t_end {t_end}; errors relative to the coupled solver at rtol 1e-9, atol 1e-12)",
+            topo.name()
+        );
+        println!(
+            "| scheme | H | K | rounds/segment | period rel. err | crawl speed rel. err | max phase-lag err | wall s | notes |"
+        );
+        println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+        let (p, v) = (reference.period.unwrap(), reference.crawl_speed.unwrap());
+        for r in &rows {
+            let m = &r.metrics;
+            let pe = m.period.map_or(f64::NAN, |x| (x / p - 1.0).abs());
+            let ve = m.crawl_speed.map_or(f64::NAN, |x| (x / v - 1.0).abs());
+            let le = m
+                .phase_lags
+                .iter()
+                .zip(&reference.phase_lags)
+                .map(|(a, b)| match (a, b) {
+                    (Some(a), Some(b)) => (a - b).abs(),
+                    _ => f64::NAN,
+                })
+                .fold(0.0, f64::max);
+            let hk = if r.k == 0 {
+                ("-".to_string(), "-".to_string(), "-".to_string())
+            } else {
+                (format!("{}", r.h), format!("{}", r.k), format!("{}", r.rounds))
+            };
+            println!(
+                "| {} | {} | {} | {} | {:.2e} | {:.2e} | {:.2e} | {:.2} | {} |",
+                r.scheme, hk.0, hk.1, hk.2, pe, ve, le, r.wall, r.note
+            );
+        }
+    }
+}
