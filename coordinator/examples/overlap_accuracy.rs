@@ -7,7 +7,9 @@
 //! Default topologies: topologies/chain4_direct.toml and topologies/chain8_direct.toml.
 //! `OVERLAP_SETTINGS="H:K:PIECES:EXTRAPOLATION,..."` replaces the built-in list of settings
 //! (EXTRAPOLATION: hold, tangent, cubic, last, mixed; PIECES 0 = the solver's steps as nodes);
-//! a fifth field `:TOL` selects the adaptive waveform with at most PIECES nodes.
+//! a fifth field `:TOL` selects the adaptive waveform with at most PIECES nodes, and
+//! `:RESIDUAL:KMAX` adds the convergence control (K to KMAX sweeps while some segment's
+//! waveform changes by more than RESIDUAL).
 //!
 //! The overlap runs feed one `IntervalReport` per segment per sub-interval of about the
 //! topology's h (telemetry only, not rounds) into the same `Assembler` the lockstep
@@ -72,7 +74,12 @@ fn settings() -> Vec<OverlapConfig> {
         let window: f64 = f[0].parse().expect("H");
         let sweeps: usize = f.get(1).map_or(2, |k| k.parse().expect("K"));
         let pieces: usize = f.get(2).map_or(10, |p| p.parse().expect("PIECES"));
-        let tol: Option<f64> = f.get(4).map(|t| t.parse().expect("TOL"));
+        let tol: Option<f64> = f
+            .get(4)
+            .filter(|t| !t.is_empty())
+            .map(|t| t.parse().expect("TOL"));
+        let residual_tol: Option<f64> = f.get(5).map(|t| t.parse().expect("RESIDUAL"));
+        let max_sweeps: usize = f.get(6).map_or(sweeps, |t| t.parse().expect("KMAX"));
         let extrapolation = match f.get(3).copied().unwrap_or("cubic") {
             "hold" => Extrapolation::Hold,
             "tangent" => Extrapolation::Tangent,
@@ -95,15 +102,22 @@ fn settings() -> Vec<OverlapConfig> {
                 Waveform::Hermite { pieces }
             },
             extrapolation,
+            residual_tol,
+            max_sweeps,
             reports: 1,
         }
     };
     match std::env::var("OVERLAP_SETTINGS") {
         Ok(s) => s.split(',').map(parse).collect(),
-        Err(_) => ["0.1:2:10:cubic", "0.1:2:20:cubic", "0.1:2:0:cubic", "0.1:2:10:tangent"]
-            .iter()
-            .map(|s| parse(s))
-            .collect(),
+        Err(_) => [
+            "0.1:2:10:cubic",
+            "0.1:2:20:cubic",
+            "0.1:2:0:cubic",
+            "0.1:2:10:tangent",
+        ]
+        .iter()
+        .map(|s| parse(s))
+        .collect(),
     }
 }
 
@@ -111,7 +125,9 @@ fn describe(cfg: &OverlapConfig) -> String {
     let w = match cfg.waveform {
         Waveform::Hermite { pieces } => format!("hermite{pieces}"),
         Waveform::Steps => "steps".into(),
-        Waveform::Adaptive { tol, max_nodes } => format!("adaptive tol {tol:e} <= {max_nodes} nodes"),
+        Waveform::Adaptive { tol, max_nodes } => {
+            format!("adaptive tol {tol:e} <= {max_nodes} nodes")
+        }
     };
     let e = match cfg.extrapolation {
         Extrapolation::Hold => "hold",
@@ -120,7 +136,10 @@ fn describe(cfg: &OverlapConfig) -> String {
         Extrapolation::LastPiece => "last",
         Extrapolation::Mixed => "mixed",
     };
-    format!("overlap {w} {e}")
+    match cfg.residual_tol {
+        Some(r) => format!("overlap {w} {e}, sweeps to {r:e} (<= {})", cfg.max_sweeps),
+        None => format!("overlap {w} {e}"),
+    }
 }
 
 fn main() {
@@ -186,7 +205,12 @@ fn main() {
                     wall,
                     note,
                 }),
-                Err(e) => println!("{name}: {} H {} K {}: {e}", describe(&cfg), cfg.window, cfg.sweeps),
+                Err(e) => println!(
+                    "{name}: {} H {} K {}: {e}",
+                    describe(&cfg),
+                    cfg.window,
+                    cfg.sweeps
+                ),
             }
         }
         println!(
@@ -214,7 +238,11 @@ fn main() {
             let hk = if r.k == 0 {
                 ("-".to_string(), "-".to_string(), "-".to_string())
             } else {
-                (format!("{}", r.h), format!("{}", r.k), format!("{}", r.rounds))
+                (
+                    format!("{}", r.h),
+                    format!("{}", r.k),
+                    format!("{}", r.rounds),
+                )
             };
             println!(
                 "| {} | {} | {} | {} | {:.2e} | {:.2e} | {:.2e} | {:.2} | {} |",

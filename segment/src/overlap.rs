@@ -105,8 +105,16 @@ pub enum Extrapolation {
 pub struct OverlapConfig {
     /// Window length `H`.
     pub window: f64,
-    /// Sweeps per window `K >= 1`.
+    /// Sweeps per window `K >= 1` (the least number with a convergence control).
     pub sweeps: usize,
+    /// Convergence control: after sweep `k >= sweeps`, another sweep follows while some
+    /// segment's waveform changed by more than this (any owned component, at its nodes,
+    /// relative to `max(1, |y|)`) in sweep `k`, up to `max_sweeps`. `None`: always `sweeps` sweeps. (In one
+    /// process the decision uses every segment's change; a distributed version needs the
+    /// same decision everywhere, e.g. a flag in the waveform message reduced over the chain.)
+    pub residual_tol: Option<f64>,
+    /// The most sweeps per window with a convergence control.
+    pub max_sweeps: usize,
     /// Waveform representation.
     pub waveform: Waveform,
     /// First-sweep extrapolation.
@@ -122,6 +130,8 @@ impl Default for OverlapConfig {
         OverlapConfig {
             window: 0.1,
             sweeps: 2,
+            residual_tol: None,
+            max_sweeps: 2,
             waveform: Waveform::Hermite { pieces: 10 },
             extrapolation: Extrapolation::WindowCubic,
             reports: 10,
@@ -222,8 +232,15 @@ impl Wave {
 /// source's waveform, as a polynomial in `t - t_ref` or a piecewise cubic Hermite.
 #[derive(Clone, Debug)]
 enum Track {
-    Poly { t_ref: f64, c: [f64; 4] },
-    Pieces { times: Vec<f64>, y: Vec<f64>, d: Vec<f64> },
+    Poly {
+        t_ref: f64,
+        c: [f64; 4],
+    },
+    Pieces {
+        times: Vec<f64>,
+        y: Vec<f64>,
+        d: Vec<f64>,
+    },
 }
 
 impl Track {
@@ -474,11 +491,7 @@ impl ExtSystem {
     /// Compact indices of segment `j`'s `x, v, V` (global id, `a..=b`).
     fn block(&self, j: usize) -> [usize; 3] {
         let (l, jl) = (self.layout(), j + 1 - self.a);
-        [
-            self.at(l.x(jl)),
-            self.at(l.v(jl)),
-            self.at(l.voltage(jl)),
-        ]
+        [self.at(l.x(jl)), self.at(l.v(jl)), self.at(l.voltage(jl))]
     }
 
     /// The owned components of segment `i` in the compact state `y`.
@@ -536,9 +549,7 @@ impl OdeSystem for ExtSystem {
         dy[..it].copy_from_slice(&dfull[self.off..]);
         for e in &self.outer {
             dy[e.row] += match e.signal {
-                Signal::Strain => {
-                    e.gain * (self.pos(e.head, y, t).0 - self.pos(e.tail, y, t).0)
-                }
+                Signal::Strain => e.gain * (self.pos(e.head, y, t).0 - self.pos(e.tail, y, t).0),
                 Signal::Voltage => e.gain * self.input(e.volt, t).0,
                 Signal::Diffusive => e.gain * (self.input(e.volt, t).0 - y[e.row]),
             };
@@ -659,6 +670,7 @@ pub struct Overlap {
     next: Vec<Wave>,
     window: u64,
     windows: u64,
+    rounds: u64,
     largest_wave: usize,
 }
 
@@ -669,10 +681,14 @@ impl Overlap {
             return Err(OverlapError::Stimuli);
         }
         if cfg.sweeps == 0 || cfg.reports == 0 || cfg.window.is_nan() || cfg.window <= 0.0 {
-            return Err(OverlapError::Config("need sweeps >= 1, reports >= 1, window > 0"));
+            return Err(OverlapError::Config(
+                "need sweeps >= 1, reports >= 1, window > 0",
+            ));
         }
         match cfg.waveform {
-            Waveform::Hermite { pieces: 0 } => return Err(OverlapError::Config("need pieces >= 1")),
+            Waveform::Hermite { pieces: 0 } => {
+                return Err(OverlapError::Config("need pieces >= 1"))
+            }
             Waveform::Adaptive { tol, max_nodes } if !(tol > 0.0) || max_nodes < 2 => {
                 return Err(OverlapError::Config("need tol > 0 and max_nodes >= 2"))
             }
@@ -723,6 +739,7 @@ impl Overlap {
             next: vec![Wave::default(); n],
             window: 0,
             windows,
+            rounds: 0,
             largest_wave: 0,
             spec,
             cfg,
@@ -741,7 +758,7 @@ impl Overlap {
 
     /// Rounds per segment so far (one per sweep).
     pub fn rounds(&self) -> u64 {
-        self.window * self.cfg.sweeps as u64
+        self.rounds
     }
 
     /// The largest waveform message so far, in bytes (for segment 1, which owns 5
@@ -778,18 +795,30 @@ impl Overlap {
         s
     }
 
-    /// Run one window: `K` sweeps of every segment, then accept the last. The telemetry
-    /// of the last sweep goes to `sink`, `reports` intervals per segment, segment by
-    /// segment (each segment's in time order).
+    /// Run one window: at least `K` sweeps of every segment (more while the convergence
+    /// control asks for them), then accept the last. The telemetry of the last sweep goes
+    /// to `sink`, `reports` intervals per segment, segment by segment (each segment's in
+    /// time order).
     pub fn window(&mut self, mut sink: impl FnMut(&IntervalReport)) -> Result<(), OverlapError> {
         let w = self.window;
         let (t0, t1) = (self.time_of(w), self.time_of(w + 1));
         let n = self.members.len();
-        let mut saved: Vec<Rodas<DenseLu>> = self.members.iter().map(|m| m.solver.clone()).collect();
+        let saved: Vec<Rodas<DenseLu>> = self.members.iter().map(|m| m.solver.clone()).collect();
+        let probes: Vec<(SignTracker, u64)> = self
+            .members
+            .iter()
+            .map(|m| (m.tracker, m.next_sample))
+            .collect();
         let mut reports: Vec<IntervalReport> = Vec::new();
         let mut ends = vec![[0.0; COMPONENTS]; n];
-        for sweep in 1..=self.cfg.sweeps {
-            let last = sweep == self.cfg.sweeps;
+        let (k_min, k_max) = (self.cfg.sweeps, self.cfg.max_sweeps.max(self.cfg.sweeps));
+        let mut sweep = 0;
+        loop {
+            sweep += 1;
+            // Telemetry only from sweeps that may be the last one.
+            let observed = sweep >= k_min;
+            reports.clear();
+            let mut residual: f64 = 0.0;
             for idx in 0..n {
                 let inputs = if sweep == 1 {
                     &self.previous
@@ -798,6 +827,7 @@ impl Overlap {
                 };
                 let member = &mut self.members[idx];
                 member.solver.clone_from(&saved[idx]);
+                (member.tracker, member.next_sample) = probes[idx];
                 let out = &mut self.next[idx];
                 let r = run_member(
                     member,
@@ -808,20 +838,33 @@ impl Overlap {
                     sweep,
                     (w, t0, t1),
                     out,
-                    last.then_some(&mut reports),
+                    observed.then_some(&mut reports),
                 );
-                let end = r?;
-                if last {
-                    ends[idx] = end;
-                }
+                ends[idx] = r?;
                 let comps = if member.id == 1 { 5 } else { 3 };
                 let even = matches!(self.cfg.waveform, Waveform::Hermite { .. });
                 self.largest_wave = self.largest_wave.max(out.message_bytes(comps, even));
+                if self.cfg.residual_tol.is_some() && observed && sweep < k_max {
+                    // What this sweep changed in the segment's waveform (a number each
+                    // segment can publish with it).
+                    let old = if sweep == 1 {
+                        Extrapolated(&self.previous[idx], self.cfg.extrapolation)
+                    } else {
+                        Extrapolated(&self.current[idx], Extrapolation::Hold)
+                    };
+                    residual = residual.max(change(out, old, sweep == 1, comps));
+                }
             }
             std::mem::swap(&mut self.current, &mut self.next);
+            self.rounds += 1;
+            let converged = match self.cfg.residual_tol {
+                Some(tol) => residual <= tol,
+                None => true,
+            };
+            if sweep >= k_max || (sweep >= k_min && converged) {
+                break;
+            }
         }
-        // The last sweep's solvers carry on.
-        saved.clear();
         self.states = ends;
         std::mem::swap(&mut self.previous, &mut self.current);
         for r in &reports {
@@ -830,6 +873,27 @@ impl Overlap {
         self.window += 1;
         Ok(())
     }
+}
+
+/// A waveform to compare against: read inside its window, or extrapolated beyond it.
+struct Extrapolated<'a>(&'a Wave, Extrapolation);
+
+/// The largest change of the first `comps` components at the nodes of `new` against
+/// `old` (extrapolated when `beyond`), relative to `max(1, |y|)` (positions grow with the
+/// distance crawled, and the local solver's own error grows with them).
+fn change(new: &Wave, old: Extrapolated<'_>, beyond: bool, comps: usize) -> f64 {
+    let mut r: f64 = 0.0;
+    for c in 0..comps {
+        let track = if beyond {
+            Track::beyond(old.0, c, old.1)
+        } else {
+            Track::inside(old.0, c)
+        };
+        for (t, y) in new.times.iter().zip(&new.values) {
+            r = r.max((track.eval(*t).0 - y[c]).abs() / y[c].abs().max(1.0));
+        }
+    }
+    r
 }
 
 fn diff(a: Stats, b: Stats) -> Stats {
@@ -877,7 +941,10 @@ struct Probe<'a> {
 impl Probe<'_> {
     /// The report whose interval holds `t` (`t` in `(t0, t1]`; `t0` itself goes to the first).
     fn at(&mut self, t: f64) -> &mut IntervalReport {
-        let k = self.ends.partition_point(|&e| e < t).min(self.ends.len() - 1);
+        let k = self
+            .ends
+            .partition_point(|&e| e < t)
+            .min(self.ends.len() - 1);
         &mut self.reports[self.first + k]
     }
 }
@@ -1263,7 +1330,16 @@ mod tests {
             edge(6, 4, Signal::Diffusive, 90.0),
             edge(4, 2, Signal::Diffusive, 40.0),
         ];
-        for (n, i) in [(1, 1), (2, 1), (2, 2), (4, 1), (4, 2), (6, 3), (6, 5), (6, 6)] {
+        for (n, i) in [
+            (1, 1),
+            (2, 1),
+            (2, 2),
+            (4, 1),
+            (4, 2),
+            (6, 3),
+            (6, 5),
+            (6, 6),
+        ] {
             let e: Vec<Edge> = edges
                 .iter()
                 .filter(|e| e.from <= n && e.to <= n)
@@ -1288,7 +1364,10 @@ mod tests {
             let tr = Track::beyond(&w, 2, e);
             for t in [1.1, 1.15, 1.2] {
                 let (v, d) = tr.eval(t);
-                assert!((v - f(t)).abs() < 1e-12 && (d - df(t)).abs() < 1e-11, "{e:?} {t}");
+                assert!(
+                    (v - f(t)).abs() < 1e-12 && (d - df(t)).abs() < 1e-11,
+                    "{e:?} {t}"
+                );
             }
         }
         let tr = Track::inside(&w, 0);
@@ -1296,5 +1375,221 @@ mod tests {
             let (v, d) = tr.eval(t);
             assert!((v - f(t)).abs() < 1e-13 && (d - df(t)).abs() < 1e-12, "{t}");
         }
+    }
+
+    fn chain4(t_end: f64) -> ChainSpec {
+        let mut edges = Vec::new();
+        for i in 1..4 {
+            edges.push(edge(i + 1, i, Signal::Strain, -2e4));
+            edges.push(edge(i, i + 1, Signal::Strain, 2e4));
+        }
+        ChainSpec {
+            params: vec![Params::PAPER_FIG2; 4],
+            edges,
+            stimuli: vec![],
+            v0: vec![0.3, -1.2, -0.8, 1.5],
+            t_end,
+            sample_every: 0.05,
+            rtol: 1e-6,
+            atol: 1e-9,
+            method: Method::Rodas4,
+        }
+    }
+
+    fn config(window: f64, sweeps: usize) -> OverlapConfig {
+        OverlapConfig {
+            window,
+            sweeps,
+            residual_tol: None,
+            max_sweeps: sweeps,
+            waveform: Waveform::Adaptive {
+                tol: 1e-4,
+                max_nodes: 32,
+            },
+            extrapolation: Extrapolation::Mixed,
+            reports: 2,
+        }
+    }
+
+    fn run(spec: ChainSpec, cfg: OverlapConfig) -> (Overlap, Vec<IntervalReport>) {
+        let mut o = Overlap::new(spec, cfg).unwrap();
+        let mut reports = Vec::new();
+        for _ in 0..o.windows() {
+            o.window(|r| reports.push(*r)).unwrap();
+        }
+        (o, reports)
+    }
+
+    #[test]
+    fn one_segment_equals_the_plain_local_integration() {
+        use crate::local::{Hold, LocalSegment, SegmentSpec};
+        let h = 0.1;
+        let spec = ChainSpec {
+            params: vec![Params::PAPER_FIG2],
+            edges: vec![],
+            stimuli: vec![],
+            v0: vec![2.0],
+            t_end: 80.0,
+            sample_every: 0.05,
+            rtol: 1e-6,
+            atol: 1e-9,
+            method: Method::Rodas4,
+        };
+        let mut cfg = config(h, 3);
+        cfg.reports = 1;
+        let mut local = LocalSegment::new(SegmentSpec {
+            id: 1,
+            segments: 1,
+            params: Params::PAPER_FIG2,
+            ahead_params: None,
+            edges_in: vec![],
+            stimuli: vec![],
+            v0: 2.0,
+            t_end: 80.0,
+            h,
+            sample_every: 0.05,
+            rtol: 1e-6,
+            atol: 1e-9,
+            method: Method::Rodas4,
+            hold: Hold::Zoh,
+        });
+        let mut o = Overlap::new(spec, cfg).unwrap();
+        assert_eq!(o.windows(), local.spec().steps());
+        let mut events = 0;
+        for _ in 0..o.windows() {
+            let mut mine = Vec::new();
+            o.window(|r| mine.push(*r)).unwrap();
+            let mut theirs = IntervalReport::default();
+            local.step(&[], &mut theirs).unwrap();
+            let r = &mine[0];
+            // Same state, switches, samples and extrema up to rounding: the two use the
+            // same equations, tolerances and step-size sequence, but the local segment
+            // factorises with `FixedLu` (which multiplies by the inverse pivot) and the
+            // extended subsystem with `DenseLu` (which divides), so the last bits differ.
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0);
+            let same = |a: &OwnState, b: &OwnState| {
+                close(a.x, b.x)
+                    && close(a.v, b.v)
+                    && close(a.voltage, b.voltage)
+                    && close(a.x_tail, b.x_tail)
+                    && close(a.v_tail, b.v_tail)
+            };
+            assert!(
+                same(&r.end, &theirs.end),
+                "window {}: {:?} vs {:?}",
+                r.step,
+                r.end,
+                theirs.end
+            );
+            assert_eq!((r.t0, r.t1), (theirs.t0, theirs.t1));
+            assert_eq!(r.n_events, theirs.n_events, "window {}", r.step);
+            for (a, b) in r.events.iter().zip(&theirs.events) {
+                assert!(
+                    a.up == b.up && close(a.t, b.t),
+                    "window {}: {a:?} vs {b:?}",
+                    r.step
+                );
+            }
+            assert_eq!(r.n_samples, theirs.n_samples);
+            for (a, b) in r.samples.iter().zip(&theirs.samples) {
+                assert!(
+                    a.index == b.index && same(&a.state, &b.state),
+                    "window {}: {a:?} vs {b:?}",
+                    r.step
+                );
+            }
+            assert!(close(r.max_abs_voltage, theirs.max_abs_voltage));
+            assert!(close(r.max_abs_strain, theirs.max_abs_strain));
+            events += r.n_events;
+        }
+        assert!(events >= 4, "the segment oscillates ({events} switches)");
+        assert_eq!(o.rounds(), 3 * o.windows());
+    }
+
+    #[test]
+    fn a_chain_run_is_deterministic() {
+        let (a, ra) = run(chain4(8.0), config(0.1, 2));
+        let (b, rb) = run(chain4(8.0), config(0.1, 2));
+        assert_eq!(ra.len(), rb.len());
+        assert_eq!(ra.len(), 4 * 2 * 80);
+        assert_eq!(format!("{ra:?}"), format!("{rb:?}"));
+        for i in 1..=4 {
+            assert_eq!(
+                format!("{:?}", a.own_state(i)),
+                format!("{:?}", b.own_state(i))
+            );
+        }
+        assert_eq!(a.stats(), b.stats());
+        assert_eq!(a.rounds(), 160);
+    }
+
+    #[test]
+    fn a_short_chain_run_follows_the_coupled_solution() {
+        // The coupled chain at tight tolerance against the scheme at H = 0.1, K = 2.
+        let spec = chain4(10.0);
+        let chain = Chain::new(spec.params.clone(), spec.edges.clone());
+        let l = chain.layout();
+        let mut y = l.initial_state(&spec.v0);
+        let opts = Options {
+            rtol: 1e-10,
+            atol: 1e-13,
+            ..Options::default()
+        };
+        let mut solver = Rodas::new(l.dim(), opts, DenseLu::new(l.dim()));
+        let mut t = 0.0;
+        solver
+            .integrate(&chain, &mut t, &mut y, 10.0, |_| Flow::Continue)
+            .unwrap();
+        let (o, _) = run(spec, config(0.1, 2));
+        let mut worst: f64 = 0.0;
+        for i in 1..=4 {
+            let s = o.own_state(i);
+            worst = worst
+                .max((s.x - y[l.x(i)]).abs())
+                .max((s.v - y[l.v(i)]).abs())
+                .max((s.voltage - y[l.voltage(i)]).abs());
+        }
+        let s = o.own_state(1);
+        worst = worst
+            .max((s.x_tail - y[l.x(0)]).abs())
+            .max((s.v_tail - y[l.v(0)]).abs());
+        assert!(worst < 1e-4, "max state error {worst:e} at t = 10");
+    }
+
+    #[test]
+    fn stimuli_are_refused() {
+        let mut spec = chain4(1.0);
+        spec.stimuli.push(Stimulus {
+            segment: 2,
+            start: 0.1,
+            end: 0.2,
+            current: 1.0,
+        });
+        assert_eq!(
+            Overlap::new(spec, config(0.1, 2)).unwrap_err(),
+            OverlapError::Stimuli
+        );
+    }
+
+    #[test]
+    fn thinning_keeps_the_ends_and_respects_the_cap() {
+        let mut w = Wave::default();
+        for j in 0..=50 {
+            let t = j as f64 * 0.002;
+            let y = (40.0 * t).sin();
+            w.push(t, [y; COMPONENTS], [40.0 * (40.0 * t).cos(); COMPONENTS]);
+        }
+        let mut tight = w.clone();
+        assert!(!thin(&mut tight, &[], 3, 1e-6, 50));
+        assert!(tight.times.len() < 51 && tight.times.len() > 2);
+        assert_eq!((tight.times[0], *tight.times.last().unwrap()), (0.0, 0.1));
+        // Every dropped node is reproduced.
+        let tr = Track::inside(&tight, 0);
+        for (t, y) in w.times.iter().zip(&w.values) {
+            assert!((tr.eval(*t).0 - y[0]).abs() <= 1e-6);
+        }
+        let mut capped = w.clone();
+        assert!(thin(&mut capped, &[], 3, 1e-12, 4));
+        assert!(capped.times.len() <= 4);
     }
 }
