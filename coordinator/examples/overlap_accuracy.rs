@@ -9,7 +9,8 @@
 //! (EXTRAPOLATION: hold, tangent, cubic, last, mixed; PIECES 0 = the solver's steps as nodes);
 //! a fifth field `:TOL` selects the adaptive waveform with at most PIECES nodes, and
 //! `:RESIDUAL:KMAX` adds the convergence control (K to KMAX sweeps while some segment's
-//! waveform changes by more than RESIDUAL).
+//! waveform changes by more than RESIDUAL), and `:OVERLAP` the ghost segments per side
+//! (default 1; empty fields take their defaults).
 //!
 //! The overlap runs feed one `IntervalReport` per segment per sub-interval of about the
 //! topology's h (telemetry only, not rounds) into the same `Assembler` the lockstep
@@ -78,8 +79,15 @@ fn settings() -> Vec<OverlapConfig> {
             .get(4)
             .filter(|t| !t.is_empty())
             .map(|t| t.parse().expect("TOL"));
-        let residual_tol: Option<f64> = f.get(5).map(|t| t.parse().expect("RESIDUAL"));
-        let max_sweeps: usize = f.get(6).map_or(sweeps, |t| t.parse().expect("KMAX"));
+        let residual_tol: Option<f64> = f
+            .get(5)
+            .filter(|t| !t.is_empty())
+            .map(|t| t.parse().expect("RESIDUAL"));
+        let max_sweeps: usize = f
+            .get(6)
+            .filter(|t| !t.is_empty())
+            .map_or(sweeps, |t| t.parse().expect("KMAX"));
+        let overlap: usize = f.get(7).map_or(1, |t| t.parse().expect("OVERLAP"));
         let extrapolation = match f.get(3).copied().unwrap_or("cubic") {
             "hold" => Extrapolation::Hold,
             "tangent" => Extrapolation::Tangent,
@@ -104,6 +112,7 @@ fn settings() -> Vec<OverlapConfig> {
             extrapolation,
             residual_tol,
             max_sweeps,
+            overlap,
             reports: 1,
         }
     };
@@ -136,9 +145,17 @@ fn describe(cfg: &OverlapConfig) -> String {
         Extrapolation::LastPiece => "last",
         Extrapolation::Mixed => "mixed",
     };
+    let ghosts = if cfg.overlap == 1 {
+        String::new()
+    } else {
+        format!(", {} ghosts per side", cfg.overlap)
+    };
     match cfg.residual_tol {
-        Some(r) => format!("overlap {w} {e}, sweeps to {r:e} (<= {})", cfg.max_sweeps),
-        None => format!("overlap {w} {e}"),
+        Some(r) => format!(
+            "overlap {w} {e}, sweeps to {r:e} (<= {}){ghosts}",
+            cfg.max_sweeps
+        ),
+        None => format!("overlap {w} {e}{ghosts}"),
     }
 }
 

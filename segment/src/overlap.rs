@@ -115,6 +115,9 @@ pub struct OverlapConfig {
     pub residual_tol: Option<f64>,
     /// The most sweeps per window with a convergence control.
     pub max_sweeps: usize,
+    /// Ghost segments on each side of the own one (1: the sub-chain `i-1..=i+1` of the
+    /// module docs; `w`: `i-w..=i+w`, inputs from segments `w + 1` away).
+    pub overlap: usize,
     /// Waveform representation.
     pub waveform: Waveform,
     /// First-sweep extrapolation.
@@ -132,6 +135,7 @@ impl Default for OverlapConfig {
             sweeps: 2,
             residual_tol: None,
             max_sweeps: 2,
+            overlap: 1,
             waveform: Waveform::Hermite { pieces: 10 },
             extrapolation: Extrapolation::WindowCubic,
             reports: 10,
@@ -382,10 +386,10 @@ struct ExtSystem {
 
 impl ExtSystem {
     /// The extended subsystem of segment `i` of a chain with `params` and `edges`.
-    fn new(i: usize, params: &[Params], edges: &[Edge]) -> Self {
+    fn new(i: usize, overlap: usize, params: &[Params], edges: &[Edge]) -> Self {
         let n = params.len();
-        let a = i.saturating_sub(1).max(1);
-        let b = (i + 1).min(n);
+        let a = i.saturating_sub(overlap).max(1);
+        let b = (i + overlap).min(n);
         let nl = b - a + 1;
         let inside = |j: usize| (a..=b).contains(&j);
         let local_edges: Vec<Edge> = edges
@@ -680,9 +684,14 @@ impl Overlap {
         if !spec.stimuli.is_empty() {
             return Err(OverlapError::Stimuli);
         }
-        if cfg.sweeps == 0 || cfg.reports == 0 || cfg.window.is_nan() || cfg.window <= 0.0 {
+        if cfg.sweeps == 0
+            || cfg.reports == 0
+            || cfg.overlap == 0
+            || cfg.window.is_nan()
+            || cfg.window <= 0.0
+        {
             return Err(OverlapError::Config(
-                "need sweeps >= 1, reports >= 1, window > 0",
+                "need sweeps >= 1, reports >= 1, overlap >= 1, window > 0",
             ));
         }
         match cfg.waveform {
@@ -703,7 +712,7 @@ impl Overlap {
         };
         let members = (1..=n)
             .map(|i| {
-                let sys = ExtSystem::new(i, &spec.params, &spec.edges);
+                let sys = ExtSystem::new(i, cfg.overlap, &spec.params, &spec.edges);
                 let d = sys.dim();
                 Member {
                     id: i,
@@ -1345,8 +1354,9 @@ mod tests {
                 .filter(|e| e.from <= n && e.to <= n)
                 .copied()
                 .collect();
-            let sys = ExtSystem::new(i, &params(n), &e);
-            check_jacobian(sys);
+            for overlap in [1, 2] {
+                check_jacobian(ExtSystem::new(i, overlap, &params(n), &e));
+            }
         }
     }
 
@@ -1402,6 +1412,7 @@ mod tests {
             sweeps,
             residual_tol: None,
             max_sweeps: sweeps,
+            overlap: 1,
             waveform: Waveform::Adaptive {
                 tol: 1e-4,
                 max_nodes: 32,
