@@ -119,10 +119,24 @@ fn settings() -> Vec<OverlapConfig> {
     match std::env::var("OVERLAP_SETTINGS") {
         Ok(s) => s.split(',').map(parse).collect(),
         Err(_) => [
+            // One ghost per side (the sub-chain i-1..=i+1), H = 0.1, K = 2: waveform
+            // representations and first-sweep extrapolations.
             "0.1:2:10:cubic",
-            "0.1:2:20:cubic",
+            "0.1:2:20:mixed",
             "0.1:2:0:cubic",
-            "0.1:2:10:tangent",
+            "0.1:2:32:cubic:1e-4",
+            "0.1:2:32:tangent:1e-4",
+            "0.1:2:32:mixed:1e-4",
+            "0.1:2:32:mixed:1e-3",
+            // K = 1 is a hold in disguise; longer windows with more sweeps.
+            "0.05:1:32:mixed:1e-4",
+            "0.2:4:32:mixed:1e-4",
+            // Convergence control: 2 to 4 sweeps while a waveform changes by > 1e-4.
+            "0.125:2:32:mixed:1e-4:1e-4:4",
+            // Two ghosts per side.
+            "0.1:2:32:mixed:1e-4:::2",
+            "0.2:3:32:mixed:1e-4:::2",
+            "0.4:4:32:mixed:1e-4:::2",
         ]
         .iter()
         .map(|s| parse(s))
