@@ -60,8 +60,9 @@ fn overlap(topo: &Topology, cfg: OverlapConfig) -> Result<(Metrics, u64, f64, St
     let metrics = asm.finish(topo.time().t_end).metrics();
     let stats = run.stats();
     let note = format!(
-        "msg <= {} B, relaxed {}, steps {} rej {}",
+        "msg <= {} B, mean {:.1} nodes, relaxed {}, steps {} rej {}",
         run.largest_message(),
+        run.mean_nodes(),
         run.relaxed(),
         stats.steps,
         stats.rejected

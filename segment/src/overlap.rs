@@ -676,6 +676,8 @@ pub struct Overlap {
     windows: u64,
     rounds: u64,
     largest_wave: usize,
+    /// Nodes and waveforms published so far (for the mean message size).
+    published: (u64, u64),
 }
 
 impl Overlap {
@@ -698,7 +700,9 @@ impl Overlap {
             Waveform::Hermite { pieces: 0 } => {
                 return Err(OverlapError::Config("need pieces >= 1"))
             }
-            Waveform::Adaptive { tol, max_nodes } if !(tol > 0.0) || max_nodes < 2 => {
+            Waveform::Adaptive { tol, max_nodes }
+                if tol.is_nan() || tol <= 0.0 || max_nodes < 2 =>
+            {
                 return Err(OverlapError::Config("need tol > 0 and max_nodes >= 2"))
             }
             _ => {}
@@ -750,6 +754,7 @@ impl Overlap {
             windows,
             rounds: 0,
             largest_wave: 0,
+            published: (0, 0),
             spec,
             cfg,
         })
@@ -788,6 +793,11 @@ impl Overlap {
     /// The accepted owned state of segment `i` (1-based) at the current window start.
     pub fn own_state(&self, i: usize) -> OwnState {
         to_own(&self.states[i - 1])
+    }
+
+    /// The mean number of nodes of a published waveform.
+    pub fn mean_nodes(&self) -> f64 {
+        self.published.0 as f64 / self.published.1.max(1) as f64
     }
 
     /// Waveforms (segment-sweeps) that needed a relaxed tolerance to fit the node cap.
@@ -853,6 +863,8 @@ impl Overlap {
                 let comps = if member.id == 1 { 5 } else { 3 };
                 let even = matches!(self.cfg.waveform, Waveform::Hermite { .. });
                 self.largest_wave = self.largest_wave.max(out.message_bytes(comps, even));
+                self.published.0 += out.times.len() as u64;
+                self.published.1 += 1;
                 if self.cfg.residual_tol.is_some() && observed && sweep < k_max {
                     // What this sweep changed in the segment's waveform (a number each
                     // segment can publish with it).
