@@ -132,8 +132,10 @@ fn settings() -> Vec<OverlapConfig> {
             // K = 1 is a hold in disguise; longer windows with more sweeps.
             "0.05:1:32:mixed:1e-4",
             "0.2:4:32:mixed:1e-4",
-            // Convergence control: 2 to 4 sweeps while a waveform changes by > 1e-4.
+            // Convergence control: 2 to 4 sweeps while a waveform changes by > 1e-4
+            // (relative to max(1, |y|)).
             "0.125:2:32:mixed:1e-4:1e-4:4",
+            "0.16:2:32:mixed:1e-4:1e-4:4",
             // Two ghosts per side.
             "0.1:2:32:mixed:1e-4:::2",
             "0.2:3:32:mixed:1e-4:::2",
