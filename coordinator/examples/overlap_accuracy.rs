@@ -6,7 +6,7 @@
 //!
 //! Default topologies: topologies/chain4_direct.toml and topologies/chain8_direct.toml.
 //! `OVERLAP_SETTINGS="H:K:PIECES:EXTRAPOLATION,..."` replaces the built-in list of settings
-//! (EXTRAPOLATION: hold, tangent, cubic, last, mixed; PIECES 0 = the solver's steps as nodes);
+//! (EXTRAPOLATION: hold, tangent, cubic, last, mixed, quadratic, mixedq; PIECES 0 = the solver's steps as nodes);
 //! a fifth field `:TOL` selects the adaptive waveform with at most PIECES nodes, and
 //! `:RESIDUAL:KMAX` adds the convergence control (K to KMAX sweeps while some segment's
 //! waveform changes by more than RESIDUAL), and `:OVERLAP` the ghost segments per side
@@ -95,6 +95,8 @@ fn settings() -> Vec<OverlapConfig> {
             "cubic" => Extrapolation::WindowCubic,
             "last" => Extrapolation::LastPiece,
             "mixed" => Extrapolation::Mixed,
+            "quadratic" => Extrapolation::Quadratic,
+            "mixedq" => Extrapolation::MixedQuadratic,
             other => panic!("unknown extrapolation {other}"),
         };
         OverlapConfig {
@@ -161,6 +163,8 @@ fn describe(cfg: &OverlapConfig) -> String {
         Extrapolation::WindowCubic => "cubic",
         Extrapolation::LastPiece => "last",
         Extrapolation::Mixed => "mixed",
+        Extrapolation::Quadratic => "quadratic",
+        Extrapolation::MixedQuadratic => "mixedq",
     };
     let ghosts = if cfg.overlap == 1 {
         String::new()

@@ -94,6 +94,12 @@ pub enum Extrapolation {
     WindowCubic,
     /// The waveform's last Hermite piece, evaluated beyond `T`.
     LastPiece,
+    /// `y(T) + y'(T) tau + y'' tau^2 / 2` with `y''` the mean over the previous window,
+    /// `(y'(T) - y'(T - H)) / H`.
+    Quadratic,
+    /// [`Extrapolation::Quadratic`] for positions, [`Extrapolation::Tangent`] for
+    /// velocities and voltages.
+    MixedQuadratic,
     /// [`Extrapolation::WindowCubic`] for positions (smooth: their derivative is the
     /// velocity), [`Extrapolation::Tangent`] for velocities (kinks at stick-slip) and
     /// voltages (jumps), where a cubic through a kink or a jump overshoots.
@@ -283,11 +289,19 @@ impl Track {
             _ if n < 2 => Extrapolation::Hold,
             Extrapolation::Mixed if c == X || c == X_TAIL => Extrapolation::WindowCubic,
             Extrapolation::Mixed => Extrapolation::Tangent,
+            Extrapolation::MixedQuadratic if c == X || c == X_TAIL => Extrapolation::Quadratic,
+            Extrapolation::MixedQuadratic => Extrapolation::Tangent,
             e => e,
         };
         let c = match e {
             Extrapolation::Hold => [y1, 0.0, 0.0, 0.0],
-            Extrapolation::Tangent | Extrapolation::Mixed => [y1, d1, 0.0, 0.0],
+            Extrapolation::Tangent | Extrapolation::Mixed | Extrapolation::MixedQuadratic => {
+                [y1, d1, 0.0, 0.0]
+            }
+            Extrapolation::Quadratic => {
+                let (t0, d0) = (w.times[0], w.slopes[0][c]);
+                [y1, d1, 0.5 * (d1 - d0) / (t1 - t0), 0.0]
+            }
             Extrapolation::WindowCubic | Extrapolation::LastPiece => {
                 let j = if e == Extrapolation::WindowCubic {
                     0
