@@ -832,7 +832,18 @@ impl Overlap {
     /// control asks for them), then accept the last. The telemetry of the last sweep goes
     /// to `sink`, `reports` intervals per segment, segment by segment (each segment's in
     /// time order).
-    pub fn window(&mut self, mut sink: impl FnMut(&IntervalReport)) -> Result<(), OverlapError> {
+    pub fn window(&mut self, sink: impl FnMut(&IntervalReport)) -> Result<(), OverlapError> {
+        self.window_in_order(false, sink)
+    }
+
+    /// [`Overlap::window`] with the segments of every sweep integrated in ascending or
+    /// (`reversed`) descending order: Jacobi, so the numbers do not depend on it (a test
+    /// checks; the reports come in the order integrated).
+    fn window_in_order(
+        &mut self,
+        reversed: bool,
+        mut sink: impl FnMut(&IntervalReport),
+    ) -> Result<(), OverlapError> {
         let w = self.window;
         let (t0, t1) = (self.time_of(w), self.time_of(w + 1));
         let n = self.members.len();
@@ -852,7 +863,8 @@ impl Overlap {
             let observed = sweep >= k_min;
             reports.clear();
             let mut residual: f64 = 0.0;
-            for idx in 0..n {
+            for pos in 0..n {
+                let idx = if reversed { n - 1 - pos } else { pos };
                 let inputs = if sweep == 1 {
                     &self.previous
                 } else {
@@ -1558,6 +1570,23 @@ mod tests {
         }
         assert_eq!(a.stats(), b.stats());
         assert_eq!(a.rounds(), 160);
+    }
+
+    #[test]
+    fn the_sweeps_are_jacobi_the_order_of_the_segments_does_not_matter() {
+        let mut cfg = config(0.1, 2);
+        cfg.residual_tol = Some(1e-4);
+        cfg.max_sweeps = 4;
+        let (_, forward) = run(chain4(6.0), cfg);
+        let mut o = Overlap::new(chain4(6.0), cfg).unwrap();
+        let mut backward = Vec::new();
+        for _ in 0..o.windows() {
+            o.window_in_order(true, |r| backward.push(*r)).unwrap();
+        }
+        backward.sort_by_key(|r| (r.step, r.segment));
+        let mut forward = forward;
+        forward.sort_by_key(|r| (r.step, r.segment));
+        assert_eq!(format!("{forward:?}"), format!("{backward:?}"));
     }
 
     #[test]
