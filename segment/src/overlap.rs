@@ -4,8 +4,9 @@
 //! # The extended subsystem
 //!
 //! Segment `i` of an N-chain integrates the sub-chain of segments `a..=b`,
-//! `a = max(1, i-1)`, `b = min(N, i+1)`, with masses `a-1..=b` (docs/model.md section 2,
-//! built as a [`Chain`] of `b - a + 1` segments plus boundary terms):
+//! `a = max(1, i-w)`, `b = min(N, i+w)` (`w` = [`OverlapConfig::overlap`] ghost segments
+//! per side, 1 by default), with masses `a-1..=b` (docs/model.md section 2, built as a
+//! [`Chain`] of `b - a + 1` segments plus boundary terms):
 //!
 //! - mass `a-1` is integrated only when `a = 1` (mass 0); otherwise its `x, v` are inputs
 //!   (the waveforms of its owner, segment `a-1`);
@@ -28,15 +29,19 @@
 //! inputs taken from the sweep-`k-1` waveforms of its sources (sweep 1: the previous
 //! window's final waveforms *extrapolated* over the window, [`Extrapolation`]), and
 //! publishes its own waveform for sweep `k`. A round is one such publication: `K` rounds
-//! per window. The accepted own state at `T + H` is the last sweep's. Every input of a
-//! sweep is published data, so a distributed version computes the same bits.
+//! per window (more with the optional convergence control,
+//! [`OverlapConfig::residual_tol`]). The accepted own state at `T + H` is the last
+//! sweep's. Every input of a sweep is published data, so a distributed version computes
+//! the same bits.
 //!
 //! # Waveforms
 //!
 //! What a segment publishes for one window: its owned components at nodes with their time
 //! derivatives (the right-hand side of the extended subsystem at the node), read as a
-//! piecewise cubic Hermite ([`Waveform`]). Stimuli are not supported by the prototype
-//! ([`OverlapError::Stimuli`]).
+//! piecewise cubic Hermite: evenly spaced nodes, every solver step end, or the step ends
+//! thinned to an interpolation tolerance under a node cap ([`Waveform`]; sizes in
+//! [`Wave::message_bytes`]). Stimuli are not supported by the prototype
+//! ([`OverlapError::Stimuli`]). Measurements: docs/overlap.md.
 
 use std::cell::RefCell;
 
