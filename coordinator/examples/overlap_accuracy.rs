@@ -142,6 +142,7 @@ fn settings() -> Vec<OverlapConfig> {
             "0.1:2:32:mixed:1e-4:::2",
             "0.2:3:32:mixed:1e-4:::2",
             "0.4:4:32:mixed:1e-4:::2",
+            "0.8:5:48:mixed:1e-4:::2",
         ]
         .iter()
         .map(|s| parse(s))
