@@ -253,7 +253,7 @@ fn main() {
             }
         }
         println!(
-            "\n{} (t_end {t_end}; errors relative to the coupled solver at rtol 1e-9, atol 1e-12)",
+            "\n{} (t_end {t_end}; errors relative to the coupled solver at rtol 1e-9, atol 1e-12)\n",
             topo.name()
         );
         println!(
