@@ -738,3 +738,69 @@ fn a_closed_stdout_is_not_a_panic() {
     );
     assert!(out.join("summary.json").exists(), "the outputs come first");
 }
+
+/// `[time] scheme = "overlap"` (docs/overlap.md) through the command line: `simulate
+/// --method lockstep` runs it with 2 sweeps per window of 0.1 (a fifth of the Jacobi
+/// scheme's rounds at h = 0.01), reports its exchange in `coupling`, and its gait is at
+/// least as close to the coupled solver's as the Jacobi scheme's; `crawler run` refuses
+/// it (one process only so far) with exit 2 before starting anything.
+#[test]
+fn the_overlap_scheme_runs_in_one_process_and_run_refuses_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let jacobi = shortened(tmp.path(), "chain4_direct.toml", 120.0);
+    let text = read(Path::new(&jacobi)).replace("h = 0.01", "h = 0.01\nscheme = \"overlap\"");
+    let overlap = tmp.path().join("overlap.toml");
+    std::fs::write(&overlap, text).unwrap();
+    let overlap = overlap.display().to_string();
+    let summary = |topo: &str, method: &str, out: &str| -> Value {
+        let dir = tmp.path().join(out);
+        crawler(
+            tmp.path(),
+            &[
+                "simulate",
+                topo,
+                "--method",
+                method,
+                "--out",
+                dir.to_str().unwrap(),
+            ],
+        )
+        .expect_code(0);
+        serde_json::from_str(&read(&dir.join("summary.json"))).unwrap()
+    };
+    let c = summary(&jacobi, "coupled", "coupled");
+    let j = summary(&jacobi, "lockstep", "jacobi");
+    let o = summary(&overlap, "lockstep", "overlap");
+    let k = &o["coupling"];
+    assert_eq!(k["scheme"], "overlap", "{k}");
+    assert_eq!(k["rounds"], 1200 * 2, "{k}");
+    assert_eq!(k["windows"], 1200, "{k}");
+    assert_eq!((&k["sweeps"], &k["ghosts"]), (&2.into(), &1.into()), "{k}");
+    assert_eq!(j["coupling"]["rounds"], 12000);
+    let bytes = k["bytes"].as_u64().unwrap();
+    let messages = k["messages"].as_u64().unwrap();
+    let largest = k["message_bytes"].as_u64().unwrap();
+    assert!(
+        messages > 0 && bytes <= messages * largest && largest <= 2848,
+        "{k}"
+    );
+    let rel =
+        |s: &Value, key: &str| (s[key].as_f64().unwrap() / c[key].as_f64().unwrap() - 1.0).abs();
+    for key in ["period", "crawl_speed"] {
+        assert!(
+            rel(&o, key) < 1e-5,
+            "{key}: overlap {} vs coupled {}",
+            o[key],
+            c[key]
+        );
+        assert!(
+            rel(&o, key) <= rel(&j, key),
+            "{key}: overlap {} jacobi {}",
+            o[key],
+            j[key]
+        );
+    }
+    let run = crawler(tmp.path(), &["run", &overlap, "--out", "never"]);
+    run.expect(2, &["scheme = \"overlap\" runs in one process only so far"]);
+    assert!(!tmp.path().join("never").exists());
+}

@@ -404,6 +404,14 @@ struct ExtSystem {
 }
 
 impl ExtSystem {
+    /// The segments whose waveforms this subsystem reads, sorted.
+    fn sources(&self) -> Vec<usize> {
+        let mut s: Vec<usize> = self.channels.iter().map(|&(j, _)| j).collect();
+        s.sort_unstable();
+        s.dedup();
+        s
+    }
+
     /// The extended subsystem of segment `i` of a chain with `params` and `edges`.
     fn new(i: usize, overlap: usize, params: &[Params], edges: &[Edge]) -> Self {
         let n = params.len();
@@ -697,6 +705,11 @@ pub struct Overlap {
     largest_wave: usize,
     /// Nodes and waveforms published so far (for the mean message size).
     published: (u64, u64),
+    /// How many segments take each segment's waveforms as inputs (index `i - 1`).
+    receivers: Vec<u64>,
+    /// Waveform messages delivered so far (one per published waveform and receiver), and
+    /// their bytes.
+    delivered: (u64, u64),
 }
 
 impl Overlap {
@@ -763,7 +776,15 @@ impl Overlap {
             })
             .collect();
         let windows = windows(spec.t_end, cfg.window);
+        let mut receivers = vec![0u64; n];
+        for m in &members as &Vec<Member> {
+            for j in m.sys.sources() {
+                receivers[j - 1] += 1;
+            }
+        }
         Ok(Overlap {
+            receivers,
+            delivered: (0, 0),
             members,
             states,
             previous,
@@ -812,6 +833,12 @@ impl Overlap {
     /// The accepted owned state of segment `i` (1-based) at the current window start.
     pub fn own_state(&self, i: usize) -> OwnState {
         to_own(&self.states[i - 1])
+    }
+
+    /// Waveform messages delivered between segments so far (one per published waveform and
+    /// segment that takes it as input) and their bytes.
+    pub fn delivered(&self) -> (u64, u64) {
+        self.delivered
     }
 
     /// The mean number of nodes of a published waveform.
@@ -896,6 +923,9 @@ impl Overlap {
                 self.largest_wave = self.largest_wave.max(out.message_bytes(comps, even));
                 self.published.0 += out.times.len() as u64;
                 self.published.1 += 1;
+                let to = self.receivers[member.id - 1];
+                self.delivered.0 += to;
+                self.delivered.1 += to * out.message_bytes(comps, even) as u64;
                 if self.cfg.residual_tol.is_some() && observed && sweep < k_max {
                     // What this sweep changed in the segment's waveform (a number each
                     // segment can publish with it).

@@ -153,12 +153,24 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
         run.wall_seconds * 1e3
     );
     if let Some(c) = &s.coupling {
+        let how = match &c.counters {
+            crate::run::SchemeCounters::Jacobi { hold, h } => {
+                format!("{} hold, h {h}", hold.name())
+            }
+            crate::run::SchemeCounters::Overlap {
+                window,
+                sweeps,
+                ghosts,
+                mean_nodes,
+                ..
+            } => format!(
+                "window {window}, {sweeps} sweeps, {ghosts} ghost(s) per side, {mean_nodes:.1} nodes per waveform"
+            ),
+        };
         let _ = writeln!(
             o,
-            "  coupling: {} with {} hold, h {}: {} rounds per segment, {} messages of {} bytes ({:.1} MB)",
+            "  coupling: {} ({how}): {} rounds per segment, {} messages of at most {} bytes ({:.1} MB)",
             c.scheme,
-            c.hold.name(),
-            c.h,
             c.rounds,
             c.messages,
             c.message_bytes,

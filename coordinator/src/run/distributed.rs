@@ -97,6 +97,12 @@ pub enum DistributedCheckError {
     /// The lockstep scheme cannot run it.
     #[error(transparent)]
     Lockstep(#[from] LockstepCheckError),
+    /// The overlap scheme runs in one process only so far.
+    #[error("{file}: [time] scheme = \"overlap\" runs in one process only so far: use `crawler simulate --method lockstep` (or scheme = \"jacobi\" for `crawler run`)")]
+    OverlapNotDistributed {
+        /// The topology's file.
+        file: String,
+    },
     /// More segments than the transport supports.
     #[error("{file}: segments = {segments}: `crawler run` starts at most {most} segment processes (use `crawler simulate` for larger chains)")]
     TooManySegments {
@@ -117,6 +123,11 @@ pub fn max_segments() -> usize {
 /// Whether `crawler run` can run `topo` (the one place that checks the segment limit).
 pub fn check(topo: &Topology) -> Result<(), DistributedCheckError> {
     lockstep::check(topo)?;
+    if topo.time().scheme == crate::topology::CosimScheme::Overlap {
+        return Err(DistributedCheckError::OverlapNotDistributed {
+            file: topo.source().clone(),
+        });
+    }
     check_size(topo.source(), topo.segments())
 }
 
@@ -190,7 +201,7 @@ pub fn run_over<T: Transport>(
     exe: &Path,
     opts: &Options,
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
-    check_size(topo.source(), topo.segments())?;
+    check(topo)?;
     let given = opts.run_id.is_some();
     let run = opts.run_id.clone().unwrap_or_else(RunId::unique);
     if given {

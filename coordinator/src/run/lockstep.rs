@@ -10,35 +10,51 @@ use std::time::Instant;
 use segment::exchange::in_process::InProcess;
 use segment::exchange::SegmentLoopError;
 use segment::local::{SegmentSpec, MAX_SAMPLES};
+use segment::overlap::{ChainSpec, Extrapolation, Overlap, OverlapConfig, Waveform};
 
-use super::{Coupling, Reached, RunResult, Runner, Stop};
+use super::{Coupling, Reached, RunResult, Runner, SchemeCounters, Stop};
 use crate::assemble::Assembler;
 use crate::interrupt;
-use crate::topology::Topology;
+use crate::topology::{CosimScheme, Topology};
 
 /// A topology the lockstep scheme cannot run (a configuration error).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error(
-    "{file}: [time] h = {h} is too long for sample_every = {sample_every}: a communication step holds at most {most} trajectory samples (h <= {most} * sample_every)",
-    most = MAX_SAMPLES - 1
-)]
-pub struct LockstepCheckError {
-    /// The topology's file.
-    pub file: String,
-    /// Its communication step.
-    pub h: f64,
-    /// Its sampling interval.
-    pub sample_every: f64,
+pub enum LockstepCheckError {
+    /// A communication step holds too many trajectory samples.
+    #[error(
+        "{file}: [time] h = {h} is too long for sample_every = {sample_every}: a communication step holds at most {most} trajectory samples (h <= {most} * sample_every)",
+        most = MAX_SAMPLES - 1
+    )]
+    StepTooLong {
+        /// The topology's file.
+        file: String,
+        /// Its communication step.
+        h: f64,
+        /// Its sampling interval.
+        sample_every: f64,
+    },
+    /// The overlap scheme does not cut its windows at stimulus edges yet.
+    #[error("{file}: [time] scheme = \"overlap\" does not support [[stimulus]] yet (use scheme = \"jacobi\")")]
+    OverlapStimuli {
+        /// The topology's file.
+        file: String,
+    },
 }
 
 /// Whether a topology can run in the lockstep scheme.
 pub fn check(topo: &Topology) -> Result<(), LockstepCheckError> {
     let per_step = (MAX_SAMPLES - 1) as f64;
-    if topo.time().h > per_step * topo.time().sample_every {
-        return Err(LockstepCheckError {
+    let t = topo.time();
+    if t.h > per_step * t.sample_every {
+        return Err(LockstepCheckError::StepTooLong {
             file: topo.source().clone(),
-            h: topo.time().h,
-            sample_every: topo.time().sample_every,
+            h: t.h,
+            sample_every: t.sample_every,
+        });
+    }
+    if t.scheme == CosimScheme::Overlap && !topo.stimuli().is_empty() {
+        return Err(LockstepCheckError::OverlapStimuli {
+            file: topo.source().clone(),
         });
     }
     Ok(())
@@ -72,8 +88,12 @@ pub fn specs(topo: &Topology) -> Vec<SegmentSpec> {
         .collect()
 }
 
-/// Run the lockstep scheme in this process.
+/// Run the co-simulation in this process: the scheme of `[time] scheme` (`jacobi`, or
+/// `overlap`: [`simulate_overlap`]).
 pub fn simulate(topo: &Topology, keep_trajectory: bool) -> RunResult {
+    if topo.time().scheme == CosimScheme::Overlap {
+        return simulate_overlap(topo, keep_trajectory);
+    }
     let start = Instant::now();
     let mut chain = InProcess::new(specs(topo));
     let steps = chain.segment(1).spec().steps();
@@ -137,12 +157,14 @@ pub fn finish(
         .sum();
     let coupling = Coupling {
         scheme: "jacobi",
-        hold: topo.time().hold,
-        h: topo.time().h,
         rounds: reported.iter().copied().max().unwrap_or(0),
         messages,
         bytes: messages * message_bytes,
         message_bytes,
+        counters: SchemeCounters::Jacobi {
+            hold: topo.time().hold,
+            h: topo.time().h,
+        },
     };
     RunResult {
         runner,
@@ -154,5 +176,110 @@ pub fn finish(
         wall_seconds,
         stop,
         coupling: Some(coupling),
+    }
+}
+
+/// The overlapping waveform relaxation of docs/overlap.md in this process (`[time] scheme
+/// = "overlap"`): windows of `window`, `sweeps` rounds each, `ghosts` ghost segments per
+/// side, adaptive waveforms (`waveform_tol`, at most `waveform_nodes` nodes), the first
+/// sweep continuing the previous window's waveforms (cubic for positions, tangent for
+/// velocities and voltages). Its telemetry (reports of `h`) goes to the same
+/// [`Assembler`] as the Jacobi scheme's.
+pub fn simulate_overlap(topo: &Topology, keep_trajectory: bool) -> RunResult {
+    let start = Instant::now();
+    let t = topo.time();
+    let o = t.overlap;
+    let cfg = OverlapConfig {
+        window: o.window,
+        sweeps: o.sweeps,
+        residual_tol: None,
+        max_sweeps: o.sweeps,
+        overlap: o.ghosts,
+        waveform: Waveform::Adaptive {
+            tol: o.waveform_tol,
+            max_nodes: o.waveform_nodes,
+        },
+        extrapolation: Extrapolation::Mixed,
+        reports: (o.window / t.h).round().max(1.0) as usize,
+    };
+    let spec = ChainSpec {
+        params: topo.params().clone(),
+        edges: topo.edges().clone(),
+        stimuli: topo.stimuli().clone(),
+        v0: topo.v0().clone(),
+        t_end: t.t_end,
+        sample_every: t.sample_every,
+        rtol: topo.solver().rtol,
+        atol: topo.solver().atol,
+        method: topo.solver().method,
+    };
+    let mut asm = Assembler::new(topo.v0(), t.t_end, t.sample_every, keep_trajectory);
+    let mut stop = None;
+    let mut run = match Overlap::new(spec, cfg) {
+        Ok(run) => Some(run),
+        Err(e) => {
+            stop = Some(Stop::Overlap(e));
+            None
+        }
+    };
+    if let Some(run) = &mut run {
+        for _ in 0..run.windows() {
+            if let Some(signal) = interrupt::requested() {
+                stop = Some(Stop::Interrupted {
+                    signal,
+                    at: Reached::Time(crate::format::shown(run.time_of(run.windows_done()))),
+                });
+                break;
+            }
+            if let Err(e) = run.window(|r| asm.push(r)) {
+                stop = Some(Stop::Overlap(e));
+                break;
+            }
+        }
+    }
+    let done = asm.completed_steps();
+    let reached = specs(topo)[0].time_of(done);
+    let y0 = segment::model::Layout {
+        segments: topo.segments(),
+    }
+    .initial_state(topo.v0());
+    let state = asm.state(&y0);
+    let (stats, coupling) = match &run {
+        Some(run) => {
+            let (messages, bytes) = run.delivered();
+            (
+                run.stats(),
+                Some(Coupling {
+                    scheme: "overlap",
+                    rounds: run.rounds(),
+                    messages,
+                    bytes,
+                    message_bytes: run.largest_message() as u64,
+                    counters: SchemeCounters::Overlap {
+                        window: o.window,
+                        sweeps: o.sweeps,
+                        ghosts: o.ghosts,
+                        windows: run.windows_done(),
+                        mean_nodes: run.mean_nodes(),
+                        relaxed: run.relaxed(),
+                    },
+                }),
+            )
+        }
+        None => (asm.stats(), None),
+    };
+    RunResult {
+        runner: Runner::Lockstep,
+        linear_solver: format!(
+            "per segment: dense LU of its sub-chain (own segment and {} ghost(s) per side)",
+            o.ghosts
+        ),
+        record: asm.finish(reached),
+        t: reached,
+        state,
+        stats,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        stop,
+        coupling,
     }
 }

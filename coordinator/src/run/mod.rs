@@ -181,6 +181,9 @@ pub enum Stop {
     /// The segment processes did not exit after the last step.
     #[error("segment processes did not exit after the last step")]
     NoExit,
+    /// The overlap scheme failed (a local integration of a window).
+    #[error("the overlap scheme failed: {0}")]
+    Overlap(#[from] segment::overlap::OverlapError),
     /// The in-process exchange of boundaries failed (a bug: its inputs always match).
     #[error("the segments' exchange failed: {0}")]
     Exchange(#[from] segment::exchange::ExchangeError),
@@ -226,27 +229,52 @@ impl Stop {
     }
 }
 
-/// How the segments of a co-simulation exchanged their boundaries (summary.json
-/// `coupling`; `None` for the coupled solver).
+/// How the segments of a co-simulation exchanged their data (summary.json `coupling`;
+/// `None` for the coupled solver).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Coupling {
-    /// `jacobi`: every segment integrates interval `k` with its sources' step-`k`
-    /// boundaries, held as `hold` says.
+    /// `jacobi` (boundary values every `h`) or `overlap` (waveforms over windows).
     pub scheme: &'static str,
-    /// How the neighbours' values are held between communication points.
-    pub hold: segment::local::Hold,
-    /// The communication step.
-    pub h: f64,
-    /// Exchanges per segment (intervals integrated with received inputs), the maximum
-    /// over segments.
+    /// Exchanges per segment, the maximum over segments: intervals integrated with
+    /// received inputs (`jacobi`), sweeps (`overlap`).
     pub rounds: u64,
-    /// Boundary messages delivered between segments: one per source per receiver per
-    /// round.
+    /// Messages delivered between segments: one per source per receiver per round.
     pub messages: u64,
     /// Their payload, bytes.
     pub bytes: u64,
-    /// Payload of one message, bytes.
+    /// Payload of the largest message, bytes.
     pub message_bytes: u64,
+    /// The scheme's own settings and counters.
+    #[serde(flatten)]
+    pub counters: SchemeCounters,
+}
+
+/// What a coupling scheme reports of itself.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[serde(untagged)]
+pub enum SchemeCounters {
+    /// `jacobi`.
+    Jacobi {
+        /// How the neighbours' values are held between communication points.
+        hold: segment::local::Hold,
+        /// The communication step.
+        h: f64,
+    },
+    /// `overlap`.
+    Overlap {
+        /// Window length.
+        window: f64,
+        /// Sweeps per window.
+        sweeps: usize,
+        /// Ghost segments per side.
+        ghosts: usize,
+        /// Windows done.
+        windows: u64,
+        /// Mean nodes of a published waveform.
+        mean_nodes: f64,
+        /// Waveforms that needed a relaxed tolerance to fit the node cap.
+        relaxed: u64,
+    },
 }
 
 /// What a runner hands back, complete or not.

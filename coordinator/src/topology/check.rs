@@ -6,7 +6,9 @@ use std::ops::Range;
 use segment::model::{Edge, Params, Stimulus};
 use toml::Spanned;
 
-use super::checked::{DimensionalSpec, Draft, SolverSpec, TimeSpec, Topology};
+use super::checked::{
+    CosimScheme, DimensionalSpec, Draft, OverlapSpec, SolverSpec, TimeSpec, Topology,
+};
 use super::error::{line_col, Problem, TopologyError};
 use super::raw::{RawDimensional, RawSolver, RawTime, RawTopology, Table};
 use super::rules::{self, Violation};
@@ -114,14 +116,57 @@ impl<'a> Checker<'a> {
         };
         let value =
             |v: &Option<Spanned<f64>>, default| v.as_ref().map_or(default, |v| *v.get_ref());
+        let o = d.overlap;
+        let count = |v: &Option<Spanned<i64>>, default: usize| {
+            v.as_ref()
+                .map_or(i64::try_from(default).unwrap_or(i64::MAX), |v| *v.get_ref())
+        };
+        let (sweeps, ghosts, nodes) = (
+            count(&raw.sweeps, o.sweeps),
+            count(&raw.ghosts, o.ghosts),
+            count(&raw.waveform_nodes, o.waveform_nodes),
+        );
+        let as_count = |n: i64| usize::try_from(n).unwrap_or(0);
         let time = TimeSpec {
             t_end: value(&raw.t_end, d.t_end),
             h: value(&raw.h, d.h),
             sample_every: value(&raw.sample_every, d.sample_every),
             hold: raw.hold.unwrap_or(d.hold),
+            scheme: raw.scheme.as_ref().map_or(d.scheme, |s| *s.get_ref()),
+            overlap: OverlapSpec {
+                window: value(&raw.window, o.window),
+                sweeps: as_count(sweeps),
+                ghosts: as_count(ghosts),
+                waveform_tol: value(&raw.waveform_tol, o.waveform_tol),
+                waveform_nodes: as_count(nodes),
+            },
         };
         for v in rules::time(&time) {
             self.violation("[time] ", v, |k| raw.span_of(k), None);
+        }
+        if time.scheme == CosimScheme::Overlap {
+            let t = &time.overlap;
+            for v in rules::overlap(time.h, t.window, sweeps, ghosts, t.waveform_tol, nodes) {
+                self.violation("[time] ", v, |k| raw.span_of(k), None);
+            }
+        } else {
+            for key in [
+                "window",
+                "sweeps",
+                "ghosts",
+                "waveform_tol",
+                "waveform_nodes",
+            ] {
+                if let Some(span) = raw.span_of(key) {
+                    self.report(
+                        Some(span),
+                        format!(
+                            "[time] {key}: only read with scheme = \"overlap\" (scheme is \"{}\")",
+                            time.scheme.name()
+                        ),
+                    );
+                }
+            }
         }
         time
     }

@@ -137,6 +137,19 @@ impl Draft {
         for v in rules::time(&self.time) {
             out.push(format!("[time] {}", v.message));
         }
+        if self.time.scheme == CosimScheme::Overlap {
+            let (t, c) = (&self.time.overlap, rules::id);
+            for v in rules::overlap(
+                self.time.h,
+                t.window,
+                c(t.sweeps),
+                c(t.ghosts),
+                t.waveform_tol,
+                c(t.waveform_nodes),
+            ) {
+                out.push(format!("[time] {}", v.message));
+            }
+        }
         for v in rules::solver(&self.solver) {
             out.push(format!("[solver] {}", v.message));
         }
@@ -204,6 +217,13 @@ pub struct TimeSpec {
     /// `"zoh"` (constant), `"linear"` (extrapolated) or `"continuous"` (extrapolated
     /// without a jump at the communication points). Default `"linear"`.
     pub hold: Hold,
+    /// How the segments of `simulate --method lockstep` exchange: `"jacobi"` (boundary
+    /// values every `h`, held as `hold` says; the default, and what `crawler run` runs) or
+    /// `"overlap"` (overlapping waveform relaxation over windows, docs/overlap.md; one
+    /// process only so far).
+    pub scheme: CosimScheme,
+    /// The settings of `scheme = "overlap"` (the keys are refused with another scheme).
+    pub overlap: OverlapSpec,
 }
 
 impl Default for TimeSpec {
@@ -213,6 +233,57 @@ impl Default for TimeSpec {
             h: 0.01,
             sample_every: 0.05,
             hold: Hold::Linear,
+            scheme: CosimScheme::Jacobi,
+            overlap: OverlapSpec::default(),
+        }
+    }
+}
+
+/// `[time] scheme`: how the co-simulation's segments exchange.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CosimScheme {
+    /// Boundary values every communication step `h` (docs/cosim.md).
+    #[default]
+    Jacobi,
+    /// Overlapping waveform relaxation over windows (docs/overlap.md).
+    Overlap,
+}
+
+impl CosimScheme {
+    /// The name in topology files and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            CosimScheme::Jacobi => "jacobi",
+            CosimScheme::Overlap => "overlap",
+        }
+    }
+}
+
+/// The settings of `[time] scheme = "overlap"` (docs/overlap.md); the defaults are the
+/// measured choice there.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct OverlapSpec {
+    /// Window length `H`, a whole number of communication steps `h`. Default 0.1.
+    pub window: f64,
+    /// Sweeps (rounds) per window, 1 to 16. Default 2.
+    pub sweeps: usize,
+    /// Ghost segments integrated on each side of a segment's own, 1 to 8. Default 1.
+    pub ghosts: usize,
+    /// Absolute tolerance of the published waveforms' Hermite pieces. Default 1e-4.
+    pub waveform_tol: f64,
+    /// The most nodes of one published waveform, 2 to 256 (bounds a message). Default 32.
+    pub waveform_nodes: usize,
+}
+
+impl Default for OverlapSpec {
+    fn default() -> Self {
+        OverlapSpec {
+            window: 0.1,
+            sweeps: 2,
+            ghosts: 1,
+            waveform_tol: 1e-4,
+            waveform_nodes: 32,
         }
     }
 }

@@ -37,7 +37,9 @@ mod rules;
 #[cfg(test)]
 mod tests;
 
-pub use checked::{DimensionalSpec, Draft, Method, SolverSpec, TimeSpec, Topology};
+pub use checked::{
+    CosimScheme, DimensionalSpec, Draft, Method, OverlapSpec, SolverSpec, TimeSpec, Topology,
+};
 pub use error::{Problem, TopologyError};
 
 pub(crate) use error::line_col;

@@ -125,6 +125,12 @@ pub(super) struct RawTime {
     pub(super) h: Option<Spanned<f64>>,
     pub(super) sample_every: Option<Spanned<f64>>,
     pub(super) hold: Option<Hold>,
+    pub(super) scheme: Option<Spanned<super::checked::CosimScheme>>,
+    pub(super) window: Option<Spanned<f64>>,
+    pub(super) sweeps: Option<Spanned<i64>>,
+    pub(super) ghosts: Option<Spanned<i64>>,
+    pub(super) waveform_tol: Option<Spanned<f64>>,
+    pub(super) waveform_nodes: Option<Spanned<i64>>,
 }
 
 impl RawTime {
@@ -134,9 +140,18 @@ impl RawTime {
             "t_end" => self.t_end.as_ref(),
             "h" => self.h.as_ref(),
             "sample_every" => self.sample_every.as_ref(),
+            "window" => self.window.as_ref(),
+            "waveform_tol" => self.waveform_tol.as_ref(),
             _ => None,
         }
         .map(Spanned::span)
+        .or(match key {
+            "sweeps" => self.sweeps.as_ref().map(Spanned::span),
+            "ghosts" => self.ghosts.as_ref().map(Spanned::span),
+            "waveform_nodes" => self.waveform_nodes.as_ref().map(Spanned::span),
+            "scheme" => self.scheme.as_ref().map(Spanned::span),
+            _ => None,
+        })
     }
 }
 

@@ -158,6 +158,51 @@ pub(super) fn time(t: &TimeSpec) -> Vec<Violation> {
     out
 }
 
+/// The settings of `[time] scheme = "overlap"` (item `[time]`): the window, a whole
+/// number of communication steps; the integer counts within their ranges (given as read,
+/// so a negative count is named as written); a positive waveform tolerance.
+pub(super) fn overlap(
+    h: f64,
+    window: f64,
+    sweeps: i64,
+    ghosts: i64,
+    waveform_tol: f64,
+    waveform_nodes: i64,
+) -> Vec<Violation> {
+    let mut out = Vec::new();
+    for (key, x) in [("window", window), ("waveform_tol", waveform_tol)] {
+        if let Some(m) = number(key, x, Domain::Positive) {
+            out.push(Violation::new(&[key], m));
+        }
+    }
+    if Domain::Positive.holds(window) && Domain::Positive.holds(h) {
+        let k = window / h;
+        if k.round() < 1.0 || (k - k.round()).abs() > 1e-9 * k {
+            out.push(Violation::new(
+                &["window", "h"],
+                format!(
+                    "window: must be a whole number of communication steps h (window = {}, h = {})",
+                    Num(window),
+                    Num(h)
+                ),
+            ));
+        }
+    }
+    for (key, n, lo, hi) in [
+        ("sweeps", sweeps, 1, 16),
+        ("ghosts", ghosts, 1, 8),
+        ("waveform_nodes", waveform_nodes, 2, 256),
+    ] {
+        if !(lo..=hi).contains(&n) {
+            out.push(Violation::new(
+                &[key],
+                format!("{key}: must be an integer in {lo}..={hi}, found {n}"),
+            ));
+        }
+    }
+    out
+}
+
 /// The `[solver]` table (item `[solver]`).
 pub(super) fn solver(s: &SolverSpec) -> Vec<Violation> {
     [

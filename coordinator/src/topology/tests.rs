@@ -97,6 +97,8 @@ fn interface_example_parses_to_the_expected_values() {
             h: 0.01,
             sample_every: 0.05,
             hold: Hold::Linear,
+            scheme: super::CosimScheme::Jacobi,
+            overlap: super::OverlapSpec::default(),
         }
     );
     assert_eq!(t.params().len(), 4);
@@ -518,7 +520,25 @@ fn file_checker_and_recheck_give_the_same_messages() {
     type Change = fn(&mut Draft);
     // (the file with one violation, the same violation made in code, the file's item
     // name, the draft's item name)
-    let cases: [(&str, Change, &str, &str); 13] = [
+    let cases: [(&str, Change, &str, &str); 15] = [
+        (
+            "segments = 3\n[time]\nscheme = \"overlap\"\nwindow = 0.015\n",
+            |d| {
+                d.time.scheme = super::CosimScheme::Overlap;
+                d.time.overlap.window = 0.015;
+            },
+            "[time] ",
+            "[time] ",
+        ),
+        (
+            "segments = 3\n[time]\nscheme = \"overlap\"\nsweeps = 17\n",
+            |d| {
+                d.time.scheme = super::CosimScheme::Overlap;
+                d.time.overlap.sweeps = 17;
+            },
+            "[time] ",
+            "[time] ",
+        ),
         (
             "name = \"a/b\"\nsegments = 3\n",
             |d| d.name = "a/b".into(),
