@@ -452,7 +452,10 @@ fn sweep_jobs_0_means_one_thread_per_core() {
 /// `crawler bench <kind>`: the flags of each benchmark (`--help` is clap's own).
 const BENCH_FLAGS: [(&str, &[&str]); 7] = [
     ("solver", &["--json", "--topology", "--sweep", "--chains"]),
-    ("scaling", &["--json", "--sizes", "--gain", "--t-end"]),
+    (
+        "scaling",
+        &["--json", "--sizes", "--gain", "--t-end", "--schemes"],
+    ),
     ("lockstep", &["--json", "--sizes", "--t-end"]),
     (
         "wave",

@@ -359,6 +359,44 @@ fn bench_subcommands_print_their_tables_and_json() {
     );
     let table = bench(&["scaling", "--sizes", "1", "--t-end", "20"]);
     assert!(table.contains("us/seg-per"), "{table}");
+
+    // The co-simulation schemes in one process, measured alike: every scheme, size and
+    // family, in order, each with its own linear solver.
+    let out = bench(&[
+        "scaling",
+        "--json",
+        "--sizes",
+        "3",
+        "--t-end",
+        "10",
+        "--schemes",
+        "jacobi,overlap",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("one JSON object");
+    let points = v["points"].as_array().expect("points");
+    let got: Vec<(&str, &str)> = points
+        .iter()
+        .map(|p| (p["scheme"].as_str().unwrap(), p["family"].as_str().unwrap()))
+        .collect();
+    assert_eq!(
+        got,
+        [
+            ("jacobi", "wave"),
+            ("jacobi", "mechanical"),
+            ("overlap", "wave"),
+            ("overlap", "mechanical")
+        ]
+    );
+    for p in points {
+        assert!(p["steps"].as_u64().unwrap() > 0, "{p}");
+        assert!(
+            p["linear_solver"]
+                .as_str()
+                .unwrap()
+                .starts_with("per segment"),
+            "{p}"
+        );
+    }
 }
 
 /// The chain topologies `bench wave` finds in topologies/.

@@ -3,7 +3,9 @@
 //! travelling-wave chains (neighbour strain edges `i -> i+1` of gain `-g` and `i+1 -> i` of
 //! gain `+g`), and `mechanical`, no edges (the shared masses alone lock the segments nearly
 //! in phase). Both start from alternating voltages +-2. A segment-period is one upward
-//! switch of one segment.
+//! switch of one segment. Besides the coupled solver, the co-simulation schemes in one
+//! process can be measured the same way ([`Scheme`]: `jacobi`, `overlap`), which is where a
+//! per-segment (multirate) scheme should keep the cost per segment-period flat.
 
 use std::time::Instant;
 
@@ -11,12 +13,37 @@ use serde::Serialize;
 
 use segment::model::{Edge, Params, Signal};
 
-use crate::run::coupled;
-use crate::topology::{Draft, SolverSpec, TimeSpec, Topology};
+use crate::run::{coupled, lockstep};
+use crate::topology::{CosimScheme, Draft, SolverSpec, TimeSpec, Topology};
+
+/// Which way a chain is integrated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Scheme {
+    /// The coupled solver.
+    Coupled,
+    /// The lockstep co-simulation, boundary values every `h` (`[time] scheme = "jacobi"`).
+    Jacobi,
+    /// The overlapping waveform relaxation (`[time] scheme = "overlap"`).
+    Overlap,
+}
+
+impl Scheme {
+    /// The name in tables and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::Coupled => "coupled",
+            Scheme::Jacobi => "jacobi",
+            Scheme::Overlap => "overlap",
+        }
+    }
+}
 
 /// One chain size of one family.
 #[derive(Debug, Clone, Serialize)]
 pub struct Point {
+    /// How it was integrated.
+    pub scheme: Scheme,
     /// `wave` or `mechanical`.
     pub family: &'static str,
     /// Number of segments.
@@ -72,9 +99,18 @@ pub fn chain(n: usize, gain: Option<f64>, t_end: f64) -> Draft {
     }
 }
 
-fn measure(family: &'static str, topo: &Topology) -> Point {
+fn measure(scheme: Scheme, family: &'static str, topo: &Topology) -> Point {
     let start = Instant::now();
-    let r = coupled::simulate(topo, false);
+    let r = match scheme {
+        Scheme::Coupled => coupled::simulate(topo, false),
+        Scheme::Jacobi => lockstep::simulate(topo, false),
+        Scheme::Overlap => {
+            let topo = topo
+                .modify(|d| d.time.scheme = CosimScheme::Overlap)
+                .expect("a chain of the defaults is valid with the overlap defaults");
+            lockstep::simulate(&topo, false)
+        }
+    };
     let wall = start.elapsed().as_secs_f64();
     let ups = r
         .record
@@ -83,6 +119,7 @@ fn measure(family: &'static str, topo: &Topology) -> Point {
         .filter(|e| e.direction == crate::analysis::Direction::Up)
         .count();
     Point {
+        scheme,
         family,
         segments: topo.segments(),
         t_end: topo.time().t_end,
@@ -99,11 +136,26 @@ fn measure(family: &'static str, topo: &Topology) -> Point {
 /// Run both families for every size in `sizes` over `t_end`; every [`chain`] must be
 /// valid (the command checks them first).
 pub fn run(sizes: &[usize], gain: f64, t_end: f64) -> Vec<Point> {
+    run_schemes(&[Scheme::Coupled], sizes, gain, t_end)
+}
+
+/// [`run`] for every scheme of `schemes`, in that order.
+pub fn run_schemes(schemes: &[Scheme], sizes: &[usize], gain: f64, t_end: f64) -> Vec<Point> {
     let mut out = Vec::new();
-    for &n in sizes {
-        let checked = |chain: Draft| chain.check().expect("the command checks the chains");
-        out.push(measure("wave", &checked(chain(n, Some(gain), t_end))));
-        out.push(measure("mechanical", &checked(chain(n, None, t_end))));
+    for &scheme in schemes {
+        for &n in sizes {
+            let checked = |chain: Draft| chain.check().expect("the command checks the chains");
+            out.push(measure(
+                scheme,
+                "wave",
+                &checked(chain(n, Some(gain), t_end)),
+            ));
+            out.push(measure(
+                scheme,
+                "mechanical",
+                &checked(chain(n, None, t_end)),
+            ));
+        }
     }
     out
 }
@@ -114,6 +166,7 @@ pub type Report = super::Points<Point>;
 /// The measured points as one table.
 pub fn rows(points: &[Point]) -> super::Table {
     let mut t = super::Table::new(&[
+        "scheme",
         "N",
         "family",
         "wall s",
@@ -126,6 +179,7 @@ pub fn rows(points: &[Point]) -> super::Table {
     ]);
     for p in points {
         t.row(vec![
+            p.scheme.name().to_string(),
             p.segments.to_string(),
             p.family.to_string(),
             format!("{:.3}", p.wall_seconds),

@@ -1,4 +1,5 @@
-//! `crawler bench scaling`: the coupled solver's cost per segment-period as chains grow.
+//! `crawler bench scaling`: the cost per segment-period as chains grow, of the coupled
+//! solver and (`--schemes`) of the co-simulation schemes in one process.
 
 use super::{bad, check_chains, check_sizes, check_t_end, print};
 use crate::bench;
@@ -19,6 +20,10 @@ pub struct Args {
     /// Integrated time, positive and at least the step h = 0.01.
     #[arg(long, default_value_t = 100.0)]
     t_end: f64,
+    /// How the chains are integrated: the coupled solver, and the co-simulation schemes
+    /// in one process (jacobi, overlap).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [bench::scaling::Scheme::Coupled])]
+    schemes: Vec<bench::scaling::Scheme>,
 }
 
 /// Check, run, print.
@@ -34,7 +39,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     check_chains("scaling", &args.sizes, args.gain, args.t_end)?;
     let r = bench::Points {
         bench: "scaling",
-        points: bench::scaling::run(&args.sizes, args.gain, args.t_end),
+        points: bench::scaling::run_schemes(&args.schemes, &args.sizes, args.gain, args.t_end),
     };
     print(args.json, &r, || bench::scaling::table(&r.points));
     Ok(())
