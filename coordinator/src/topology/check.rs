@@ -146,7 +146,15 @@ impl<'a> Checker<'a> {
         }
         if time.scheme == CosimScheme::Overlap {
             let t = &time.overlap;
-            for v in rules::overlap(time.h, t.window, sweeps, ghosts, t.waveform_tol, nodes) {
+            for v in rules::overlap(
+                time.t_end,
+                time.h,
+                t.window,
+                sweeps,
+                ghosts,
+                t.waveform_tol,
+                nodes,
+            ) {
                 self.violation("[time] ", v, |k| raw.span_of(k), None);
             }
         } else {

@@ -140,6 +140,7 @@ impl Draft {
         if self.time.scheme == CosimScheme::Overlap {
             let (t, c) = (&self.time.overlap, rules::id);
             for v in rules::overlap(
+                self.time.t_end,
                 self.time.h,
                 t.window,
                 c(t.sweeps),

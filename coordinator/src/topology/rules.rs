@@ -159,9 +159,10 @@ pub(super) fn time(t: &TimeSpec) -> Vec<Violation> {
 }
 
 /// The settings of `[time] scheme = "overlap"` (item `[time]`): the window, a whole
-/// number of communication steps; the integer counts within their ranges (given as read,
+/// number of communication steps and a whole part of `t_end`; the integer counts within their ranges (given as read,
 /// so a negative count is named as written); a positive waveform tolerance.
 pub(super) fn overlap(
+    t_end: f64,
     h: f64,
     window: f64,
     sweeps: i64,
@@ -184,6 +185,19 @@ pub(super) fn overlap(
                     "window: must be a whole number of communication steps h (window = {}, h = {})",
                     Num(window),
                     Num(h)
+                ),
+            ));
+        }
+    }
+    if Domain::Positive.holds(window) && Domain::Positive.holds(t_end) {
+        let k = t_end / window;
+        if k.round() < 1.0 || (k - k.round()).abs() > 1e-9 * k {
+            out.push(Violation::new(
+                &["window", "t_end"],
+                format!(
+                    "window: t_end must be a whole number of windows (t_end = {}, window = {})",
+                    Num(t_end),
+                    Num(window)
                 ),
             ));
         }
