@@ -522,10 +522,10 @@ fn file_checker_and_recheck_give_the_same_messages() {
     // name, the draft's item name)
     let cases: [(&str, Change, &str, &str); 15] = [
         (
-            "segments = 3\n[time]\nscheme = \"overlap\"\nwindow = 0.015\n",
+            "segments = 3\n[time]\nscheme = \"overlap\"\nwindow = 0.025\n",
             |d| {
                 d.time.scheme = super::CosimScheme::Overlap;
-                d.time.overlap.window = 0.015;
+                d.time.overlap.window = 0.025;
             },
             "[time] ",
             "[time] ",
