@@ -686,6 +686,33 @@ struct Member {
     relaxed: u64,
 }
 
+impl Member {
+    /// Segment `i`'s member: its extended subsystem and solver, at rest.
+    fn new(i: usize, spec: &ChainSpec, cfg: &OverlapConfig) -> Member {
+        let opts = Options {
+            rtol: spec.rtol,
+            atol: spec.atol,
+            method: spec.method.tableau(),
+            ..Options::default()
+        };
+        let sys = ExtSystem::new(i, cfg.overlap, &spec.params, &spec.edges);
+        let d = sys.dim();
+        Member {
+            id: i,
+            solver: Rodas::new(d, opts, DenseLu::new(d)),
+            y: vec![0.0; d],
+            scratch: vec![0.0; d],
+            dy: vec![0.0; d],
+            tracker: SignTracker::new(spec.v0[i - 1]),
+            next_sample: 1,
+            stats: Stats::default(),
+            checks: Vec::new(),
+            relaxed: 0,
+            sys,
+        }
+    }
+}
+
 /// Every segment of a chain running the overlapping waveform relaxation in one process.
 #[derive(Clone, Debug)]
 pub struct Overlap {
@@ -715,56 +742,9 @@ pub struct Overlap {
 impl Overlap {
     /// The scheme for `spec` with settings `cfg`, at rest with voltages `spec.v0`.
     pub fn new(spec: ChainSpec, cfg: OverlapConfig) -> Result<Self, OverlapError> {
-        if !spec.stimuli.is_empty() {
-            return Err(OverlapError::Stimuli);
-        }
-        if cfg.sweeps == 0
-            || cfg.reports == 0
-            || cfg.overlap == 0
-            || cfg.window.is_nan()
-            || cfg.window <= 0.0
-        {
-            return Err(OverlapError::Config(
-                "need sweeps >= 1, reports >= 1, overlap >= 1, window > 0",
-            ));
-        }
-        match cfg.waveform {
-            Waveform::Hermite { pieces: 0 } => {
-                return Err(OverlapError::Config("need pieces >= 1"))
-            }
-            Waveform::Adaptive { tol, max_nodes }
-                if tol.is_nan() || tol <= 0.0 || max_nodes < 2 =>
-            {
-                return Err(OverlapError::Config("need tol > 0 and max_nodes >= 2"))
-            }
-            _ => {}
-        }
+        validate(&spec, &cfg)?;
         let n = spec.params.len();
-        let opts = Options {
-            rtol: spec.rtol,
-            atol: spec.atol,
-            method: spec.method.tableau(),
-            ..Options::default()
-        };
-        let members = (1..=n)
-            .map(|i| {
-                let sys = ExtSystem::new(i, cfg.overlap, &spec.params, &spec.edges);
-                let d = sys.dim();
-                Member {
-                    id: i,
-                    solver: Rodas::new(d, opts, DenseLu::new(d)),
-                    y: vec![0.0; d],
-                    scratch: vec![0.0; d],
-                    dy: vec![0.0; d],
-                    tracker: SignTracker::new(spec.v0[i - 1]),
-                    next_sample: 1,
-                    stats: Stats::default(),
-                    checks: Vec::new(),
-                    relaxed: 0,
-                    sys,
-                }
-            })
-            .collect();
+        let members: Vec<Member> = (1..=n).map(|i| Member::new(i, &spec, &cfg)).collect();
         let states: Vec<[f64; COMPONENTS]> =
             spec.v0.iter().map(|&v| [0.0, 0.0, v, 0.0, 0.0]).collect();
         let previous = states
@@ -955,6 +935,182 @@ impl Overlap {
         self.window += 1;
         Ok(())
     }
+}
+
+/// One segment of the scheme on its own, as a segment process would run it: it sees only
+/// published data, the waveforms of its sources (the segments at the outer edge of its
+/// sub-chain and its ghosts, whose final waveform's last node is their accepted state at
+/// the window's end). Fixed sweeps per window (no convergence control). Driven per window:
+/// [`sweep`](Self::sweep), then [`take`](Self::take) every source's waveform of that sweep,
+/// `sweeps` times, then [`accept`](Self::accept).
+#[derive(Clone, Debug)]
+pub struct OverlapSegment {
+    spec: ChainSpec,
+    cfg: OverlapConfig,
+    member: Member,
+    sources: Vec<usize>,
+    states: Vec<[f64; COMPONENTS]>,
+    previous: Vec<Wave>,
+    current: Vec<Wave>,
+    incoming: Vec<Wave>,
+    own: Wave,
+    end: [f64; COMPONENTS],
+    saved: Option<(Rodas<DenseLu>, SignTracker, u64)>,
+    reports: Vec<IntervalReport>,
+    window: u64,
+    windows: u64,
+    sweep: usize,
+}
+
+impl OverlapSegment {
+    /// Segment `i` (1-based) of `spec` with settings `cfg` (`residual_tol` must be `None`).
+    pub fn new(spec: ChainSpec, cfg: OverlapConfig, i: usize) -> Result<Self, OverlapError> {
+        validate(&spec, &cfg)?;
+        if cfg.residual_tol.is_some() {
+            return Err(OverlapError::Config(
+                "one segment on its own runs a fixed number of sweeps",
+            ));
+        }
+        let n = spec.params.len();
+        if !(1..=n).contains(&i) {
+            return Err(OverlapError::Config("no such segment"));
+        }
+        let member = Member::new(i, &spec, &cfg);
+        let (a, b) = (member.sys.a, member.sys.a + member.sys.nl - 1);
+        let mut sources: Vec<usize> = member.sys.sources();
+        sources.extend((a..=b).filter(|&j| j != i));
+        sources.sort_unstable();
+        sources.dedup();
+        let states: Vec<[f64; COMPONENTS]> =
+            spec.v0.iter().map(|&v| [0.0, 0.0, v, 0.0, 0.0]).collect();
+        let previous = states
+            .iter()
+            .map(|s| Wave {
+                times: vec![0.0],
+                values: vec![*s],
+                slopes: vec![[0.0; COMPONENTS]],
+            })
+            .collect();
+        let windows = windows(spec.t_end, cfg.window);
+        Ok(OverlapSegment {
+            member,
+            sources,
+            states,
+            previous,
+            current: vec![Wave::default(); n],
+            incoming: vec![Wave::default(); n],
+            own: Wave::default(),
+            end: [0.0; COMPONENTS],
+            saved: None,
+            reports: Vec::new(),
+            window: 0,
+            windows,
+            sweep: 0,
+            spec,
+            cfg,
+        })
+    }
+
+    /// The segments whose waveforms this one needs after every sweep, sorted.
+    pub fn sources(&self) -> &[usize] {
+        &self.sources
+    }
+
+    /// Number of windows of the run.
+    pub fn windows(&self) -> u64 {
+        self.windows
+    }
+
+    /// The next sweep of the current window: integrate the sub-chain from the window's
+    /// start with the inputs held and return this segment's waveform to publish.
+    pub fn sweep(&mut self) -> Result<&Wave, OverlapError> {
+        let w = self.window;
+        let t0 = w as f64 * self.cfg.window;
+        let t1 = if w + 1 >= self.windows {
+            self.spec.t_end
+        } else {
+            (w + 1) as f64 * self.cfg.window
+        };
+        let m = &mut self.member;
+        match &self.saved {
+            None => self.saved = Some((m.solver.clone(), m.tracker, m.next_sample)),
+            Some((solver, tracker, next)) => {
+                m.solver.clone_from(solver);
+                (m.tracker, m.next_sample) = (*tracker, *next);
+            }
+        }
+        self.sweep += 1;
+        if self.sweep > 1 {
+            std::mem::swap(&mut self.current, &mut self.incoming);
+        }
+        let last = self.sweep == self.cfg.sweeps;
+        self.reports.clear();
+        let inputs = if self.sweep == 1 {
+            &self.previous
+        } else {
+            &self.current
+        };
+        self.end = run_member(
+            m,
+            &self.spec,
+            &self.cfg,
+            &self.states,
+            inputs,
+            self.sweep,
+            (w, t0, t1),
+            &mut self.own,
+            last.then_some(&mut self.reports),
+        )?;
+        Ok(&self.own)
+    }
+
+    /// Source `j`'s waveform of the sweep just done.
+    pub fn take(&mut self, j: usize, wave: &Wave) {
+        self.incoming[j - 1].clone_from(wave);
+    }
+
+    /// After the last sweep and its [`take`](Self::take)s: accept the window and return
+    /// its telemetry (reports of about `h`).
+    pub fn accept(&mut self) -> &[IntervalReport] {
+        let i = self.member.id;
+        std::mem::swap(&mut self.current, &mut self.incoming);
+        self.states[i - 1] = self.end;
+        for &j in &self.sources {
+            if let Some(last) = self.current[j - 1].values.last() {
+                self.states[j - 1] = *last;
+            }
+        }
+        std::mem::swap(&mut self.previous, &mut self.current);
+        self.saved = None;
+        self.sweep = 0;
+        self.window += 1;
+        &self.reports
+    }
+}
+
+/// Why `spec` and `cfg` cannot run, if they cannot.
+fn validate(spec: &ChainSpec, cfg: &OverlapConfig) -> Result<(), OverlapError> {
+    if !spec.stimuli.is_empty() {
+        return Err(OverlapError::Stimuli);
+    }
+    if cfg.sweeps == 0
+        || cfg.reports == 0
+        || cfg.overlap == 0
+        || cfg.window.is_nan()
+        || cfg.window <= 0.0
+    {
+        return Err(OverlapError::Config(
+            "need sweeps >= 1, reports >= 1, overlap >= 1, window > 0",
+        ));
+    }
+    match cfg.waveform {
+        Waveform::Hermite { pieces: 0 } => return Err(OverlapError::Config("need pieces >= 1")),
+        Waveform::Adaptive { tol, max_nodes } if tol.is_nan() || tol <= 0.0 || max_nodes < 2 => {
+            return Err(OverlapError::Config("need tol > 0 and max_nodes >= 2"))
+        }
+        _ => {}
+    }
+    Ok(())
 }
 
 /// A waveform to compare against: read inside its window, or extrapolated beyond it.
@@ -1588,6 +1744,46 @@ mod tests {
         }
         assert!(events >= 4, "the segment oscillates ({events} switches)");
         assert_eq!(o.rounds(), 3 * o.windows());
+    }
+
+    /// The segments on their own, each fed only its sources' published waveforms, compute
+    /// exactly what the chain computes in one process (what a distributed run needs).
+    #[test]
+    fn segments_on_their_own_equal_the_chain_bit_for_bit() {
+        for (spec, cfg) in [(chain4(6.0), config(0.1, 2)), (chain4(3.0), config(0.2, 3))] {
+            let (_, whole) = run(spec.clone(), cfg);
+            let n = spec.params.len();
+            let mut segs: Vec<OverlapSegment> = (1..=n)
+                .map(|i| OverlapSegment::new(spec.clone(), cfg, i).unwrap())
+                .collect();
+            assert_eq!(
+                segs[1].sources(),
+                &[1, 3, 4],
+                "ghosts 1 and 3, outer edge 4"
+            );
+            let mut apart: Vec<IntervalReport> = Vec::new();
+            for _ in 0..segs[0].windows() {
+                for _ in 0..cfg.sweeps {
+                    let waves: Vec<Wave> = segs
+                        .iter_mut()
+                        .map(|s| s.sweep().unwrap().clone())
+                        .collect();
+                    for s in &mut segs {
+                        for j in s.sources().to_vec() {
+                            s.take(j, &waves[j - 1]);
+                        }
+                    }
+                }
+                for s in &mut segs {
+                    apart.extend_from_slice(s.accept());
+                }
+            }
+            assert_eq!(apart.len(), whole.len());
+            assert_eq!(format!("{apart:?}"), format!("{whole:?}"));
+        }
+        let mut residual = config(0.1, 2);
+        residual.residual_tol = Some(1e-4);
+        assert!(OverlapSegment::new(chain4(1.0), residual, 1).is_err());
     }
 
     #[test]
