@@ -22,7 +22,7 @@ use coordinator::analysis::Metrics;
 use coordinator::assemble::Assembler;
 use coordinator::run::{coupled, lockstep};
 use coordinator::topology::Topology;
-use segment::overlap::{ChainSpec, Extrapolation, Overlap, OverlapConfig, Waveform};
+use segment::overlap::{Extrapolation, Overlap, OverlapConfig, Waveform};
 
 struct Row {
     scheme: String,
@@ -36,17 +36,7 @@ struct Row {
 
 fn overlap(topo: &Topology, cfg: OverlapConfig) -> Result<(Metrics, u64, f64, String), String> {
     let start = Instant::now();
-    let spec = ChainSpec {
-        params: topo.params().clone(),
-        edges: topo.edges().clone(),
-        stimuli: topo.stimuli().clone(),
-        v0: topo.v0().clone(),
-        t_end: topo.time().t_end,
-        sample_every: topo.time().sample_every,
-        rtol: topo.solver().rtol,
-        atol: topo.solver().atol,
-        method: topo.solver().method,
-    };
+    let spec = lockstep::chain_spec(topo);
     let mut run = Overlap::new(spec, cfg).map_err(|e| e.to_string())?;
     let mut asm = Assembler::new(
         topo.v0(),

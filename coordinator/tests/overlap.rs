@@ -6,7 +6,7 @@ use coordinator::analysis::Metrics;
 use coordinator::assemble::Assembler;
 use coordinator::run::{coupled, lockstep};
 use coordinator::topology::{self, Topology};
-use segment::overlap::{ChainSpec, Extrapolation, Overlap, OverlapConfig, Waveform};
+use segment::overlap::{Extrapolation, Overlap, OverlapConfig, Waveform};
 
 fn bundled(name: &str) -> Topology {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -17,17 +17,7 @@ fn bundled(name: &str) -> Topology {
 
 /// The overlap scheme's gait measures and rounds per segment.
 fn overlap(topo: &Topology, cfg: OverlapConfig) -> (Metrics, u64) {
-    let spec = ChainSpec {
-        params: topo.params().clone(),
-        edges: topo.edges().clone(),
-        stimuli: topo.stimuli().clone(),
-        v0: topo.v0().clone(),
-        t_end: topo.time().t_end,
-        sample_every: topo.time().sample_every,
-        rtol: topo.solver().rtol,
-        atol: topo.solver().atol,
-        method: topo.solver().method,
-    };
+    let spec = lockstep::chain_spec(topo);
     let mut run = Overlap::new(spec, cfg).unwrap();
     let mut asm = Assembler::new(
         topo.v0(),

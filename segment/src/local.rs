@@ -835,7 +835,7 @@ fn observe(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solver::DenseMatrix;
+    use crate::solver::jacobian_and_fd;
 
     fn system(first: bool, ahead: bool) -> LocalSystem {
         let p = Params::PAPER_FIG2;
@@ -885,18 +885,10 @@ mod tests {
             let y: Vec<f64> = (0..n)
                 .map(|k| [0.3, 2e-4, 0.8, -1e-4, 1.1, 0.004][k % 6])
                 .collect();
-            let mut an = DenseMatrix::zeros(n);
-            sys.jacobian(&y, &mut an);
-            let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+            let (an, fdm) = jacobian_and_fd(&sys, &y);
             for c in 0..n {
-                let h = 1e-7 * y[c].abs().max(1e-2);
-                let (mut yp, mut ym) = (y.clone(), y.clone());
-                yp[c] += h;
-                ym[c] -= h;
-                sys.rhs(&yp, &mut fp);
-                sys.rhs(&ym, &mut fm);
                 for r in 0..n {
-                    let fd = (fp[r] - fm[r]) / (2.0 * h);
+                    let fd = fdm.get(r, c);
                     let row: f64 = (0..n).map(|cc| an.get(r, cc).abs()).fold(1.0, f64::max);
                     assert!(
                         (fd - an.get(r, c)).abs() <= 1e-6 * row,

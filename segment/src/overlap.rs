@@ -745,19 +745,10 @@ impl Overlap {
         validate(&spec, &cfg)?;
         let n = spec.params.len();
         let members: Vec<Member> = (1..=n).map(|i| Member::new(i, &spec, &cfg)).collect();
-        let states: Vec<[f64; COMPONENTS]> =
-            spec.v0.iter().map(|&v| [0.0, 0.0, v, 0.0, 0.0]).collect();
-        let previous = states
-            .iter()
-            .map(|s| Wave {
-                times: vec![0.0],
-                values: vec![*s],
-                slopes: vec![[0.0; COMPONENTS]],
-            })
-            .collect();
+        let (states, previous) = at_rest(&spec.v0);
         let windows = windows(spec.t_end, cfg.window);
         let mut receivers = vec![0u64; n];
-        for m in &members as &Vec<Member> {
+        for m in &members {
             for j in m.sys.sources() {
                 receivers[j - 1] += 1;
             }
@@ -981,16 +972,7 @@ impl OverlapSegment {
         sources.extend((a..=b).filter(|&j| j != i));
         sources.sort_unstable();
         sources.dedup();
-        let states: Vec<[f64; COMPONENTS]> =
-            spec.v0.iter().map(|&v| [0.0, 0.0, v, 0.0, 0.0]).collect();
-        let previous = states
-            .iter()
-            .map(|s| Wave {
-                times: vec![0.0],
-                values: vec![*s],
-                slopes: vec![[0.0; COMPONENTS]],
-            })
-            .collect();
+        let (states, previous) = at_rest(&spec.v0);
         let windows = windows(spec.t_end, cfg.window);
         Ok(OverlapSegment {
             member,
@@ -1086,6 +1068,21 @@ impl OverlapSegment {
         self.window += 1;
         &self.reports
     }
+}
+
+/// The chain at rest with voltages `v0`: every segment's owned state, and as the
+/// "previous window's" waveforms (what the first window's first sweep holds) one node each.
+fn at_rest(v0: &[f64]) -> (Vec<[f64; COMPONENTS]>, Vec<Wave>) {
+    let states: Vec<[f64; COMPONENTS]> = v0.iter().map(|&v| [0.0, 0.0, v, 0.0, 0.0]).collect();
+    let waves = states
+        .iter()
+        .map(|s| Wave {
+            times: vec![0.0],
+            values: vec![*s],
+            slopes: vec![[0.0; COMPONENTS]],
+        })
+        .collect();
+    (states, waves)
 }
 
 /// Why `spec` and `cfg` cannot run, if they cannot.
@@ -1495,7 +1492,7 @@ fn thin(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solver::DenseMatrix;
+    use crate::solver::jacobian_and_fd;
 
     fn poly(c: [f64; 4]) -> Track {
         Track::Poly { t_ref: 0.3, c }
@@ -1511,18 +1508,10 @@ mod tests {
         let y: Vec<f64> = (0..n)
             .map(|k| [0.3, 2e-4, 0.8, -1e-4, 1.1, 0.04, 0.7, -0.5][k % 8])
             .collect();
-        let mut an = DenseMatrix::zeros(n);
-        sys.jacobian(&y, &mut an);
-        let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+        let (an, fdm) = jacobian_and_fd(&sys, &y);
         for c in 0..n {
-            let h = 1e-7 * y[c].abs().max(1e-2);
-            let (mut yp, mut ym) = (y.clone(), y.clone());
-            yp[c] += h;
-            ym[c] -= h;
-            sys.rhs(&yp, &mut fp);
-            sys.rhs(&ym, &mut fm);
             for r in 0..n {
-                let fd = (fp[r] - fm[r]) / (2.0 * h);
+                let fd = fdm.get(r, c);
                 let row: f64 = (0..n).map(|cc| an.get(r, cc).abs()).fold(1.0, f64::max);
                 assert!(
                     (fd - an.get(r, c)).abs() <= 1e-6 * row,

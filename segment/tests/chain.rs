@@ -143,22 +143,7 @@ fn one_segment_chain_follows_the_papers_trajectory() {
 
 fn fd_check(chain: &Chain, y: &[f64]) {
     let n = chain.dim();
-    let mut an = DenseMatrix::zeros(n);
-    chain.jacobian(y, &mut an);
-    let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
-    let mut fd = DenseMatrix::zeros(n);
-    for c in 0..n {
-        let h = 1e-7 * y[c].abs().max(1e-2);
-        let mut yp = y.to_vec();
-        let mut ym = y.to_vec();
-        yp[c] += h;
-        ym[c] -= h;
-        chain.rhs(&yp, &mut fp);
-        chain.rhs(&ym, &mut fm);
-        for r in 0..n {
-            fd.add(r, c, (fp[r] - fm[r]) / (2.0 * h));
-        }
-    }
+    let (an, fd) = segment::solver::jacobian_and_fd(chain, y);
     for r in 0..n {
         let row_scale = (0..n).map(|c| an.get(r, c).abs()).fold(1.0, f64::max);
         for c in 0..n {

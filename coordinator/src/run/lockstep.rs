@@ -179,6 +179,23 @@ pub fn finish(
     }
 }
 
+/// What the overlap scheme needs of a topology: every segment's parameters, the edges and
+/// stimuli, the initial voltages, the times and the local solver's settings.
+pub fn chain_spec(topo: &Topology) -> ChainSpec {
+    let t = topo.time();
+    ChainSpec {
+        params: topo.params().clone(),
+        edges: topo.edges().clone(),
+        stimuli: topo.stimuli().clone(),
+        v0: topo.v0().clone(),
+        t_end: t.t_end,
+        sample_every: t.sample_every,
+        rtol: topo.solver().rtol,
+        atol: topo.solver().atol,
+        method: topo.solver().method,
+    }
+}
+
 /// The overlapping waveform relaxation of docs/overlap.md in this process (`[time] scheme
 /// = "overlap"`): windows of `window`, `sweeps` rounds each, `ghosts` ghost segments per
 /// side, adaptive waveforms (`waveform_tol`, at most `waveform_nodes` nodes), the first
@@ -202,17 +219,7 @@ pub fn simulate_overlap(topo: &Topology, keep_trajectory: bool) -> RunResult {
         extrapolation: Extrapolation::Mixed,
         reports: (o.window / t.h).round().max(1.0) as usize,
     };
-    let spec = ChainSpec {
-        params: topo.params().clone(),
-        edges: topo.edges().clone(),
-        stimuli: topo.stimuli().clone(),
-        v0: topo.v0().clone(),
-        t_end: t.t_end,
-        sample_every: t.sample_every,
-        rtol: topo.solver().rtol,
-        atol: topo.solver().atol,
-        method: topo.solver().method,
-    };
+    let spec = chain_spec(topo);
     let mut asm = Assembler::new(topo.v0(), t.t_end, t.sample_every, keep_trajectory);
     let mut stop = None;
     let mut run = match Overlap::new(spec, cfg) {

@@ -8,44 +8,30 @@
 use super::{advance, publish, ExchangeError, SegmentLoopError, SegmentPort};
 use crate::local::{Boundary, IntervalReport, LocalSegment, SegmentSpec};
 
-/// One segment and what it needs in a round.
-#[derive(Debug, Clone)]
-struct Slot {
-    seg: LocalSegment,
-    sources: Vec<usize>,
-    inputs: Vec<Boundary>,
-    /// What it published this round.
-    published: Boundary,
-    /// Its report of this round's interval.
-    report: IntervalReport,
-    /// The result of this round's advance.
-    failed: Option<SegmentLoopError<ExchangeError>>,
-}
-
 /// All segments of a chain and the boundaries they exchange.
 #[derive(Debug, Clone)]
 pub struct InProcess {
-    slots: Vec<Slot>,
+    segments: Vec<LocalSegment>,
+    sources: Vec<Vec<usize>>,
     bounds: Vec<Boundary>,
-    scratch: IntervalReport,
+    inputs: Vec<Boundary>,
+    report: IntervalReport,
 }
 
-/// One segment's port onto the in-memory boundaries: publishing writes its own slot,
-/// inputs are read from the boundaries every segment published this round.
-struct Port<'a> {
+/// One segment's port onto the in-memory boundaries.
+struct Port<'a, S> {
     me: usize,
     sources: &'a [usize],
-    bounds: &'a [Boundary],
+    bounds: &'a mut [Boundary],
     inputs: &'a mut Vec<Boundary>,
-    published: &'a mut Boundary,
-    report: &'a mut IntervalReport,
+    sink: &'a mut S,
 }
 
-impl SegmentPort for Port<'_> {
+impl<S: FnMut(&IntervalReport)> SegmentPort for Port<'_, S> {
     type Error = ExchangeError;
 
     fn publish(&mut self, boundary: &Boundary) -> Result<(), ExchangeError> {
-        *self.published = *boundary;
+        self.bounds[self.me - 1] = *boundary;
         Ok(())
     }
 
@@ -67,106 +53,57 @@ impl SegmentPort for Port<'_> {
     }
 
     fn report(&mut self, report: &IntervalReport) -> Result<(), ExchangeError> {
-        *self.report = *report;
+        (self.sink)(report);
         Ok(())
-    }
-}
-
-impl Slot {
-    fn port<'a>(
-        &'a mut self,
-        me: usize,
-        bounds: &'a [Boundary],
-    ) -> (&'a mut LocalSegment, Port<'a>) {
-        let Slot {
-            seg,
-            sources,
-            inputs,
-            published,
-            report,
-            ..
-        } = self;
-        (
-            seg,
-            Port {
-                me,
-                sources,
-                bounds,
-                inputs,
-                published,
-                report,
-            },
-        )
-    }
-
-    /// The advance phase of one segment.
-    fn advance(&mut self, me: usize, bounds: &[Boundary], scratch: &mut IntervalReport) {
-        let (seg, mut port) = self.port(me, bounds);
-        let result = advance(seg, &mut port, scratch);
-        self.failed = result.err();
     }
 }
 
 impl InProcess {
     /// The chain of these segments (ids 1..=N in order).
     pub fn new(specs: Vec<SegmentSpec>) -> Self {
-        let slots: Vec<Slot> = specs
-            .into_iter()
-            .map(|spec| {
-                let seg = LocalSegment::new(spec);
-                Slot {
-                    sources: seg.sources().to_vec(),
-                    published: seg.boundary(),
-                    seg,
-                    inputs: Vec::new(),
-                    report: IntervalReport::default(),
-                    failed: None,
-                }
-            })
-            .collect();
-        let bounds = slots.iter().map(|s| s.published).collect();
+        let segments: Vec<LocalSegment> = specs.into_iter().map(LocalSegment::new).collect();
+        let sources = segments.iter().map(|s| s.sources().to_vec()).collect();
+        let bounds = segments.iter().map(LocalSegment::boundary).collect();
         InProcess {
-            slots,
+            segments,
+            sources,
             bounds,
-            scratch: IntervalReport::default(),
+            inputs: Vec::new(),
+            report: IntervalReport::default(),
         }
     }
 
     /// The segment with id `i` (1-based).
     pub fn segment(&self, i: usize) -> &LocalSegment {
-        &self.slots[i - 1].seg
+        &self.segments[i - 1]
     }
 
     /// Steps done (the same for every segment between rounds).
     pub fn steps_done(&self) -> u64 {
-        self.slots.first().map_or(0, |s| s.seg.next_step())
+        self.segments.first().map_or(0, LocalSegment::next_step)
     }
 
     /// One communication step of every segment; every interval report goes to `sink` in
-    /// segment order. Stops at the first segment that fails (its report is in `sink`, the
-    /// later segments' are not).
+    /// segment order. Stops at the first segment that fails (its report is in `sink`).
     pub fn round(
         &mut self,
         mut sink: impl FnMut(&IntervalReport),
     ) -> Result<(), SegmentLoopError<ExchangeError>> {
         // Jacobi: every segment publishes its step-k boundary before any segment advances.
-        for (i, slot) in self.slots.iter_mut().enumerate() {
-            let (seg, mut port) = slot.port(i + 1, &self.bounds);
-            publish(seg, &mut port).map_err(SegmentLoopError::Port)?;
-        }
-        for (b, slot) in self.bounds.iter_mut().zip(&self.slots) {
-            *b = slot.published;
-        }
-        for (i, slot) in self.slots.iter_mut().enumerate() {
-            slot.advance(i + 1, &self.bounds, &mut self.scratch);
-        }
-        for slot in &mut self.slots {
-            // A port error comes before the report (only the inputs can fail here).
-            if !matches!(slot.failed, Some(SegmentLoopError::Port(_))) {
-                sink(&slot.report);
-            }
-            if let Some(e) = slot.failed.take() {
-                return Err(e);
+        for advancing in [false, true] {
+            for (i, seg) in self.segments.iter_mut().enumerate() {
+                let mut port = Port {
+                    me: i + 1,
+                    sources: &self.sources[i],
+                    bounds: &mut self.bounds,
+                    inputs: &mut self.inputs,
+                    sink: &mut sink,
+                };
+                if advancing {
+                    advance(seg, &mut port, &mut self.report)?;
+                } else {
+                    publish(seg, &mut port).map_err(SegmentLoopError::Port)?;
+                }
             }
         }
         Ok(())

@@ -284,6 +284,27 @@ impl PingPong for Iox {
     }
 }
 
+/// The shared-memory side of transport `t` for participant `me` talking to `other`
+/// (messages of `payload` bytes).
+fn shared_memory(
+    t: Transport,
+    run: &RunId,
+    me: u32,
+    other: u32,
+    payload: usize,
+) -> anyhow::Result<Box<dyn PingPong>> {
+    Ok(match t {
+        Transport::Iceoryx2Spin => Box::new(Iox::connect(run, me, other, WaitStrategy::BusyPoll)?),
+        Transport::Iceoryx2Blocking => {
+            Box::new(Iox::connect(run, me, other, WaitStrategy::Blocking)?)
+        }
+        Transport::Iceoryx2Loan => Box::new(IoxSlice::connect(run, me, other, payload)?),
+        Transport::UnixDatagram | Transport::TcpLoopback => {
+            bail!("{} is not a shared-memory transport", t.name())
+        }
+    })
+}
+
 type Bytes = [u8];
 
 /// iceoryx2 byte slices: a publisher that writes each message into a loaned sample and a
@@ -445,20 +466,10 @@ pub fn peer(a: Peer) -> anyhow::Result<()> {
             .context("--addr is required for this transport")
     };
     match a.transport {
-        Transport::Iceoryx2Spin | Transport::Iceoryx2Blocking => {
+        Transport::Iceoryx2Spin | Transport::Iceoryx2Blocking | Transport::Iceoryx2Loan => {
             let run = RunId::new(&a.run)?;
-            let strategy = if a.transport == Transport::Iceoryx2Spin {
-                WaitStrategy::BusyPoll
-            } else {
-                WaitStrategy::Blocking
-            };
-            let mut p = Iox::connect(&run, PEER, ME, strategy)?;
-            echo(&mut p, a.payload, total)
-        }
-        Transport::Iceoryx2Loan => {
-            let run = RunId::new(&a.run)?;
-            let mut p = IoxSlice::connect(&run, PEER, ME, a.payload)?;
-            echo(&mut p, a.payload, total)
+            let mut p = shared_memory(a.transport, &run, PEER, ME, a.payload)?;
+            echo(&mut *p, a.payload, total)
         }
         Transport::UnixDatagram => {
             let dir = PathBuf::from(addr()?);
@@ -600,25 +611,10 @@ pub fn measure_payload(
     );
     let run = RunId::unique();
     let result = match t {
-        Transport::Iceoryx2Spin | Transport::Iceoryx2Blocking => {
-            let strategy = if t == Transport::Iceoryx2Spin {
-                WaitStrategy::BusyPoll
-            } else {
-                WaitStrategy::Blocking
-            };
+        Transport::Iceoryx2Spin | Transport::Iceoryx2Blocking | Transport::Iceoryx2Loan => {
             let child = spawn(exe, t, &run, round_trips, warmup, payload, None)?;
-            let r = Iox::connect(&run, ME, PEER, strategy)
-                .and_then(|mut p| ping_pong(&mut p, payload, round_trips, warmup, samples));
-            let r = finish(child, r);
-            let c = housekeeping::cleanup::<ipc::Service>(&run);
-            r?;
-            c.context("iceoryx2 cleanup")?;
-            Ok(())
-        }
-        Transport::Iceoryx2Loan => {
-            let child = spawn(exe, t, &run, round_trips, warmup, payload, None)?;
-            let r = IoxSlice::connect(&run, ME, PEER, payload)
-                .and_then(|mut p| ping_pong(&mut p, payload, round_trips, warmup, samples));
+            let r = shared_memory(t, &run, ME, PEER, payload)
+                .and_then(|mut p| ping_pong(&mut *p, payload, round_trips, warmup, samples));
             let r = finish(child, r);
             let c = housekeeping::cleanup::<ipc::Service>(&run);
             r?;

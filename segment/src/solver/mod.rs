@@ -89,6 +89,28 @@ impl DenseMatrix {
     }
 }
 
+/// `sys`'s analytic Jacobian at `y` and its central finite-difference estimate (step
+/// `1e-7 max(|y_c|, 1e-2)` in component `c`), for checking one against the other.
+pub fn jacobian_and_fd<S: OdeSystem>(sys: &S, y: &[f64]) -> (DenseMatrix, DenseMatrix) {
+    let n = sys.dim();
+    let mut an = DenseMatrix::zeros(n);
+    sys.jacobian(y, &mut an);
+    let mut fd = DenseMatrix::zeros(n);
+    let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+    for c in 0..n {
+        let h = 1e-7 * y[c].abs().max(1e-2);
+        let (mut yp, mut ym) = (y.to_vec(), y.to_vec());
+        yp[c] += h;
+        ym[c] -= h;
+        sys.rhs(&yp, &mut fp);
+        sys.rhs(&ym, &mut fm);
+        for r in 0..n {
+            fd.add(r, c, (fp[r] - fm[r]) / (2.0 * h));
+        }
+    }
+    (an, fd)
+}
+
 impl JacobianWriter for DenseMatrix {
     fn add(&mut self, row: usize, col: usize, value: f64) {
         self.data[row * self.n + col] += value;
