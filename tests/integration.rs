@@ -321,6 +321,28 @@ fn same_files(a: &Path, b: &Path) {
     }
 }
 
+/// `simulate --method lockstep` of `topo` into `lock` and `run` into `dist`, both exit 0
+/// and [`same_files`]; their summaries (lockstep, run).
+fn lockstep_and_run(dir: &Path, topo: &str, lock: &Path, dist: &Path) -> (Value, Value) {
+    crawler(
+        dir,
+        &[
+            "simulate",
+            topo,
+            "--method",
+            "lockstep",
+            "--out",
+            lock.to_str().unwrap(),
+        ],
+    )
+    .expect_code(0);
+    crawler(dir, &["run", topo, "--out", dist.to_str().unwrap()]).expect_code(0);
+    same_files(lock, dist);
+    let summary =
+        |d: &Path| -> Value { serde_json::from_str(&read(&d.join("summary.json"))).unwrap() };
+    (summary(lock), summary(dist))
+}
+
 /// Nothing of a finished distributed run is left: no process, no shared-memory file.
 fn nothing_left(summary: &Value) {
     let d = &summary["distributed"];
@@ -366,26 +388,10 @@ fn run_and_in_process_lockstep_write_identical_outputs() {
         let topo = shortened(tmp.path(), name, t_end);
         let lock = tmp.path().join(format!("{name}.lockstep"));
         let dist = tmp.path().join(format!("{name}.run"));
-        crawler(
-            tmp.path(),
-            &[
-                "simulate",
-                &topo,
-                "--method",
-                "lockstep",
-                "--out",
-                lock.to_str().unwrap(),
-            ],
-        )
-        .expect_code(0);
-        let run = crawler(tmp.path(), &["run", &topo, "--out", dist.to_str().unwrap()]);
-        run.expect_code(0);
-        same_files(&lock, &dist);
-        let s: Value = serde_json::from_str(&read(&dist.join("summary.json"))).unwrap();
+        let (l, s) = lockstep_and_run(tmp.path(), &topo, &lock, &dist);
         assert_eq!(s["method"], "distributed");
         nothing_left(&s);
         let steps = (t_end / 0.01_f64).round() as u64;
-        let l: Value = serde_json::from_str(&read(&lock.join("summary.json"))).unwrap();
         let c = &s["coupling"];
         assert_eq!(c, &l["coupling"], "run and lockstep exchange alike");
         assert_eq!(
@@ -420,21 +426,7 @@ fn run_and_in_process_lockstep_write_identical_outputs() {
     )
     .unwrap();
     let (lock, dist) = (tmp.path().join("two.lockstep"), tmp.path().join("two.run"));
-    let two = two.display().to_string();
-    crawler(
-        tmp.path(),
-        &[
-            "simulate",
-            &two,
-            "--method",
-            "lockstep",
-            "--out",
-            lock.to_str().unwrap(),
-        ],
-    )
-    .expect_code(0);
-    crawler(tmp.path(), &["run", &two, "--out", dist.to_str().unwrap()]).expect_code(0);
-    same_files(&lock, &dist);
+    lockstep_and_run(tmp.path(), &two.display().to_string(), &lock, &dist);
 }
 
 #[test]
@@ -498,11 +490,8 @@ fn run_rejects_bad_input_with_exit_2() {
     );
 }
 
-/// More segments than one data service has subscribers for (16): the control service
-/// reaches all of them, and the run equals its in-process lockstep byte for byte.
-#[test]
-fn a_run_of_24_segments_equals_its_in_process_lockstep() {
-    let tmp = tempfile::tempdir().unwrap();
+/// A chain of 24 segments with strain edges from every segment to the next, t_end 2.
+fn chain24() -> String {
     let mut text = String::from(
         "name = \"chain24\"\nsegments = 24\n[time]\nt_end = 2.0\n[[segment]]\nid = 1\nv0 = 2.0\n",
     );
@@ -512,26 +501,20 @@ fn a_run_of_24_segments_equals_its_in_process_lockstep() {
             i + 1
         );
     }
+    text
+}
+
+/// More segments than one data service has subscribers for (16): the control service
+/// reaches all of them, and the run equals its in-process lockstep byte for byte.
+#[test]
+fn a_run_of_24_segments_equals_its_in_process_lockstep() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = chain24();
     let topo = tmp.path().join("chain24.toml");
     std::fs::write(&topo, text).unwrap();
     let topo = topo.to_str().unwrap();
     let (lock, dist) = (tmp.path().join("lock"), tmp.path().join("dist"));
-    crawler(
-        tmp.path(),
-        &[
-            "simulate",
-            topo,
-            "--method",
-            "lockstep",
-            "--out",
-            lock.to_str().unwrap(),
-        ],
-    )
-    .expect_code(0);
-    let run = crawler(tmp.path(), &["run", topo, "--out", dist.to_str().unwrap()]);
-    run.expect_code(0);
-    same_files(&lock, &dist);
-    let s: Value = serde_json::from_str(&read(&dist.join("summary.json"))).unwrap();
+    let (_, s) = lockstep_and_run(tmp.path(), topo, &lock, &dist);
     assert_eq!(s["distributed"]["pids"].as_array().unwrap().len(), 24);
     nothing_left(&s);
 }
@@ -742,10 +725,10 @@ fn a_closed_stdout_is_not_a_panic() {
 /// `[time] scheme = "overlap"` (docs/overlap.md) through the command line: `simulate
 /// --method lockstep` runs it with 2 sweeps per window of 0.1 (a fifth of the Jacobi
 /// scheme's rounds at h = 0.01), reports its exchange in `coupling`, and its gait is at
-/// least as close to the coupled solver's as the Jacobi scheme's; `crawler run` refuses
-/// it (one process only so far) with exit 2 before starting anything.
+/// least as close to the coupled solver's as the Jacobi scheme's; `crawler run` computes
+/// the same bits with one process per segment.
 #[test]
-fn the_overlap_scheme_runs_in_one_process_and_run_refuses_it() {
+fn the_overlap_scheme_is_accurate_and_runs_distributed_alike() {
     let tmp = tempfile::tempdir().unwrap();
     let jacobi = shortened(tmp.path(), "chain4_direct.toml", 120.0);
     let text = read(Path::new(&jacobi)).replace("h = 0.01", "h = 0.01\nscheme = \"overlap\"");
@@ -800,7 +783,87 @@ fn the_overlap_scheme_runs_in_one_process_and_run_refuses_it() {
             j[key]
         );
     }
-    let run = crawler(tmp.path(), &["run", &overlap, "--out", "never"]);
-    run.expect(2, &["scheme = \"overlap\" runs in one process only so far"]);
-    assert!(!tmp.path().join("never").exists());
+    // One process per segment: the same bits, and the same exchange counted.
+    let dist = tmp.path().join("overlap.run");
+    crawler(
+        tmp.path(),
+        &["run", &overlap, "--out", dist.to_str().unwrap()],
+    )
+    .expect_code(0);
+    same_files(&tmp.path().join("overlap"), &dist);
+    let d: Value = serde_json::from_str(&read(&dist.join("summary.json"))).unwrap();
+    assert_eq!(d["coupling"], o["coupling"]);
+    nothing_left(&d);
+}
+
+/// The messages per round of the overlap scheme with one ghost per side, counted by hand
+/// (docs/overlap.md): segment i takes the waveforms of the segments within 2 of it (its
+/// sub-chain i-1..=i+1, the owner of mass i-2 and segment i+2), and with a strain edge
+/// from i-2 to i-1 also segment i-3 (the strain S_(i-2) = x_(i-2) - x_(i-3)).
+fn overlap_sources(n: u64, i: u64, strain_up: bool) -> u64 {
+    let near = (1..=n).filter(|&j| j != i && j.abs_diff(i) <= 2).count() as u64;
+    near + u64::from(strain_up && i >= 4)
+}
+
+/// `crawler run` of the overlap scheme equals `simulate --method lockstep` byte for byte
+/// (N = 1, 2, 8, 24; N = 4 above) and counts the messages the scheme sends.
+#[test]
+fn overlap_runs_equal_their_in_process_scheme() {
+    let tmp = tempfile::tempdir().unwrap();
+    let overlap = |text: String, name: &str| -> String {
+        let text = text.replacen("[time]", "[time]\nscheme = \"overlap\"", 1);
+        let p = tmp.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let two = "name = \"two\"\nsegments = 2\n[time]\nt_end = 30.0\n[[segment]]\nid = 1\nv0 = 2.0\n\
+               [[segment]]\nid = 2\nv0 = -2.0\n[[edge]]\nfrom = 1\nto = 2\nsignal = \"strain\"\ngain = -20000.0\n\
+               [[edge]]\nfrom = 2\nto = 1\nsignal = \"strain\"\ngain = 20000.0\n";
+    let cases = [
+        (
+            overlap(
+                read(Path::new(&shortened(tmp.path(), "single.toml", 30.0))),
+                "s.toml",
+            ),
+            30.0,
+        ),
+        (overlap(two.to_string(), "two.toml"), 30.0),
+        (
+            overlap(
+                read(Path::new(&shortened(
+                    tmp.path(),
+                    "chain8_retrograde.toml",
+                    20.0,
+                ))),
+                "c8.toml",
+            ),
+            20.0,
+        ),
+        (overlap(chain24(), "c24.toml"), 2.0),
+    ];
+    for (k, (topo, t_end)) in cases.iter().enumerate() {
+        let (lock, dist) = (
+            tmp.path().join(format!("lock{k}")),
+            tmp.path().join(format!("dist{k}")),
+        );
+        let (l, s) = lockstep_and_run(tmp.path(), topo, &lock, &dist);
+        nothing_left(&s);
+        let c = &s["coupling"];
+        assert_eq!(c, &l["coupling"], "{topo}");
+        // Windows of 0.1, 2 sweeps each.
+        let rounds = (t_end / 0.1_f64).round() as u64 * 2;
+        assert_eq!(
+            (&c["scheme"], c["rounds"].as_u64()),
+            (&"overlap".into(), Some(rounds)),
+            "{c}"
+        );
+        let n = s["segments"].as_u64().unwrap();
+        // Strain edges from every segment to the next (and back, which adds no source).
+        let per_round: u64 = (1..=n).map(|i| overlap_sources(n, i, true)).sum();
+        assert_eq!(
+            c["messages"].as_u64(),
+            Some(rounds * per_round),
+            "{topo}: {c}"
+        );
+    }
 }

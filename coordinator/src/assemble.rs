@@ -222,6 +222,15 @@ impl Assembler {
             .collect()
     }
 
+    /// Each segment's waveform counters, as its last report has them (index `i - 1`; zero
+    /// for a segment that reported nothing, and in the Jacobi scheme).
+    pub fn wave_counters(&self) -> Vec<segment::local::WaveCounters> {
+        self.last
+            .iter()
+            .map(|r| r.map(|r| r.waves).unwrap_or_default())
+            .collect()
+    }
+
     /// Sum of the segments' solver counters.
     pub fn stats(&self) -> Stats {
         let mut s = Stats::default();

@@ -238,6 +238,27 @@ pub struct IntervalReport {
     pub rhs_evals: u64,
     /// Cumulative Jacobian evaluations.
     pub jacobian_evals: u64,
+    /// Cumulative waveforms this segment published (schemes that exchange waveforms;
+    /// zero in the Jacobi scheme, whose exchange follows from the steps).
+    pub waves: WaveCounters,
+}
+
+/// What a segment of the overlap scheme published so far (cumulative, per segment): read
+/// off its last report by whoever assembles the run, in one process or many, so both
+/// count alike.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct WaveCounters {
+    /// Waveforms published (one per sweep: the segment's rounds).
+    pub published: u64,
+    /// Their nodes.
+    pub nodes: u64,
+    /// Their size as messages (docs/overlap.md: header plus nodes), summed.
+    pub bytes: u64,
+    /// The largest one, in bytes.
+    pub largest: u64,
+    /// Those whose node tolerance had to be relaxed to fit the node cap.
+    pub relaxed: u64,
 }
 
 /// Why a local step failed.

@@ -45,7 +45,9 @@
 
 use std::cell::RefCell;
 
-use crate::local::{IntervalReport, OwnSample, OwnState, SwitchEvent, MAX_EVENTS, MAX_SAMPLES};
+use crate::local::{
+    IntervalReport, OwnSample, OwnState, SwitchEvent, WaveCounters, MAX_EVENTS, MAX_SAMPLES,
+};
 use crate::model::{Chain, Edge, Layout, Params, Signal, Stimulus};
 use crate::solver::{
     DenseLu, DenseStep, Flow, JacobianWriter, Method, OdeSystem, Options, Rodas, SignTracker,
@@ -65,7 +67,7 @@ const V_TAIL: usize = 4;
 const EXTREMA_SAMPLES: usize = 8;
 
 /// How a window's waveform is represented in a message.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Waveform {
     /// Values and derivatives at `pieces + 1` evenly spaced nodes (fixed size).
     Hermite {
@@ -88,7 +90,7 @@ pub enum Waveform {
 }
 
 /// How sweep 1 continues the previous window's final waveform over the new window.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Extrapolation {
     /// Constant at the value at `T`.
     Hold,
@@ -112,7 +114,7 @@ pub enum Extrapolation {
 }
 
 /// The scheme's settings.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OverlapConfig {
     /// Window length `H`.
     pub window: f64,
@@ -155,7 +157,7 @@ impl Default for OverlapConfig {
 }
 
 /// The chain to run: what the scheme needs of a topology.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ChainSpec {
     /// Per-segment parameters (index `i - 1`).
     pub params: Vec<Params>,
@@ -223,6 +225,15 @@ pub struct Wave {
 }
 
 impl Wave {
+    /// An empty waveform with room for `nodes` nodes.
+    pub fn with_capacity(nodes: usize) -> Self {
+        Wave {
+            times: Vec::with_capacity(nodes),
+            values: Vec::with_capacity(nodes),
+            slopes: Vec::with_capacity(nodes),
+        }
+    }
+
     fn clear(&mut self) {
         self.times.clear();
         self.values.clear();
@@ -407,6 +418,17 @@ impl ExtSystem {
     /// The segments whose waveforms this subsystem reads, sorted.
     fn sources(&self) -> Vec<usize> {
         let mut s: Vec<usize> = self.channels.iter().map(|&(j, _)| j).collect();
+        s.sort_unstable();
+        s.dedup();
+        s
+    }
+
+    /// [`sources`](Self::sources) and the other segments of the sub-chain of segment `i`
+    /// (their accepted states restart its ghosts), sorted.
+    fn all_sources(&self, i: usize) -> Vec<usize> {
+        let (a, b) = (self.a, self.a + self.nl - 1);
+        let mut s = self.sources();
+        s.extend((a..=b).filter(|&j| j != i));
         s.sort_unstable();
         s.dedup();
         s
@@ -682,8 +704,9 @@ struct Member {
     stats: Stats,
     /// Dense-output midpoints of the accepted steps (checks for [`Waveform::Adaptive`]).
     checks: Vec<(f64, [f64; COMPONENTS])>,
-    /// Windows whose waveform needed a relaxed tolerance to fit `max_nodes`.
-    relaxed: u64,
+    /// What it published so far (counted where the waveform is made, so one process and
+    /// many count alike).
+    waves: WaveCounters,
 }
 
 impl Member {
@@ -707,7 +730,7 @@ impl Member {
             next_sample: 1,
             stats: Stats::default(),
             checks: Vec::new(),
-            relaxed: 0,
+            waves: WaveCounters::default(),
             sys,
         }
     }
@@ -729,14 +752,8 @@ pub struct Overlap {
     window: u64,
     windows: u64,
     rounds: u64,
-    largest_wave: usize,
-    /// Nodes and waveforms published so far (for the mean message size).
-    published: (u64, u64),
     /// How many segments take each segment's waveforms as inputs (index `i - 1`).
     receivers: Vec<u64>,
-    /// Waveform messages delivered so far (one per published waveform and receiver), and
-    /// their bytes.
-    delivered: (u64, u64),
 }
 
 impl Overlap {
@@ -749,13 +766,12 @@ impl Overlap {
         let windows = windows(spec.t_end, cfg.window);
         let mut receivers = vec![0u64; n];
         for m in &members {
-            for j in m.sys.sources() {
+            for j in m.sys.all_sources(m.id) {
                 receivers[j - 1] += 1;
             }
         }
         Ok(Overlap {
             receivers,
-            delivered: (0, 0),
             members,
             states,
             previous,
@@ -764,8 +780,6 @@ impl Overlap {
             window: 0,
             windows,
             rounds: 0,
-            largest_wave: 0,
-            published: (0, 0),
             spec,
             cfg,
         })
@@ -789,7 +803,11 @@ impl Overlap {
     /// The largest waveform message so far, in bytes (for segment 1, which owns 5
     /// components, or another segment, whichever is larger).
     pub fn largest_message(&self) -> usize {
-        self.largest_wave
+        self.members
+            .iter()
+            .map(|m| m.waves.largest as usize)
+            .max()
+            .unwrap_or(0)
     }
 
     /// The start time of window `w`.
@@ -809,17 +827,25 @@ impl Overlap {
     /// Waveform messages delivered between segments so far (one per published waveform and
     /// segment that takes it as input) and their bytes.
     pub fn delivered(&self) -> (u64, u64) {
-        self.delivered
+        self.members
+            .iter()
+            .zip(&self.receivers)
+            .fold((0, 0), |(m, b), (member, &to)| {
+                (m + to * member.waves.published, b + to * member.waves.bytes)
+            })
     }
 
     /// The mean number of nodes of a published waveform.
     pub fn mean_nodes(&self) -> f64 {
-        self.published.0 as f64 / self.published.1.max(1) as f64
+        let (nodes, waves) = self.members.iter().fold((0, 0), |(n, w), m| {
+            (n + m.waves.nodes, w + m.waves.published)
+        });
+        nodes as f64 / waves.max(1) as f64
     }
 
     /// Waveforms (segment-sweeps) that needed a relaxed tolerance to fit the node cap.
     pub fn relaxed(&self) -> u64 {
-        self.members.iter().map(|m| m.relaxed).sum()
+        self.members.iter().map(|m| m.waves.relaxed).sum()
     }
 
     /// Sum of the local solvers' counters.
@@ -890,13 +916,6 @@ impl Overlap {
                 );
                 ends[idx] = r?;
                 let comps = if member.id == 1 { 5 } else { 3 };
-                let even = matches!(self.cfg.waveform, Waveform::Hermite { .. });
-                self.largest_wave = self.largest_wave.max(out.message_bytes(comps, even));
-                self.published.0 += out.times.len() as u64;
-                self.published.1 += 1;
-                let to = self.receivers[member.id - 1];
-                self.delivered.0 += to;
-                self.delivered.1 += to * out.message_bytes(comps, even) as u64;
                 if self.cfg.residual_tol.is_some() && observed && sweep < k_max {
                     // What this sweep changed in the segment's waveform (a number each
                     // segment can publish with it).
@@ -967,11 +986,7 @@ impl OverlapSegment {
             return Err(OverlapError::Config("no such segment"));
         }
         let member = Member::new(i, &spec, &cfg);
-        let (a, b) = (member.sys.a, member.sys.a + member.sys.nl - 1);
-        let mut sources: Vec<usize> = member.sys.sources();
-        sources.extend((a..=b).filter(|&j| j != i));
-        sources.sort_unstable();
-        sources.dedup();
+        let sources = member.sys.all_sources(i);
         let (states, previous) = at_rest(&spec.v0);
         let windows = windows(spec.t_end, cfg.window);
         Ok(OverlapSegment {
@@ -993,14 +1008,30 @@ impl OverlapSegment {
         })
     }
 
-    /// The segments whose waveforms this one needs after every sweep, sorted.
+    /// The segments whose waveforms this one needs after every sweep, sorted
+    /// ([`sources_of`]).
     pub fn sources(&self) -> &[usize] {
         &self.sources
+    }
+
+    /// This segment's id (1-based).
+    pub fn id(&self) -> usize {
+        self.member.id
+    }
+
+    /// Sweeps (rounds) per window.
+    pub fn sweeps(&self) -> usize {
+        self.cfg.sweeps
     }
 
     /// Number of windows of the run.
     pub fn windows(&self) -> u64 {
         self.windows
+    }
+
+    /// Windows accepted so far.
+    pub fn windows_done(&self) -> u64 {
+        self.window
     }
 
     /// The next sweep of the current window: integrate the sub-chain from the window's
@@ -1068,6 +1099,14 @@ impl OverlapSegment {
         self.window += 1;
         &self.reports
     }
+}
+
+/// The segments whose waveforms segment `i` (1-based) of `spec` needs after every sweep,
+/// sorted: the sources of its inputs and the other segments of its sub-chain (whose final
+/// waveform's last node is their accepted state, where its ghosts restart). What a
+/// coordinator needs to connect the segments of a distributed run.
+pub fn sources_of(spec: &ChainSpec, cfg: &OverlapConfig, i: usize) -> Vec<usize> {
+    ExtSystem::new(i, cfg.overlap, &spec.params, &spec.edges).all_sources(i)
 }
 
 /// The chain at rest with voltages `v0`: every segment's owned state, and as the
@@ -1394,9 +1433,15 @@ fn run_member(
     if let Waveform::Adaptive { tol, max_nodes } = cfg.waveform {
         let comps = if i == 1 { COMPONENTS } else { 3 };
         if thin(out, &m.checks, comps, tol, max_nodes) {
-            m.relaxed += 1;
+            m.waves.relaxed += 1;
         }
     }
+    let comps = if i == 1 { COMPONENTS } else { 3 };
+    let bytes = out.message_bytes(comps, matches!(cfg.waveform, Waveform::Hermite { .. })) as u64;
+    m.waves.published += 1;
+    m.waves.nodes += out.times.len() as u64;
+    m.waves.bytes += bytes;
+    m.waves.largest = m.waves.largest.max(bytes);
     if let Some(probe) = probe {
         if let Some(what) = probe.overflow {
             return Err(OverlapError::Overflow {
@@ -1411,6 +1456,7 @@ fn run_member(
             r.rejected = stats.rejected;
             r.rhs_evals = stats.rhs_evals;
             r.jacobian_evals = stats.jacobian_evals;
+            r.waves = m.waves;
         }
     }
     Ok(end)

@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use segment::exchange::{Hub, RunId, RunIdInUse, Transport, WaitClock};
+use segment::exchange::{Hub, OverlapJob, RunId, RunIdInUse, Transport, WaitClock};
 use segment::ipc::Shm;
 use segment::local::SegmentSpec;
 
@@ -35,7 +35,7 @@ use super::{Laggard, Reached, RunResult, Runner, Stop};
 use crate::assemble::Assembler;
 use crate::interrupt::{self, Signal};
 use crate::launch::Children;
-use crate::topology::Topology;
+use crate::topology::{CosimScheme, Topology};
 
 /// How long the segments may take to connect.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
@@ -97,12 +97,6 @@ pub enum DistributedCheckError {
     /// The lockstep scheme cannot run it.
     #[error(transparent)]
     Lockstep(#[from] LockstepCheckError),
-    /// The overlap scheme runs in one process only so far.
-    #[error("{file}: [time] scheme = \"overlap\" runs in one process only so far: use `crawler simulate --method lockstep` (or scheme = \"jacobi\" for `crawler run`)")]
-    OverlapNotDistributed {
-        /// The topology's file.
-        file: String,
-    },
     /// More segments than the transport supports.
     #[error("{file}: segments = {segments}: `crawler run` starts at most {most} segment processes (use `crawler simulate` for larger chains)")]
     TooManySegments {
@@ -123,11 +117,6 @@ pub fn max_segments() -> usize {
 /// Whether `crawler run` can run `topo` (the one place that checks the segment limit).
 pub fn check(topo: &Topology) -> Result<(), DistributedCheckError> {
     lockstep::check(topo)?;
-    if topo.time().scheme == crate::topology::CosimScheme::Overlap {
-        return Err(DistributedCheckError::OverlapNotDistributed {
-            file: topo.source().clone(),
-        });
-    }
     check_size(topo.source(), topo.segments())
 }
 
@@ -268,9 +257,28 @@ impl<'t, T: Transport> Session<'t, T> {
         let steps = specs[0].steps();
         let dir = RunDir::create(&run)?;
         let step_timeout = segment_step_timeout(opts.stall_timeout);
+        // The overlap scheme: the whole chain's spec once, for every segment to read.
+        let overlap = match topo.time().scheme {
+            CosimScheme::Jacobi => None,
+            CosimScheme::Overlap => {
+                let chain = lockstep::chain_spec(topo);
+                let file = dir.0.join("chain.json");
+                std::fs::write(&file, serde_json::to_string(&chain)?)?;
+                let job = OverlapJob {
+                    config: lockstep::overlap_config(topo),
+                    chain_file: file.display().to_string(),
+                };
+                Some((lockstep::overlap_receivers(&chain, &job.config), job))
+            }
+        };
+        let receivers = match &overlap {
+            None => receivers(&specs),
+            Some((receivers, _)) => receivers.clone(),
+        };
+        let job = overlap.as_ref().map(|(_, job)| job);
         let mut paths: Vec<PathBuf> = Vec::new();
-        for (spec, receivers) in specs.iter().zip(receivers(&specs)) {
-            let text = transport.segment_config(&run, spec, receivers, n + 1, step_timeout)?;
+        for (spec, receivers) in specs.iter().zip(receivers) {
+            let text = transport.segment_config(&run, spec, job, receivers, n + 1, step_timeout)?;
             let p = dir.0.join(format!("segment-{}.json", spec.id));
             std::fs::write(&p, text)?;
             paths.push(p);

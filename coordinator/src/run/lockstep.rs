@@ -10,7 +10,7 @@ use std::time::Instant;
 use segment::exchange::in_process::InProcess;
 use segment::exchange::SegmentLoopError;
 use segment::local::{SegmentSpec, MAX_SAMPLES};
-use segment::overlap::{ChainSpec, Extrapolation, Overlap, OverlapConfig, Waveform};
+use segment::overlap::{self, ChainSpec, Extrapolation, Overlap, OverlapConfig, Waveform};
 
 use super::{Coupling, Reached, RunResult, Runner, SchemeCounters, Stop};
 use crate::assemble::Assembler;
@@ -148,6 +148,34 @@ pub fn finish(
     .initial_state(topo.v0());
     let state = asm.state(&y0);
     let stats = asm.stats();
+    let (coupling, linear_solver) = match topo.time().scheme {
+        CosimScheme::Jacobi => (
+            jacobi_coupling(topo, &specs, &asm),
+            "per segment: fixed-size LU (4 x 4; 6 x 6 for segment 1)".to_string(),
+        ),
+        CosimScheme::Overlap => (
+            overlap_coupling(topo, &asm),
+            format!(
+                "per segment: dense LU of its sub-chain (own segment and {} ghost(s) per side)",
+                topo.time().overlap.ghosts
+            ),
+        ),
+    };
+    RunResult {
+        runner,
+        linear_solver,
+        record: asm.finish(t),
+        t,
+        state,
+        stats,
+        wall_seconds,
+        stop,
+        coupling: Some(coupling),
+    }
+}
+
+/// The Jacobi scheme's exchange: one boundary message per step and source.
+fn jacobi_coupling(topo: &Topology, specs: &[SegmentSpec], asm: &Assembler) -> Coupling {
     let reported = asm.reported_steps();
     let message_bytes = std::mem::size_of::<segment::local::Boundary>() as u64;
     let messages: u64 = specs
@@ -155,7 +183,7 @@ pub fn finish(
         .zip(&reported)
         .map(|(s, &k)| k * s.sources().len() as u64)
         .sum();
-    let coupling = Coupling {
+    Coupling {
         scheme: "jacobi",
         rounds: reported.iter().copied().max().unwrap_or(0),
         messages,
@@ -165,18 +193,51 @@ pub fn finish(
             hold: topo.time().hold,
             h: topo.time().h,
         },
-    };
-    RunResult {
-        runner,
-        linear_solver: "per segment: fixed-size LU (4 x 4; 6 x 6 for segment 1)".into(),
-        record: asm.finish(t),
-        t,
-        state,
-        stats,
-        wall_seconds,
-        stop,
-        coupling: Some(coupling),
     }
+}
+
+/// The overlap scheme's exchange, from what every segment's last report says it published:
+/// each waveform goes to every segment that takes it ([`overlap_receivers`]).
+fn overlap_coupling(topo: &Topology, asm: &Assembler) -> Coupling {
+    let o = topo.time().overlap;
+    let waves = asm.wave_counters();
+    let receivers = overlap_receivers(&chain_spec(topo), &overlap_config(topo));
+    let (mut messages, mut bytes, mut nodes, mut published) = (0, 0, 0, 0);
+    for (w, to) in waves.iter().zip(&receivers) {
+        let to = to.len() as u64;
+        messages += to * w.published;
+        bytes += to * w.bytes;
+        nodes += w.nodes;
+        published += w.published;
+    }
+    let rounds = waves.iter().map(|w| w.published).max().unwrap_or(0);
+    Coupling {
+        scheme: "overlap",
+        rounds,
+        messages,
+        bytes,
+        message_bytes: waves.iter().map(|w| w.largest).max().unwrap_or(0),
+        counters: SchemeCounters::Overlap {
+            window: o.window,
+            sweeps: o.sweeps,
+            ghosts: o.ghosts,
+            windows: rounds / o.sweeps as u64,
+            mean_nodes: nodes as f64 / published.max(1) as f64,
+            relaxed: waves.iter().map(|w| w.relaxed).sum(),
+        },
+    }
+}
+
+/// The segments that take segment `i`'s waveforms (index `i - 1`), in ascending order.
+pub fn overlap_receivers(spec: &ChainSpec, cfg: &OverlapConfig) -> Vec<Vec<u32>> {
+    let n = spec.params.len();
+    let mut r = vec![Vec::new(); n];
+    for i in 1..=n {
+        for j in overlap::sources_of(spec, cfg, i) {
+            r[j - 1].push(i as u32);
+        }
+    }
+    r
 }
 
 /// What the overlap scheme needs of a topology: every segment's parameters, the edges and
@@ -196,17 +257,15 @@ pub fn chain_spec(topo: &Topology) -> ChainSpec {
     }
 }
 
-/// The overlapping waveform relaxation of docs/overlap.md in this process (`[time] scheme
-/// = "overlap"`): windows of `window`, `sweeps` rounds each, `ghosts` ghost segments per
-/// side, adaptive waveforms (`waveform_tol`, at most `waveform_nodes` nodes), the first
-/// sweep continuing the previous window's waveforms (cubic for positions, tangent for
-/// velocities and voltages). Its telemetry (reports of `h`) goes to the same
-/// [`Assembler`] as the Jacobi scheme's.
-pub fn simulate_overlap(topo: &Topology, keep_trajectory: bool) -> RunResult {
-    let start = Instant::now();
+/// The overlap scheme's settings of a topology (docs/overlap.md): windows of `window`,
+/// `sweeps` rounds each, `ghosts` ghost segments per side, adaptive waveforms
+/// (`waveform_tol`, at most `waveform_nodes` nodes), the first sweep continuing the
+/// previous window's waveforms (cubic for positions, tangent for velocities and voltages),
+/// telemetry reports of `h`.
+pub fn overlap_config(topo: &Topology) -> OverlapConfig {
     let t = topo.time();
     let o = t.overlap;
-    let cfg = OverlapConfig {
+    OverlapConfig {
         window: o.window,
         sweeps: o.sweeps,
         residual_tol: None,
@@ -218,75 +277,41 @@ pub fn simulate_overlap(topo: &Topology, keep_trajectory: bool) -> RunResult {
         },
         extrapolation: Extrapolation::Mixed,
         reports: (o.window / t.h).round().max(1.0) as usize,
-    };
-    let spec = chain_spec(topo);
+    }
+}
+
+/// The overlapping waveform relaxation of docs/overlap.md in this process (`[time] scheme
+/// = "overlap"`, [`overlap_config`]). Its telemetry (reports of `h`) goes to the same
+/// [`Assembler`] as the Jacobi scheme's, and [`finish`] reads the exchange counters off it,
+/// as for a distributed run.
+pub fn simulate_overlap(topo: &Topology, keep_trajectory: bool) -> RunResult {
+    let start = Instant::now();
+    let t = topo.time();
     let mut asm = Assembler::new(topo.v0(), t.t_end, t.sample_every, keep_trajectory);
     let mut stop = None;
-    let mut run = match Overlap::new(spec, cfg) {
-        Ok(run) => Some(run),
-        Err(e) => {
-            stop = Some(Stop::Overlap(e));
-            None
-        }
-    };
-    if let Some(run) = &mut run {
-        for _ in 0..run.windows() {
-            if let Some(signal) = interrupt::requested() {
-                stop = Some(Stop::Interrupted {
-                    signal,
-                    at: Reached::Time(crate::format::shown(run.time_of(run.windows_done()))),
-                });
-                break;
-            }
-            if let Err(e) = run.window(|r| asm.push(r)) {
-                stop = Some(Stop::Overlap(e));
-                break;
+    match Overlap::new(chain_spec(topo), overlap_config(topo)) {
+        Err(e) => stop = Some(Stop::Overlap(e)),
+        Ok(mut run) => {
+            for _ in 0..run.windows() {
+                if let Some(signal) = interrupt::requested() {
+                    stop = Some(Stop::Interrupted {
+                        signal,
+                        at: Reached::Time(crate::format::shown(run.time_of(run.windows_done()))),
+                    });
+                    break;
+                }
+                if let Err(e) = run.window(|r| asm.push(r)) {
+                    stop = Some(Stop::Overlap(e));
+                    break;
+                }
             }
         }
     }
-    let done = asm.completed_steps();
-    let reached = specs(topo)[0].time_of(done);
-    let y0 = segment::model::Layout {
-        segments: topo.segments(),
-    }
-    .initial_state(topo.v0());
-    let state = asm.state(&y0);
-    let (stats, coupling) = match &run {
-        Some(run) => {
-            let (messages, bytes) = run.delivered();
-            (
-                run.stats(),
-                Some(Coupling {
-                    scheme: "overlap",
-                    rounds: run.rounds(),
-                    messages,
-                    bytes,
-                    message_bytes: run.largest_message() as u64,
-                    counters: SchemeCounters::Overlap {
-                        window: o.window,
-                        sweeps: o.sweeps,
-                        ghosts: o.ghosts,
-                        windows: run.windows_done(),
-                        mean_nodes: run.mean_nodes(),
-                        relaxed: run.relaxed(),
-                    },
-                }),
-            )
-        }
-        None => (asm.stats(), None),
-    };
-    RunResult {
-        runner: Runner::Lockstep,
-        linear_solver: format!(
-            "per segment: dense LU of its sub-chain (own segment and {} ghost(s) per side)",
-            o.ghosts
-        ),
-        record: asm.finish(reached),
-        t: reached,
-        state,
-        stats,
-        wall_seconds: start.elapsed().as_secs_f64(),
+    finish(
+        topo,
+        Runner::Lockstep,
+        asm,
         stop,
-        coupling,
-    }
+        start.elapsed().as_secs_f64(),
+    )
 }

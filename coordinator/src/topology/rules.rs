@@ -204,8 +204,16 @@ pub(super) fn overlap(
     }
     for (key, n, lo, hi) in [
         ("sweeps", sweeps, 1, 16),
-        ("ghosts", ghosts, 1, 8),
-        ("waveform_nodes", waveform_nodes, 2, 256),
+        // A segment's waveform goes to at most 2 (ghosts + 1) segments plus its edges'
+        // targets: 4 keeps that within what a transport's service connects.
+        ("ghosts", ghosts, 1, 4),
+        // The waveform message holds this many nodes.
+        (
+            "waveform_nodes",
+            waveform_nodes,
+            2,
+            segment::exchange::WAVE_NODES as i64,
+        ),
     ] {
         if !(lo..=hi).contains(&n) {
             out.push(Violation::new(

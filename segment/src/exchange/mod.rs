@@ -7,6 +7,10 @@
 //! [`advance`]) is the one segment loop that drives any port, calling the same
 //! [`LocalSegment::step`] every runner calls.
 //!
+//! The overlap scheme (docs/overlap.md) drives the same kind of port with waveform
+//! messages instead of boundaries ([`SegmentPort<WaveMessage>`], [`run_overlap_segment`]):
+//! one round per sweep.
+//!
 //! Ports:
 //! - [`in_process::InProcess`]: all segments of a chain in one process (the in-process
 //!   lockstep); boundaries are handed over in memory.
@@ -21,26 +25,42 @@
 pub mod in_process;
 pub mod matcher;
 pub mod run_id;
+pub mod wave;
 
 pub use matcher::{
     ExchangeError, Feed, StepMatcher, Stepped, WaitClock, LIVENESS_PERIOD, MAX_TICK, WAIT_SLICE,
 };
 pub use run_id::{RunId, RunIdError};
+pub use wave::{WaveMessage, WaveTooLong, WAVE_NODES};
 
 use crate::local::{Boundary, IntervalReport, LocalSegment, StepError};
+use crate::overlap::{OverlapConfig, OverlapError, OverlapSegment, Wave};
 
-/// One segment's connection to its neighbours and to whoever assembles the run.
-pub trait SegmentPort {
+/// What a segment process of the overlap scheme runs beyond its own spec: the scheme's
+/// settings and the file (written once per run by the coordinator) holding the whole
+/// chain's [`ChainSpec`](crate::overlap::ChainSpec) as JSON.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct OverlapJob {
+    /// The scheme's settings.
+    pub config: OverlapConfig,
+    /// The chain's spec file.
+    pub chain_file: String,
+}
+
+/// One segment's connection to its neighbours and to whoever assembles the run. `M` is
+/// the message of a round: the Jacobi scheme's [`Boundary`] (the default) or the overlap
+/// scheme's [`WaveMessage`].
+pub trait SegmentPort<M = Boundary> {
     /// What can go wrong on this transport.
     type Error: std::error::Error + Send + Sync + 'static;
 
-    /// Publish my boundary (it carries its step `k`) to every segment that needs it.
-    fn publish(&mut self, boundary: &Boundary) -> Result<(), Self::Error>;
+    /// Publish my message (it carries its step `k`) to every segment that needs it.
+    fn publish(&mut self, message: &M) -> Result<(), Self::Error>;
 
-    /// The step-`k` boundaries of my sources, in the order of
-    /// [`LocalSegment::sources`]. Waits, bounded, for missing ones; an error says who is
-    /// missing, died or left.
-    fn inputs(&mut self, k: u64) -> Result<&[Boundary], Self::Error>;
+    /// The step-`k` messages of my sources, in the order of the segment's sources
+    /// ([`LocalSegment::sources`], [`OverlapSegment::sources`]). Waits, bounded, for
+    /// missing ones; an error says who is missing, died or left.
+    fn inputs(&mut self, k: u64) -> Result<&[M], Self::Error>;
 
     /// Hand over the report of the interval just integrated (telemetry).
     fn report(&mut self, report: &IntervalReport) -> Result<(), Self::Error>;
@@ -93,6 +113,63 @@ pub fn run_segment<P: SegmentPort>(
         port.check(k).map_err(SegmentLoopError::Port)?;
         publish(seg, port).map_err(SegmentLoopError::Port)?;
         advance(seg, port, &mut report)?;
+    }
+    Ok(())
+}
+
+/// Why an overlap segment's loop stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OverlapLoopError<E: std::error::Error + 'static> {
+    /// The transport failed (or a peer died, or the coordinator is gone).
+    #[error(transparent)]
+    Port(E),
+    /// The local integration failed.
+    #[error(transparent)]
+    Overlap(#[from] OverlapError),
+    /// The waveform does not fit a message (the topology check caps its nodes first).
+    #[error("segment {segment}: {source}")]
+    TooLong {
+        /// Segment id.
+        segment: usize,
+        /// How long it was.
+        #[source]
+        source: WaveTooLong,
+    },
+}
+
+/// One overlap segment's whole run (docs/overlap.md): for every window, `sweeps` rounds of
+/// check, sweep, publish the own waveform as round `window * sweeps + sweep - 1`, take the
+/// sources' waveforms of that round; then accept the window and hand over its reports. The
+/// in-process [`Overlap`](crate::overlap::Overlap) computes the same bits (tested).
+pub fn run_overlap_segment<P: SegmentPort<WaveMessage>>(
+    seg: &mut OverlapSegment,
+    port: &mut P,
+) -> Result<(), OverlapLoopError<P::Error>> {
+    let id = seg.id();
+    let sources = seg.sources().to_vec();
+    let sweeps = seg.sweeps() as u64;
+    let mut wave = Wave::with_capacity(WAVE_NODES);
+    let mut step = 0u64;
+    for _ in seg.windows_done()..seg.windows() {
+        for _ in 0..sweeps {
+            port.check(step).map_err(OverlapLoopError::Port)?;
+            let message = WaveMessage::pack(step, id, seg.sweep()?).map_err(|source| {
+                OverlapLoopError::TooLong {
+                    segment: id,
+                    source,
+                }
+            })?;
+            port.publish(&message).map_err(OverlapLoopError::Port)?;
+            let inputs = port.inputs(step).map_err(OverlapLoopError::Port)?;
+            for (&j, m) in sources.iter().zip(inputs) {
+                m.unpack_into(&mut wave);
+                seg.take(j, &wave);
+            }
+            step += 1;
+        }
+        for report in seg.accept() {
+            port.report(report).map_err(OverlapLoopError::Port)?;
+        }
     }
     Ok(())
 }
@@ -159,11 +236,13 @@ pub trait Transport {
     fn wait_mode(&self, processes: usize) -> String;
 
     /// The text of segment `spec.id`'s config file (read by the segment process);
-    /// `receivers` are the segments that need its boundary.
+    /// `receivers` are the segments that need its messages; `overlap` says it runs the
+    /// overlap scheme (otherwise the Jacobi scheme of `spec`).
     fn segment_config(
         &self,
         run: &RunId,
         spec: &crate::local::SegmentSpec,
+        overlap: Option<&OverlapJob>,
         receivers: Vec<u32>,
         processes: usize,
         step_timeout: std::time::Duration,

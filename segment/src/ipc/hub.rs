@@ -12,7 +12,7 @@ use super::ports::{Inbox, Outbox, WaitStrategy, MAX_RUN_SEGMENTS};
 use super::process::{ProcessConfig, Strategy};
 use super::stale::{self, RunState};
 use super::wire::{Start, Telemetry, COORDINATOR};
-use crate::exchange::{Hub, RunIdInUse, Stamps, Transport};
+use crate::exchange::{Hub, OverlapJob, RunIdInUse, Stamps, Transport};
 use crate::local::{IntervalReport, SegmentSpec};
 
 /// How long the segments may take to connect.
@@ -91,6 +91,7 @@ impl Transport for Shm {
         &self,
         run: &RunId,
         spec: &SegmentSpec,
+        overlap: Option<&OverlapJob>,
         receivers: Vec<u32>,
         processes: usize,
         step_timeout: Duration,
@@ -98,6 +99,7 @@ impl Transport for Shm {
         let cfg = ProcessConfig {
             run: run.as_str().to_string(),
             spec: spec.clone(),
+            overlap: overlap.cloned(),
             receivers,
             strategy: Strategy::from(Self::strategy(processes)),
             connect_timeout_ms: CONNECT_TIMEOUT.as_millis() as u64,

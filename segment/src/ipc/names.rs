@@ -18,6 +18,8 @@ pub use crate::exchange::run_id::{RunId, RunIdError, MAX_RUN_ID_LEN};
 pub enum Kind {
     /// Boundary state exchanged between topology neighbours every communication step.
     Boundary,
+    /// Waveforms exchanged between the segments of the overlap scheme every sweep.
+    Wave,
     /// Per-step results a segment reports to the coordinator.
     Telemetry,
     /// The event service a segment waits on; not a data service.
@@ -31,6 +33,7 @@ impl Kind {
     pub fn as_str(self) -> &'static str {
         match self {
             Kind::Boundary => "boundary",
+            Kind::Wave => "wave",
             Kind::Telemetry => "telemetry",
             Kind::Wake => "wake",
             Kind::Control => "control",

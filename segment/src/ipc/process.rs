@@ -6,7 +6,9 @@
 //! every communication step `k` it publishes its step-`k` [`Boundary`], waits (bounded)
 //! for the step-`k` boundaries of its sources, advances its own subsystem with the very
 //! same `LocalSegment::step` the in-process lockstep calls, and sends the interval's
-//! telemetry to the coordinator.
+//! telemetry to the coordinator. With an [`OverlapJob`] it runs the overlap scheme's loop
+//! [`exchange::run_overlap_segment`] instead, over a port of [`WaveMessage`]s: one round
+//! per sweep.
 
 use std::path::Path;
 use std::time::Duration;
@@ -19,9 +21,10 @@ use super::error::{LinkCreateError, LinkError};
 use super::housekeeping;
 use super::names::{Kind, RunId, RunIdError};
 use super::ports::{Inbox, Outbox, Peers, WaitStrategy};
-use super::wire::{Boundary, IntervalReport, Start, Telemetry, COORDINATOR};
-use crate::exchange::{self, SegmentLoopError, SegmentPort};
+use super::wire::{Boundary, IntervalReport, Start, Telemetry, WaveMessage, COORDINATOR};
+use crate::exchange::{self, OverlapJob, OverlapLoopError, SegmentLoopError, SegmentPort, Stepped};
 use crate::local::{LocalSegment, SegmentSpec, StepError};
+use crate::overlap::{ChainSpec, OverlapError, OverlapSegment};
 
 /// How often a segment checks that its coordinator is alive.
 pub const COORDINATOR_CHECK: Duration = Duration::from_millis(100);
@@ -33,7 +36,10 @@ pub struct ProcessConfig {
     pub run: String,
     /// This segment's part of the topology.
     pub spec: SegmentSpec,
-    /// The segments that need this segment's boundary messages.
+    /// The overlap scheme's settings and chain (absent: the Jacobi scheme of `spec`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub overlap: Option<OverlapJob>,
+    /// The segments that need this segment's messages.
     pub receivers: Vec<u32>,
     /// `busy-poll` or `blocking`.
     pub strategy: Strategy,
@@ -119,6 +125,18 @@ pub enum ProcessError {
     /// The local integration failed.
     #[error(transparent)]
     Step(#[from] StepError),
+    /// The overlap scheme's local integration failed, or its chain cannot run.
+    #[error(transparent)]
+    Overlap(#[from] OverlapError),
+    /// A waveform did not fit its message.
+    #[error("segment {segment}: {source}")]
+    WaveTooLong {
+        /// Segment id.
+        segment: usize,
+        /// How long it was.
+        #[source]
+        source: exchange::WaveTooLong,
+    },
     /// The coordinator died (this process was re-parented).
     #[error("segment {segment}: the coordinator (pid {pid}) is gone; stopping at step {step}")]
     CoordinatorGone {
@@ -141,6 +159,10 @@ pub enum ProcessError {
 
 /// Read a config file.
 pub fn read_config(path: &Path) -> Result<ProcessConfig, ProcessError> {
+    read_json(path)
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ProcessError> {
     let text = std::fs::read_to_string(path).map_err(|source| ProcessError::Read {
         path: path.display().to_string(),
         source,
@@ -166,32 +188,42 @@ pub fn run(cfg: &ProcessConfig) -> Result<(), ProcessError> {
     result
 }
 
-/// A segment process's [`SegmentPort`] over iceoryx2: its boundary outbox, the peers it
-/// receives from, its telemetry outbox, and the coordinator liveness check.
-pub struct ShmPort {
+/// A segment process's [`SegmentPort`] over iceoryx2: its outbox of round messages `M`
+/// (boundaries or waveforms), the peers it receives them from, its telemetry outbox, and
+/// the coordinator liveness check.
+pub struct ShmPort<M: Message = Boundary> {
     segment: usize,
-    outbox: Outbox<ipc::Service, Boundary>,
-    peers: Peers<ipc::Service, Boundary>,
+    outbox: Outbox<ipc::Service, M>,
+    peers: Peers<ipc::Service, M>,
     telemetry: Outbox<ipc::Service, Telemetry>,
     strategy: WaitStrategy,
     deadline: Duration,
     coordinator_pid: u32,
     last_check: std::time::Instant,
     stamps: Telemetry,
+    _start: Inbox<ipc::Service, Start>,
     // Ports before the node: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
 }
 
-impl SegmentPort for ShmPort {
+/// What a round carries over shared memory.
+pub trait Message:
+    Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Stepped + 'static
+{
+}
+impl Message for Boundary {}
+impl Message for WaveMessage {}
+
+impl<M: Message> SegmentPort<M> for ShmPort<M> {
     type Error = ProcessError;
 
-    fn publish(&mut self, boundary: &Boundary) -> Result<(), ProcessError> {
-        self.outbox.publish(boundary).map_err(|e| self.comm(e))?;
+    fn publish(&mut self, message: &M) -> Result<(), ProcessError> {
+        self.outbox.publish(message).map_err(|e| self.comm(e))?;
         self.stamps.published_ns = wall_ns();
         Ok(())
     }
 
-    fn inputs(&mut self, k: u64) -> Result<&[Boundary], ProcessError> {
+    fn inputs(&mut self, k: u64) -> Result<&[M], ProcessError> {
         let segment = self.segment;
         let inputs = self
             .peers
@@ -224,7 +256,7 @@ impl SegmentPort for ShmPort {
     }
 }
 
-impl ShmPort {
+impl<M: Message> ShmPort<M> {
     fn comm(&self, source: LinkError) -> ProcessError {
         ProcessError::Link {
             segment: self.segment,
@@ -235,6 +267,40 @@ impl ShmPort {
 
 fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
     housekeeping::init_logging();
+    let id = cfg.spec.id;
+    match &cfg.overlap {
+        None => {
+            let mut seg = LocalSegment::new(cfg.spec.clone());
+            let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
+            let mut port = connect::<Boundary>(cfg, Kind::Boundary, &sources)?;
+            exchange::run_segment(&mut seg, &mut port).map_err(|e| match e {
+                SegmentLoopError::Port(e) => e,
+                SegmentLoopError::Step(e) => ProcessError::Step(e),
+            })
+        }
+        Some(job) => {
+            let chain: ChainSpec = read_json(Path::new(&job.chain_file))?;
+            let mut seg = OverlapSegment::new(chain, job.config, id)?;
+            let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
+            let mut port = connect::<WaveMessage>(cfg, Kind::Wave, &sources)?;
+            exchange::run_overlap_segment(&mut seg, &mut port).map_err(|e| match e {
+                OverlapLoopError::Port(e) => e,
+                OverlapLoopError::Overlap(e) => ProcessError::Overlap(e),
+                OverlapLoopError::TooLong { segment, source } => {
+                    ProcessError::WaveTooLong { segment, source }
+                }
+            })
+        }
+    }
+}
+
+/// Join the run: the round messages' outbox and peers (`kind`, from `sources`), the
+/// telemetry outbox; wait for every connection and the start signal.
+fn connect<M: Message>(
+    cfg: &ProcessConfig,
+    kind: Kind,
+    sources: &[u32],
+) -> Result<ShmPort<M>, ProcessError> {
     let run = RunId::new(&cfg.run)?;
     let id = cfg.spec.id;
     let me = id as u32;
@@ -248,13 +314,9 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
     };
     let node =
         housekeeping::node::<ipc::Service>(&run, &format!("segment-{id}")).map_err(create)?;
-    let mut seg = LocalSegment::new(cfg.spec.clone());
-    let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
-    let peers = Peers::<ipc::Service, Boundary>::create(&node, &run, Kind::Boundary, me, &sources)
-        .map_err(create)?;
+    let peers = Peers::<ipc::Service, M>::create(&node, &run, kind, me, sources).map_err(create)?;
     let outbox =
-        Outbox::<ipc::Service, Boundary>::create(&node, &run, Kind::Boundary, me, &cfg.receivers)
-            .map_err(create)?;
+        Outbox::<ipc::Service, M>::create(&node, &run, kind, me, &cfg.receivers).map_err(create)?;
     // Telemetry wakes nobody: the coordinator drains it in short sleeps, so a step costs
     // no extra wake-up of a third process (waking it every step made a 4-chain much
     // slower than the bare transport: BENCHMARKS.md).
@@ -280,9 +342,8 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
         }
         std::thread::sleep(Duration::from_micros(200));
     }
-    // `start` stays subscribed until the run ends, as the coordinator expects.
-
-    let mut port = ShmPort {
+    // `start` stays subscribed until the run ends (in the port), as the coordinator expects.
+    Ok(ShmPort {
         segment: id,
         outbox,
         peers,
@@ -292,11 +353,8 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
         coordinator_pid: cfg.coordinator_pid,
         last_check: std::time::Instant::now(),
         stamps: Telemetry::default(),
+        _start: start,
         _node: node,
-    };
-    exchange::run_segment(&mut seg, &mut port).map_err(|e| match e {
-        SegmentLoopError::Port(e) => e,
-        SegmentLoopError::Step(e) => ProcessError::Step(e),
     })
 }
 
