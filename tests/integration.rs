@@ -796,6 +796,45 @@ fn the_overlap_scheme_is_accurate_and_runs_distributed_alike() {
     nothing_left(&d);
 }
 
+/// `[time] accept_tol`: a window whose last sweep changed a waveform by more than it is
+/// not accepted; both runners stop with exit 1 at the same window, name the segment, the
+/// window's time and the change, and keep what came before (`complete: false`).
+#[test]
+fn an_overlap_window_that_is_not_accepted_stops_both_runners_alike() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = read(Path::new(&shortened(
+        tmp.path(),
+        "chain4_direct.toml",
+        40.0,
+    )))
+    .replacen(
+        "[time]",
+        "[time]\nscheme = \"overlap\"\naccept_tol = 0.5",
+        1,
+    );
+    let topo = tmp.path().join("strict.toml");
+    std::fs::write(&topo, text).unwrap();
+    let topo = topo.display().to_string();
+    let mut ends = Vec::new();
+    for (cmd, out) in [("simulate", "lock"), ("run", "dist")] {
+        let dir = tmp.path().join(out);
+        let mut args = vec![cmd, &topo, "--out", dir.to_str().unwrap()];
+        if cmd == "simulate" {
+            args.extend(["--method", "lockstep"]);
+        }
+        let o = crawler(tmp.path(), &args);
+        o.expect(1, &["did not converge", "(accept_tol 5e-1)", "segment "]);
+        let s: Value = serde_json::from_str(&read(&dir.join("summary.json"))).unwrap();
+        assert_eq!(s["complete"], false);
+        let worst = &s["coupling"]["largest_sweep_change"];
+        assert!(worst["change"].as_f64().unwrap() <= 0.5, "{worst}");
+        let why = o.stderr.lines().find(|l| l.contains("did not converge"));
+        ends.push((s["final"]["t"].as_f64().unwrap(), why.unwrap().to_string()));
+    }
+    assert!(ends[0].0 > 0.0 && ends[0].0 < 40.0, "{ends:?}");
+    assert_eq!(ends[0], ends[1]);
+}
+
 /// The messages per round of the overlap scheme with one ghost per side, counted by hand
 /// (docs/overlap.md): segment i takes the waveforms of the segments within 2 of it (its
 /// sub-chain i-1..=i+1, the owner of mass i-2 and segment i+2), and with a strain edge

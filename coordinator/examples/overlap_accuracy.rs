@@ -105,6 +105,7 @@ fn settings() -> Vec<OverlapConfig> {
             extrapolation,
             residual_tol,
             max_sweeps,
+            accept_tol: None,
             overlap,
             reports: 1,
         }

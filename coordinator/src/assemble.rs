@@ -50,6 +50,9 @@ pub struct Assembler {
     /// `x_com` at each of `seg1_up`, once its interval's end point is formed.
     seg1_x: Vec<Option<f64>>,
     last: Vec<Option<IntervalReport>>,
+    /// The largest `sweep_change` taken in, with its `(step, segment)` (the earliest
+    /// step, then the lowest segment, among equals: independent of arrival order).
+    worst_sweep: Option<(f64, u64, u64)>,
 }
 
 impl Assembler {
@@ -87,12 +90,22 @@ impl Assembler {
             com_len: 1,
             seg1_x: Vec::new(),
             last: vec![None; n],
+            worst_sweep: None,
         }
     }
 
     /// Take in one report.
     pub fn push(&mut self, r: &IntervalReport) {
         let i = r.segment as usize;
+        let worse = match self.worst_sweep {
+            None => true,
+            Some((c, step, seg)) => {
+                r.sweep_change > c || (r.sweep_change == c && (r.step, r.segment) < (step, seg))
+            }
+        };
+        if worse && r.sweep_change > 0.0 {
+            self.worst_sweep = Some((r.sweep_change, r.step, r.segment));
+        }
         self.last[i - 1] = Some(*r);
         self.collect_end(r);
         if i == 1 {
@@ -229,6 +242,12 @@ impl Assembler {
             .iter()
             .map(|r| r.map(|r| r.waves).unwrap_or_default())
             .collect()
+    }
+
+    /// The largest last-sweep change of a waveform in the reports so far (the overlap
+    /// scheme): `(change, step, segment)`.
+    pub fn worst_sweep_change(&self) -> Option<(f64, u64, u64)> {
+        self.worst_sweep
     }
 
     /// Sum of the segments' solver counters.

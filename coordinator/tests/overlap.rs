@@ -43,6 +43,7 @@ fn overlap_beats_the_lockstep_with_a_fifth_of_the_rounds() {
         sweeps: 2,
         residual_tol: None,
         max_sweeps: 2,
+        accept_tol: None,
         overlap: 1,
         waveform: Waveform::Adaptive {
             tol: 1e-4,

@@ -241,6 +241,9 @@ pub struct IntervalReport {
     /// Cumulative waveforms this segment published (schemes that exchange waveforms;
     /// zero in the Jacobi scheme, whose exchange follows from the steps).
     pub waves: WaveCounters,
+    /// The overlap scheme: how much the window's last sweep changed this segment's
+    /// waveform (relative to `max(1, |y|)`; 0 with one sweep and in the Jacobi scheme).
+    pub sweep_change: f64,
 }
 
 /// What a segment of the overlap scheme published so far (cumulative, per segment): read

@@ -128,6 +128,12 @@ pub struct OverlapConfig {
     pub residual_tol: Option<f64>,
     /// The most sweeps per window with a convergence control.
     pub max_sweeps: usize,
+    /// Acceptance: a window whose last sweep changed some segment's waveform by more than
+    /// this (relative to `max(1, |y|)`, at the new nodes) is not accepted
+    /// ([`OverlapError::NotConverged`] in one process; a distributed run sees it in the
+    /// reports' [`IntervalReport::sweep_change`]). `None`: every window is accepted.
+    #[serde(default)]
+    pub accept_tol: Option<f64>,
     /// Ghost segments on each side of the own one (1: the sub-chain `i-1..=i+1` of the
     /// module docs; `w`: `i-w..=i+w`, inputs from segments `w + 1` away).
     pub overlap: usize,
@@ -148,6 +154,7 @@ impl Default for OverlapConfig {
             sweeps: 2,
             residual_tol: None,
             max_sweeps: 2,
+            accept_tol: None,
             overlap: 1,
             waveform: Waveform::Hermite { pieces: 10 },
             extrapolation: Extrapolation::WindowCubic,
@@ -200,6 +207,19 @@ pub enum OverlapError {
         /// What failed.
         #[source]
         source: SolveError,
+    },
+    /// A window's last sweep still changed a segment's waveform by more than
+    /// [`OverlapConfig::accept_tol`].
+    #[error("segment {segment}: the window at t = {t} did not converge: its last sweep changed the waveform by {change:.3e} (accept_tol {tol:e})")]
+    NotConverged {
+        /// Segment id.
+        segment: usize,
+        /// The window's start.
+        t: f64,
+        /// The change of the last sweep.
+        change: f64,
+        /// The tolerance.
+        tol: f64,
     },
     /// A report interval got more events or samples than a report holds.
     #[error("segment {segment}: more than the report's {what} in window {window}")]
@@ -903,6 +923,7 @@ impl Overlap {
                 member.solver.clone_from(&saved[idx]);
                 (member.tracker, member.next_sample) = probes[idx];
                 let out = &mut self.next[idx];
+                let first = reports.len();
                 let r = run_member(
                     member,
                     &self.spec,
@@ -916,6 +937,12 @@ impl Overlap {
                 );
                 ends[idx] = r?;
                 let comps = if member.id == 1 { 5 } else { 3 };
+                if observed && sweep >= 2 {
+                    let c = wave_change(out, &self.current[idx], comps);
+                    for r in &mut reports[first..] {
+                        r.sweep_change = c;
+                    }
+                }
                 if self.cfg.residual_tol.is_some() && observed && sweep < k_max {
                     // What this sweep changed in the segment's waveform (a number each
                     // segment can publish with it).
@@ -935,6 +962,16 @@ impl Overlap {
             };
             if sweep >= k_max || (sweep >= k_min && converged) {
                 break;
+            }
+        }
+        if let Some(tol) = self.cfg.accept_tol {
+            if let Some(r) = reports.iter().find(|r| r.sweep_change > tol) {
+                return Err(OverlapError::NotConverged {
+                    segment: r.segment as usize,
+                    t: t0,
+                    change: r.sweep_change,
+                    tol,
+                });
             }
         }
         self.states = ends;
@@ -964,6 +1001,8 @@ pub struct OverlapSegment {
     current: Vec<Wave>,
     incoming: Vec<Wave>,
     own: Wave,
+    /// The own waveform of the sweep before (for the last sweep's change).
+    before: Wave,
     end: [f64; COMPONENTS],
     saved: Option<(Rodas<DenseLu>, SignTracker, u64)>,
     reports: Vec<IntervalReport>,
@@ -997,6 +1036,7 @@ impl OverlapSegment {
             current: vec![Wave::default(); n],
             incoming: vec![Wave::default(); n],
             own: Wave::default(),
+            before: Wave::default(),
             end: [0.0; COMPONENTS],
             saved: None,
             reports: Vec::new(),
@@ -1058,6 +1098,9 @@ impl OverlapSegment {
         }
         let last = self.sweep == self.cfg.sweeps;
         self.reports.clear();
+        if last && self.sweep >= 2 {
+            self.before.clone_from(&self.own);
+        }
         let inputs = if self.sweep == 1 {
             &self.previous
         } else {
@@ -1074,6 +1117,13 @@ impl OverlapSegment {
             &mut self.own,
             last.then_some(&mut self.reports),
         )?;
+        if last && self.sweep >= 2 {
+            let comps = if m.id == 1 { COMPONENTS } else { 3 };
+            let c = wave_change(&self.own, &self.before, comps);
+            for r in &mut self.reports {
+                r.sweep_change = c;
+            }
+        }
         Ok(&self.own)
     }
 
@@ -1165,6 +1215,38 @@ fn change(new: &Wave, old: Extrapolated<'_>, beyond: bool, comps: usize) -> f64 
         };
         for (t, y) in new.times.iter().zip(&new.values) {
             r = r.max((track.eval(*t).0 - y[c]).abs() / y[c].abs().max(1.0));
+        }
+    }
+    r
+}
+
+/// The largest change of the first `comps` components of `new` against `old` (both read
+/// inside the window), at the nodes of `new`, relative to `max(1, |y|)`. Allocates
+/// nothing.
+fn wave_change(new: &Wave, old: &Wave, comps: usize) -> f64 {
+    let n = old.times.len();
+    let mut r: f64 = 0.0;
+    for (t, y) in new.times.iter().zip(&new.values) {
+        let k = old
+            .times
+            .partition_point(|&x| x <= *t)
+            .clamp(1, n.max(2) - 1);
+        for c in 0..comps {
+            let was = if n < 2 {
+                old.values.first().map_or(0.0, |v| v[c])
+            } else {
+                hermite(
+                    *t,
+                    old.times[k - 1],
+                    old.values[k - 1][c],
+                    old.slopes[k - 1][c],
+                    old.times[k],
+                    old.values[k][c],
+                    old.slopes[k][c],
+                )
+                .0
+            };
+            r = r.max((was - y[c]).abs() / y[c].abs().max(1.0));
         }
     }
     r
@@ -1676,6 +1758,7 @@ mod tests {
             sweeps,
             residual_tol: None,
             max_sweeps: sweeps,
+            accept_tol: None,
             overlap: 1,
             waveform: Waveform::Adaptive {
                 tol: 1e-4,

@@ -362,7 +362,7 @@ impl<'t, T: Transport> Session<'t, T> {
                 signal,
                 at: Reached::Start,
             }),
-            None => self.watch(&mut asm, &mut latency, opts)?,
+            None => self.watch(topo, &mut asm, &mut latency, opts)?,
         };
         let stepping_seconds = stepping.elapsed().as_secs_f64();
         if stop.is_none() && !self.children.wait_all(Duration::from_secs(10)) {
@@ -415,6 +415,7 @@ impl<'t, T: Transport> Session<'t, T> {
     /// early, or `None` once every segment reported its last step.
     fn watch(
         &mut self,
+        topo: &Topology,
         asm: &mut Assembler,
         latency: &mut NeighbourLatency,
         opts: &Options,
@@ -424,11 +425,22 @@ impl<'t, T: Transport> Session<'t, T> {
         let bar = opts.progress.then(|| progress_bar(steps));
         let mut received = vec![0u64; n];
         let mut failed: Option<Stop> = None;
+        // A window not accepted (docs/overlap.md): nothing after it is taken in.
+        let mut refused = false;
         let time_of = |k: u64| self.specs[0].time_of(k);
         // Time without progress, not counting time this process spent stopped (Ctrl-Z).
         let mut silence = WaitClock::new();
         let stop = loop {
             let news = self.hub.drain(&mut |report, stamps| {
+                if refused {
+                    return;
+                }
+                if let Some(stop) = lockstep::not_converged(topo, report) {
+                    // Not accepted: the outputs end before this window.
+                    failed = failed.take().or(Some(stop));
+                    refused = true;
+                    return;
+                }
                 asm.push(report);
                 latency.push(report, stamps);
                 received[report.segment as usize - 1] = report.step + 1;

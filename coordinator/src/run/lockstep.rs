@@ -9,10 +9,13 @@ use std::time::Instant;
 
 use segment::exchange::in_process::InProcess;
 use segment::exchange::SegmentLoopError;
+use segment::local::IntervalReport;
 use segment::local::{SegmentSpec, MAX_SAMPLES};
-use segment::overlap::{self, ChainSpec, Extrapolation, Overlap, OverlapConfig, Waveform};
+use segment::overlap::{
+    self, ChainSpec, Extrapolation, Overlap, OverlapConfig, OverlapError, Waveform,
+};
 
-use super::{Coupling, Reached, RunResult, Runner, SchemeCounters, Stop};
+use super::{Coupling, Reached, RunResult, Runner, SchemeCounters, Stop, SweepChange};
 use crate::assemble::Assembler;
 use crate::interrupt;
 use crate::topology::{CosimScheme, Topology};
@@ -224,8 +227,37 @@ fn overlap_coupling(topo: &Topology, asm: &Assembler) -> Coupling {
             windows: rounds / o.sweeps as u64,
             mean_nodes: nodes as f64 / published.max(1) as f64,
             relaxed: waves.iter().map(|w| w.relaxed).sum(),
+            largest_sweep_change: asm.worst_sweep_change().map(|(change, step, segment)| {
+                SweepChange {
+                    change,
+                    segment,
+                    t: window_start(topo, step),
+                }
+            }),
         },
     }
+}
+
+/// The start of the window that holds report step `step` (steps of `h`) of the overlap
+/// scheme, as the scheme computes it.
+fn window_start(topo: &Topology, step: u64) -> f64 {
+    let o = overlap_config(topo);
+    (step / o.reports as u64) as f64 * o.window
+}
+
+/// The overlap scheme with `accept_tol`: the stop for `report` if its window's last sweep
+/// changed its waveform by more than that (the same error the in-process scheme stops
+/// with), else `None`.
+pub fn not_converged(topo: &Topology, report: &IntervalReport) -> Option<Stop> {
+    let tol = topo.time().overlap.accept_tol?;
+    (topo.time().scheme == CosimScheme::Overlap && report.sweep_change > tol).then(|| {
+        Stop::Overlap(OverlapError::NotConverged {
+            segment: report.segment as usize,
+            t: window_start(topo, report.step),
+            change: report.sweep_change,
+            tol,
+        })
+    })
 }
 
 /// The segments that take segment `i`'s waveforms (index `i - 1`), in ascending order.
@@ -270,6 +302,7 @@ pub fn overlap_config(topo: &Topology) -> OverlapConfig {
         sweeps: o.sweeps,
         residual_tol: None,
         max_sweeps: o.sweeps,
+        accept_tol: o.accept_tol,
         overlap: o.ghosts,
         waveform: Waveform::Adaptive {
             tol: o.waveform_tol,

@@ -274,7 +274,21 @@ pub enum SchemeCounters {
         mean_nodes: f64,
         /// Waveforms that needed a relaxed tolerance to fit the node cap.
         relaxed: u64,
+        /// The largest change of a waveform in a window's last sweep (relative to
+        /// `max(1, |y|)`), and where: `None` with one sweep per window.
+        largest_sweep_change: Option<SweepChange>,
     },
+}
+
+/// Where a window's last sweep changed a segment's waveform the most.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SweepChange {
+    /// The change, relative to `max(1, |y|)`.
+    pub change: f64,
+    /// The segment.
+    pub segment: u64,
+    /// The window's start.
+    pub t: f64,
 }
 
 /// What a runner hands back, complete or not.

@@ -139,6 +139,7 @@ impl<'a> Checker<'a> {
                 ghosts: as_count(ghosts),
                 waveform_tol: value(&raw.waveform_tol, o.waveform_tol),
                 waveform_nodes: as_count(nodes),
+                accept_tol: raw.accept_tol.as_ref().map(|v| *v.get_ref()),
             },
         };
         for v in rules::time(&time) {
@@ -146,15 +147,7 @@ impl<'a> Checker<'a> {
         }
         if time.scheme == CosimScheme::Overlap {
             let t = &time.overlap;
-            for v in rules::overlap(
-                time.t_end,
-                time.h,
-                t.window,
-                sweeps,
-                ghosts,
-                t.waveform_tol,
-                nodes,
-            ) {
+            for v in rules::overlap(time.t_end, time.h, t, (sweeps, ghosts, nodes)) {
                 self.violation("[time] ", v, |k| raw.span_of(k), None);
             }
         } else {
@@ -164,6 +157,7 @@ impl<'a> Checker<'a> {
                 "ghosts",
                 "waveform_tol",
                 "waveform_nodes",
+                "accept_tol",
             ] {
                 if let Some(span) = raw.span_of(key) {
                     self.report(

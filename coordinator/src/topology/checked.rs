@@ -142,11 +142,8 @@ impl Draft {
             for v in rules::overlap(
                 self.time.t_end,
                 self.time.h,
-                t.window,
-                c(t.sweeps),
-                c(t.ghosts),
-                t.waveform_tol,
-                c(t.waveform_nodes),
+                t,
+                (c(t.sweeps), c(t.ghosts), c(t.waveform_nodes)),
             ) {
                 out.push(format!("[time] {}", v.message));
             }
@@ -269,12 +266,16 @@ pub struct OverlapSpec {
     pub window: f64,
     /// Sweeps (rounds) per window, 1 to 16. Default 2.
     pub sweeps: usize,
-    /// Ghost segments integrated on each side of a segment's own, 1 to 8. Default 1.
+    /// Ghost segments integrated on each side of a segment's own, 1 to 4. Default 1.
     pub ghosts: usize,
     /// Absolute tolerance of the published waveforms' Hermite pieces. Default 1e-4.
     pub waveform_tol: f64,
-    /// The most nodes of one published waveform, 2 to 256 (bounds a message). Default 32.
+    /// The most nodes of one published waveform, 2 to 32 (the message). Default 32.
     pub waveform_nodes: usize,
+    /// A window whose last sweep changed a segment's waveform by more than this
+    /// (relative to `max(1, |y|)`) stops the run (exit 1, outputs kept). Default: none
+    /// (docs/overlap.md: that change measures the sweep before the last one).
+    pub accept_tol: Option<f64>,
 }
 
 impl Default for OverlapSpec {
@@ -285,6 +286,7 @@ impl Default for OverlapSpec {
             ghosts: 1,
             waveform_tol: 1e-4,
             waveform_nodes: 32,
+            accept_tol: None,
         }
     }
 }

@@ -131,6 +131,7 @@ pub(super) struct RawTime {
     pub(super) ghosts: Option<Spanned<i64>>,
     pub(super) waveform_tol: Option<Spanned<f64>>,
     pub(super) waveform_nodes: Option<Spanned<i64>>,
+    pub(super) accept_tol: Option<Spanned<f64>>,
 }
 
 impl RawTime {
@@ -142,6 +143,7 @@ impl RawTime {
             "sample_every" => self.sample_every.as_ref(),
             "window" => self.window.as_ref(),
             "waveform_tol" => self.waveform_tol.as_ref(),
+            "accept_tol" => self.accept_tol.as_ref(),
             _ => None,
         }
         .map(Spanned::span)

@@ -160,19 +160,21 @@ pub(super) fn time(t: &TimeSpec) -> Vec<Violation> {
 
 /// The settings of `[time] scheme = "overlap"` (item `[time]`): the window, a whole
 /// number of communication steps and a whole part of `t_end`; the integer counts within their ranges (given as read,
-/// so a negative count is named as written); a positive waveform tolerance.
+/// so a negative count is named as written); positive tolerances.
 pub(super) fn overlap(
     t_end: f64,
     h: f64,
-    window: f64,
-    sweeps: i64,
-    ghosts: i64,
-    waveform_tol: f64,
-    waveform_nodes: i64,
+    o: &super::checked::OverlapSpec,
+    (sweeps, ghosts, waveform_nodes): (i64, i64, i64),
 ) -> Vec<Violation> {
     let mut out = Vec::new();
-    for (key, x) in [("window", window), ("waveform_tol", waveform_tol)] {
-        if let Some(m) = number(key, x, Domain::Positive) {
+    let window = o.window;
+    for (key, x) in [
+        ("window", Some(window)),
+        ("waveform_tol", Some(o.waveform_tol)),
+        ("accept_tol", o.accept_tol),
+    ] {
+        if let Some(m) = x.and_then(|x| number(key, x, Domain::Positive)) {
             out.push(Violation::new(&[key], m));
         }
     }
