@@ -1,6 +1,11 @@
 //! Failure paths of the real binary: a segment process killed or stopped mid-run, a killed
 //! coordinator, Ctrl-C / SIGTERM, the files of crashed runs, concurrent and repeated runs,
 //! and a diverging solver. Every wait is bounded.
+//!
+//! Every test of `crawler run` runs once per co-simulation scheme (`[time] scheme`): the
+//! Jacobi scheme and the overlap scheme (waveform relaxation), as the two tests
+//! `<test>::jacobi` and `<test>::overlap` of [`per_scheme!`] (the interrupts test has a row
+//! per scheme instead).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -40,38 +45,98 @@ fn children(pid: u32) -> Vec<u32> {
     out
 }
 
-/// A bundled topology `name` with `t_end` in place of its own, written to `tmp/<file>`.
-fn with_t_end(tmp: &Path, name: &str, t_end: f64, file: &str) -> PathBuf {
+/// Two tests, `<body>::jacobi` and `<body>::overlap`, each calling the function `body`
+/// with its scheme (a module and a function may share a name).
+macro_rules! per_scheme {
+    ($($body:ident),* $(,)?) => {$(
+        mod $body {
+            #[test]
+            fn jacobi() {
+                super::$body("jacobi")
+            }
+            #[test]
+            fn overlap() {
+                super::$body("overlap")
+            }
+        }
+    )*};
+}
+
+per_scheme!(
+    a_killed_segment_stops_the_run_with_what_was_computed,
+    repeated_distributed_runs_are_byte_identical,
+    a_stopped_segment_is_reported_as_a_stall,
+    ctrl_z_stops_and_fg_resumes_the_whole_run,
+    the_files_of_crashed_runs_are_removed_and_live_run_ids_refused,
+    four_concurrent_runs_succeed_with_the_in_process_results,
+    segments_stop_when_the_coordinator_is_killed,
+);
+
+/// A bundled topology `name` with `t_end` in place of its own and `scheme = "<scheme>"`
+/// inserted right after its `[time]` line, written to `tmp/<file>`.
+fn with_t_end(tmp: &Path, name: &str, scheme: &str, t_end: f64, file: &str) -> PathBuf {
     let original = read(&repo().join(format!("topologies/{name}.toml")));
     let text: String = original
         .lines()
-        .map(|l| match l.starts_with("t_end =") {
-            true => format!("t_end = {t_end:?}\n"),
-            false => format!("{l}\n"),
+        .map(|l| match l {
+            _ if l.starts_with("t_end =") => format!("t_end = {t_end:?}\n"),
+            "[time]" => format!("[time]\nscheme = \"{scheme}\"\n"),
+            _ => format!("{l}\n"),
         })
         .collect();
-    assert!(
-        text.contains(&format!("t_end = {t_end:?}\n")),
-        "{name}: no `t_end =` line"
-    );
+    for line in [
+        format!("t_end = {t_end:?}\n"),
+        format!("scheme = \"{scheme}\"\n"),
+    ] {
+        assert!(text.contains(&line), "{name}: no `{}` line", line.trim());
+    }
     let path = tmp.join(file);
     std::fs::write(&path, text).unwrap();
     path
 }
 
-/// `crawler run` of a long chain4_direct (t_end 4000) writing into `tmp/out`, once its
-/// four segment processes are running: the coordinator and the segments' pids.
-fn start_long_run(tmp: &Path, stdio: fn() -> Stdio) -> (std::process::Child, Vec<u32>) {
-    start_long_run_with(tmp, stdio, &[])
+/// The summary of the run that wrote `out`, checked to be of `scheme` (so that a topology
+/// whose scheme line were ignored would not test one scheme twice).
+fn summary_of(out: &Path, scheme: &str) -> Value {
+    let s: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+    assert_eq!(s["coupling"]["scheme"], scheme, "{}", out.display());
+    s
+}
+
+/// The scheme a segment process runs, from its config (the overlap scheme's has an
+/// `overlap` job).
+fn scheme_of(segment_pid: u32) -> &'static str {
+    let cmd = std::fs::read_to_string(format!("/proc/{segment_pid}/cmdline")).unwrap();
+    let config = cmd
+        .split('\0')
+        .skip_while(|&a| a != "--config")
+        .nth(1)
+        .expect("a segment process has a --config");
+    let config: Value = serde_json::from_str(&read(Path::new(config))).unwrap();
+    match config.get("overlap") {
+        Some(_) => "overlap",
+        None => "jacobi",
+    }
+}
+
+/// `crawler run` of a long chain4_direct (t_end 4000) in `scheme` writing into `tmp/out`,
+/// once its four segment processes are running: the coordinator and the segments' pids.
+fn start_long_run(
+    tmp: &Path,
+    scheme: &str,
+    stdio: fn() -> Stdio,
+) -> (std::process::Child, Vec<u32>) {
+    start_long_run_with(tmp, scheme, stdio, &[])
 }
 
 /// [`start_long_run`] with more arguments for `crawler run`.
 fn start_long_run_with(
     tmp: &Path,
+    scheme: &str,
     stdio: fn() -> Stdio,
     extra: &[&str],
 ) -> (std::process::Child, Vec<u32>) {
-    let topo = with_t_end(tmp, "chain4_direct", 4000.0, "long.toml");
+    let topo = with_t_end(tmp, "chain4_direct", scheme, 4000.0, "long.toml");
     let out = tmp.join("out");
     let crawler = crawler("run", &topo, &out)
         .arg("--quiet")
@@ -89,14 +154,14 @@ fn start_long_run_with(
         std::thread::sleep(Duration::from_millis(20));
     };
     assert_eq!(kids.len(), 4, "segment processes: {kids:?}");
+    assert_eq!(scheme_of(kids[0]), scheme);
     (crawler, kids)
 }
 
-#[test]
-fn a_killed_segment_stops_the_run_with_what_was_computed() {
+fn a_killed_segment_stops_the_run_with_what_was_computed(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
-    let (mut crawler, kids) = start_long_run(tmp.path(), Stdio::piped);
+    let (mut crawler, kids) = start_long_run(tmp.path(), scheme, Stdio::piped);
     // Let the segments step a little.
     std::thread::sleep(Duration::from_millis(700));
     let victim = kids[2];
@@ -130,7 +195,7 @@ fn a_killed_segment_stops_the_run_with_what_was_computed() {
         stderr.contains("steps (t = "),
         "the failure names the step and time: {stderr}"
     );
-    let s: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+    let s = summary_of(&out, scheme);
     assert_eq!(s["complete"], false);
     assert!(
         s["final"]["t"].as_f64().unwrap() > 0.0,
@@ -200,10 +265,9 @@ fn a_diverging_run_names_the_time_and_keeps_its_outputs() {
     }
 }
 
-#[test]
-fn repeated_distributed_runs_are_byte_identical() {
+fn repeated_distributed_runs_are_byte_identical(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let topo = with_t_end(tmp.path(), "chain4_retrograde", 20.0, "short.toml");
+    let topo = with_t_end(tmp.path(), "chain4_retrograde", scheme, 20.0, "short.toml");
     let mut first: Option<(String, String)> = None;
     for k in 0..10 {
         let out = tmp.path().join(format!("o{k}"));
@@ -214,6 +278,7 @@ fn repeated_distributed_runs_are_byte_identical() {
             "{}",
             String::from_utf8_lossy(&o.stderr)
         );
+        summary_of(&out, scheme);
         let files = (
             read(&out.join("trajectory.csv")),
             read(&out.join("events.csv")),
@@ -310,10 +375,9 @@ fn nothing_left_of(run: &str, kids: &[u32]) {
     assert_eq!(shm_files(run), Vec::<String>::new(), "files of run {run}");
 }
 
-#[test]
-fn a_stopped_segment_is_reported_as_a_stall() {
+fn a_stopped_segment_is_reported_as_a_stall(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let (mut crawler, kids, run) = start_stepping_with_stall_timeout_1(tmp.path());
+    let (mut crawler, kids, run) = start_stepping_with_stall_timeout_1(tmp.path(), scheme);
     let victim = kids[1];
     signal(victim, "STOP");
     wait_exit(&mut crawler, Duration::from_secs(30), "crawler run");
@@ -328,7 +392,7 @@ fn a_stopped_segment_is_reported_as_a_stall() {
             && stderr.contains("at step "),
         "the stall names the stopped segment, its pid and step: {stderr}"
     );
-    let s: Value = serde_json::from_str(&read(&tmp.path().join("out/summary.json"))).unwrap();
+    let s = summary_of(&tmp.path().join("out"), scheme);
     assert_eq!(s["complete"], false);
     assert!(s["final"]["t"].as_f64().unwrap() > 0.0);
     assert_eq!(s["distributed"]["stall_timeout_seconds"], 1.0);
@@ -337,8 +401,11 @@ fn a_stopped_segment_is_reported_as_a_stall() {
 
 /// [`start_long_run_with`] `--stall-timeout 1`, half a second into the stepping: the
 /// coordinator, the segments' pids and the run id.
-fn start_stepping_with_stall_timeout_1(tmp: &Path) -> (std::process::Child, Vec<u32>, String) {
-    let (crawler, kids) = start_long_run_with(tmp, Stdio::piped, &["--stall-timeout", "1"]);
+fn start_stepping_with_stall_timeout_1(
+    tmp: &Path,
+    scheme: &str,
+) -> (std::process::Child, Vec<u32>, String) {
+    let (crawler, kids) = start_long_run_with(tmp, scheme, Stdio::piped, &["--stall-timeout", "1"]);
     std::thread::sleep(Duration::from_millis(500));
     let run = run_id_of(kids[0]);
     (crawler, kids, run)
@@ -355,10 +422,9 @@ fn state(pid: u32) -> char {
 /// Ctrl-Z (SIGTSTP) of the coordinator stops its segments too, and SIGCONT resumes them
 /// all; the time spent stopped counts against neither the stall deadline (1 s here) nor
 /// the segments' input deadline (2 x 1 + 5 = 7 s): after 8 s stopped the run goes on.
-#[test]
-fn ctrl_z_stops_and_fg_resumes_the_whole_run() {
+fn ctrl_z_stops_and_fg_resumes_the_whole_run(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let (mut crawler, kids, run) = start_stepping_with_stall_timeout_1(tmp.path());
+    let (mut crawler, kids, run) = start_stepping_with_stall_timeout_1(tmp.path(), scheme);
     signal(crawler.id(), "TSTP");
     let start = Instant::now();
     while !kids.iter().chain([&crawler.id()]).all(|&p| state(p) == 'T') {
@@ -387,6 +453,10 @@ fn ctrl_z_stops_and_fg_resumes_the_whole_run() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(130), "{stderr}");
     assert!(stderr.contains("interrupted by SIGINT"), "{stderr}");
+    assert_eq!(
+        summary_of(&tmp.path().join("out"), scheme)["complete"],
+        false
+    );
     nothing_left_of(&run, &kids);
 }
 
@@ -406,16 +476,29 @@ fn slow_sweep(tmp: &Path) -> PathBuf {
 #[test]
 fn interrupts_stop_simulate_run_and_sweep_gracefully() {
     let tmp = tempfile::tempdir().unwrap();
-    let long = with_t_end(tmp.path(), "chain4_direct", 400000.0, "long.toml");
-    let cases: [(&str, &[&str], &str, i32); 4] = [
-        ("simulate", &["--method", "coupled"], "INT", 130),
-        ("simulate", &["--method", "lockstep"], "TERM", 143),
-        ("run", &["--quiet"], "INT", 130),
-        ("run", &["--quiet"], "TERM", 143),
+    let long = |scheme| {
+        with_t_end(
+            tmp.path(),
+            "chain4_direct",
+            scheme,
+            400000.0,
+            &format!("long-{scheme}.toml"),
+        )
+    };
+    // The coupled solver has no scheme; the lockstep ones run each scheme in one process
+    // (simulate) and with a process per segment (run).
+    let cases: [(&str, &str, &[&str], &str, i32); 7] = [
+        ("jacobi", "simulate", &["--method", "coupled"], "INT", 130),
+        ("jacobi", "simulate", &["--method", "lockstep"], "TERM", 143),
+        ("overlap", "simulate", &["--method", "lockstep"], "INT", 130),
+        ("jacobi", "run", &["--quiet"], "INT", 130),
+        ("jacobi", "run", &["--quiet"], "TERM", 143),
+        ("overlap", "run", &["--quiet"], "INT", 130),
+        ("overlap", "run", &["--quiet"], "TERM", 143),
     ];
-    for (k, (cmd, extra, sig, code)) in cases.iter().enumerate() {
+    for (k, (scheme, cmd, extra, sig, code)) in cases.iter().enumerate() {
         let out = tmp.path().join(format!("o{k}"));
-        let mut child = crawler(cmd, &long, &out)
+        let mut child = crawler(cmd, &long(scheme), &out)
             .args(*extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -438,13 +521,16 @@ fn interrupts_stop_simulate_run_and_sweep_gracefully() {
         wait_exit(&mut child, Duration::from_secs(30), cmd);
         let o = child.wait_with_output().unwrap();
         let stderr = String::from_utf8_lossy(&o.stderr);
-        let what = format!("{cmd} {extra:?} SIG{sig}");
+        let what = format!("{cmd} {extra:?} {scheme} SIG{sig}");
         assert_eq!(o.status.code(), Some(*code), "{what}: {stderr}");
         assert!(
             stderr.contains(&format!("interrupted by SIG{sig}")),
             "{what}: {stderr}"
         );
         let s: Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+        if *extra != ["--method", "coupled"] {
+            assert_eq!(s["coupling"]["scheme"], *scheme, "{what}");
+        }
         assert_eq!(s["complete"], false, "{what}");
         let t = s["final"]["t"].as_f64().unwrap();
         assert!(t > 0.0 && t < 400000.0, "{what}: stopped at t = {t}");
@@ -489,10 +575,9 @@ fn interrupts_stop_simulate_run_and_sweep_gracefully() {
     assert_eq!(j["interrupted"], "SIGINT");
 }
 
-#[test]
-fn the_files_of_crashed_runs_are_removed_and_live_run_ids_refused() {
+fn the_files_of_crashed_runs_are_removed_and_live_run_ids_refused(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let short = with_t_end(tmp.path(), "chain4_direct", 20.0, "short.toml");
+    let short = with_t_end(tmp.path(), "chain4_direct", scheme, 20.0, "short.toml");
     let run_short = |out: &str, extra: &[&str]| {
         crawler("run", &short, &tmp.path().join(out))
             .arg("--quiet")
@@ -508,10 +593,11 @@ fn the_files_of_crashed_runs_are_removed_and_live_run_ids_refused() {
     };
     // Crash two runs, one with a fresh id and one with a given id: kill -9 the coordinator
     // and its segments at once, so nobody cleans up.
-    let given = format!("crash-{}", std::process::id());
+    // One given id per scheme: the two schemes' tests run concurrently in this process.
+    let given = format!("crash-{scheme}-{}", std::process::id());
     let mut crashed = Vec::new();
     for extra in [vec![], vec!["--run-id", given.as_str()]] {
-        let (mut crawler, kids) = start_long_run_with(tmp.path(), Stdio::piped, &extra);
+        let (mut crawler, kids) = start_long_run_with(tmp.path(), scheme, Stdio::piped, &extra);
         std::thread::sleep(Duration::from_millis(300));
         let run = run_id_of(kids[0]);
         if extra.is_empty() {
@@ -561,6 +647,7 @@ fn the_files_of_crashed_runs_are_removed_and_live_run_ids_refused() {
     // the old services: its outputs equal those of a run under a fresh id.
     let stdout = run_ok("reused", &["--run-id", &given]);
     assert!(stdout.contains(&given), "{stdout}");
+    summary_of(&tmp.path().join("reused"), scheme);
     for f in ["trajectory.csv", "events.csv"] {
         assert!(
             read(&tmp.path().join("reused").join(f)) == read(&tmp.path().join("next").join(f)),
@@ -570,8 +657,7 @@ fn the_files_of_crashed_runs_are_removed_and_live_run_ids_refused() {
     assert_eq!(shm_files(&given), Vec::<String>::new());
 }
 
-#[test]
-fn four_concurrent_runs_succeed_with_the_in_process_results() {
+fn four_concurrent_runs_succeed_with_the_in_process_results(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let names = [
         "chain4_direct",
@@ -580,7 +666,7 @@ fn four_concurrent_runs_succeed_with_the_in_process_results() {
         "chain8_antiphase",
     ];
     for name in names {
-        with_t_end(tmp.path(), name, 30.0, &format!("{name}.toml"));
+        with_t_end(tmp.path(), name, scheme, 30.0, &format!("{name}.toml"));
     }
     let topo = |name: &str| tmp.path().join(format!("{name}.toml"));
     let runs: Vec<std::process::Child> = names
@@ -620,20 +706,21 @@ fn four_concurrent_runs_succeed_with_the_in_process_results() {
             .output()
             .unwrap();
         assert_eq!(o.status.code(), Some(0));
+        summary_of(&out, scheme);
+        summary_of(&tmp.path().join(format!("run{k}")), scheme);
         assert!(
             files(&format!("run{k}")) == files(&format!("local{k}")),
             "run {k} ({name}) differs from its in-process lockstep"
         );
     }
-    let s: Value = serde_json::from_str(&read(&tmp.path().join("run3/summary.json"))).unwrap();
+    let s = summary_of(&tmp.path().join("run3"), scheme);
     assert_eq!(s["segments"], 8);
     assert_eq!(s["complete"], true);
 }
 
-#[test]
-fn segments_stop_when_the_coordinator_is_killed() {
+fn segments_stop_when_the_coordinator_is_killed(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let (mut crawler, kids) = start_long_run(tmp.path(), Stdio::null);
+    let (mut crawler, kids) = start_long_run(tmp.path(), scheme, Stdio::null);
     std::thread::sleep(Duration::from_millis(500));
     let run = run_id_of(kids[0]);
     // Shared memory of a live run is owner-only (the 16-byte node-id counter
