@@ -783,6 +783,23 @@ fn the_overlap_scheme_is_accurate_and_runs_distributed_alike() {
             j[key]
         );
     }
+    // One thread (the default runs a sweep's segments on one per core): the same bits.
+    let one = tmp.path().join("overlap.jobs1");
+    crawler(
+        tmp.path(),
+        &[
+            "simulate",
+            &overlap,
+            "--method",
+            "lockstep",
+            "--jobs",
+            "1",
+            "--out",
+            one.to_str().unwrap(),
+        ],
+    )
+    .expect_code(0);
+    same_files(&tmp.path().join("overlap"), &one);
     // One process per segment: the same bits, and the same exchange counted.
     let dist = tmp.path().join("overlap.run");
     crawler(

@@ -774,6 +774,8 @@ pub struct Overlap {
     rounds: u64,
     /// How many segments take each segment's waveforms as inputs (index `i - 1`).
     receivers: Vec<u64>,
+    /// Integrate the segments of a sweep on rayon's threads.
+    parallel: bool,
 }
 
 impl Overlap {
@@ -792,6 +794,7 @@ impl Overlap {
         }
         Ok(Overlap {
             receivers,
+            parallel: false,
             members,
             states,
             previous,
@@ -808,6 +811,12 @@ impl Overlap {
     /// Number of windows of the run.
     pub fn windows(&self) -> u64 {
         self.windows
+    }
+
+    /// Integrate the segments of every sweep on rayon's threads (`true`) or one after the
+    /// other (`false`, the default): the same bits either way (the sweeps are Jacobi).
+    pub fn set_parallel(&mut self, parallel: bool) {
+        self.parallel = parallel;
     }
 
     /// Windows done.
@@ -886,8 +895,8 @@ impl Overlap {
     }
 
     /// [`Overlap::window`] with the segments of every sweep integrated in ascending or
-    /// (`reversed`) descending order: Jacobi, so the numbers do not depend on it (a test
-    /// checks; the reports come in the order integrated).
+    /// (`reversed`) descending order, or (`parallel`) on rayon's threads: Jacobi, so the
+    /// numbers do not depend on it (tests check; the reports come segment by segment).
     fn window_in_order(
         &mut self,
         reversed: bool,
@@ -902,7 +911,7 @@ impl Overlap {
             .iter()
             .map(|m| (m.tracker, m.next_sample))
             .collect();
-        let mut reports: Vec<IntervalReport> = Vec::new();
+        let mut reports: Vec<Vec<IntervalReport>> = vec![Vec::new(); n];
         let mut ends = vec![[0.0; COMPONENTS]; n];
         let (k_min, k_max) = (self.cfg.sweeps, self.cfg.max_sweeps.max(self.cfg.sweeps));
         let mut sweep = 0;
@@ -910,49 +919,76 @@ impl Overlap {
             sweep += 1;
             // Telemetry only from sweeps that may be the last one.
             let observed = sweep >= k_min;
-            reports.clear();
-            let mut residual: f64 = 0.0;
-            for pos in 0..n {
-                let idx = if reversed { n - 1 - pos } else { pos };
-                let inputs = if sweep == 1 {
-                    &self.previous
-                } else {
-                    &self.current
-                };
-                let member = &mut self.members[idx];
+            let check = self.cfg.residual_tol.is_some() && observed && sweep < k_max;
+            let (spec, cfg, states) = (&self.spec, &self.cfg, &self.states);
+            let (previous, current) = (&self.previous, &self.current);
+            let inputs = if sweep == 1 { previous } else { current };
+            // One member's sweep: its end state and (with the convergence control) how much
+            // its waveform changed.
+            let one = |idx: usize,
+                       member: &mut Member,
+                       out: &mut Wave,
+                       reports: &mut Vec<IntervalReport>|
+             -> Result<([f64; COMPONENTS], f64), OverlapError> {
                 member.solver.clone_from(&saved[idx]);
                 (member.tracker, member.next_sample) = probes[idx];
-                let out = &mut self.next[idx];
-                let first = reports.len();
-                let r = run_member(
+                reports.clear();
+                let end = run_member(
                     member,
-                    &self.spec,
-                    &self.cfg,
-                    &self.states,
+                    spec,
+                    cfg,
+                    states,
                     inputs,
                     sweep,
                     (w, t0, t1),
                     out,
-                    observed.then_some(&mut reports),
-                );
-                ends[idx] = r?;
+                    observed.then_some(&mut *reports),
+                )?;
                 let comps = if member.id == 1 { 5 } else { 3 };
                 if observed && sweep >= 2 {
-                    let c = wave_change(out, &self.current[idx], comps);
-                    for r in &mut reports[first..] {
+                    let c = wave_change(out, &current[idx], comps);
+                    for r in reports.iter_mut() {
                         r.sweep_change = c;
                     }
                 }
-                if self.cfg.residual_tol.is_some() && observed && sweep < k_max {
+                let mut residual = 0.0;
+                if check {
                     // What this sweep changed in the segment's waveform (a number each
                     // segment can publish with it).
                     let old = if sweep == 1 {
-                        Extrapolated(&self.previous[idx], self.cfg.extrapolation)
+                        Extrapolated(&previous[idx], cfg.extrapolation)
                     } else {
-                        Extrapolated(&self.current[idx], Extrapolation::Hold)
+                        Extrapolated(&current[idx], Extrapolation::Hold)
                     };
-                    residual = residual.max(change(out, old, sweep == 1, comps));
+                    residual = change(out, old, sweep == 1, comps);
                 }
+                Ok((end, residual))
+            };
+            type Swept = Result<([f64; COMPONENTS], f64), OverlapError>;
+            let results: Vec<Swept> = if self.parallel {
+                use rayon::prelude::*;
+                self.members
+                    .par_iter_mut()
+                    .zip(self.next.par_iter_mut())
+                    .zip(reports.par_iter_mut())
+                    .enumerate()
+                    .map(|(idx, ((m, out), r))| one(idx, m, out, r))
+                    .collect()
+            } else {
+                let mut results: Vec<Swept> = Vec::with_capacity(n);
+                results.resize_with(n, || Ok(([0.0; COMPONENTS], 0.0)));
+                for pos in 0..n {
+                    let idx = if reversed { n - 1 - pos } else { pos };
+                    let (m, out) = (&mut self.members[idx], &mut self.next[idx]);
+                    results[idx] = one(idx, m, out, &mut reports[idx]);
+                }
+                results
+            };
+            let mut residual: f64 = 0.0;
+            for (idx, r) in results.into_iter().enumerate() {
+                let (end, change) = r?;
+                ends[idx] = end;
+                residual = residual.max(change);
             }
             std::mem::swap(&mut self.current, &mut self.next);
             self.rounds += 1;
@@ -965,7 +1001,7 @@ impl Overlap {
             }
         }
         if let Some(tol) = self.cfg.accept_tol {
-            if let Some(r) = reports.iter().find(|r| r.sweep_change > tol) {
+            if let Some(r) = reports.iter().flatten().find(|r| r.sweep_change > tol) {
                 return Err(OverlapError::NotConverged {
                     segment: r.segment as usize,
                     t: t0,
@@ -976,7 +1012,7 @@ impl Overlap {
         }
         self.states = ends;
         std::mem::swap(&mut self.previous, &mut self.current);
-        for r in &reports {
+        for r in reports.iter().flatten() {
             sink(r);
         }
         self.window += 1;
@@ -1922,7 +1958,7 @@ mod tests {
     }
 
     #[test]
-    fn the_sweeps_are_jacobi_the_order_of_the_segments_does_not_matter() {
+    fn the_sweeps_are_jacobi_the_order_and_threads_of_the_segments_do_not_matter() {
         let mut cfg = config(0.1, 2);
         cfg.residual_tol = Some(1e-4);
         cfg.max_sweeps = 4;
@@ -1933,6 +1969,20 @@ mod tests {
             o.window_in_order(true, |r| backward.push(*r)).unwrap();
         }
         backward.sort_by_key(|r| (r.step, r.segment));
+        // On two threads (whatever the machine has): the same reports in the same order.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let mut o = Overlap::new(chain4(6.0), cfg).unwrap();
+        o.set_parallel(true);
+        let mut parallel = Vec::new();
+        pool.install(|| {
+            for _ in 0..o.windows() {
+                o.window(|r| parallel.push(*r)).unwrap();
+            }
+        });
+        assert_eq!(format!("{forward:?}"), format!("{parallel:?}"));
         let mut forward = forward;
         forward.sort_by_key(|r| (r.step, r.segment));
         assert_eq!(format!("{forward:?}"), format!("{backward:?}"));

@@ -20,6 +20,11 @@ pub struct Args {
     /// Integration scheme.
     #[arg(long, value_enum, default_value = "coupled")]
     method: Scheme,
+    /// Threads of `--method lockstep` with `[time] scheme = "overlap"` (the segments of a
+    /// sweep integrate in parallel), 1 to 1024 (default or 0: one per core). The outputs
+    /// do not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(0..=1024))]
+    jobs: Option<u16>,
 }
 
 /// Load, integrate, write, report. A run that fails part-way still writes what it
@@ -34,7 +39,12 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     crate::interrupt::install()
         .context("cannot install the Ctrl-C handler")
         .map_err(failed)?;
-    let result = args.method.simulate(&topo, true);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(usize::from(args.jobs.unwrap_or(0)))
+        .build()
+        .context("cannot start the worker threads")
+        .map_err(failed)?;
+    let result = pool.install(|| args.method.simulate(&topo, true));
     let summary = Summary::new(&topo, &result);
     finish(&topo, &dir, &summary, &result)
 }

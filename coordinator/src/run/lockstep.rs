@@ -314,7 +314,8 @@ pub fn overlap_config(topo: &Topology) -> OverlapConfig {
 }
 
 /// The overlapping waveform relaxation of docs/overlap.md in this process (`[time] scheme
-/// = "overlap"`, [`overlap_config`]). Its telemetry (reports of `h`) goes to the same
+/// = "overlap"`, [`overlap_config`]), the segments of every sweep on the current rayon
+/// pool's threads. Its telemetry (reports of `h`) goes to the same
 /// [`Assembler`] as the Jacobi scheme's, and [`finish`] reads the exchange counters off it,
 /// as for a distributed run.
 pub fn simulate_overlap(topo: &Topology, keep_trajectory: bool) -> RunResult {
@@ -325,6 +326,9 @@ pub fn simulate_overlap(topo: &Topology, keep_trajectory: bool) -> RunResult {
     match Overlap::new(chain_spec(topo), overlap_config(topo)) {
         Err(e) => stop = Some(Stop::Overlap(e)),
         Ok(mut run) => {
+            // The segments of a sweep on the threads of the pool this runs in (the
+            // `--jobs` of simulate; a sweep's worker when a sweep point): same bits.
+            run.set_parallel(rayon::current_num_threads() > 1);
             for _ in 0..run.windows() {
                 if let Some(signal) = interrupt::requested() {
                     stop = Some(Stop::Interrupted {
