@@ -862,7 +862,8 @@ fn overlap_sources(n: u64, i: u64, strain_up: bool) -> u64 {
 }
 
 /// `crawler run` of the overlap scheme equals `simulate --method lockstep` byte for byte
-/// (N = 1, 2, 8, 24; N = 4 above) and counts the messages the scheme sends.
+/// (N = 1, 2, 8, 24; N = 4 above, and with a stimulus pulse) and counts the messages the
+/// scheme sends.
 #[test]
 fn overlap_runs_equal_their_in_process_scheme() {
     let tmp = tempfile::tempdir().unwrap();
@@ -896,6 +897,24 @@ fn overlap_runs_equal_their_in_process_scheme() {
             20.0,
         ),
         (overlap(chain24(), "c24.toml"), 2.0),
+        // A pulse whose edges fall inside windows (the sweeps cut there).
+        (
+            overlap(
+                "name = \"pulse\"\nsegments = 4\n[time]\nt_end = 20.0\n[[segment]]\nid = 1\nv0 = 2.0\n\
+                 [[stimulus]]\nsegment = 3\nstart = 10.03\nend = 10.57\ncurrent = 30000.0\n"
+                    .to_string()
+                    + &(1..4)
+                        .map(|i| {
+                            format!(
+                                "[[edge]]\nfrom = {i}\nto = {}\nsignal = \"strain\"\ngain = -20000.0\n",
+                                i + 1
+                            )
+                        })
+                        .collect::<String>(),
+                "pulse.toml",
+            ),
+            20.0,
+        ),
     ];
     for (k, (topo, t_end)) in cases.iter().enumerate() {
         let (lock, dist) = (

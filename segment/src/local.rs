@@ -246,6 +246,20 @@ pub struct IntervalReport {
     pub sweep_change: f64,
 }
 
+impl IntervalReport {
+    /// Record a switch event; `false` (nothing recorded) when the report holds
+    /// [`MAX_EVENTS`] already.
+    pub fn push_event(&mut self, event: SwitchEvent) -> bool {
+        let n = self.n_events as usize;
+        if n >= MAX_EVENTS {
+            return false;
+        }
+        self.events[n] = event;
+        self.n_events += 1;
+        true
+    }
+}
+
 /// What a segment of the overlap scheme published so far (cumulative, per segment): read
 /// off its last report by whoever assembles the run, in one process or many, so both
 /// count alike.
@@ -614,17 +628,7 @@ impl LocalSegment {
             ..IntervalReport::default()
         };
         // Pieces: own stimulus edges inside the interval.
-        self.pieces.clear();
-        for s in &self.spec.stimuli {
-            for e in [s.start, s.end] {
-                if e > t0 && e < t1 {
-                    self.pieces.push(e);
-                }
-            }
-        }
-        self.pieces.push(t1);
-        self.pieces.sort_by(f64::total_cmp);
-        self.pieces.dedup();
+        Stimulus::pieces(self.spec.stimuli.iter(), t0, t1, &mut self.pieces);
         let mut t = t0;
         let tau_index = self.sys.idx().3;
         self.y[tau_index] = 0.0;
@@ -632,13 +636,7 @@ impl LocalSegment {
         for piece in 0..self.pieces.len() {
             let end = self.pieces[piece];
             let mid = 0.5 * (t + end);
-            self.sys.current = self
-                .spec
-                .stimuli
-                .iter()
-                .filter(|s| s.start <= mid && mid < s.end)
-                .map(|s| s.current)
-                .sum();
+            self.sys.current = Stimulus::current_at(self.spec.stimuli.iter(), id, mid);
             let sys = &self.sys;
             let probe = &mut self.probe;
             let scratch = &mut self.y_tmp;
@@ -812,11 +810,7 @@ fn observe(
 ) {
     let (_, _, iv, _) = sys.idx();
     if let Some((t, up)) = probe.tracker.crossing(st, iv) {
-        let n = report.n_events as usize;
-        if n < MAX_EVENTS {
-            report.events[n] = SwitchEvent { t, up };
-            report.n_events += 1;
-        } else {
+        if !report.push_event(SwitchEvent { t, up }) {
             probe.overflow = Some("switch events");
         }
     }

@@ -40,14 +40,13 @@
 //! derivatives (the right-hand side of the extended subsystem at the node), read as a
 //! piecewise cubic Hermite: evenly spaced nodes, every solver step end, or the step ends
 //! thinned to an interpolation tolerance under a node cap ([`Waveform`]; sizes in
-//! [`Wave::message_bytes`]). Stimuli are not supported by the prototype
-//! ([`OverlapError::Stimuli`]). Measurements: docs/overlap.md.
+//! [`Wave::message_bytes`]). Stimulus pulses cut a window into pieces at their edges
+//! (every segment knows the chain's pulses, so its ghosts get theirs). Measurements:
+//! docs/overlap.md.
 
 use std::cell::RefCell;
 
-use crate::local::{
-    IntervalReport, OwnSample, OwnState, SwitchEvent, WaveCounters, MAX_EVENTS, MAX_SAMPLES,
-};
+use crate::local::{IntervalReport, OwnSample, OwnState, SwitchEvent, WaveCounters, MAX_SAMPLES};
 use crate::model::{Chain, Edge, Layout, Params, Signal, Stimulus};
 use crate::solver::{
     DenseLu, DenseStep, Flow, JacobianWriter, Method, OdeSystem, Options, Rodas, SignTracker,
@@ -170,7 +169,7 @@ pub struct ChainSpec {
     pub params: Vec<Params>,
     /// Coupling edges.
     pub edges: Vec<Edge>,
-    /// Stimuli (must be empty in the prototype).
+    /// Stimuli.
     pub stimuli: Vec<Stimulus>,
     /// Initial voltages.
     pub v0: Vec<f64>,
@@ -189,9 +188,6 @@ pub struct ChainSpec {
 /// Why the scheme cannot run or stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum OverlapError {
-    /// The prototype does not cut windows at stimulus edges.
-    #[error("the overlap prototype does not support stimuli")]
-    Stimuli,
     /// A setting is out of range.
     #[error("bad overlap setting: {0}")]
     Config(&'static str),
@@ -727,6 +723,10 @@ struct Member {
     /// What it published so far (counted where the waveform is made, so one process and
     /// many count alike).
     waves: WaveCounters,
+    /// Piece ends of the current window (stimulus edges and its end).
+    cuts: Vec<f64>,
+    /// External currents of the sub-chain's segments in the current piece.
+    currents: Vec<f64>,
 }
 
 impl Member {
@@ -751,6 +751,8 @@ impl Member {
             stats: Stats::default(),
             checks: Vec::new(),
             waves: WaveCounters::default(),
+            cuts: Vec::new(),
+            currents: vec![0.0; sys.nl],
             sys,
         }
     }
@@ -781,7 +783,7 @@ pub struct Overlap {
 impl Overlap {
     /// The scheme for `spec` with settings `cfg`, at rest with voltages `spec.v0`.
     pub fn new(spec: ChainSpec, cfg: OverlapConfig) -> Result<Self, OverlapError> {
-        validate(&spec, &cfg)?;
+        validate(&cfg)?;
         let n = spec.params.len();
         let members: Vec<Member> = (1..=n).map(|i| Member::new(i, &spec, &cfg)).collect();
         let (states, previous) = at_rest(&spec.v0);
@@ -1050,7 +1052,7 @@ pub struct OverlapSegment {
 impl OverlapSegment {
     /// Segment `i` (1-based) of `spec` with settings `cfg` (`residual_tol` must be `None`).
     pub fn new(spec: ChainSpec, cfg: OverlapConfig, i: usize) -> Result<Self, OverlapError> {
-        validate(&spec, &cfg)?;
+        validate(&cfg)?;
         if cfg.residual_tol.is_some() {
             return Err(OverlapError::Config(
                 "one segment on its own runs a fixed number of sweeps",
@@ -1211,10 +1213,7 @@ fn at_rest(v0: &[f64]) -> (Vec<[f64; COMPONENTS]>, Vec<Wave>) {
 }
 
 /// Why `spec` and `cfg` cannot run, if they cannot.
-fn validate(spec: &ChainSpec, cfg: &OverlapConfig) -> Result<(), OverlapError> {
-    if !spec.stimuli.is_empty() {
-        return Err(OverlapError::Stimuli);
-    }
+fn validate(cfg: &OverlapConfig) -> Result<(), OverlapError> {
     if cfg.sweeps == 0
         || cfg.reports == 0
         || cfg.overlap == 0
@@ -1437,115 +1436,123 @@ fn run_member(
         let tail = sys.at(l.x(i - sys.a));
         y[head] - y[tail]
     };
-    let sys = &m.sys;
-    let checks = &mut m.checks;
-    let scratch = &mut m.scratch;
-    let dy = &mut m.dy;
-    let tracker = &mut m.tracker;
-    let next_sample = &mut m.next_sample;
-    let sample_every = spec.sample_every;
-    let t_end = spec.t_end;
-    let observer = |st: &DenseStep<'_>| {
-        // Waveform nodes in (st.t0, st.t1].
-        match pieces {
-            Some(p) => {
-                while next_node <= p && node_time(next_node) <= st.t1 {
-                    let tn = node_time(next_node);
-                    let y: &[f64] = if tn >= st.t1 {
-                        st.y1
-                    } else {
-                        st.eval_into(tn, scratch);
-                        scratch
-                    };
-                    sys.rhs(y, dy);
-                    out.push(tn, sys.own(i, y), sys.own(i, dy));
-                    next_node += 1;
-                }
-            }
-            None => {
-                if adaptive {
-                    let tm = 0.5 * (st.t0 + st.t1);
-                    st.eval_into(tm, scratch);
-                    checks.push((tm, sys.own(i, scratch)));
-                }
-                sys.rhs(st.y1, dy);
-                out.push(st.t1, sys.own(i, st.y1), sys.own(i, dy));
-            }
-        }
-        if let Some(probe) = probe.as_mut() {
-            if let Some((t, up)) = tracker.crossing(st, volt_index) {
-                let r = probe.at(t);
-                let k = r.n_events as usize;
-                if k < MAX_EVENTS {
-                    r.events[k] = SwitchEvent { t, up };
-                    r.n_events += 1;
-                } else {
-                    probe.overflow = Some("switch events");
-                }
-            }
-            for s in 1..=EXTREMA_SAMPLES {
-                let ts = st.t0 + (st.t1 - st.t0) * s as f64 / EXTREMA_SAMPLES as f64;
-                let y: &[f64] = if s == EXTREMA_SAMPLES {
-                    st.y1
-                } else {
-                    st.eval_into(ts, scratch);
-                    scratch
-                };
-                let (volt, strain) = (y[volt_index].abs(), strain(sys, y).abs());
-                let r = probe.at(ts);
-                r.max_abs_voltage = r.max_abs_voltage.max(volt);
-                r.max_abs_strain = r.max_abs_strain.max(strain);
-            }
-            loop {
-                let ts = *next_sample as f64 * sample_every;
-                if ts > st.t1 || ts > t_end * (1.0 + 1e-12) {
-                    break;
-                }
-                let y: &[f64] = if ts >= st.t1 {
-                    st.y1
-                } else {
-                    st.eval_into(ts, scratch);
-                    scratch
-                };
-                let state = to_own(&sys.own(i, y));
-                let index = *next_sample;
-                let r = probe.at(ts);
-                let k = r.n_samples as usize;
-                if k < MAX_SAMPLES {
-                    r.samples[k] = OwnSample { index, state };
-                    r.n_samples += 1;
-                } else {
-                    probe.overflow = Some("samples");
-                }
-                *next_sample += 1;
-            }
-            // End states of the report intervals.
-            for k in 0..probe.ends.len() {
-                let e = probe.ends[k];
-                if e > st.t0 && e <= st.t1 {
-                    let y: &[f64] = if e >= st.t1 {
-                        st.y1
-                    } else {
-                        st.eval_into(e, scratch);
-                        scratch
-                    };
-                    probe.reports[probe.first + k].end = to_own(&sys.own(i, y));
-                }
-            }
-        }
-        Flow::Continue
-    };
+    // Pieces: the stimulus edges of the sub-chain's segments inside the window (its
+    // ghosts' pulses too: every segment knows the chain's stimuli); the right-hand side
+    // is smooth within each piece, as in the coupled solver and the lockstep.
+    let inside = spec.stimuli.iter().filter(|s| (a..=b).contains(&s.segment));
+    Stimulus::pieces(inside, t0, t1, &mut m.cuts);
     let mut t = t0;
-    let before = m.solver.stats();
-    let result = m.solver.integrate(sys, &mut t, &mut m.y, t1, observer);
-    m.stats += diff(m.solver.stats(), before);
-    if let Err(source) = result {
-        return Err(OverlapError::Solver {
-            segment: i,
-            window: w,
-            sweep,
-            source,
-        });
+    for piece in 0..m.cuts.len() {
+        let end = m.cuts[piece];
+        let mid = 0.5 * (t + end);
+        for (k, c) in m.currents.iter_mut().enumerate() {
+            *c = Stimulus::current_at(spec.stimuli.iter(), a + k, mid);
+        }
+        m.sys.chain.set_currents(&m.currents);
+        let sys = &m.sys;
+        let checks = &mut m.checks;
+        let scratch = &mut m.scratch;
+        let dy = &mut m.dy;
+        let tracker = &mut m.tracker;
+        let next_sample = &mut m.next_sample;
+        let sample_every = spec.sample_every;
+        let t_end = spec.t_end;
+        let observer = |st: &DenseStep<'_>| {
+            // Waveform nodes in (st.t0, st.t1].
+            match pieces {
+                Some(p) => {
+                    while next_node <= p && node_time(next_node) <= st.t1 {
+                        let tn = node_time(next_node);
+                        let y: &[f64] = if tn >= st.t1 {
+                            st.y1
+                        } else {
+                            st.eval_into(tn, scratch);
+                            scratch
+                        };
+                        sys.rhs(y, dy);
+                        out.push(tn, sys.own(i, y), sys.own(i, dy));
+                        next_node += 1;
+                    }
+                }
+                None => {
+                    if adaptive {
+                        let tm = 0.5 * (st.t0 + st.t1);
+                        st.eval_into(tm, scratch);
+                        checks.push((tm, sys.own(i, scratch)));
+                    }
+                    sys.rhs(st.y1, dy);
+                    out.push(st.t1, sys.own(i, st.y1), sys.own(i, dy));
+                }
+            }
+            if let Some(probe) = probe.as_mut() {
+                if let Some((t, up)) = tracker.crossing(st, volt_index) {
+                    if !probe.at(t).push_event(SwitchEvent { t, up }) {
+                        probe.overflow = Some("switch events");
+                    }
+                }
+                for s in 1..=EXTREMA_SAMPLES {
+                    let ts = st.t0 + (st.t1 - st.t0) * s as f64 / EXTREMA_SAMPLES as f64;
+                    let y: &[f64] = if s == EXTREMA_SAMPLES {
+                        st.y1
+                    } else {
+                        st.eval_into(ts, scratch);
+                        scratch
+                    };
+                    let (volt, strain) = (y[volt_index].abs(), strain(sys, y).abs());
+                    let r = probe.at(ts);
+                    r.max_abs_voltage = r.max_abs_voltage.max(volt);
+                    r.max_abs_strain = r.max_abs_strain.max(strain);
+                }
+                loop {
+                    let ts = *next_sample as f64 * sample_every;
+                    if ts > st.t1 || ts > t_end * (1.0 + 1e-12) {
+                        break;
+                    }
+                    let y: &[f64] = if ts >= st.t1 {
+                        st.y1
+                    } else {
+                        st.eval_into(ts, scratch);
+                        scratch
+                    };
+                    let state = to_own(&sys.own(i, y));
+                    let index = *next_sample;
+                    let r = probe.at(ts);
+                    let k = r.n_samples as usize;
+                    if k < MAX_SAMPLES {
+                        r.samples[k] = OwnSample { index, state };
+                        r.n_samples += 1;
+                    } else {
+                        probe.overflow = Some("samples");
+                    }
+                    *next_sample += 1;
+                }
+                // End states of the report intervals.
+                for k in 0..probe.ends.len() {
+                    let e = probe.ends[k];
+                    if e > st.t0 && e <= st.t1 {
+                        let y: &[f64] = if e >= st.t1 {
+                            st.y1
+                        } else {
+                            st.eval_into(e, scratch);
+                            scratch
+                        };
+                        probe.reports[probe.first + k].end = to_own(&sys.own(i, y));
+                    }
+                }
+            }
+            Flow::Continue
+        };
+        let before = m.solver.stats();
+        let result = m.solver.integrate(sys, &mut t, &mut m.y, end, observer);
+        m.stats += diff(m.solver.stats(), before);
+        if let Err(source) = result {
+            return Err(OverlapError::Solver {
+                segment: i,
+                window: w,
+                sweep,
+                source,
+            });
+        }
     }
     let end = m.sys.own(i, &m.y);
     if let Waveform::Adaptive { tol, max_nodes } = cfg.waveform {
@@ -1988,11 +1995,10 @@ mod tests {
         assert_eq!(format!("{forward:?}"), format!("{backward:?}"));
     }
 
-    #[test]
-    fn a_short_chain_run_follows_the_coupled_solution() {
-        // The coupled chain at tight tolerance against the scheme at H = 0.1, K = 2.
-        let spec = chain4(10.0);
-        let chain = Chain::new(spec.params.clone(), spec.edges.clone());
+    /// The largest state error of `o` at `spec.t_end` against the coupled chain at tight
+    /// tolerance (integrated in pieces at the stimulus edges, currents as the scheme's).
+    fn error_against_coupled(o: &Overlap, spec: &ChainSpec) -> f64 {
+        let mut chain = Chain::new(spec.params.clone(), spec.edges.clone());
         let l = chain.layout();
         let mut y = l.initial_state(&spec.v0);
         let opts = Options {
@@ -2001,13 +2007,21 @@ mod tests {
             ..Options::default()
         };
         let mut solver = Rodas::new(l.dim(), opts, DenseLu::new(l.dim()));
-        let mut t = 0.0;
-        solver
-            .integrate(&chain, &mut t, &mut y, 10.0, |_| Flow::Continue)
-            .unwrap();
-        let (o, _) = run(spec, config(0.1, 2));
+        let (mut t, mut ends) = (0.0, Vec::new());
+        Stimulus::pieces(spec.stimuli.iter(), 0.0, spec.t_end, &mut ends);
+        let n = spec.params.len();
+        for end in ends {
+            let mid = 0.5 * (t + end);
+            let currents: Vec<f64> = (1..=n)
+                .map(|i| Stimulus::current_at(spec.stimuli.iter(), i, mid))
+                .collect();
+            chain.set_currents(&currents);
+            solver
+                .integrate(&chain, &mut t, &mut y, end, |_| Flow::Continue)
+                .unwrap();
+        }
         let mut worst: f64 = 0.0;
-        for i in 1..=4 {
+        for i in 1..=n {
             let s = o.own_state(i);
             worst = worst
                 .max((s.x - y[l.x(i)]).abs())
@@ -2015,25 +2029,40 @@ mod tests {
                 .max((s.voltage - y[l.voltage(i)]).abs());
         }
         let s = o.own_state(1);
-        worst = worst
+        worst
             .max((s.x_tail - y[l.x(0)]).abs())
-            .max((s.v_tail - y[l.v(0)]).abs());
+            .max((s.v_tail - y[l.v(0)]).abs())
+    }
+
+    #[test]
+    fn a_short_chain_run_follows_the_coupled_solution() {
+        // The coupled chain at tight tolerance against the scheme at H = 0.1, K = 2.
+        let spec = chain4(10.0);
+        let (o, _) = run(spec.clone(), config(0.1, 2));
+        let worst = error_against_coupled(&o, &spec);
         assert!(worst < 1e-4, "max state error {worst:e} at t = 10");
     }
 
     #[test]
-    fn stimuli_are_refused() {
-        let mut spec = chain4(1.0);
+    fn a_pulse_inside_windows_follows_the_coupled_solution() {
+        // A pulse on segment 3 whose edges fall inside windows (and inside the sub-chains
+        // of segments 2..=4, whose ghosts must see it), against the coupled chain cut at
+        // the same edges.
+        let mut spec = chain4(6.0);
         spec.stimuli.push(Stimulus {
-            segment: 2,
-            start: 0.1,
-            end: 0.2,
-            current: 1.0,
+            segment: 3,
+            start: 2.03,
+            end: 2.57,
+            current: 3.0e4,
         });
-        assert_eq!(
-            Overlap::new(spec, config(0.1, 2)).unwrap_err(),
-            OverlapError::Stimuli
+        let (with, _) = run(spec.clone(), config(0.1, 2));
+        let (without, _) = run(chain4(6.0), config(0.1, 2));
+        let (e, e0) = (
+            error_against_coupled(&with, &spec),
+            error_against_coupled(&without, &spec),
         );
+        assert!(e < 1e-4, "max state error {e:e} at t = 6");
+        assert!(e0 > 1e-2, "the pulse matters: {e0:e}");
     }
 
     #[test]

@@ -36,12 +36,6 @@ pub enum LockstepCheckError {
         /// Its sampling interval.
         sample_every: f64,
     },
-    /// The overlap scheme does not cut its windows at stimulus edges yet.
-    #[error("{file}: [time] scheme = \"overlap\" does not support [[stimulus]] yet (use scheme = \"jacobi\")")]
-    OverlapStimuli {
-        /// The topology's file.
-        file: String,
-    },
 }
 
 /// Whether a topology can run in the lockstep scheme.
@@ -53,11 +47,6 @@ pub fn check(topo: &Topology) -> Result<(), LockstepCheckError> {
             file: topo.source().clone(),
             h: t.h,
             sample_every: t.sample_every,
-        });
-    }
-    if t.scheme == CosimScheme::Overlap && !topo.stimuli().is_empty() {
-        return Err(LockstepCheckError::OverlapStimuli {
-            file: topo.source().clone(),
         });
     }
     Ok(())

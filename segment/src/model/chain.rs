@@ -75,6 +75,41 @@ pub struct Stimulus {
     pub current: f64,
 }
 
+impl Stimulus {
+    /// The piece ends of `[t0, t1]` for `pulses`: their edges strictly inside, then `t1`,
+    /// ascending and distinct, into `out` (cleared first; no allocation once it has room).
+    pub fn pieces<'a>(
+        pulses: impl Iterator<Item = &'a Stimulus>,
+        t0: f64,
+        t1: f64,
+        out: &mut Vec<f64>,
+    ) {
+        out.clear();
+        for s in pulses {
+            for e in [s.start, s.end] {
+                if e > t0 && e < t1 {
+                    out.push(e);
+                }
+            }
+        }
+        out.push(t1);
+        out.sort_by(f64::total_cmp);
+        out.dedup();
+    }
+
+    /// The summed current of the `pulses` into `segment` at time `t`.
+    pub fn current_at<'a>(
+        pulses: impl Iterator<Item = &'a Stimulus>,
+        segment: usize,
+        t: f64,
+    ) -> f64 {
+        pulses
+            .filter(|s| s.segment == segment && s.start <= t && t < s.end)
+            .map(|s| s.current)
+            .sum()
+    }
+}
+
 /// Where each quantity lives in the interleaved state vector.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Layout {
