@@ -286,6 +286,16 @@ fn shortened(dir: &Path, name: &str, t_end: f64) -> String {
     p.display().to_string()
 }
 
+/// The topology file `path` with `scheme = "<scheme>"` put first in its `[time]` table
+/// (rewritten in place); its path.
+fn with_scheme(path: &str, scheme: &str) -> String {
+    let text = read(Path::new(path));
+    assert!(text.contains("[time]"), "{path} has no [time]");
+    let text = text.replacen("[time]", &format!("[time]\nscheme = \"{scheme}\""), 1);
+    std::fs::write(path, text).unwrap();
+    path.to_string()
+}
+
 fn same_files(a: &Path, b: &Path) {
     for f in ["trajectory.csv", "events.csv"] {
         assert!(
@@ -385,7 +395,7 @@ fn run_and_in_process_lockstep_write_identical_outputs() {
         ("chain4_direct.toml", 60.0, 1 + 2 + 3 + 2),
         ("chain8_retrograde.toml", 40.0, 1 + 2 + 3 * 5 + 2),
     ] {
-        let topo = shortened(tmp.path(), name, t_end);
+        let topo = with_scheme(&shortened(tmp.path(), name, t_end), "jacobi");
         let lock = tmp.path().join(format!("{name}.lockstep"));
         let dist = tmp.path().join(format!("{name}.run"));
         let (l, s) = lockstep_and_run(tmp.path(), &topo, &lock, &dist);
@@ -420,7 +430,7 @@ fn run_and_in_process_lockstep_write_identical_outputs() {
     let two = tmp.path().join("two.toml");
     std::fs::write(
         &two,
-        "name = \"two\"\nsegments = 2\n[time]\nt_end = 60.0\n[[segment]]\nid = 1\nv0 = 2.0\n\
+        "name = \"two\"\nsegments = 2\n[time]\nt_end = 60.0\nscheme = \"jacobi\"\n[[segment]]\nid = 1\nv0 = 2.0\n\
          [[segment]]\nid = 2\nv0 = -2.0\n[[edge]]\nfrom = 1\nto = 2\nsignal = \"strain\"\ngain = -20000.0\n\
          [[edge]]\nfrom = 2\nto = 1\nsignal = \"strain\"\ngain = 20000.0\n",
     )
@@ -509,7 +519,7 @@ fn chain24() -> String {
 #[test]
 fn a_run_of_24_segments_equals_its_in_process_lockstep() {
     let tmp = tempfile::tempdir().unwrap();
-    let text = chain24();
+    let text = chain24().replacen("[time]", "[time]\nscheme = \"jacobi\"", 1);
     let topo = tmp.path().join("chain24.toml");
     std::fs::write(&topo, text).unwrap();
     let topo = topo.to_str().unwrap();
@@ -730,11 +740,11 @@ fn a_closed_stdout_is_not_a_panic() {
 #[test]
 fn the_overlap_scheme_is_accurate_and_runs_distributed_alike() {
     let tmp = tempfile::tempdir().unwrap();
-    let jacobi = shortened(tmp.path(), "chain4_direct.toml", 120.0);
-    let text = read(Path::new(&jacobi)).replace("h = 0.01", "h = 0.01\nscheme = \"overlap\"");
-    let overlap = tmp.path().join("overlap.toml");
-    std::fs::write(&overlap, text).unwrap();
-    let overlap = overlap.display().to_string();
+    // The bundled file names no scheme: its window fits, so it runs the overlap scheme.
+    let overlap = shortened(tmp.path(), "chain4_direct.toml", 120.0);
+    let jacobi = tmp.path().join("jacobi.toml");
+    std::fs::copy(&overlap, &jacobi).unwrap();
+    let jacobi = with_scheme(&jacobi.display().to_string(), "jacobi");
     let summary = |topo: &str, method: &str, out: &str| -> Value {
         let dir = tmp.path().join(out);
         crawler(

@@ -228,15 +228,28 @@ fn a_killed_segment_stops_the_run_with_what_was_computed(scheme: &str) {
 #[test]
 fn a_diverging_run_names_the_time_and_keeps_its_outputs() {
     let tmp = tempfile::tempdir().unwrap();
-    let topo = tmp.path().join("diverge.toml");
-    std::fs::write(
-        &topo,
-        "name = \"diverge\"\nsegments = 2\n[time]\nt_end = 50.0\n[[segment]]\nid = 1\nv0 = 2.0\n\
-         [[stimulus]]\nsegment = 2\nstart = 5.0\nend = 6.0\ncurrent = 1e308\n",
-    )
-    .unwrap();
-    for method in ["coupled", "lockstep"] {
-        let out = tmp.path().join(method);
+    // The pulse on segment 2 is also in segment 1's sub-chain (a ghost) in the overlap
+    // scheme, whose sweeps integrate segment 1 first: either segment may be named.
+    for (method, scheme, named) in [
+        ("coupled", "jacobi", None),
+        ("lockstep", "jacobi", Some("segment 2")),
+        (
+            "lockstep",
+            "overlap",
+            Some("the overlap scheme failed: segment "),
+        ),
+    ] {
+        let topo = tmp.path().join(format!("diverge-{scheme}.toml"));
+        std::fs::write(
+            &topo,
+            format!(
+                "name = \"diverge\"\nsegments = 2\n[time]\nt_end = 50.0\nscheme = \"{scheme}\"\n\
+                 [[segment]]\nid = 1\nv0 = 2.0\n\
+                 [[stimulus]]\nsegment = 2\nstart = 5.0\nend = 6.0\ncurrent = 1e308\n"
+            ),
+        )
+        .unwrap();
+        let out = tmp.path().join(format!("{method}-{scheme}"));
         let o = crawler("simulate", &topo, &out)
             .args(["--method", method])
             .output()
@@ -248,9 +261,9 @@ fn a_diverging_run_names_the_time_and_keeps_its_outputs() {
             stderr.contains("t = 5"),
             "{method}: the failure names the time: {stderr}"
         );
-        if method == "lockstep" {
+        if let Some(named) = named {
             assert!(
-                stderr.contains("segment 2"),
+                stderr.contains(named),
                 "the failure names the segment: {stderr}"
             );
         }

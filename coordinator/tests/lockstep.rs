@@ -9,11 +9,14 @@ use coordinator::run::{coupled, lockstep};
 use coordinator::topology::{self, Topology};
 use segment::local::Hold;
 
+/// A bundled topology with the Jacobi scheme (the scheme of these tests).
 fn bundled(name: &str) -> Topology {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../topologies")
         .join(name);
-    topology::load(&p).unwrap_or_else(|e| panic!("{e}"))
+    topology::load(&p)
+        .and_then(|t| t.modify(|d| d.time.scheme = topology::CosimScheme::Jacobi))
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]

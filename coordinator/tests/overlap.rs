@@ -37,7 +37,10 @@ fn overlap_beats_the_lockstep_with_a_fifth_of_the_rounds() {
         .modify(|t| t.time.t_end = 120.0)
         .unwrap();
     let c = coupled::simulate(&topo, false).record.metrics();
-    let l = lockstep::simulate(&topo, false).record.metrics();
+    let jacobi = topo
+        .modify(|t| t.time.scheme = topology::CosimScheme::Jacobi)
+        .unwrap();
+    let l = lockstep::simulate(&jacobi, false).record.metrics();
     let cfg = OverlapConfig {
         window: 0.1,
         sweeps: 2,

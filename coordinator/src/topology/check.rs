@@ -19,6 +19,15 @@ pub(super) struct Checker<'a> {
     problems: Vec<Problem>,
 }
 
+/// The `[time]` keys of `scheme = "overlap"` only.
+const OVERLAP_KEYS: [&str; 6] = [
+    "window",
+    "sweeps",
+    "ghosts",
+    "waveform_tol",
+    "waveform_nodes",
+    "accept_tol",
+];
 impl<'a> Checker<'a> {
     pub(super) fn new(text: &'a str) -> Self {
         Checker {
@@ -109,10 +118,16 @@ impl<'a> Checker<'a> {
         v.get_ref().clone()
     }
 
+    /// `[time]`; without `scheme`, the overlap scheme when an overlap key is set, else
+    /// [`CosimScheme::default_for`] its times.
     fn time(&mut self, raw: Option<&RawTime>) -> TimeSpec {
         let d = TimeSpec::default();
         let Some(raw) = raw else {
-            return d;
+            return TimeSpec {
+                scheme: CosimScheme::default_for(d.t_end, d.h),
+                scheme_auto: true,
+                ..d
+            };
         };
         let value =
             |v: &Option<Spanned<f64>>, default| v.as_ref().map_or(default, |v| *v.get_ref());
@@ -132,7 +147,15 @@ impl<'a> Checker<'a> {
             h: value(&raw.h, d.h),
             sample_every: value(&raw.sample_every, d.sample_every),
             hold: raw.hold.unwrap_or(d.hold),
-            scheme: raw.scheme.as_ref().map_or(d.scheme, |s| *s.get_ref()),
+            scheme: match &raw.scheme {
+                Some(s) => *s.get_ref(),
+                None if OVERLAP_KEYS.iter().any(|k| raw.span_of(k).is_some()) => {
+                    CosimScheme::Overlap
+                }
+                None => CosimScheme::default_for(value(&raw.t_end, d.t_end), value(&raw.h, d.h)),
+            },
+            scheme_auto: raw.scheme.is_none()
+                && !OVERLAP_KEYS.iter().any(|k| raw.span_of(k).is_some()),
             overlap: OverlapSpec {
                 window: value(&raw.window, o.window),
                 sweeps: as_count(sweeps),
@@ -151,14 +174,7 @@ impl<'a> Checker<'a> {
                 self.violation("[time] ", v, |k| raw.span_of(k), None);
             }
         } else {
-            for key in [
-                "window",
-                "sweeps",
-                "ghosts",
-                "waveform_tol",
-                "waveform_nodes",
-                "accept_tol",
-            ] {
+            for key in OVERLAP_KEYS {
                 if let Some(span) = raw.span_of(key) {
                     self.report(
                         Some(span),

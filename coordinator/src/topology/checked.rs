@@ -82,9 +82,14 @@ impl Topology {
 
     /// This topology changed by `change`, checked again: `Err(Invalid)` names the item of
     /// every rule the change breaks (`edge 2: gain: must be a finite number, found inf`).
+    /// A change that sets the scheme fixes it (`scheme_auto` off).
     pub fn modify(&self, change: impl FnOnce(&mut Draft)) -> Result<Topology, TopologyError> {
         let mut draft = self.draft();
+        let scheme = draft.time.scheme;
         change(&mut draft);
+        if draft.time.scheme != scheme {
+            draft.time.scheme_auto = false;
+        }
         draft.check()
     }
 }
@@ -137,7 +142,7 @@ impl Draft {
         for v in rules::time(&self.time) {
             out.push(format!("[time] {}", v.message));
         }
-        if self.time.scheme == CosimScheme::Overlap {
+        if self.time.effective_scheme() == CosimScheme::Overlap {
             let (t, c) = (&self.time.overlap, rules::id);
             for v in rules::overlap(
                 self.time.t_end,
@@ -183,7 +188,8 @@ impl Draft {
 
     /// The checked topology, or `Err(Invalid)` (named by `source`) listing every
     /// [`Draft::problems`].
-    pub fn check(self) -> Result<Topology, TopologyError> {
+    pub fn check(mut self) -> Result<Topology, TopologyError> {
+        self.time.scheme = self.time.effective_scheme();
         let problems = self.problems();
         if !problems.is_empty() {
             return Err(TopologyError::Invalid {
@@ -215,13 +221,29 @@ pub struct TimeSpec {
     /// `"zoh"` (constant), `"linear"` (extrapolated) or `"continuous"` (extrapolated
     /// without a jump at the communication points). Default `"linear"`.
     pub hold: Hold,
-    /// How the segments of `simulate --method lockstep` exchange: `"jacobi"` (boundary
-    /// values every `h`, held as `hold` says; the default, and what `crawler run` runs) or
-    /// `"overlap"` (overlapping waveform relaxation over windows, docs/overlap.md; one
-    /// process only so far).
+    /// How the segments of `simulate --method lockstep` and `crawler run` exchange:
+    /// `"overlap"` (overlapping waveform relaxation over windows, docs/overlap.md) or
+    /// `"jacobi"` (boundary values every `h`, held as `hold` says). A file that names
+    /// none gets [`CosimScheme::default_for`] its times (see `scheme_auto`).
     pub scheme: CosimScheme,
     /// The settings of `scheme = "overlap"` (the keys are refused with another scheme).
     pub overlap: OverlapSpec,
+    /// The file named no scheme (and set no overlap key): `scheme` follows `t_end` and `h`
+    /// when they change ([`Draft::check`], e.g. a sweep over `time.h`).
+    #[serde(skip)]
+    pub scheme_auto: bool,
+}
+
+impl TimeSpec {
+    /// `scheme`, or when [`scheme_auto`](Self::scheme_auto) the default for `t_end` and
+    /// `h` as they are now.
+    pub fn effective_scheme(&self) -> CosimScheme {
+        if self.scheme_auto {
+            CosimScheme::default_for(self.t_end, self.h)
+        } else {
+            self.scheme
+        }
+    }
 }
 
 impl Default for TimeSpec {
@@ -233,6 +255,7 @@ impl Default for TimeSpec {
             hold: Hold::Linear,
             scheme: CosimScheme::Jacobi,
             overlap: OverlapSpec::default(),
+            scheme_auto: false,
         }
     }
 }
@@ -249,6 +272,19 @@ pub enum CosimScheme {
 }
 
 impl CosimScheme {
+    /// A topology file's scheme when it names none (and sets no overlap key): `overlap`
+    /// when its default window fits (a whole number of steps `h`, a whole part of
+    /// `t_end`), else `jacobi`, so files written for the Jacobi scheme still run.
+    pub fn default_for(t_end: f64, h: f64) -> Self {
+        let d = OverlapSpec::default();
+        let counts = (d.sweeps as i64, d.ghosts as i64, d.waveform_nodes as i64);
+        if super::rules::overlap(t_end, h, &d, counts).is_empty() {
+            CosimScheme::Overlap
+        } else {
+            CosimScheme::Jacobi
+        }
+    }
+
     /// The name in topology files and summaries.
     pub fn name(self) -> &'static str {
         match self {

@@ -97,8 +97,10 @@ fn interface_example_parses_to_the_expected_values() {
             h: 0.01,
             sample_every: 0.05,
             hold: Hold::Linear,
-            scheme: super::CosimScheme::Jacobi,
+            scheme: super::CosimScheme::Overlap,
             overlap: super::OverlapSpec::default(),
+            // No scheme named: the window fits, so overlap, following t_end and h.
+            scheme_auto: true,
         }
     );
     assert_eq!(t.params().len(), 4);
@@ -765,4 +767,35 @@ fn every_bad_dimensional_entry_is_reported_at_once() {
     ] {
         assert!(msg.contains(want), "lacks {want:?}:\n{msg}");
     }
+}
+
+#[test]
+fn a_file_without_scheme_gets_overlap_where_its_window_fits_and_jacobi_elsewhere() {
+    let scheme = |time: &str| {
+        parse(&format!("segments = 2\n{time}"), "file.toml")
+            .unwrap_or_else(|e| panic!("{time}: {e}"))
+            .time()
+            .scheme
+    };
+    assert_eq!(
+        scheme(""),
+        CosimScheme::Overlap,
+        "no [time]: t_end 200, h 0.01"
+    );
+    assert_eq!(scheme("[time]\nt_end = 400.0\n"), CosimScheme::Overlap);
+    assert_eq!(scheme("[time]\nh = 0.02\n"), CosimScheme::Overlap);
+    // h = 0.03 does not divide the window 0.1; 150.05 is not whole windows.
+    assert_eq!(scheme("[time]\nh = 0.03\n"), CosimScheme::Jacobi);
+    assert_eq!(scheme("[time]\nt_end = 150.05\n"), CosimScheme::Jacobi);
+    // An overlap key names the scheme; an explicit scheme wins.
+    assert_eq!(
+        scheme("[time]\nt_end = 150.05\nwindow = 0.05\n"),
+        CosimScheme::Overlap
+    );
+    assert_eq!(scheme("[time]\nscheme = \"jacobi\"\n"), CosimScheme::Jacobi);
+    let refused = parse("segments = 2\n[time]\nh = 0.03\nsweeps = 2\n", "file.toml");
+    assert!(
+        refused.is_err_and(|e| e.to_string().contains("window: must be a whole number")),
+        "an overlap key with a window that does not fit is an error, not a fallback"
+    );
 }
