@@ -6,7 +6,7 @@ use coordinator::analysis::Metrics;
 use coordinator::assemble::Assembler;
 use coordinator::run::{coupled, lockstep};
 use coordinator::topology::{self, Topology};
-use segment::overlap::{Extrapolation, Overlap, OverlapConfig, Waveform};
+use segment::overlap::{Overlap, OverlapConfig};
 
 fn bundled(name: &str) -> Topology {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -41,20 +41,7 @@ fn overlap_beats_the_lockstep_with_a_fifth_of_the_rounds() {
         .modify(|t| t.time.scheme = topology::CosimScheme::Jacobi)
         .unwrap();
     let l = lockstep::simulate(&jacobi, false).record.metrics();
-    let cfg = OverlapConfig {
-        window: 0.1,
-        sweeps: 2,
-        residual_tol: None,
-        max_sweeps: 2,
-        accept_tol: None,
-        overlap: 1,
-        waveform: Waveform::Adaptive {
-            tol: 1e-4,
-            max_nodes: 32,
-        },
-        extrapolation: Extrapolation::Mixed,
-        reports: 10,
-    };
+    let cfg = OverlapConfig::chosen();
     let (o, rounds) = overlap(&topo, cfg);
     assert_eq!(rounds, 2400);
     let err = |m: &Metrics| {

@@ -62,6 +62,11 @@ const VOLT: usize = 2;
 const X_TAIL: usize = 3;
 const V_TAIL: usize = 4;
 
+/// Nodes a waveform's storage is allocated for up front (inputs: at most the node cap of a
+/// message; an own waveform before thinning: one node per accepted step of the window), so
+/// the windows of a run allocate nothing once under way.
+const WAVE_ROOM: usize = 256;
+
 /// Interior points of every local step at which the extrema are sampled (as the lockstep).
 const EXTREMA_SAMPLES: usize = 8;
 
@@ -146,8 +151,11 @@ pub struct OverlapConfig {
     pub reports: usize,
 }
 
-impl Default for OverlapConfig {
-    fn default() -> Self {
+impl OverlapConfig {
+    /// The measured choice of docs/overlap.md, what a topology's `[time]` defaults give:
+    /// windows of 0.1, 2 sweeps, one ghost per side, adaptive waveforms (1e-4, at most 32
+    /// nodes), the `mixed` first guess, 10 reports per window (`h = 0.01`).
+    pub fn chosen() -> Self {
         OverlapConfig {
             window: 0.1,
             sweeps: 2,
@@ -155,10 +163,20 @@ impl Default for OverlapConfig {
             max_sweeps: 2,
             accept_tol: None,
             overlap: 1,
-            waveform: Waveform::Hermite { pieces: 10 },
-            extrapolation: Extrapolation::WindowCubic,
+            waveform: Waveform::Adaptive {
+                tol: 1e-4,
+                max_nodes: 32,
+            },
+            extrapolation: Extrapolation::Mixed,
             reports: 10,
         }
+    }
+}
+
+impl Default for OverlapConfig {
+    /// [`OverlapConfig::chosen`].
+    fn default() -> Self {
+        OverlapConfig::chosen()
     }
 }
 
@@ -229,8 +247,9 @@ pub enum OverlapError {
     },
 }
 
-/// One segment's published waveform for one window (and sweep).
-#[derive(Clone, Debug, Default, PartialEq)]
+/// One segment's published waveform for one window (and sweep). `clone_from` reuses the
+/// target's storage.
+#[derive(Debug, Default, PartialEq)]
 pub struct Wave {
     /// Node times (ascending; the first is the window start).
     pub times: Vec<f64>,
@@ -238,6 +257,22 @@ pub struct Wave {
     pub values: Vec<[f64; COMPONENTS]>,
     /// Their time derivatives.
     pub slopes: Vec<[f64; COMPONENTS]>,
+}
+
+impl Clone for Wave {
+    fn clone(&self) -> Self {
+        Wave {
+            times: self.times.clone(),
+            values: self.values.clone(),
+            slopes: self.slopes.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        self.times.clone_from(&src.times);
+        self.values.clone_from(&src.values);
+        self.slopes.clone_from(&src.slopes);
+    }
 }
 
 impl Wave {
@@ -248,6 +283,13 @@ impl Wave {
             values: Vec::with_capacity(nodes),
             slopes: Vec::with_capacity(nodes),
         }
+    }
+
+    /// Room for `nodes` more nodes.
+    fn reserve(&mut self, nodes: usize) {
+        self.times.reserve(nodes);
+        self.values.reserve(nodes);
+        self.slopes.reserve(nodes);
     }
 
     fn clear(&mut self) {
@@ -271,32 +313,57 @@ impl Wave {
 }
 
 /// An input of an extended subsystem over the current window: one component of one
-/// source's waveform, as a polynomial in `t - t_ref` or a piecewise cubic Hermite.
-#[derive(Clone, Debug)]
-enum Track {
-    Poly {
-        t_ref: f64,
-        c: [f64; 4],
-    },
-    Pieces {
-        times: Vec<f64>,
-        y: Vec<f64>,
-        d: Vec<f64>,
-    },
+/// source's waveform, as a polynomial in `t - t_ref` or a piecewise cubic Hermite. The
+/// Hermite storage stays when a track becomes a polynomial, so that refilling it in later
+/// sweeps allocates nothing.
+#[derive(Debug, Default)]
+struct Track {
+    /// `Some((t_ref, c))`: the polynomial; `None`: the Hermite pieces.
+    poly: Option<(f64, [f64; 4])>,
+    times: Vec<f64>,
+    y: Vec<f64>,
+    d: Vec<f64>,
+}
+
+impl Clone for Track {
+    fn clone(&self) -> Self {
+        Track {
+            poly: self.poly,
+            times: self.times.clone(),
+            y: self.y.clone(),
+            d: self.d.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        self.poly = src.poly;
+        self.times.clone_from(&src.times);
+        self.y.clone_from(&src.y);
+        self.d.clone_from(&src.d);
+    }
 }
 
 impl Track {
+    /// The polynomial `c` in `t - t_ref`.
+    fn polynomial(t_ref: f64, c: [f64; 4]) -> Track {
+        Track {
+            poly: Some((t_ref, c)),
+            ..Track::default()
+        }
+    }
+
     #[inline]
     fn eval(&self, t: f64) -> (f64, f64) {
-        match self {
-            Track::Poly { t_ref, c } => {
+        match self.poly {
+            Some((t_ref, c)) => {
                 let u = t - t_ref;
                 (
                     c[0] + u * (c[1] + u * (c[2] + u * c[3])),
                     c[1] + u * (2.0 * c[2] + 3.0 * u * c[3]),
                 )
             }
-            Track::Pieces { times, y, d } => {
+            None => {
+                let (times, y, d) = (&self.times, &self.y, &self.d);
                 let n = times.len();
                 let k = times.partition_point(|&x| x <= t).clamp(1, n - 1);
                 hermite(t, times[k - 1], y[k - 1], d[k - 1], times[k], y[k], d[k])
@@ -306,15 +373,34 @@ impl Track {
 
     /// Component `c` of `w` read inside its window.
     fn inside(w: &Wave, c: usize) -> Track {
-        Track::Pieces {
-            times: w.times.clone(),
-            y: w.values.iter().map(|v| v[c]).collect(),
-            d: w.slopes.iter().map(|v| v[c]).collect(),
-        }
+        let mut t = Track::default();
+        t.set_inside(w, c);
+        t
     }
 
     /// Component `c` of `w` continued beyond its last node.
     fn beyond(w: &Wave, c: usize, e: Extrapolation) -> Track {
+        let (t_ref, c) = Track::extrapolated(w, c, e);
+        Track::polynomial(t_ref, c)
+    }
+
+    /// This track becomes [`Track::inside`] (its storage reused).
+    fn set_inside(&mut self, w: &Wave, c: usize) {
+        self.poly = None;
+        self.times.clone_from(&w.times);
+        self.y.clear();
+        self.y.extend(w.values.iter().map(|v| v[c]));
+        self.d.clear();
+        self.d.extend(w.slopes.iter().map(|v| v[c]));
+    }
+
+    /// This track becomes [`Track::beyond`] (its Hermite storage kept for later).
+    fn set_beyond(&mut self, w: &Wave, c: usize, e: Extrapolation) {
+        self.poly = Some(Track::extrapolated(w, c, e));
+    }
+
+    /// The polynomial continuing component `c` of `w` beyond its last node: `(t_ref, c)`.
+    fn extrapolated(w: &Wave, c: usize, e: Extrapolation) -> (f64, [f64; 4]) {
         let n = w.times.len();
         let (t1, y1, d1) = (w.times[n - 1], w.values[n - 1][c], w.slopes[n - 1][c]);
         let e = match e {
@@ -348,7 +434,7 @@ impl Track {
                 [y1, d1, p2 / 2.0, p3 / 6.0]
             }
         };
-        Track::Poly { t_ref: t1, c }
+        (t1, c)
     }
 }
 
@@ -521,13 +607,15 @@ impl ExtSystem {
             });
         }
         let full = l.dim();
-        let tracks = vec![
-            Track::Poly {
-                t_ref: 0.0,
-                c: [0.0; 4]
-            };
-            channels.len()
-        ];
+        // Room for a full waveform in every track, so later sweeps fill them in place.
+        let tracks = (0..channels.len())
+            .map(|_| Track {
+                times: Vec::with_capacity(WAVE_ROOM),
+                y: Vec::with_capacity(WAVE_ROOM),
+                d: Vec::with_capacity(WAVE_ROOM),
+                ..Track::polynomial(0.0, [0.0; 4])
+            })
+            .collect();
         ExtSystem {
             chain,
             a,
@@ -727,6 +815,9 @@ struct Member {
     cuts: Vec<f64>,
     /// External currents of the sub-chain's segments in the current piece.
     currents: Vec<f64>,
+    /// Storage of the telemetry intervals' ends and of the thinning's kept nodes.
+    report_ends: Vec<f64>,
+    keep: Vec<usize>,
 }
 
 impl Member {
@@ -749,10 +840,12 @@ impl Member {
             tracker: SignTracker::new(spec.v0[i - 1]),
             next_sample: 1,
             stats: Stats::default(),
-            checks: Vec::new(),
+            checks: Vec::with_capacity(WAVE_ROOM),
             waves: WaveCounters::default(),
-            cuts: Vec::new(),
+            cuts: Vec::with_capacity(8),
             currents: vec![0.0; sys.nl],
+            report_ends: Vec::with_capacity(cfg.reports),
+            keep: Vec::with_capacity(WAVE_ROOM),
             sys,
         }
     }
@@ -1042,7 +1135,8 @@ pub struct OverlapSegment {
     /// The own waveform of the sweep before (for the last sweep's change).
     before: Wave,
     end: [f64; COMPONENTS],
-    saved: Option<(Rodas<DenseLu>, SignTracker, u64)>,
+    /// The solver and telemetry state at the window's start (every sweep restarts there).
+    saved: (Rodas<DenseLu>, SignTracker, u64),
     reports: Vec<IntervalReport>,
     window: u64,
     windows: u64,
@@ -1063,21 +1157,34 @@ impl OverlapSegment {
             return Err(OverlapError::Config("no such segment"));
         }
         let member = Member::new(i, &spec, &cfg);
+        let saved = (member.solver.clone(), member.tracker, member.next_sample);
         let sources = member.sys.all_sources(i);
-        let (states, previous) = at_rest(&spec.v0);
+        let (states, mut previous) = at_rest(&spec.v0);
         let windows = windows(spec.t_end, cfg.window);
+        // The three buffers of every source's waveform rotate (previous, current,
+        // incoming): room for a full one in each, so no window allocates.
+        let (mut current, mut incoming) = (vec![Wave::default(); n], vec![Wave::default(); n]);
+        for &j in &sources {
+            for w in [
+                &mut previous[j - 1],
+                &mut current[j - 1],
+                &mut incoming[j - 1],
+            ] {
+                w.reserve(WAVE_ROOM);
+            }
+        }
         Ok(OverlapSegment {
             member,
             sources,
             states,
             previous,
-            current: vec![Wave::default(); n],
-            incoming: vec![Wave::default(); n],
-            own: Wave::default(),
-            before: Wave::default(),
+            current,
+            incoming,
+            own: Wave::with_capacity(WAVE_ROOM),
+            before: Wave::with_capacity(WAVE_ROOM),
             end: [0.0; COMPONENTS],
-            saved: None,
-            reports: Vec::new(),
+            saved,
+            reports: Vec::with_capacity(cfg.reports),
             window: 0,
             windows,
             sweep: 0,
@@ -1123,12 +1230,13 @@ impl OverlapSegment {
             (w + 1) as f64 * self.cfg.window
         };
         let m = &mut self.member;
-        match &self.saved {
-            None => self.saved = Some((m.solver.clone(), m.tracker, m.next_sample)),
-            Some((solver, tracker, next)) => {
-                m.solver.clone_from(solver);
-                (m.tracker, m.next_sample) = (*tracker, *next);
-            }
+        if self.sweep == 0 {
+            // The window's first sweep: save where every sweep of it starts.
+            self.saved.0.clone_from(&m.solver);
+            (self.saved.1, self.saved.2) = (m.tracker, m.next_sample);
+        } else {
+            m.solver.clone_from(&self.saved.0);
+            (m.tracker, m.next_sample) = (self.saved.1, self.saved.2);
         }
         self.sweep += 1;
         if self.sweep > 1 {
@@ -1182,7 +1290,6 @@ impl OverlapSegment {
             }
         }
         std::mem::swap(&mut self.previous, &mut self.current);
-        self.saved = None;
         self.sweep = 0;
         self.window += 1;
         &self.reports
@@ -1358,11 +1465,11 @@ fn run_member(
     // Inputs.
     for (k, &(src, comp)) in m.sys.channels.iter().enumerate() {
         let wave = &inputs[src - 1];
-        m.sys.tracks[k] = if extrapolate {
-            Track::beyond(wave, comp, cfg.extrapolation)
+        if extrapolate {
+            m.sys.tracks[k].set_beyond(wave, comp, cfg.extrapolation);
         } else {
-            Track::inside(wave, comp)
-        };
+            m.sys.tracks[k].set_inside(wave, comp);
+        }
     }
     m.sys.t_start = t0;
     // Start state: own block and ghosts from the accepted states at t0.
@@ -1400,18 +1507,19 @@ fn run_member(
     };
     let mut next_node = 1usize;
     // Telemetry.
+    let spare_ends = &mut m.report_ends;
     let mut probe = reports.map(|reports| {
         let first = reports.len();
         let r = cfg.reports;
-        let ends: Vec<f64> = (1..=r)
-            .map(|s| {
-                if s == r {
-                    t1
-                } else {
-                    t0 + (t1 - t0) * s as f64 / r as f64
-                }
-            })
-            .collect();
+        let mut ends = std::mem::take(spare_ends);
+        ends.clear();
+        ends.extend((1..=r).map(|s| {
+            if s == r {
+                t1
+            } else {
+                t0 + (t1 - t0) * s as f64 / r as f64
+            }
+        }));
         for s in 0..r {
             reports.push(IntervalReport {
                 step: w * r as u64 + s as u64,
@@ -1557,7 +1665,7 @@ fn run_member(
     let end = m.sys.own(i, &m.y);
     if let Waveform::Adaptive { tol, max_nodes } = cfg.waveform {
         let comps = if i == 1 { COMPONENTS } else { 3 };
-        if thin(out, &m.checks, comps, tol, max_nodes) {
+        if thin(out, &m.checks, &mut m.keep, comps, tol, max_nodes) {
             m.waves.relaxed += 1;
         }
     }
@@ -1567,7 +1675,8 @@ fn run_member(
     m.waves.nodes += out.times.len() as u64;
     m.waves.bytes += bytes;
     m.waves.largest = m.waves.largest.max(bytes);
-    if let Some(probe) = probe {
+    if let Some(mut probe) = probe {
+        m.report_ends = std::mem::take(&mut probe.ends);
         if let Some(what) = probe.overflow {
             return Err(OverlapError::Overflow {
                 segment: i,
@@ -1594,6 +1703,7 @@ fn run_member(
 fn thin(
     w: &mut Wave,
     checks: &[(f64, [f64; COMPONENTS])],
+    keep: &mut Vec<usize>,
     comps: usize,
     tol: f64,
     max_nodes: usize,
@@ -1627,7 +1737,6 @@ fn thin(
     };
     let mut tol = tol;
     let mut relaxed = false;
-    let mut keep: Vec<usize> = Vec::new();
     loop {
         keep.clear();
         keep.push(0);
@@ -1666,7 +1775,7 @@ mod tests {
     use crate::solver::jacobian_and_fd;
 
     fn poly(c: [f64; 4]) -> Track {
-        Track::Poly { t_ref: 0.3, c }
+        Track::polynomial(0.3, c)
     }
 
     fn check_jacobian(mut sys: ExtSystem) {
@@ -1799,16 +1908,9 @@ mod tests {
         OverlapConfig {
             window,
             sweeps,
-            residual_tol: None,
             max_sweeps: sweeps,
-            accept_tol: None,
-            overlap: 1,
-            waveform: Waveform::Adaptive {
-                tol: 1e-4,
-                max_nodes: 32,
-            },
-            extrapolation: Extrapolation::Mixed,
             reports: 2,
+            ..OverlapConfig::chosen()
         }
     }
 
@@ -2074,7 +2176,7 @@ mod tests {
             w.push(t, [y; COMPONENTS], [40.0 * (40.0 * t).cos(); COMPONENTS]);
         }
         let mut tight = w.clone();
-        assert!(!thin(&mut tight, &[], 3, 1e-6, 50));
+        assert!(!thin(&mut tight, &[], &mut Vec::new(), 3, 1e-6, 50));
         assert!(tight.times.len() < 51 && tight.times.len() > 2);
         assert_eq!((tight.times[0], *tight.times.last().unwrap()), (0.0, 0.1));
         // Every dropped node is reproduced.
@@ -2083,7 +2185,7 @@ mod tests {
             assert!((tr.eval(*t).0 - y[0]).abs() <= 1e-6);
         }
         let mut capped = w.clone();
-        assert!(thin(&mut capped, &[], 3, 1e-12, 4));
+        assert!(thin(&mut capped, &[], &mut Vec::new(), 3, 1e-12, 4));
         assert!(capped.times.len() <= 4);
     }
 }

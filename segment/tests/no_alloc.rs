@@ -33,3 +33,74 @@ fn integration_allocates_nothing() {
         0
     );
 }
+
+/// The overlap scheme's segment (what a segment process runs, `exchange::run_overlap_segment`)
+/// allocates nothing per window once under way: sweeps, waveforms taken in, windows
+/// accepted, over a chain of 4 with neighbour strain edges and a stimulus pulse.
+#[test]
+fn an_overlap_segment_allocates_nothing_per_window() {
+    use segment::model::{Edge, Signal, Stimulus};
+    use segment::overlap::{ChainSpec, OverlapConfig, OverlapSegment, Wave};
+    use segment::solver::Method;
+    let mut edges = Vec::new();
+    for i in 1..4 {
+        for (from, to, gain) in [(i + 1, i, -2e4), (i, i + 1, 2e4)] {
+            edges.push(Edge {
+                from,
+                to,
+                signal: Signal::Strain,
+                gain,
+            });
+        }
+    }
+    let spec = ChainSpec {
+        params: vec![Params::PAPER_FIG2; 4],
+        edges,
+        stimuli: vec![Stimulus {
+            segment: 2,
+            start: 5.03,
+            end: 5.57,
+            current: 3.0e4,
+        }],
+        v0: vec![2.0, 0.0, 0.0, 0.0],
+        t_end: 8.0,
+        sample_every: 0.05,
+        rtol: 1e-6,
+        atol: 1e-9,
+        method: Method::Rodas4,
+    };
+    let cfg = OverlapConfig::chosen();
+    let mut segs: Vec<OverlapSegment> = (1..=4)
+        .map(|i| OverlapSegment::new(spec.clone(), cfg, i).unwrap())
+        .collect();
+    let mut waves: Vec<Wave> = (0..4).map(|_| Wave::with_capacity(256)).collect();
+    let mut window = |segs: &mut Vec<OverlapSegment>| {
+        for _ in 0..cfg.sweeps {
+            for (s, w) in segs.iter_mut().zip(waves.iter_mut()) {
+                w.clone_from(s.sweep().unwrap());
+            }
+            for s in segs.iter_mut() {
+                for k in 0..s.sources().len() {
+                    let j = s.sources()[k];
+                    s.take(j, &waves[j - 1]);
+                }
+            }
+        }
+        segs.iter_mut().map(|s| s.accept().len()).sum::<usize>()
+    };
+    for _ in 0..20 {
+        window(&mut segs);
+    }
+    let before = common::allocations();
+    let mut reports = 0;
+    for _ in 20..80 {
+        reports += window(&mut segs);
+    }
+    let after = common::allocations();
+    assert_eq!(reports, 60 * 4 * 10);
+    assert_eq!(
+        after - before,
+        0,
+        "allocations in 60 windows (the pulse is in them)"
+    );
+}

@@ -26,13 +26,32 @@ pub trait LinearSolver {
     fn describe(&self) -> String;
 }
 
-/// Dense LU with partial pivoting (row-major, for small systems).
-#[derive(Clone, Debug)]
+/// Dense LU with partial pivoting (row-major, for small systems). `clone_from` reuses the
+/// target's storage.
+#[derive(Debug)]
 pub struct DenseLu {
     n: usize,
     jac: super::DenseMatrix,
     lu: Vec<f64>,
     piv: Vec<usize>,
+}
+
+impl Clone for DenseLu {
+    fn clone(&self) -> Self {
+        DenseLu {
+            n: self.n,
+            jac: self.jac.clone(),
+            lu: self.lu.clone(),
+            piv: self.piv.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        self.n = src.n;
+        self.jac.clone_from(&src.jac);
+        self.lu.clone_from(&src.lu);
+        self.piv.clone_from(&src.piv);
+    }
 }
 
 impl DenseLu {

@@ -67,12 +67,27 @@ pub trait OdeSystem {
 }
 
 /// A dense row-major matrix used as a [`JacobianWriter`] (tests, finite-difference checks).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct DenseMatrix {
     /// Number of rows and columns.
     pub n: usize,
     /// Row-major entries.
     pub data: Vec<f64>,
+}
+
+impl Clone for DenseMatrix {
+    fn clone(&self) -> Self {
+        DenseMatrix {
+            n: self.n,
+            data: self.data.clone(),
+        }
+    }
+
+    /// Reuses the target's storage.
+    fn clone_from(&mut self, src: &Self) {
+        self.n = src.n;
+        self.data.clone_from(&src.data);
+    }
 }
 
 impl DenseMatrix {

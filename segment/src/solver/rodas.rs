@@ -374,7 +374,8 @@ impl DenseStep<'_> {
 }
 
 /// The Rosenbrock integrator with its scratch storage (allocated once in [`Rodas::new`]).
-#[derive(Debug, Clone)]
+/// `clone_from` reuses the target's storage (restoring a saved state allocates nothing).
+#[derive(Debug)]
 pub struct Rodas<L> {
     opts: Options,
     stats: Stats,
@@ -388,6 +389,40 @@ pub struct Rodas<L> {
     ynew: Vec<f64>,
     yold: Vec<f64>,
     rows: Vec<Vec<f64>>,
+}
+
+impl<L: Clone> Clone for Rodas<L> {
+    fn clone(&self) -> Self {
+        Rodas {
+            opts: self.opts,
+            stats: self.stats,
+            lin: self.lin.clone(),
+            h: self.h,
+            h_acc: self.h_acc,
+            err_acc: self.err_acc,
+            dy1: self.dy1.clone(),
+            dy: self.dy.clone(),
+            k: self.k.clone(),
+            ynew: self.ynew.clone(),
+            yold: self.yold.clone(),
+            rows: self.rows.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        self.opts = src.opts;
+        self.stats = src.stats;
+        self.lin.clone_from(&src.lin);
+        self.h = src.h;
+        self.h_acc = src.h_acc;
+        self.err_acc = src.err_acc;
+        self.dy1.clone_from(&src.dy1);
+        self.dy.clone_from(&src.dy);
+        self.k.clone_from(&src.k);
+        self.ynew.clone_from(&src.ynew);
+        self.yold.clone_from(&src.yold);
+        self.rows.clone_from(&src.rows);
+    }
 }
 
 impl<L: LinearSolver> Rodas<L> {
