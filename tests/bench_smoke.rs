@@ -406,3 +406,194 @@ fn bundled_chains() -> usize {
         .expect("the bundled topologies load")
         .len()
 }
+
+/// `crawler bench schemes` on chain4_direct over t_end 80 (the shortest whole number of
+/// the coarsest window, 0.4, that gives chain4_direct every gait measure), one timed run
+/// of each: every row of docs/interface.md in order, finite errors, the rounds each scheme
+/// must make, the same results in one process and many, the figure and the tables
+/// written. Nothing is asserted of the times or of the orders' values.
+#[test]
+fn bench_schemes_has_every_row_and_writes_its_figure() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let figure = tmp.path().join("wp.svg");
+    let md = tmp.path().join("wp.md");
+    let t_end = 80.0;
+    let out = bench(&[
+        "schemes",
+        "--json",
+        "--topologies",
+        "chain4_direct",
+        "--t-end",
+        "80",
+        "--repeat",
+        "1",
+        "--figure",
+        figure.to_str().unwrap(),
+        "--markdown",
+        md.to_str().unwrap(),
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("one JSON object");
+    assert_eq!(v["bench"], "schemes");
+    assert_eq!(v["t_end"], t_end);
+    assert_eq!(v["repeat"], 1);
+    let reference = v["reference"].as_array().expect("reference");
+    assert_eq!(reference.len(), 1);
+    assert_eq!(reference[0]["rtol"], 1e-9);
+    assert_eq!(reference[0]["atol"], 1e-12);
+    assert_eq!(reference[0]["complete"], true);
+
+    let methods = [
+        "simulate (coupled)",
+        "lockstep (jacobi)",
+        "run (jacobi)",
+        "lockstep (overlap)",
+        "run (overlap)",
+    ];
+    let num = |p: &serde_json::Value, k: &str| {
+        let x = p[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{k} missing or not a number in {p}"));
+        assert!(x.is_finite(), "{k} = {x} in {p}");
+        x
+    };
+    // The rounds per segment a setting must give: t_end / h, 2 sweeps per window.
+    let expected_rounds = |p: &serde_json::Value| -> Option<u64> {
+        let s = num(p, "setting");
+        match p["scheme"].as_str().unwrap() {
+            "coupled" => None,
+            "jacobi" => Some((t_end / s).round() as u64),
+            "overlap" => Some(2 * (t_end / s).round() as u64),
+            other => panic!("scheme {other}"),
+        }
+    };
+    let check_row = |p: &serde_json::Value| {
+        assert_eq!(p["topology"], "chain4_direct", "{p}");
+        assert_eq!(p["complete"], true, "{p}");
+        assert_eq!(p["repeats_agree"], true, "{p}");
+        assert!(p["stop"].is_null(), "{p}");
+        for k in ["period_error", "crawl_speed_error", "phase_lag_error"] {
+            assert!(num(p, k) >= 0.0, "{k}: {p}");
+        }
+        for k in ["period", "crawl_speed", "wall_seconds", "run_wall_seconds"] {
+            assert!(num(p, k) > 0.0, "{k}: {p}");
+        }
+        assert_eq!(p["wall_seconds_runs"].as_array().unwrap().len(), 1, "{p}");
+        assert_eq!(p["rounds"].as_u64(), expected_rounds(p), "{p}");
+        assert_eq!(p["coupling"].is_null(), p["scheme"] == "coupled", "{p}");
+        match p["runner"].as_str().unwrap() {
+            "distributed" => assert!(num(p, "stepping_seconds") > 0.0, "{p}"),
+            _ => assert!(p["stepping_seconds"].is_null(), "{p}"),
+        }
+    };
+
+    let side = v["side_by_side"].as_array().expect("side_by_side");
+    let got: Vec<&str> = side.iter().map(|p| p["method"].as_str().unwrap()).collect();
+    assert_eq!(got, methods);
+    for p in side {
+        check_row(p);
+        assert!(num(p, "ratio_to_coupled") > 0.0, "{p}");
+    }
+    assert_eq!(side[0]["ratio_to_coupled"], 1.0);
+    let settings: Vec<f64> = side.iter().map(|p| num(p, "setting")).collect();
+    assert_eq!(
+        settings,
+        [1e-6, 0.01, 0.01, 0.1, 0.1],
+        "the topology's own settings"
+    );
+
+    let wp = v["work_precision"].as_array().expect("work_precision");
+    let mut want = Vec::new();
+    for (m, s) in methods.iter().zip([
+        [1e-4, 1e-5, 1e-6, 1e-7],
+        [0.04, 0.02, 0.01, 0.005],
+        [0.04, 0.02, 0.01, 0.005],
+        [0.4, 0.2, 0.1, 0.05],
+        [0.4, 0.2, 0.1, 0.05],
+    ]) {
+        want.extend(s.map(|s| (m.to_string(), s)));
+    }
+    let got: Vec<(String, f64)> = wp
+        .iter()
+        .map(|p| (p["method"].as_str().unwrap().to_string(), num(p, "setting")))
+        .collect();
+    assert_eq!(got, want);
+    for p in wp {
+        check_row(p);
+    }
+    // One process or one per segment: the same numbers, the same rounds.
+    for k in (4..20).step_by(8) {
+        for j in k..k + 4 {
+            for key in ["period", "crawl_speed", "phase_lags", "rounds", "coupling"] {
+                assert_eq!(
+                    wp[j][key],
+                    wp[j + 4][key],
+                    "{key}: {} vs {}",
+                    wp[j],
+                    wp[j + 4]
+                );
+            }
+        }
+    }
+
+    let orders = v["orders"].as_array().expect("orders");
+    let got: Vec<&str> = orders
+        .iter()
+        .map(|o| o["method"].as_str().unwrap())
+        .collect();
+    assert_eq!(got, &methods[1..]);
+    for o in orders {
+        assert_eq!(o["points"], 4, "{o}");
+        num(o, "period_order");
+        num(o, "crawl_speed_order");
+    }
+
+    let svg = std::fs::read_to_string(&figure).expect("the figure is written");
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    assert!(svg.contains("rounds per segment") && svg.contains("wall seconds"));
+    let md = std::fs::read_to_string(&md).expect("the tables are written");
+    for title in [
+        "### Schemes side by side",
+        "### Work-precision",
+        "| run (overlap) |",
+    ] {
+        assert!(md.contains(title), "{title} missing in\n{md}");
+    }
+}
+
+/// `crawler bench schemes` checks its flags and every run before anything runs: exit code
+/// 2 with the flag or the rule named.
+#[test]
+fn bench_schemes_refuses_bad_flags() {
+    let cases: [(&[&str], &str); 6] = [
+        (&["--repeat", "0"], "--repeat: must be in 1..=100, found 0"),
+        (
+            &["--t-end", "4.1"],
+            "t_end must be a whole number of windows (t_end = 4.1, window = 0.4)",
+        ),
+        (
+            &["--t-end", "0"],
+            "--t-end: must be a positive finite number",
+        ),
+        (
+            &["--topologies", "no_such_chain"],
+            "--topologies no_such_chain",
+        ),
+        (&["--topologies", ""], "--topologies: no topology given"),
+        (
+            &["--figure", "no/such/dir/wp.svg"],
+            "--figure: the directory no/such/dir does not exist",
+        ),
+    ];
+    for (args, message) in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_crawler"))
+            .args(["bench", "schemes"])
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .expect("crawler runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(message), "{args:?}: {err}");
+    }
+}

@@ -692,8 +692,18 @@ fn every_benchmark_runs_in_smoke_mode_with_the_interface_keys() {
             );
         }
     }
+    let schemes = &v["schemes"];
+    assert_eq!(
+        schemes["t_end"], 80.0,
+        "smoke mode: chain4_direct over t_end 80"
+    );
+    assert_eq!(schemes["side_by_side"].as_array().unwrap().len(), 5);
+    assert_eq!(schemes["work_precision"].as_array().unwrap().len(), 20);
+    let svg = read(&out.join("work_precision.svg"));
+    assert!(svg.starts_with("<svg"), "work_precision.svg is not an SVG");
     let md = read(&out.join("BENCHMARKS.md"));
     assert!(md.contains("### Lockstep steps per second"), "{md}");
+    assert!(md.contains("### Work-precision"), "{md}");
 }
 
 /// A closed stdout (`crawler simulate ... | head -0`) ends the command quietly, as a Unix

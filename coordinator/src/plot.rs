@@ -23,6 +23,9 @@
 //! `<metric>_heatmap.svg` for a two-key grid, and for a grid of more keys the measure
 //! against the first key with one coloured series per combination of the others.
 //!
+//! `crawler bench schemes` draws its work-precision figure with [`work_precision()`]: two
+//! log-log panels, an error against rounds per segment and against wall seconds.
+//!
 //! Only plotters' SVG backend is used: text is emitted as `<text>` elements, so no font
 //! files or system libraries are needed. Bad input gives a [`PlotError`] naming the file
 //! (and the line, for CSV files); it never panics.
@@ -36,6 +39,9 @@ use thiserror::Error;
 mod draw;
 mod run;
 mod sweep;
+mod work_precision;
+
+pub use work_precision::{work_precision, Curve, CurvePoint};
 
 /// Why the figures of a directory could not be made.
 #[derive(Debug, Error)]

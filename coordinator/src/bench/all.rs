@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::{latency, lockstep, scaling, solver, wave, Machine};
+use super::{latency, lockstep, scaling, schemes, solver, wave, Machine};
 use crate::topology::Topology;
 
 /// Everything.
@@ -27,15 +27,53 @@ pub struct AllReport {
     pub wave: Vec<wave::Point>,
     /// `bench latency`.
     pub latency: latency::Report,
+    /// `bench schemes` (over [`SCHEMES_T_END`], or [`SCHEMES_SMOKE_T_END`] once).
+    pub schemes: schemes::Report,
+}
+
+/// The end time of `bench schemes` in `bench all` (a quarter of the bundled chains' 400,
+/// long enough for every gait measure of chain8_direct).
+pub const SCHEMES_T_END: f64 = 100.0;
+/// The same in smoke mode (the shortest whole number of windows giving chain4_direct
+/// every gait measure), with one timed run of each measurement.
+pub const SCHEMES_SMOKE_T_END: f64 = 80.0;
+
+/// The topologies of `bench schemes` in `bench all`, out of the chains of `wave`: those of
+/// [`schemes::TOPOLOGIES`] found (the first alone in smoke mode), else the first chain.
+pub fn schemes_chains(chains: &[Topology], smoke: bool) -> Vec<Topology> {
+    let mut out: Vec<Topology> = schemes::TOPOLOGIES
+        .iter()
+        .filter_map(|n| chains.iter().find(|c| c.name() == n).cloned())
+        .collect();
+    if out.is_empty() {
+        out.extend(chains.first().cloned());
+    }
+    if smoke {
+        out.truncate(1);
+    }
+    out
+}
+
+/// The end time and timed runs of `bench schemes` in `bench all`.
+pub fn schemes_settings(smoke: bool) -> (f64, usize) {
+    if smoke {
+        (SCHEMES_SMOKE_T_END, 1)
+    } else {
+        (SCHEMES_T_END, schemes::REPEAT)
+    }
 }
 
 /// Run every benchmark (`smoke`: a few short runs of each); `chains` are the topologies
-/// of `wave` ([`wave::bundled_chains`], at least one).
+/// of `wave` ([`wave::bundled_chains`], at least one), and give those of `schemes`
+/// ([`schemes_chains`], checked with [`schemes::check`] first).
 pub fn run(exe: &Path, chains: &[Topology], smoke: bool) -> anyhow::Result<AllReport> {
     anyhow::ensure!(
         !chains.is_empty(),
         "bench all: no chain topology for `wave`"
     );
+    let (t_end, repeat) = schemes_settings(smoke);
+    let scheme_chains = schemes_chains(chains, smoke);
+    schemes::check(&scheme_chains, t_end)?;
     let p = segment::model::Params::PAPER_FIG2;
     let mut solver = solver::run(&p, 2.0, &segment::solver::RODAS4, 1e-6, 1e-9, !smoke)?;
     solver.chains = solver::chains(if smoke { &[8] } else { &[8, 64] });
@@ -59,6 +97,7 @@ pub fn run(exe: &Path, chains: &[Topology], smoke: bool) -> anyhow::Result<AllRe
     } else {
         latency::run(exe, 20000, 2000, &latency::PAYLOADS)?
     };
+    let schemes = schemes::run(&scheme_chains, t_end, repeat, exe)?;
     Ok(AllReport {
         bench: "all",
         smoke,
@@ -68,6 +107,7 @@ pub fn run(exe: &Path, chains: &[Topology], smoke: bool) -> anyhow::Result<AllRe
         lockstep,
         wave,
         latency,
+        schemes,
     })
 }
 
@@ -88,5 +128,7 @@ pub fn markdown(r: &AllReport) -> String {
     s.push_str(&latency::markdown(&r.latency));
     s.push('\n');
     s.push_str(&wave::markdown(&r.wave));
+    s.push('\n');
+    s.push_str(&schemes::markdown(&r.schemes));
     s
 }

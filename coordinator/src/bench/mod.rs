@@ -7,6 +7,8 @@
 //!   distributed.
 //! - [`latency`]: round-trip latency of the shared-memory transport (spin, blocking), Unix
 //!   datagram and TCP.
+//! - [`schemes`]: the co-simulation schemes against the coupled solver, side by side at
+//!   their defaults and across a refinement knob each (work-precision, measured orders).
 //! - [`soak`]: a million-step distributed chain of 8, RSS, open files and shared memory of
 //!   every process sampled from outside (not part of [`all`]: it takes minutes).
 
@@ -14,6 +16,7 @@ pub mod all;
 pub mod latency;
 pub mod lockstep;
 pub mod scaling;
+pub mod schemes;
 pub mod soak;
 pub mod solver;
 pub mod wave;

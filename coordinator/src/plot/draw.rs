@@ -6,7 +6,6 @@
 
 use std::fmt::Write as _;
 use std::fs;
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
@@ -147,6 +146,19 @@ fn tick(v: f64, span: f64) -> String {
     }
 }
 
+/// Whether `v > 0` is 1, 2 or 5 times a power of ten: the labelled ticks of a logarithmic
+/// axis spanning a decade or more (plotters puts a tick at every multiple, whose labels
+/// would overlap).
+fn one_two_five(v: f64) -> bool {
+    if !(v > 0.0 && v.is_finite()) {
+        return false;
+    }
+    let m = v / 10f64.powf(v.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .any(|&k| (m - k).abs() <= 1e-6 * k)
+}
+
 /// The finite extent of `values`, if any.
 pub fn extent(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
     values
@@ -156,6 +168,16 @@ pub fn extent(values: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
             None => Some((v, v)),
             Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
         })
+}
+
+/// The range of a logarithmic axis over the positive extent `e`: widened by a factor 1.2
+/// on both sides, a factor 2 around a single value, `[0.1, 10]` without any.
+fn log_extent(e: Option<(f64, f64)>) -> (f64, f64) {
+    match e {
+        Some((lo, hi)) if hi > lo => (lo / 1.2, hi * 1.2),
+        Some((lo, _)) => (lo / 2.0, lo * 2.0),
+        None => (0.1, 10.0),
+    }
 }
 
 /// `(lo, hi)` widened by `frac` of its width on both sides; a degenerate, missing or
@@ -380,6 +402,8 @@ pub struct LineChart {
     pub series: Vec<Series>,
     /// Logarithmic x axis (the x range must then be positive).
     pub log_x: bool,
+    /// Logarithmic y axis (only the positive y values set its range).
+    pub log_y: bool,
     /// Categorical x axis: point `k` is labelled `x_categories[k]`.
     pub x_categories: Option<Vec<String>>,
     /// Fixed x range; default: the data's, padded by 3 %.
@@ -395,6 +419,16 @@ impl LineChart {
         extent(self.series.iter().flat_map(|s| s.points.iter().map(&pick)))
     }
 
+    /// The extent of the positive values of one coordinate (a logarithmic axis).
+    fn data_extent_positive(&self, pick: impl Fn(&(f64, f64)) -> f64) -> Option<(f64, f64)> {
+        extent(
+            self.series
+                .iter()
+                .flat_map(|s| s.points.iter().map(&pick))
+                .filter(|&v| v > 0.0),
+        )
+    }
+
     /// Draw into `root` (the whole figure).
     pub fn draw(&self, root: &Area) -> DrawResult {
         root.fill(&WHITE)?;
@@ -405,54 +439,62 @@ impl LineChart {
         let (x0, x1) = match (self.x_range, &self.x_categories) {
             (Some(r), _) => padded(Some(r), 0.0),
             (None, Some(c)) => (-0.5, c.len().max(1) as f64 - 0.5),
-            (None, None) if self.log_x => {
-                let e = extent(
-                    self.series
-                        .iter()
-                        .flat_map(|s| s.points.iter().map(|p| p.0))
-                        .filter(|&x| x > 0.0),
-                );
-                match e {
-                    Some((lo, hi)) if hi > lo => (lo / 1.2, hi * 1.2),
-                    Some((lo, _)) => (lo / 2.0, lo * 2.0),
-                    None => (0.1, 10.0),
-                }
-            }
+            (None, None) if self.log_x => log_extent(self.data_extent_positive(|p| p.0)),
             (None, None) => padded(self.data_extent(|p| p.0), 0.03),
         };
-        let (y0, y1) = padded(
-            self.y_range.or_else(|| self.data_extent(|p| p.1)),
-            if self.y_range.is_some() { 0.0 } else { 0.05 },
-        );
-        if self.log_x && x0 > 0.0 && x1 > x0 {
-            self.draw_in(&main, (x0..x1).log_scale(), y0..y1)?;
-        } else {
-            self.draw_in(&main, x0..x1, y0..y1)?;
+        let (y0, y1) = match self.y_range {
+            Some(r) => padded(Some(r), 0.0),
+            None if self.log_y => log_extent(self.data_extent_positive(|p| p.1)),
+            None => padded(self.data_extent(|p| p.1), 0.05),
+        };
+        let log_x = self.log_x && x0 > 0.0 && x1 > x0;
+        let log_y = self.log_y && y0 > 0.0 && y1 > y0;
+        let log = (log_x, log_y);
+        match log {
+            (true, true) => self.draw_in(&main, (x0..x1).log_scale(), (y0..y1).log_scale(), log)?,
+            (true, false) => self.draw_in(&main, (x0..x1).log_scale(), y0..y1, log)?,
+            (false, true) => self.draw_in(&main, x0..x1, (y0..y1).log_scale(), log)?,
+            (false, false) => self.draw_in(&main, x0..x1, y0..y1, log)?,
         }
         draw_legend(&side, &self.series, &self.notes)
     }
 
-    fn draw_in<X>(&self, area: &Area, x_spec: X, y: Range<f64>) -> DrawResult
+    /// Draw on the axes `x_spec`, `y_spec`; `log`: whether each is logarithmic.
+    fn draw_in<X, Y>(&self, area: &Area, x_spec: X, y_spec: Y, log: (bool, bool)) -> DrawResult
     where
         X: AsRangedCoord<Value = f64>,
         X::CoordDescType: ValueFormatter<f64>,
+        Y: AsRangedCoord<Value = f64>,
+        Y::CoordDescType: ValueFormatter<f64>,
     {
         let mut chart = ChartBuilder::on(area)
             .margin(12)
             .x_label_area_size(52)
             .y_label_area_size(78)
-            .build_cartesian_2d(x_spec, y)?;
+            .build_cartesian_2d(x_spec, y_spec)?;
         let cats = self.x_categories.clone().unwrap_or_default();
         let (xr, yr) = (chart.x_range(), chart.y_range());
         let (x_span, y_span) = (xr.end - xr.start, yr.end - yr.start);
+        let (x_sparse, y_sparse) = (
+            log.0 && xr.end >= 10.0 * xr.start,
+            log.1 && yr.end >= 10.0 * yr.start,
+        );
         let x_fmt = |v: &f64| {
             if self.x_categories.is_some() {
                 category(&cats, *v)
+            } else if x_sparse && !one_two_five(*v) {
+                String::new()
             } else {
                 tick(*v, x_span)
             }
         };
-        let y_fmt = |v: &f64| tick(*v, y_span);
+        let y_fmt = |v: &f64| {
+            if y_sparse && !one_two_five(*v) {
+                String::new()
+            } else {
+                tick(*v, y_span)
+            }
+        };
         let mut mesh = chart.configure_mesh();
         mesh.x_desc(self.x_label.as_str())
             .y_desc(self.y_label.as_str())
@@ -464,6 +506,14 @@ impl LineChart {
             .y_label_formatter(&y_fmt);
         if let Some(c) = &self.x_categories {
             mesh.x_labels(c.len().clamp(1, 15));
+        }
+        // A logarithmic axis gets a tick at every multiple of each power of ten (plotters
+        // thins them to the label count); the 1-2-5 ones are labelled.
+        if x_sparse {
+            mesh.x_labels(40);
+        }
+        if y_sparse {
+            mesh.y_labels(40);
         }
         mesh.draw()?;
 
@@ -782,9 +832,18 @@ fn colour_bar(area: &Area, scale: &ColourScale, label: &str, missing: bool) -> D
 
 /// Draw a figure with `f` and write it to `path` as SVG.
 pub fn render(path: &Path, f: impl FnOnce(&Area) -> DrawResult) -> Result<PathBuf, PlotError> {
+    render_sized(path, SIZE, f)
+}
+
+/// [`render`] with a figure of `size` pixels (panels stacked in one figure).
+pub fn render_sized(
+    path: &Path,
+    size: (u32, u32),
+    f: impl FnOnce(&Area) -> DrawResult,
+) -> Result<PathBuf, PlotError> {
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         let drawn = f(&root).and_then(|()| root.present());
         drawn.map_err(|e| PlotError::Draw {
             path: path.to_path_buf(),
@@ -808,6 +867,16 @@ pub fn interval(a: f64, b: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn log_axes_label_one_two_five() {
+        for v in [1.0, 2.0, 5.0, 1e-4, 2e-4, 5e3, 10.0, 0.999_999_9] {
+            assert!(one_two_five(v), "{v}");
+        }
+        for v in [3.0, 4e-4, 7e3, 0.0, -1.0, f64::NAN, 1.5] {
+            assert!(!one_two_five(v), "{v}");
+        }
+    }
 
     #[test]
     fn numbers_are_short() {

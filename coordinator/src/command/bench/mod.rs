@@ -1,9 +1,10 @@
-//! `crawler bench solver|scaling|lockstep|wave|latency|soak|all [flags]`: benchmarks.
+//! `crawler bench solver|scaling|lockstep|wave|latency|schemes|soak|all [flags]`: benchmarks.
 //!
 //! One subcommand per benchmark, each with its own flags (a flag another benchmark has
 //! is an unknown argument here: clap's usage error, exit code 2). Every value is checked
 //! before anything runs (chain sizes, end time, gains, round trips, soak steps, the
-//! output directory, the topologies of `wave` and `all`): a bad one is a configuration
+//! output directory, the topologies of `wave`, `schemes` and `all`, the files `schemes`
+//! writes): a bad one is a configuration
 //! error (exit code 2) naming the flag.
 //!
 //! Each module here owns one subcommand's arguments, their checks, and what it prints;
@@ -13,6 +14,7 @@ pub mod all;
 pub mod latency;
 pub mod lockstep;
 pub mod scaling;
+pub mod schemes;
 pub mod soak;
 pub mod solver;
 pub mod wave;
@@ -47,6 +49,9 @@ enum Kind {
     /// Round-trip latency of a 64-byte message to a child process: shared memory busy-poll,
     /// shared memory blocking, Unix datagram, TCP loopback.
     Latency(latency::Args),
+    /// The coupled solver and the co-simulation schemes (jacobi, overlap; in one process
+    /// and one process per segment) side by side, and their work-precision.
+    Schemes(schemes::Args),
     /// A long distributed chain of 8 (1e6 steps by default) with RSS, open files and
     /// shared memory of every process sampled from outside.
     Soak(soak::Args),
@@ -62,6 +67,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         Kind::Lockstep(a) => lockstep::run(a),
         Kind::Wave(a) => wave::run(a),
         Kind::Latency(a) => latency::run(a),
+        Kind::Schemes(a) => schemes::run(a),
         Kind::Soak(a) => soak::run(a),
         Kind::All(a) => all::run(a),
     }
