@@ -161,6 +161,34 @@ impl Method {
         }
         d
     }
+
+    /// [`Method::variant`] checked, and refused unless it kept the scheme it was given (a
+    /// topology whose scheme follows its times would otherwise measure another scheme
+    /// under this one's name).
+    pub fn topology(
+        self,
+        base: &Topology,
+        setting: Option<f64>,
+        t_end: f64,
+    ) -> anyhow::Result<Topology> {
+        let topo = self.variant(base, setting, t_end).check()?;
+        let want = match self.scheme {
+            Scheme::Coupled => None,
+            Scheme::Jacobi => Some(CosimScheme::Jacobi),
+            Scheme::Overlap => Some(CosimScheme::Overlap),
+        };
+        if let Some(want) = want {
+            anyhow::ensure!(
+                topo.time().scheme == want,
+                "{}: {} would run [time] scheme = {:?} instead of {:?}",
+                base.source(),
+                self.name(),
+                topo.time().scheme.name(),
+                want.name()
+            );
+        }
+        Ok(topo)
+    }
 }
 
 /// The reference run of `base` over `t_end`.
@@ -199,7 +227,7 @@ pub fn check(topologies: &[Topology], t_end: f64) -> anyhow::Result<()> {
                         ))
                     )
                 };
-                let topo = m.variant(base, s, t_end).check().with_context(what)?;
+                let topo = m.topology(base, s, t_end).with_context(what)?;
                 if m.scheme != Scheme::Coupled {
                     distributed::check(&topo).with_context(what)?;
                 }
@@ -455,7 +483,7 @@ fn measure(
     exe: &Path,
     reference: &Gait,
 ) -> anyhow::Result<Row> {
-    let topo = method.variant(base, setting, t_end).check()?;
+    let topo = method.topology(base, setting, t_end)?;
     let mut walls = Vec::new();
     let mut own = Vec::new();
     let mut stepping = Vec::new();
