@@ -135,6 +135,8 @@ impl Method {
     pub fn variant(self, base: &Topology, setting: Option<f64>, t_end: f64) -> Draft {
         let mut d = base.draft();
         d.time.t_end = t_end;
+        // The scheme is this method's, not decided from the times.
+        d.time.scheme_auto = false;
         match self.scheme {
             Scheme::Coupled => {
                 if let Some(rtol) = setting {
