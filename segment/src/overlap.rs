@@ -871,6 +871,9 @@ pub struct Overlap {
     receivers: Vec<u64>,
     /// Integrate the segments of a sweep on rayon's threads.
     parallel: bool,
+    /// Storage of [`Overlap::window`]: the window-start solvers, the reports.
+    saved: Vec<Rodas<DenseLu>>,
+    reports: Vec<Vec<IntervalReport>>,
 }
 
 impl Overlap {
@@ -890,6 +893,8 @@ impl Overlap {
         Ok(Overlap {
             receivers,
             parallel: false,
+            saved: Vec::new(),
+            reports: Vec::new(),
             members,
             states,
             previous,
@@ -1000,13 +1005,24 @@ impl Overlap {
         let w = self.window;
         let (t0, t1) = (self.time_of(w), self.time_of(w + 1));
         let n = self.members.len();
-        let saved: Vec<Rodas<DenseLu>> = self.members.iter().map(|m| m.solver.clone()).collect();
+        // Where every sweep of the window starts, and the telemetry of its last sweep:
+        // storage kept from window to window.
+        let (mut saved, mut reports) = (
+            std::mem::take(&mut self.saved),
+            std::mem::take(&mut self.reports),
+        );
+        if saved.len() != n {
+            saved = self.members.iter().map(|m| m.solver.clone()).collect();
+            reports = vec![Vec::with_capacity(self.cfg.reports); n];
+        }
+        for (s, m) in saved.iter_mut().zip(&self.members) {
+            s.clone_from(&m.solver);
+        }
         let probes: Vec<(SignTracker, u64)> = self
             .members
             .iter()
             .map(|m| (m.tracker, m.next_sample))
             .collect();
-        let mut reports: Vec<Vec<IntervalReport>> = vec![Vec::new(); n];
         let mut ends = vec![[0.0; COMPONENTS]; n];
         let (k_min, k_max) = (self.cfg.sweeps, self.cfg.max_sweeps.max(self.cfg.sweeps));
         let mut sweep = 0;
@@ -1110,6 +1126,7 @@ impl Overlap {
         for r in reports.iter().flatten() {
             sink(r);
         }
+        (self.saved, self.reports) = (saved, reports);
         self.window += 1;
         Ok(())
     }
