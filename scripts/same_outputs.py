@@ -13,6 +13,10 @@ Usage:
     scripts/same_outputs.py --ref-bin OLD/crawler [--new-bin target/release/crawler]
     scripts/same_outputs.py --ref-commit COMMIT      # builds COMMIT in a git worktree first
 
+`--new-scheme jacobi` gives the new build copies of the topologies with that `[time] scheme`
+(the reference keeps the files as they are): a reference older than the overlap default
+ran the Jacobi scheme for every bundled topology.
+
 Exit status 0 when everything matches, 1 otherwise (each difference is printed).
 """
 
@@ -53,6 +57,18 @@ def run(binary: pathlib.Path, args: list, out: pathlib.Path) -> subprocess.Compl
                           capture_output=True, text=True)
 
 
+def with_scheme(topo: pathlib.Path, scheme: str, work: pathlib.Path) -> pathlib.Path:
+    """A copy of `topo` whose [time] table (added if missing) names `scheme`."""
+    text = topo.read_text()
+    line = f'scheme = "{scheme}"'
+    text = text.replace("[time]", f"[time]\n{line}", 1) if "[time]" in text else \
+        text + f"\n[time]\n{line}\n"
+    copy = work / "schemed" / topo.name
+    copy.parent.mkdir(parents=True, exist_ok=True)
+    copy.write_text(text)
+    return copy
+
+
 def compare_json(old, new, path, diffs, added):
     if tuple(path) in VOLATILE:
         return
@@ -75,6 +91,7 @@ def main() -> int:
     p.add_argument("--ref-commit")
     p.add_argument("--new-bin", type=pathlib.Path, default=ROOT / "target/release/crawler")
     p.add_argument("--topology", action="append", help="only these files (repeatable)")
+    p.add_argument("--new-scheme", help="the new build's [time] scheme (copies of the files)")
     a = p.parse_args()
     work = pathlib.Path(tempfile.mkdtemp(prefix="same-outputs-"))
     if a.ref_bin is None:
@@ -89,7 +106,10 @@ def main() -> int:
             outs = {}
             for label, binary in (("ref", a.ref_bin), ("new", a.new_bin)):
                 out = work / label / pathlib.Path(topo).stem / method
-                r = run(binary, [*args[:1], topo, *args[1:]], out)
+                given = topo
+                if label == "new" and a.new_scheme:
+                    given = str(with_scheme(ROOT / topo, a.new_scheme, work))
+                r = run(binary, [*args[:1], given, *args[1:]], out)
                 outs[label] = (out, r)
             diffs = []
             (ro, rr), (no, nr) = outs["ref"], outs["new"]
@@ -101,6 +121,8 @@ def main() -> int:
                     diffs.append(f"{name} differs ({len(a_bytes)} vs {len(b_bytes)} bytes)")
             old = json.loads((ro / "summary.json").read_text())
             new = json.loads((no / "summary.json").read_text())
+            if a.new_scheme:
+                new["source"] = old.get("source")  # the copy's path
             compare_json(old, new, [], diffs, added)
             rows = (no / "trajectory.csv").read_text().count("\n") - 1
             status = "same" if not diffs else "DIFFERENT"
