@@ -372,6 +372,7 @@ impl Track {
     }
 
     /// Component `c` of `w` read inside its window.
+    #[cfg(test)]
     fn inside(w: &Wave, c: usize) -> Track {
         let mut t = Track::default();
         t.set_inside(w, c);
@@ -1365,13 +1366,12 @@ struct Extrapolated<'a>(&'a Wave, Extrapolation);
 /// `old` (extrapolated when `beyond`), relative to `max(1, |y|)` (positions grow with the
 /// distance crawled, and the local solver's own error grows with them).
 fn change(new: &Wave, old: Extrapolated<'_>, beyond: bool, comps: usize) -> f64 {
+    if !beyond {
+        return wave_change(new, old.0, comps);
+    }
     let mut r: f64 = 0.0;
     for c in 0..comps {
-        let track = if beyond {
-            Track::beyond(old.0, c, old.1)
-        } else {
-            Track::inside(old.0, c)
-        };
+        let track = Track::beyond(old.0, c, old.1);
         for (t, y) in new.times.iter().zip(&new.values) {
             r = r.max((track.eval(*t).0 - y[c]).abs() / y[c].abs().max(1.0));
         }

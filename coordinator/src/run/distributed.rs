@@ -162,17 +162,6 @@ pub struct DistributedInfo {
     pub neighbour_latency: Option<LatencySummary>,
 }
 
-/// The segments that need segment `i`'s boundary (index `i - 1`).
-fn receivers(specs: &[SegmentSpec]) -> Vec<Vec<u32>> {
-    let mut r = vec![Vec::new(); specs.len()];
-    for spec in specs {
-        for src in spec.sources() {
-            r[src - 1].push(spec.id as u32);
-        }
-    }
-    r
-}
-
 /// Run `topo` with one process per segment over the default transport, spawning
 /// `exe segment --config FILE`.
 pub fn run(
@@ -258,8 +247,8 @@ impl<'t, T: Transport> Session<'t, T> {
         let dir = RunDir::create(&run)?;
         let step_timeout = segment_step_timeout(opts.stall_timeout);
         // The overlap scheme: the whole chain's spec once, for every segment to read.
-        let overlap = match topo.time().scheme {
-            CosimScheme::Jacobi => None,
+        let (job, receivers) = match topo.time().scheme {
+            CosimScheme::Jacobi => (None, lockstep::receivers(n, |i| specs[i - 1].sources())),
             CosimScheme::Overlap => {
                 let chain = lockstep::chain_spec(topo);
                 let file = dir.0.join("chain.json");
@@ -268,17 +257,20 @@ impl<'t, T: Transport> Session<'t, T> {
                     config: lockstep::overlap_config(topo),
                     chain_file: file.display().to_string(),
                 };
-                Some((lockstep::overlap_receivers(&chain, &job.config), job))
+                let receivers = lockstep::overlap_receivers(&chain, &job.config);
+                (Some(job), receivers)
             }
         };
-        let receivers = match &overlap {
-            None => receivers(&specs),
-            Some((receivers, _)) => receivers.clone(),
-        };
-        let job = overlap.as_ref().map(|(_, job)| job);
         let mut paths: Vec<PathBuf> = Vec::new();
         for (spec, receivers) in specs.iter().zip(receivers) {
-            let text = transport.segment_config(&run, spec, job, receivers, n + 1, step_timeout)?;
+            let text = transport.segment_config(
+                &run,
+                spec,
+                job.as_ref(),
+                receivers,
+                n + 1,
+                step_timeout,
+            )?;
             let p = dir.0.join(format!("segment-{}.json", spec.id));
             std::fs::write(&p, text)?;
             paths.push(p);

@@ -251,10 +251,15 @@ pub fn not_converged(topo: &Topology, report: &IntervalReport) -> Option<Stop> {
 
 /// The segments that take segment `i`'s waveforms (index `i - 1`), in ascending order.
 pub fn overlap_receivers(spec: &ChainSpec, cfg: &OverlapConfig) -> Vec<Vec<u32>> {
-    let n = spec.params.len();
+    receivers(spec.params.len(), |i| overlap::sources_of(spec, cfg, i))
+}
+
+/// The segments that take segment `j`'s messages (index `j - 1`), in ascending order, when
+/// segment `i` of `n` takes those of `sources(i)`.
+pub fn receivers(n: usize, sources: impl Fn(usize) -> Vec<usize>) -> Vec<Vec<u32>> {
     let mut r = vec![Vec::new(); n];
     for i in 1..=n {
-        for j in overlap::sources_of(spec, cfg, i) {
+        for j in sources(i) {
             r[j - 1].push(i as u32);
         }
     }

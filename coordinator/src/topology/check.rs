@@ -123,11 +123,12 @@ impl<'a> Checker<'a> {
     fn time(&mut self, raw: Option<&RawTime>) -> TimeSpec {
         let d = TimeSpec::default();
         let Some(raw) = raw else {
-            return TimeSpec {
-                scheme: CosimScheme::default_for(d.t_end, d.h),
+            let mut time = TimeSpec {
                 scheme_auto: true,
                 ..d
             };
+            time.scheme = time.effective_scheme();
+            return time;
         };
         let value =
             |v: &Option<Spanned<f64>>, default| v.as_ref().map_or(default, |v| *v.get_ref());
@@ -142,20 +143,18 @@ impl<'a> Checker<'a> {
             count(&raw.waveform_nodes, o.waveform_nodes),
         );
         let as_count = |n: i64| usize::try_from(n).unwrap_or(0);
-        let time = TimeSpec {
+        let overlap_key = OVERLAP_KEYS.iter().any(|k| raw.span_of(k).is_some());
+        let mut time = TimeSpec {
             t_end: value(&raw.t_end, d.t_end),
             h: value(&raw.h, d.h),
             sample_every: value(&raw.sample_every, d.sample_every),
             hold: raw.hold.unwrap_or(d.hold),
+            // Named, or implied by an overlap key; otherwise decided from the times below.
             scheme: match &raw.scheme {
                 Some(s) => *s.get_ref(),
-                None if OVERLAP_KEYS.iter().any(|k| raw.span_of(k).is_some()) => {
-                    CosimScheme::Overlap
-                }
-                None => CosimScheme::default_for(value(&raw.t_end, d.t_end), value(&raw.h, d.h)),
+                None => CosimScheme::Overlap,
             },
-            scheme_auto: raw.scheme.is_none()
-                && !OVERLAP_KEYS.iter().any(|k| raw.span_of(k).is_some()),
+            scheme_auto: raw.scheme.is_none() && !overlap_key,
             overlap: OverlapSpec {
                 window: value(&raw.window, o.window),
                 sweeps: as_count(sweeps),
@@ -165,6 +164,7 @@ impl<'a> Checker<'a> {
                 accept_tol: raw.accept_tol.as_ref().map(|v| *v.get_ref()),
             },
         };
+        time.scheme = time.effective_scheme();
         for v in rules::time(&time) {
             self.violation("[time] ", v, |k| raw.span_of(k), None);
         }
