@@ -59,29 +59,27 @@ fn crawler(dir: &Path, args: &[&str]) -> Run {
 /// in combination).
 #[test]
 fn malformed_sweeps_give_located_errors_and_exit_2() {
+    each_exits_2_without_output("bad_sweeps", 40, |file, out| {
+        v(&["sweep", file, "--out", out, "--quiet"])
+    });
+}
+
+/// Every file of tests/data/`dir` (at least `min`) given to the command `args(file, out)`
+/// ends with exit code 2, an error naming the file and containing each `# expect:` line,
+/// and no output directory.
+fn each_exits_2_without_output(dir: &str, min: usize, args: impl Fn(&str, &str) -> Vec<String>) {
     let tmp = tempfile::tempdir().unwrap();
-    for (file, expects) in corpus("bad_sweeps", 40) {
+    for (file, expects) in corpus(dir, min) {
         let name = file.file_name().unwrap().to_str().unwrap();
         let out = tmp.path().join(name);
-        let run = crawler(
-            tmp.path(),
-            &[
-                "sweep",
-                file.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--quiet",
-            ],
-        );
+        let args = args(file.to_str().unwrap(), out.to_str().unwrap());
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let run = crawler(tmp.path(), &args);
         let wants: Vec<&str> = std::iter::once(name)
             .chain(expects.iter().map(String::as_str))
             .collect();
         run.expect(2, &wants);
-        assert!(
-            !out.exists(),
-            "no output for a bad sweep\n{}",
-            run.explain()
-        );
+        assert!(!out.exists(), "no output for bad input\n{}", run.explain());
     }
 }
 
@@ -514,4 +512,38 @@ fn every_bench_kind_has_only_its_own_flags() {
         ],
     );
     assert!(!tmp.path().join("out").exists(), "no benchmark ran");
+}
+
+/// Every file of tests/data/bad_hosts given to `crawler run --hosts` ends with exit code 2
+/// and the file's located problem, before any process starts (no output directory). A
+/// file marked `# segments: 2` is given with a two-segment chain, the others with
+/// chain4_direct.
+#[test]
+fn malformed_hosts_files_exit_2_before_anything_starts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let two = tmp.path().join("chain2.toml");
+    std::fs::write(
+        &two,
+        "name = \"chain2\"\nsegments = 2\n[time]\nt_end = 10.0\nh = 0.01\n\
+         [[edge]]\nfrom = 1\nto = 2\nsignal = \"strain\"\ngain = 20000.0\n",
+    )
+    .unwrap();
+    let four = repo().join("topologies/chain4_direct.toml");
+    each_exits_2_without_output("bad_hosts", 20, |file, out| {
+        let text = std::fs::read_to_string(file).unwrap();
+        let topo = if text.contains("# segments: 2") {
+            &two
+        } else {
+            &four
+        };
+        v(&[
+            "run",
+            topo.to_str().unwrap(),
+            "--hosts",
+            file,
+            "--out",
+            out,
+            "--quiet",
+        ])
+    });
 }

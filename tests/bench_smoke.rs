@@ -597,3 +597,46 @@ fn bench_schemes_refuses_bad_flags() {
         assert!(err.contains(message), "{args:?}: {err}");
     }
 }
+
+/// `bench hosts` (feature `hosts`): both chains, every key, the same gait on two hosts as
+/// on one, rounds counted, a positive wall time of each placement.
+#[cfg(feature = "hosts")]
+#[test]
+fn bench_hosts_json_has_both_placements_and_the_same_gait() {
+    let out = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(["bench", "hosts", "--json", "--t-end", "5", "--repeats", "1"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("IOX2_LOG_LEVEL", "Error")
+        .output()
+        .expect("crawler runs");
+    assert!(
+        out.status.success(),
+        "crawler bench hosts failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["bench"], "hosts");
+    let points = v["points"].as_array().unwrap();
+    let names: Vec<&str> = points
+        .iter()
+        .map(|p| p["topology"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["chain4_direct", "chain8_direct"]);
+    for p in points {
+        // t_end 5 with windows of 0.1 and 2 sweeps: 100 rounds.
+        assert_eq!(p["rounds"], 100, "{p}");
+        assert_eq!(p["identical"], true, "{p}");
+        for key in [
+            "one_host_seconds",
+            "two_host_seconds",
+            "ratio",
+            "one_host_rounds_per_s",
+        ] {
+            assert!(p[key].as_f64().unwrap() > 0.0, "{key}: {p}");
+        }
+        assert!(p["extra_us_per_round"].is_number());
+        let n = p["segments"].as_u64().unwrap() as usize;
+        let remote: Vec<usize> = serde_json::from_value(p["remote_segments"].clone()).unwrap();
+        assert_eq!(remote, (n / 2 + 1..=n).collect::<Vec<_>>());
+    }
+}

@@ -33,6 +33,10 @@ enum Command {
     /// The echo side of `crawler bench latency`.
     #[command(hide = true)]
     LatencyPeer(crate::bench::latency::PeerArgs),
+    /// The agent of a multi-host run: listens on a zenoh endpoint and runs the segments
+    /// that `crawler run --hosts` places on this machine (cargo feature `hosts`).
+    #[cfg(feature = "hosts")]
+    Host(command::host::Args),
     /// Run a parameter sweep in parallel; write sweep.csv and sweep.json.
     Sweep(command::sweep::Args),
     /// Draw SVG figures of an output directory (run or sweep) into DIR/figures.
@@ -53,7 +57,8 @@ pub fn main() -> ExitCode {
     if !matches!(
         cli.command,
         Command::Segment(_) | Command::Baseline(_) | Command::LatencyPeer(_)
-    ) {
+    ) && !is_agent(&cli.command)
+    {
         // Like every Unix filter: end quietly when the reader of stdout goes away
         // (`crawler ... | head`) instead of panicking in `println!` (Rust ignores SIGPIPE
         // by default). Outputs are written before anything is printed. The processes a
@@ -75,6 +80,8 @@ pub fn main() -> ExitCode {
         Command::Plot(a) => command::plot::run(a),
         Command::Groups(a) => command::groups::run(a),
         Command::Bench(a) => command::bench::run(a),
+        #[cfg(feature = "hosts")]
+        Command::Host(a) => command::host::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -90,4 +97,15 @@ pub fn main() -> ExitCode {
             ExitCode::from(code)
         }
     }
+}
+
+/// Whether the command is `crawler host` (which, like a run's coordinator, starts segment
+/// processes and keeps SIGPIPE ignored for them).
+fn is_agent(command: &Command) -> bool {
+    #[cfg(feature = "hosts")]
+    if matches!(command, Command::Host(_)) {
+        return true;
+    }
+    let _ = command;
+    false
 }

@@ -128,6 +128,24 @@ impl Children {
         None
     }
 
+    /// Every child that has exited: its id, status, and the end of its stderr (`ids` and
+    /// order as spawned).
+    pub fn exited(&mut self) -> Vec<(usize, ExitStatus, String)> {
+        let mut out = Vec::new();
+        for r in &mut self.running {
+            if r.status.is_none() {
+                if let Ok(Some(s)) = r.child.try_wait() {
+                    r.status = Some(s);
+                }
+            }
+            if let Some(s) = r.status {
+                let text = std::fs::read_to_string(&r.stderr).unwrap_or_default();
+                out.push((r.id, s, tail(&text, 20)));
+            }
+        }
+        out
+    }
+
     /// The children that are still running but stopped (SIGSTOP, or traced), from the state
     /// letter of `/proc/<pid>/stat` (`T` or `t`): their ids.
     pub fn stopped(&self) -> Vec<usize> {

@@ -1,5 +1,6 @@
 //! The `crawler` command line: topologies, runners, analysis, outputs, benchmarks.
 //!
+//! - [`hosts`]: placement files (`--hosts HOSTS.toml`): which machine runs which segments.
 //! - [`topology`]: topology files (TOML), strictly parsed, then validated into a checked
 //!   [`topology::Topology`] with located errors.
 //! - [`run`]: the runners (the coupled stiff solver in this process).
@@ -19,10 +20,13 @@ pub mod bench;
 pub mod cli;
 pub mod command;
 pub mod format;
+pub mod hosts;
 pub mod interrupt;
 pub mod launch;
 pub mod output;
 pub mod plot;
+#[cfg(feature = "hosts")]
+pub mod remote;
 pub mod run;
 pub mod sweep;
 pub mod topology;

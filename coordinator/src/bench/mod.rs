@@ -13,6 +13,8 @@
 //!   every process sampled from outside (not part of [`all`]: it takes minutes).
 
 pub mod all;
+#[cfg(feature = "hosts")]
+pub mod hosts;
 pub mod latency;
 pub mod lockstep;
 pub mod scaling;

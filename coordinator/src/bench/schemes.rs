@@ -251,7 +251,7 @@ pub struct Gait {
 }
 
 impl Gait {
-    fn of(r: &RunResult) -> Self {
+    pub(crate) fn of(r: &RunResult) -> Self {
         let m = r.record.metrics();
         Gait {
             period: m.period,

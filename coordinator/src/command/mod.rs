@@ -2,6 +2,8 @@
 
 pub mod bench;
 pub mod groups;
+#[cfg(feature = "hosts")]
+pub mod host;
 pub mod plot;
 pub mod run;
 pub mod simulate;

@@ -29,6 +29,10 @@ pub struct Args {
     /// it; files a dead run left under it are removed first.
     #[arg(long, value_name = "ID", value_parser = run_id)]
     run_id: Option<segment::exchange::RunId>,
+    /// A hosts file placing segments on other machines, each running `crawler host`
+    /// (cargo feature `hosts`); unplaced segments run on this machine.
+    #[arg(long, value_name = "HOSTS.toml")]
+    hosts: Option<PathBuf>,
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -52,6 +56,10 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     }
     let dir = args.out.unwrap_or_else(|| output::default_dir(&topo));
     super::check_out_dir("--out", &dir)?;
+    let placement = match &args.hosts {
+        Some(path) => Some(placement(path, topo.segments())?),
+        None => None,
+    };
     let exe = std::env::current_exe()
         .context("cannot find the crawler executable to spawn the segment processes")
         .map_err(failed)?;
@@ -64,9 +72,18 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         stall_timeout: std::time::Duration::from_secs_f64(args.stall_timeout),
         run_id: args.run_id,
     };
-    let (result, info) = run::distributed::run(&topo, &exe, &opts)
-        .context("the distributed run could not be set up")
-        .map_err(failed)?;
+    let (result, info) = match placement {
+        None => run::distributed::run(&topo, &exe, &opts),
+        Some(p) => run::distributed::run_placed(&topo, &exe, &opts, p),
+    }
+    .map_err(|e| {
+        // An agent that refuses the run refuses before anything was computed.
+        if refused(&e) {
+            config(e)
+        } else {
+            failed(e.context("the distributed run could not be set up"))
+        }
+    })?;
     let mut summary = Summary::new(&topo, &result);
     println!(
         "{} segment processes, {} waits, run id {}",
@@ -89,6 +106,42 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     }
     summary.distributed = Some(info);
     simulate::finish(&topo, &dir, &summary, &result)
+}
+
+/// Load and check `--hosts`, and reach every agent it names: any failure is a
+/// configuration error, before anything starts.
+#[cfg(feature = "hosts")]
+fn placement(
+    path: &std::path::Path,
+    segments: usize,
+) -> Result<Box<dyn run::distributed::Placement>, CommandError> {
+    let hosts = crate::hosts::load(path, segments).map_err(config)?;
+    let remote = crate::remote::Remote::connect(&hosts).map_err(config)?;
+    Ok(Box::new(crate::remote::Hosted::new(hosts, remote)))
+}
+
+/// Whether a host refused the run (a configuration error, like a busy agent at `hello`).
+#[cfg(feature = "hosts")]
+fn refused(e: &anyhow::Error) -> bool {
+    e.downcast_ref::<crate::remote::RemoteError>().is_some()
+}
+
+#[cfg(not(feature = "hosts"))]
+fn refused(_: &anyhow::Error) -> bool {
+    false
+}
+
+/// Without the `hosts` feature, `--hosts` is checked and then refused.
+#[cfg(not(feature = "hosts"))]
+fn placement(
+    path: &std::path::Path,
+    segments: usize,
+) -> Result<Box<dyn run::distributed::Placement>, CommandError> {
+    crate::hosts::load(path, segments).map_err(config)?;
+    Err(config(anyhow::anyhow!(
+        "--hosts {}: this crawler was built without multi-host runs; build it with `--features hosts`",
+        path.display()
+    )))
 }
 
 /// Arguments of the hidden `crawler segment` (one segment process of a run).

@@ -160,6 +160,63 @@ pub struct DistributedInfo {
     /// segment): from a source's publish of its step-k boundary to the receiver having
     /// all its step-k inputs.
     pub neighbour_latency: Option<LatencySummary>,
+    /// The other hosts of a multi-host run (`crawler run --hosts`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub hosts: Vec<HostInfo>,
+}
+
+/// Where the segments of a run go when some run on other hosts (`crawler run --hosts`;
+/// implemented over zenoh by `crate::remote`, cargo feature `hosts`).
+pub trait Placement {
+    /// Take over the segments placed on other hosts: start the coordinator's side of the
+    /// crossing (its relay) and every other host's part. `configs` are every segment's
+    /// process config (JSON, as [`Transport::segment_config`] wrote it), `chain` the
+    /// overlap scheme's chain file text. Returns the other hosts, and the configs of the
+    /// segments this host runs (adjusted for the crossing), by segment id.
+    fn launch(
+        self: Box<Self>,
+        run: &RunId,
+        configs: Vec<String>,
+        chain: Option<String>,
+        receivers: &[Vec<u32>],
+        overlap: bool,
+    ) -> anyhow::Result<Launched>;
+}
+
+/// What [`Placement::launch`] gives back: the other hosts, and the configs of the segments
+/// this host runs, by segment id.
+pub type Launched = (Box<dyn Elsewhere>, Vec<(usize, String)>);
+
+/// The other hosts of a running multi-host run, as the coordinator's session sees them.
+pub trait Elsewhere {
+    /// Whether every host is ready for the start signal (the start barrier).
+    fn ready(&mut self) -> anyhow::Result<bool>;
+    /// A remote segment that exited with a failure, or a host that gave up: (segment,
+    /// status, stderr), the host named in the status.
+    fn failed(&self) -> Option<(usize, String, String)>;
+    /// A host not heard of within its lease: (host, its segments, seconds since).
+    fn lost(&self) -> Option<(String, Vec<usize>, f64)>;
+    /// Remote segments that are stopped (SIGSTOP).
+    fn stopped(&self) -> Vec<usize>;
+    /// Whether every remote segment exited successfully.
+    fn all_succeeded(&self) -> bool;
+    /// (segment, pid) of the remote segment processes.
+    fn pids(&self) -> Vec<(usize, u32)>;
+    /// What the summary says of the hosts.
+    fn info(&self) -> Vec<HostInfo>;
+    /// End every host's part (kill, remove files); the files the hosts still report.
+    fn stop(&mut self) -> Vec<String>;
+}
+
+/// One host of a multi-host run, in `summary.json` `distributed.hosts`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct HostInfo {
+    /// Its name.
+    pub name: String,
+    /// Its endpoint.
+    pub endpoint: String,
+    /// Its segments.
+    pub segments: Vec<usize>,
 }
 
 /// Run `topo` with one process per segment over the default transport, spawning
@@ -172,12 +229,32 @@ pub fn run(
     run_over(&default_transport(), topo, exe, opts)
 }
 
+/// [`run`] with some segments on other hosts.
+pub fn run_placed(
+    topo: &Topology,
+    exe: &Path,
+    opts: &Options,
+    placement: Box<dyn Placement>,
+) -> anyhow::Result<(RunResult, DistributedInfo)> {
+    run_with(&default_transport(), topo, exe, opts, Some(placement))
+}
+
 /// Run `topo` with one process per segment over `transport`.
 pub fn run_over<T: Transport>(
     transport: &T,
     topo: &Topology,
     exe: &Path,
     opts: &Options,
+) -> anyhow::Result<(RunResult, DistributedInfo)> {
+    run_with(transport, topo, exe, opts, None)
+}
+
+fn run_with<T: Transport>(
+    transport: &T,
+    topo: &Topology,
+    exe: &Path,
+    opts: &Options,
+    placement: Option<Box<dyn Placement>>,
 ) -> anyhow::Result<(RunResult, DistributedInfo)> {
     check(topo)?;
     let given = opts.run_id.is_some();
@@ -191,7 +268,7 @@ pub fn run_over<T: Transport>(
         .map(|r| r.as_str().to_string())
         .collect();
     remove_dead_run_dirs();
-    let session = Session::open(transport, topo, exe, opts, run)?;
+    let session = Session::open(transport, topo, exe, opts, run, placement)?;
     let (result, mut info) = session.collect(topo, opts)?;
     info.stale_runs_removed = removed;
     Ok((result, info))
@@ -219,6 +296,7 @@ impl Drop for RunDir {
 /// (removing what the run left in shared memory), then the run's directory goes.
 struct Session<'t, T: Transport> {
     children: Children,
+    elsewhere: Option<Box<dyn Elsewhere>>,
     hub: T::Hub,
     dir: RunDir,
     transport: &'t T,
@@ -239,6 +317,7 @@ impl<'t, T: Transport> Session<'t, T> {
         exe: &Path,
         opts: &Options,
         run: RunId,
+        placement: Option<Box<dyn Placement>>,
     ) -> anyhow::Result<Self> {
         let started = Instant::now();
         let n = topo.segments();
@@ -247,46 +326,87 @@ impl<'t, T: Transport> Session<'t, T> {
         let dir = RunDir::create(&run)?;
         let step_timeout = segment_step_timeout(opts.stall_timeout);
         // The overlap scheme: the whole chain's spec once, for every segment to read.
-        let (job, receivers) = match topo.time().scheme {
-            CosimScheme::Jacobi => (None, lockstep::receivers(n, |i| specs[i - 1].sources())),
+        let (job, receivers, chain_text) = match topo.time().scheme {
+            CosimScheme::Jacobi => (
+                None,
+                lockstep::receivers(n, |i| specs[i - 1].sources()),
+                None,
+            ),
             CosimScheme::Overlap => {
                 let chain = lockstep::chain_spec(topo);
                 let file = dir.0.join("chain.json");
-                std::fs::write(&file, serde_json::to_string(&chain)?)?;
+                let text = serde_json::to_string(&chain)?;
+                std::fs::write(&file, &text)?;
                 let job = OverlapJob {
                     config: lockstep::overlap_config(topo),
                     chain_file: file.display().to_string(),
                 };
                 let receivers = lockstep::overlap_receivers(&chain, &job.config);
-                (Some(job), receivers)
+                (Some(job), receivers, Some(text))
             }
         };
-        let mut paths: Vec<PathBuf> = Vec::new();
-        for (spec, receivers) in specs.iter().zip(receivers) {
-            let text = transport.segment_config(
+        let mut configs = Vec::with_capacity(n);
+        for (spec, receivers) in specs.iter().zip(receivers.iter()) {
+            configs.push(transport.segment_config(
                 &run,
                 spec,
                 job.as_ref(),
-                receivers,
+                receivers.clone(),
                 n + 1,
                 step_timeout,
-            )?;
-            let p = dir.0.join(format!("segment-{}.json", spec.id));
-            std::fs::write(&p, text)?;
-            paths.push(p);
+            )?);
         }
-        let hub = transport.hub(&run, n)?;
+        // The segments this host runs, and the other hosts' parts.
+        let (elsewhere, local) = match placement {
+            None => (
+                None,
+                configs
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, c)| (i + 1, c))
+                    .collect(),
+            ),
+            Some(p) => {
+                let (e, local) = p.launch(&run, configs, chain_text, &receivers, job.is_some())?;
+                (Some(e), local)
+            }
+        };
+        let mut paths: Vec<(usize, PathBuf)> = Vec::new();
+        for (id, text) in &local {
+            let p = dir.0.join(format!("segment-{id}.json"));
+            std::fs::write(&p, text)?;
+            paths.push((*id, p));
+        }
+        let mut hub = transport.hub(&run, n)?;
+        if elsewhere.is_some() {
+            // The segments here, and the relay for all the others.
+            hub.expect_start_subscribers(local.len() + 1);
+        }
         crate::launch::forward_job_control()?;
-        let children = Children::spawn(exe, &dir.0, 1..=n, |i| {
+        let children = Children::spawn(exe, &dir.0, paths.iter().map(|(id, _)| *id), |i| {
+            let (_, path) = paths
+                .iter()
+                .find(|(id, _)| *id == i)
+                .expect("a local segment");
             vec![
                 OsString::from("segment"),
                 OsString::from("--config"),
-                paths[i - 1].clone().into_os_string(),
+                path.clone().into_os_string(),
             ]
         })?;
-        let pids = children.pids();
+        // Every segment's pid, by id.
+        let mut pids = vec![0u32; n];
+        for ((id, _), pid) in paths.iter().zip(children.pids()) {
+            pids[id - 1] = pid;
+        }
+        if let Some(e) = &elsewhere {
+            for (id, pid) in e.pids() {
+                pids[id - 1] = pid;
+            }
+        }
         let mut session = Session {
             children,
+            elsewhere,
             hub,
             dir,
             transport,
@@ -308,7 +428,11 @@ impl<'t, T: Transport> Session<'t, T> {
         let began = Instant::now();
         loop {
             let missing = self.hub.unconnected()?;
-            if missing.is_empty() {
+            let others_ready = match &mut self.elsewhere {
+                Some(e) => e.ready()?,
+                None => true,
+            };
+            if missing.is_empty() && others_ready {
                 break;
             }
             if let Some((id, status, stderr)) = self.children.failed() {
@@ -316,15 +440,32 @@ impl<'t, T: Transport> Session<'t, T> {
                     "segment process {id} exited with {status} before the start: {stderr}"
                 );
             }
+            if let Some(e) = &self.elsewhere {
+                if let Some((id, status, stderr)) = e.failed() {
+                    anyhow::bail!(
+                        "segment process {id} exited with {status} before the start: {stderr}"
+                    );
+                }
+                if let Some((host, segments, _)) = e.lost() {
+                    anyhow::bail!(
+                        "host {host:?} (segments {segments:?}) was lost before the start"
+                    );
+                }
+            }
             if let Some(signal) = interrupt::requested() {
                 return Ok(Some(signal));
             }
             if began.elapsed() > CONNECT_TIMEOUT {
-                anyhow::bail!(
-                    "segment {} did not connect within {} s",
-                    missing[0],
-                    CONNECT_TIMEOUT.as_secs()
-                );
+                match missing.first() {
+                    Some(id) => anyhow::bail!(
+                        "segment {id} did not connect within {} s",
+                        CONNECT_TIMEOUT.as_secs()
+                    ),
+                    None => anyhow::bail!(
+                        "the hosts did not pass the start barrier within {} s",
+                        CONNECT_TIMEOUT.as_secs()
+                    ),
+                }
             }
             std::thread::sleep(Duration::from_millis(1));
         }
@@ -369,8 +510,32 @@ impl<'t, T: Transport> Session<'t, T> {
                 });
             }
         }
+        if let (None, Some(e)) = (&stop, &self.elsewhere) {
+            let waited = Instant::now();
+            while !e.all_succeeded() && e.failed().is_none() && e.lost().is_none() {
+                if waited.elapsed() > Duration::from_secs(10) {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if let Some((id, status, stderr)) = e.failed() {
+                stop = Some(Stop::SegmentExited {
+                    segment: id,
+                    status,
+                    stderr,
+                });
+            } else if !e.all_succeeded() {
+                stop = Some(Stop::NoExit);
+            }
+        }
+        let hosts = self
+            .elsewhere
+            .as_ref()
+            .map(|e| e.info())
+            .unwrap_or_default();
         let Session {
             children,
+            elsewhere,
             hub,
             dir,
             transport,
@@ -380,8 +545,13 @@ impl<'t, T: Transport> Session<'t, T> {
             ..
         } = self;
         drop(children);
+        let mut remote_leftovers = Vec::new();
+        if let Some(mut e) = elsewhere {
+            remote_leftovers = e.stop();
+        }
         drop(hub);
-        let leftovers = transport.leftovers(&run);
+        let mut leftovers = transport.leftovers(&run);
+        leftovers.extend(remote_leftovers);
         drop(dir);
         let result = lockstep::finish(
             topo,
@@ -399,6 +569,7 @@ impl<'t, T: Transport> Session<'t, T> {
             stall_timeout_seconds: opts.stall_timeout.as_secs_f64(),
             stale_runs_removed: Vec::new(),
             neighbour_latency: latency.summary(),
+            hosts,
         };
         Ok((result, info))
     }
@@ -476,6 +647,35 @@ impl<'t, T: Transport> Session<'t, T> {
                     stderr,
                 });
             }
+            if let Some(e) = &self.elsewhere {
+                if let Some((id, status, stderr)) = e.failed() {
+                    let step = received[id - 1];
+                    break Some(Stop::SegmentDied {
+                        segment: id,
+                        pid: self.pids[id - 1],
+                        status,
+                        step,
+                        steps,
+                        t: time_of(step),
+                        stderr,
+                    });
+                }
+                if let Some((host, segments, seconds)) = e.lost() {
+                    let step = segments
+                        .iter()
+                        .map(|&id| received[id - 1])
+                        .min()
+                        .unwrap_or(0);
+                    break Some(Stop::HostLost {
+                        host,
+                        segments,
+                        seconds,
+                        step,
+                        steps,
+                        t: time_of(step),
+                    });
+                }
+            }
             if let Some(signal) = interrupt::requested() {
                 let done = asm.completed_steps();
                 break Some(Stop::Interrupted {
@@ -506,7 +706,11 @@ impl<'t, T: Transport> Session<'t, T> {
     /// The stopped segments (SIGSTOP), or else the ones that completed the fewest steps,
     /// with pid, step and time.
     fn stalled(&self, received: &[u64], stall: Duration) -> Stop {
-        let stopped = self.children.stopped();
+        let mut stopped = self.children.stopped();
+        if let Some(e) = &self.elsewhere {
+            stopped.extend(e.stopped());
+            stopped.sort_unstable();
+        }
         let is_stopped = !stopped.is_empty();
         let culprits: Vec<usize> = if is_stopped {
             stopped

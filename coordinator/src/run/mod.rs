@@ -168,6 +168,26 @@ pub enum Stop {
         /// The segments named.
         laggards: Vec<Laggard>,
     },
+    /// A host of a multi-host run was not heard of within its lease (its agent was killed
+    /// or stopped, or the connection to it was cut).
+    #[error(
+        "host {host:?} was lost (not heard of for {seconds:.1} s) with segments {segments:?} at step {step} of {steps} (t = {})",
+        shown(*t)
+    )]
+    HostLost {
+        /// The host.
+        host: String,
+        /// Its segments.
+        segments: Vec<usize>,
+        /// Seconds since it was last heard of.
+        seconds: f64,
+        /// The fewest steps any of its segments reported.
+        step: u64,
+        /// The steps of the run.
+        steps: u64,
+        /// The time of that step.
+        t: f64,
+    },
     /// A segment process exited with a failure after the last step.
     #[error("segment process {segment} exited with {status}: {stderr}")]
     SegmentExited {

@@ -193,6 +193,11 @@ pub trait Hub {
     /// The segments (ids) whose telemetry is not connected yet; connects the ones that are.
     fn unconnected(&mut self) -> Result<Vec<usize>, Self::Error>;
 
+    /// In a multi-host run, the start signal has this many subscribers on the
+    /// coordinator's host (its segments there, plus the relay); by default, one per
+    /// segment.
+    fn expect_start_subscribers(&mut self, _subscribers: usize) {}
+
     /// Tell every segment to start stepping (once all are connected).
     fn start(&mut self) -> Result<(), Self::Error>;
 

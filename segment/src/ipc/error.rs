@@ -125,6 +125,16 @@ pub enum LinkError {
     /// The step-matched receive failed (a timeout, a dead or vanished peer, a lost step).
     #[error(transparent)]
     Exchange(#[from] ExchangeError),
+    /// The process that started this one is gone (this process was re-parented).
+    #[error("segment {segment}: the process that started it (pid {pid}) is gone; stopping in step {step}")]
+    ParentGone {
+        /// The waiting segment.
+        segment: u32,
+        /// The step it waited for.
+        step: u64,
+        /// The parent's pid.
+        pid: u32,
+    },
     /// Not every expected port connected before the deadline.
     #[error(
         "segment {segment}: {service} has {found} {what} after {waited:?}, expected at least {expected}"

@@ -36,10 +36,17 @@ pub fn init_logging() {
 /// [`names::file_prefix`], which isolates the run's files and makes `Node::list` see only
 /// the run's own nodes.
 pub fn config(run: &RunId) -> Config {
+    config_on(run, None)
+}
+
+/// The iceoryx2 config of `run`'s domain on `host` ([`names::file_prefix_on`]; `None`: the
+/// coordinator's host, i.e. [`config`]).
+pub fn config_on(run: &RunId, host: Option<&str>) -> Config {
     let mut config = Config::default();
-    // "crawler." + at most 32 bytes of [A-Za-z0-9_-] + ".": a valid file name.
-    config.global.prefix = FileName::new(names::file_prefix(run).as_bytes())
-        .expect("a validated run id always gives a valid file prefix");
+    // "crawler" + at most 33 bytes of [A-Za-z0-9_-] + "." + at most 32 bytes of
+    // [A-Za-z0-9_-] + ".": a valid file name (host names are checked by the caller).
+    config.global.prefix = FileName::new(names::file_prefix_on(run, host).as_bytes())
+        .expect("a validated run id and host name always give a valid file prefix");
     config
 }
 
@@ -58,6 +65,15 @@ pub fn config(run: &RunId) -> Config {
 /// counter shared by all nodes of the prefix). [`leftovers`] lists what remains;
 /// [`cleanup`] removes it once the run is over. `local::Service` creates no files.
 pub fn node<S: Service>(run: &RunId, name: &str) -> Result<Node<S>, LinkCreateError> {
+    node_on(run, None, name)
+}
+
+/// [`node`] in `run`'s domain on `host` ([`config_on`]).
+pub fn node_on<S: Service>(
+    run: &RunId,
+    host: Option<&str>,
+    name: &str,
+) -> Result<Node<S>, LinkCreateError> {
     init_logging();
     let node_name = NodeName::new(name).map_err(|source| LinkCreateError::NodeName {
         name: name.to_owned(),
@@ -65,7 +81,7 @@ pub fn node<S: Service>(run: &RunId, name: &str) -> Result<Node<S>, LinkCreateEr
     })?;
     NodeBuilder::new()
         .name(&node_name)
-        .config(&config(run))
+        .config(&config_on(run, host))
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()
         .map_err(|source| LinkCreateError::Node {
@@ -82,8 +98,13 @@ pub fn node<S: Service>(run: &RunId, name: &str) -> Result<Node<S>, LinkCreateEr
 /// After a clean run (all ports and nodes dropped) this is exactly the one `*.global_mgmt`
 /// file in `/dev/shm`, see [`node`].
 pub fn leftovers(run: &RunId) -> Vec<PathBuf> {
-    let prefix = names::file_prefix(run);
-    let root = PathBuf::from(config(run).global.root_path().to_string());
+    leftovers_on(run, None)
+}
+
+/// [`leftovers`] of `run`'s domain on `host`.
+pub fn leftovers_on(run: &RunId, host: Option<&str>) -> Vec<PathBuf> {
+    let prefix = names::file_prefix_on(run, host);
+    let root = PathBuf::from(config_on(run, host).global.root_path().to_string());
     let mut found = Vec::new();
     collect_prefixed(Path::new("/dev/shm"), &prefix, 0, &mut found);
     collect_prefixed(&root, &prefix, 2, &mut found);
@@ -132,9 +153,17 @@ pub enum CleanupError {
 /// segment in `/dev/shm` is unlinked; it holds only the counter iceoryx2 uses to make node
 /// ids unique and is recreated on demand.
 pub fn cleanup<S: Service>(run: &RunId) -> Result<Vec<PathBuf>, CleanupError> {
-    drop(node::<S>(run, "cleanup").map_err(CleanupError::Node)?);
+    cleanup_on::<S>(run, None)
+}
+
+/// [`cleanup`] of `run`'s domain on `host`.
+pub fn cleanup_on<S: Service>(
+    run: &RunId,
+    host: Option<&str>,
+) -> Result<Vec<PathBuf>, CleanupError> {
+    drop(node_on::<S>(run, host, "cleanup").map_err(CleanupError::Node)?);
     let mut removed = Vec::new();
-    for path in leftovers(run) {
+    for path in leftovers_on(run, host) {
         let is_mgmt =
             path.starts_with("/dev/shm") && path.extension().is_some_and(|e| e == "global_mgmt");
         if is_mgmt {

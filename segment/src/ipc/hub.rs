@@ -101,6 +101,8 @@ impl Transport for Shm {
             spec: spec.clone(),
             overlap: overlap.cloned(),
             receivers,
+            host: None,
+            subscribers: None,
             strategy: Strategy::from(Self::strategy(processes)),
             connect_timeout_ms: CONNECT_TIMEOUT.as_millis() as u64,
             step_timeout_ms: step_timeout.as_millis() as u64,
@@ -131,6 +133,7 @@ pub struct ShmHub {
 struct HubPorts {
     inboxes: Vec<Inbox<ipc::Service, Telemetry>>,
     starter: Outbox<ipc::Service, Start>,
+    start_subscribers: usize,
     connected: Vec<bool>,
     // Last: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
@@ -153,6 +156,7 @@ impl ShmHub {
         hub.ports = Some(HubPorts {
             inboxes,
             starter,
+            start_subscribers: n,
             connected: vec![false; n],
             _node: node,
         });
@@ -193,9 +197,13 @@ impl Hub for ShmHub {
     fn start(&mut self) -> Result<(), ShmError> {
         let p = self.ports();
         p.starter
-            .wait_for_subscribers(p.inboxes.len(), CONNECT_TIMEOUT)?;
+            .wait_for_subscribers(p.start_subscribers, CONNECT_TIMEOUT)?;
         p.starter.publish(&Start { step: 0 })?;
         Ok(())
+    }
+
+    fn expect_start_subscribers(&mut self, subscribers: usize) {
+        self.ports().start_subscribers = subscribers;
     }
 
     fn drain(&mut self, sink: &mut dyn FnMut(&IntervalReport, Stamps)) -> Result<usize, ShmError> {

@@ -63,6 +63,8 @@ pub mod latency;
 pub mod names;
 pub mod ports;
 pub mod process;
+#[cfg(feature = "hosts")]
+pub mod relay;
 pub mod stale;
 pub mod wire;
 

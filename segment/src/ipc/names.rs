@@ -71,6 +71,17 @@ pub fn file_prefix(run: &RunId) -> String {
     format!("crawler.{run}.")
 }
 
+/// The file prefix of `run`'s iceoryx2 domain on `host`: [`file_prefix`] on the
+/// coordinator's host (`None`), `crawler-<host>.<run>.` on a host of a multi-host run, so
+/// that hosts sharing one machine (the tests) share no file, and no prefix is the start of
+/// another.
+pub fn file_prefix_on(run: &RunId, host: Option<&str>) -> String {
+    match host {
+        None => file_prefix(run),
+        Some(host) => format!("crawler-{host}.{run}."),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,5 +97,7 @@ mod tests {
         let long = RunId::new(&"z".repeat(32)).unwrap();
         let _ = service(&long, Kind::Telemetry, u32::MAX);
         assert_eq!(file_prefix(&run), "crawler.r1.");
+        assert_eq!(file_prefix_on(&run, None), "crawler.r1.");
+        assert_eq!(file_prefix_on(&run, Some("b")), "crawler-b.r1.");
     }
 }

@@ -108,11 +108,11 @@ impl std::fmt::Display for WaitStrategy {
     }
 }
 
-type PubSub<S, T> = publish_subscribe::PortFactory<S, T, ()>;
+pub(super) type PubSub<S, T> = publish_subscribe::PortFactory<S, T, ()>;
 
 /// Opens (or creates) the data service of (`kind`, `owner`) with the QoS every participant
 /// uses (one place, so openers always agree with the creator).
-fn open_data<S: Service, T>(
+pub(super) fn open_data<S: Service, T>(
     node: &Node<S>,
     run: &RunId,
     kind: Kind,
@@ -136,7 +136,10 @@ where
         || {
             node.service_builder(&name)
                 .publish_subscribe::<T>()
-                .max_publishers(1)
+                // The owner, and the relay of a multi-host run that mirrors the service
+                // on the other hosts (`relay`): iceoryx2-link bridges a service that
+                // exists on both sides with a publisher on each.
+                .max_publishers(2)
                 .max_subscribers(receivers)
                 .max_nodes(receivers + 4)
                 .subscriber_max_buffer_size(if kind == Kind::Telemetry {
@@ -187,7 +190,7 @@ where
 }
 
 /// Opens (or creates) the wake-up event service of segment `owner`.
-fn open_wake<S: Service>(
+pub(super) fn open_wake<S: Service>(
     node: &Node<S>,
     run: &RunId,
     owner: u32,
@@ -237,8 +240,7 @@ fn open_wake<S: Service>(
 /// The sending end of one segment's data service of one kind: publishes, then wakes every
 /// receiver.
 ///
-/// QoS: one publisher per service (a second one for the same segment and kind in the same
-/// run fails with `ExceedsMaxSupportedPublishers`), up to [`MAX_RECEIVERS`] subscribers,
+/// QoS: the owner's publisher (and a relay's, in a multi-host run), up to [`MAX_RECEIVERS`] subscribers,
 /// [`BUFFER`] samples per subscriber and as history, safe overflow (a full subscriber
 /// buffer drops its oldest sample instead of blocking the sender; in lockstep it never
 /// fills). After the outbox is dropped, a subscriber that was connected
@@ -550,6 +552,8 @@ struct PeersFeed<S: Service, T: Copy + ZeroCopySend + Debug + 'static> {
     waker: Waker<S>,
     strategy: WaitStrategy,
     config: Config,
+    /// The pid this process's parent must have (see [`Peers::watch_parent`]).
+    parent: Option<u32>,
 }
 
 impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T> {
@@ -576,8 +580,17 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T>
                 waker,
                 strategy: WaitStrategy::Blocking,
                 config: node.config().clone(),
+                parent: None,
             },
         })
+    }
+
+    /// From now on a wait that lasts fails once this process's parent is no longer
+    /// `pid` (the process that started it died and it was re-parented): in a multi-host
+    /// run the sources of a segment whose agent died are not processes its liveness check
+    /// can see.
+    pub fn watch_parent(&mut self, pid: u32) {
+        self.feed.parent = Some(pid);
     }
 
     /// The source segments, in result order.
@@ -651,6 +664,15 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Feed<T> for
     /// removed and it is reported as [`ExchangeError::PeerDied`]. Then a missing source
     /// whose publisher was connected and is gone gives [`ExchangeError::PeerGone`].
     fn check_liveness(&mut self, k: u64, missing: &[bool]) -> Result<(), LinkError> {
+        if let Some(pid) = self.parent {
+            if std::os::unix::process::parent_id() != pid {
+                return Err(LinkError::ParentGone {
+                    segment: self.segment,
+                    step: k,
+                    pid,
+                });
+            }
+        }
         let mut dead = Vec::new();
         Node::<S>::list(&self.config, |state| {
             if let NodeState::Dead(view) = state {

@@ -41,6 +41,15 @@ pub struct ProcessConfig {
     pub overlap: Option<OverlapJob>,
     /// The segments that need this segment's messages.
     pub receivers: Vec<u32>,
+    /// The host of a multi-host run this segment runs on: its iceoryx2 domain
+    /// ([`housekeeping::config_on`]). Absent: the coordinator's host.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
+    /// How many subscribers its round messages have in its own domain before it starts:
+    /// the receivers on its host, plus one for the relay when some are on other hosts.
+    /// Absent: every receiver (a one-host run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subscribers: Option<usize>,
     /// `busy-poll` or `blocking`.
     pub strategy: Strategy,
     /// How long to wait for all connections.
@@ -182,7 +191,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<(), ProcessError> {
     // nobody else will clean up, so every orphan tries.
     if result.is_err() && std::os::unix::process::parent_id() != cfg.coordinator_pid {
         if let Ok(run) = RunId::new(&cfg.run) {
-            let _ = housekeeping::cleanup::<ipc::Service>(&run);
+            let _ = housekeeping::cleanup_on::<ipc::Service>(&run, cfg.host.as_deref());
         }
     }
     result
@@ -313,8 +322,11 @@ fn connect<M: Message>(
         source,
     };
     let node =
-        housekeeping::node::<ipc::Service>(&run, &format!("segment-{id}")).map_err(create)?;
-    let peers = Peers::<ipc::Service, M>::create(&node, &run, kind, me, sources).map_err(create)?;
+        housekeeping::node_on::<ipc::Service>(&run, cfg.host.as_deref(), &format!("segment-{id}"))
+            .map_err(create)?;
+    let mut peers =
+        Peers::<ipc::Service, M>::create(&node, &run, kind, me, sources).map_err(create)?;
+    peers.watch_parent(cfg.coordinator_pid);
     let outbox =
         Outbox::<ipc::Service, M>::create(&node, &run, kind, me, &cfg.receivers).map_err(create)?;
     // Telemetry wakes nobody: the coordinator drains it in short sleeps, so a step costs
@@ -327,7 +339,7 @@ fn connect<M: Message>(
         .map_err(create)?;
     let connect = Duration::from_millis(cfg.connect_timeout_ms);
     outbox
-        .wait_for_subscribers(cfg.receivers.len(), connect)
+        .wait_for_subscribers(cfg.subscribers.unwrap_or(cfg.receivers.len()), connect)
         .map_err(comm)?;
     telemetry.wait_for_subscribers(1, connect).map_err(comm)?;
     peers.wait_for_publishers(connect).map_err(comm)?;

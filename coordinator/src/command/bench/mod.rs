@@ -11,6 +11,8 @@
 //! the measurements, their JSON objects and their tables are in [`crate::bench`].
 
 pub mod all;
+#[cfg(feature = "hosts")]
+pub mod hosts;
 pub mod latency;
 pub mod lockstep;
 pub mod scaling;
@@ -57,6 +59,10 @@ enum Kind {
     Soak(soak::Args),
     /// Every benchmark but soak; writes BENCHMARKS.md-style tables and JSON into --out.
     All(all::Args),
+    /// The same runs on one host and on two (a local `crawler host` agent): wall time,
+    /// rounds per second, the extra cost per round across the link (feature `hosts`).
+    #[cfg(feature = "hosts")]
+    Hosts(hosts::Args),
 }
 
 /// Run the chosen benchmark and print its figures.
@@ -70,6 +76,8 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         Kind::Schemes(a) => schemes::run(a),
         Kind::Soak(a) => soak::run(a),
         Kind::All(a) => all::run(a),
+        #[cfg(feature = "hosts")]
+        Kind::Hosts(a) => hosts::run(a),
     }
 }
 

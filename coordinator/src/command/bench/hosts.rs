@@ -1,0 +1,47 @@
+//! `crawler bench hosts`: the same runs on one host and on two (cargo feature `hosts`).
+
+use std::path::PathBuf;
+
+use super::{check_t_end, exe, print};
+use crate::bench;
+use crate::command::{config, failed, CommandError};
+
+/// Arguments of `crawler bench hosts`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Integrated time of every run, positive and at least the step h = 0.01.
+    #[arg(long, default_value_t = 100.0)]
+    t_end: f64,
+    /// Whole runs timed per placement, 1 to 20.
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
+    /// Directory of the topologies (chain4_direct and chain8_direct are run).
+    #[arg(long, default_value = "topologies")]
+    topologies: PathBuf,
+}
+
+/// Check, run, print.
+pub fn run(args: Args) -> Result<(), CommandError> {
+    check_t_end(Some(args.t_end))?;
+    if !(1..=20).contains(&args.repeats) {
+        return Err(config(anyhow::anyhow!(
+            "--repeats {}: must be 1 to 20",
+            args.repeats
+        )));
+    }
+    let topologies = ["chain4_direct", "chain8_direct"]
+        .iter()
+        .map(|n| crate::topology::load(&args.topologies.join(format!("{n}.toml"))))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(config)?;
+    let exe = exe()?;
+    let r = bench::Points {
+        bench: "hosts",
+        points: bench::hosts::run(&exe, &topologies, args.t_end, args.repeats).map_err(failed)?,
+    };
+    print(args.json, &r, || bench::hosts::table(&r.points));
+    Ok(())
+}

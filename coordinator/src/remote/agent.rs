@@ -1,0 +1,331 @@
+//! `crawler host --listen ENDPOINT [--name NAME]`: the agent a user starts on every machine
+//! of a multi-host run (by hand, over ssh, or as a systemd service).
+//!
+//! The agent listens on its endpoint (loopback unless told otherwise) and answers three
+//! queries under `crawler/host/<name>/`: `hello` (who it is, whether it is busy), `start`
+//! (a run's segment configs: it starts their relay and processes) and `stop`. It runs one
+//! run at a time and refuses another coordinator's while one is active; a stop for a run
+//! it does not run is refused too. While a run is active it publishes its status every
+//! [`STATUS_PERIOD`], and it ends the run by itself (kills its segments, removes the run's
+//! files) when the coordinator's heartbeat stops for [`LEASE`].
+
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use zenoh::query::Query;
+use zenoh::Wait as _;
+
+use segment::exchange::RunId;
+use segment::ipc::relay::{self, Relay};
+
+use super::placement::agent_run_dir;
+use super::protocol::{Exited, Hello, Reply, StartRequest, Status, StopRequest};
+use super::{agent_key, heartbeat_key, status_key, zenoh_config, Barrier, Role};
+use super::{LEASE, STATUS_PERIOD};
+use crate::launch::Children;
+
+/// Where an agent listens unless told otherwise.
+pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+
+/// One run's part on this host.
+struct Active {
+    run: RunId,
+    request: StartRequest,
+    children: Children,
+    relay: Relay,
+    barrier: Option<Barrier>,
+    synced: bool,
+    status: zenoh::pubsub::Publisher<'static>,
+    last_status: Instant,
+    coordinator_seen: Arc<Mutex<Instant>>,
+    _heartbeat: zenoh::pubsub::Subscriber<()>,
+    error: Option<String>,
+    dir: PathBuf,
+}
+
+/// Why an agent could not serve.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// Bad arguments or an endpoint it cannot listen on (exit code 2).
+    #[error("{0}")]
+    Config(String),
+    /// Anything else (exit code 1).
+    #[error("{0}")]
+    Failed(String),
+}
+
+/// Serve on `listen` as host `name` (default: the hostname) until SIGINT or SIGTERM.
+pub fn serve(
+    listen: &str,
+    name: Option<String>,
+    zenoh_file: Option<&Path>,
+) -> Result<(), AgentError> {
+    let config = AgentError::Config;
+    crate::hosts::check_endpoint(listen).map_err(|e| config(format!("--listen {listen}: {e}")))?;
+    let name = name.unwrap_or_else(hostname);
+    crate::hosts::check_host_name(&name).map_err(|e| config(format!("--name {name}: {e}")))?;
+    let zconfig = zenoh_config(Role::Agent, &[listen.to_string()], zenoh_file).map_err(config)?;
+    let failed = AgentError::Failed;
+    let exe = std::env::current_exe()
+        .map_err(|e| failed(format!("cannot find the crawler executable: {e}")))?;
+    let session = zenoh::open(zconfig)
+        .wait()
+        .map_err(|e| config(format!("--listen {listen}: {e}")))?;
+    // After zenoh's start-up, which sets signal dispositions of its own.
+    crate::interrupt::install()
+        .map_err(|e| failed(format!("cannot install the signal handler: {e}")))?;
+    let declare = |what: &str| {
+        session
+            .declare_queryable(agent_key(&name, what))
+            .wait()
+            .map_err(|e| failed(format!("cannot declare {what}: {e}")))
+    };
+    let hello_q = declare("hello")?;
+    let start_q = declare("start")?;
+    let stop_q = declare("stop")?;
+    println!("crawler host {name} listening on {listen}");
+    let mut active: Option<Active> = None;
+    loop {
+        if crate::interrupt::requested().is_some() {
+            if let Some(a) = active.take() {
+                end(a);
+            }
+            return Ok(());
+        }
+        while let Ok(Some(q)) = hello_q.try_recv() {
+            let hello = Hello {
+                name: name.clone(),
+                busy_with: active.as_ref().map(|a| a.run.as_str().to_string()),
+                version: env!("CARGO_PKG_VERSION").to_string(),
+            };
+            answer(&q, &name, &hello);
+        }
+        while let Ok(Some(q)) = start_q.try_recv() {
+            let reply = match (&active, parse::<StartRequest>(&q)) {
+                (Some(a), _) => {
+                    Reply::Refused(format!("host {name} is busy with run {}", a.run.as_str()))
+                }
+                (None, Err(e)) => Reply::Refused(e),
+                (None, Ok(request)) => match begin(&session, &exe, &name, request) {
+                    Ok(a) => {
+                        let pids = a
+                            .request
+                            .segments
+                            .iter()
+                            .map(|c| c.spec.id)
+                            .zip(a.children.pids())
+                            .collect();
+                        active = Some(a);
+                        Reply::Done {
+                            pids,
+                            leftovers: Vec::new(),
+                        }
+                    }
+                    Err(e) => Reply::Refused(format!("{e:#}")),
+                },
+            };
+            answer(&q, &name, &reply);
+        }
+        while let Ok(Some(q)) = stop_q.try_recv() {
+            let reply = match (parse::<StopRequest>(&q), active.take()) {
+                (Ok(r), Some(a)) if r.run == a.run.as_str() => Reply::Done {
+                    pids: Vec::new(),
+                    leftovers: end(a),
+                },
+                (request, a) => {
+                    let asked = request.map(|r| r.run).unwrap_or_default();
+                    let reason = match &a {
+                        Some(a) => format!(
+                            "host {name} runs {}, not the run {asked} to stop",
+                            a.run.as_str()
+                        ),
+                        None => format!("host {name} runs nothing (asked to stop {asked})"),
+                    };
+                    active = a;
+                    Reply::Refused(reason)
+                }
+            };
+            answer(&q, &name, &reply);
+        }
+        if let Some(a) = &mut active {
+            if tend(&session, a) {
+                // The coordinator is gone: nobody will stop this run.
+                let a = active.take().expect("active");
+                eprintln!(
+                    "crawler host {name}: run {} ended: its coordinator was not heard of for {} s",
+                    a.run.as_str(),
+                    LEASE.as_secs()
+                );
+                end(a);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// Start a run's part: write the configs, start the relay, spawn the segments.
+fn begin(
+    session: &zenoh::Session,
+    exe: &Path,
+    name: &str,
+    mut request: StartRequest,
+) -> anyhow::Result<Active> {
+    anyhow::ensure!(
+        request.host == name,
+        "this agent is host {name}, the run addressed host {}",
+        request.host
+    );
+    let run = RunId::new(&request.run)?;
+    for c in &request.segments {
+        anyhow::ensure!(
+            c.run == request.run,
+            "segment {} belongs to run {}, not to the run {} being started",
+            c.spec.id,
+            c.run,
+            request.run
+        );
+    }
+    anyhow::ensure!(
+        request.relay.run == request.run && request.relay.host.as_deref() == Some(name),
+        "the relay plan is not this host's part of run {}",
+        request.run
+    );
+    let dir = agent_run_dir(name, run.as_str());
+    std::fs::create_dir_all(&dir)?;
+    let chain_file = dir.join("chain.json");
+    if let Some(chain) = &request.chain {
+        std::fs::write(&chain_file, chain)?;
+    }
+    let mut paths = Vec::new();
+    for c in &mut request.segments {
+        c.host = Some(name.to_string());
+        c.coordinator_pid = std::process::id();
+        if let Some(job) = &mut c.overlap {
+            job.chain_file = chain_file.display().to_string();
+        }
+        let p = dir.join(format!("segment-{}.json", c.spec.id));
+        std::fs::write(&p, serde_json::to_string(c)?)?;
+        paths.push(p);
+    }
+    let relay = Relay::start(request.relay.clone(), session.clone())?;
+    let ids: Vec<usize> = request.segments.iter().map(|c| c.spec.id).collect();
+    let children = Children::spawn(exe, &dir, ids.iter().copied(), |id| {
+        let k = ids
+            .iter()
+            .position(|&i| i == id)
+            .expect("a planned segment");
+        vec![
+            OsString::from("segment"),
+            OsString::from("--config"),
+            paths[k].clone().into_os_string(),
+        ]
+    })?;
+    let status = session
+        .declare_publisher(status_key(run.as_str(), name))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let seen = Arc::new(Mutex::new(Instant::now()));
+    let heartbeat = {
+        let seen = seen.clone();
+        session
+            .declare_subscriber(heartbeat_key(run.as_str()))
+            .callback(move |_| *seen.lock().expect("heartbeat lock") = Instant::now())
+            .wait()
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+    };
+    Ok(Active {
+        run,
+        request,
+        children,
+        relay,
+        barrier: None,
+        synced: false,
+        status,
+        last_status: Instant::now() - STATUS_PERIOD,
+        coordinator_seen: seen,
+        _heartbeat: heartbeat,
+        error: None,
+        dir,
+    })
+}
+
+/// Advance the start barrier and publish the status when due; true when the coordinator
+/// is lost.
+fn tend(session: &zenoh::Session, a: &mut Active) -> bool {
+    if a.barrier.is_none() && a.relay.bridged() {
+        match Barrier::declare(session, a.run.as_str(), a.relay_host(), &a.request.peers) {
+            Ok(b) => a.barrier = Some(b),
+            Err(e) => a.error = Some(format!("cannot declare the start barrier: {e}")),
+        }
+    }
+    if !a.synced && a.barrier.as_ref().is_some_and(Barrier::passed) {
+        a.synced = true;
+    }
+    if !a.relay.running() && a.error.is_none() {
+        a.error = Some("its relay stopped".into());
+    }
+    if a.last_status.elapsed() >= STATUS_PERIOD {
+        a.last_status = Instant::now();
+        let exited = a
+            .children
+            .exited()
+            .into_iter()
+            .map(|(segment, status, stderr)| Exited {
+                segment,
+                success: status.success(),
+                status: status.to_string(),
+                stderr,
+            })
+            .collect();
+        let status = Status {
+            run: a.run.as_str().to_string(),
+            synced: a.synced,
+            exited,
+            stopped: a.children.stopped(),
+            error: a.error.clone(),
+        };
+        if let Ok(bytes) = serde_json::to_vec(&status) {
+            let _ = a.status.put(bytes).wait();
+        }
+    }
+    a.coordinator_seen.lock().expect("heartbeat lock").elapsed() > LEASE
+}
+
+impl Active {
+    fn relay_host(&self) -> Option<&str> {
+        self.request.relay.host.as_deref()
+    }
+}
+
+/// End a run's part: kill its segments, stop its relay, remove its files; returns the
+/// run's files still on this host.
+fn end(mut a: Active) -> Vec<String> {
+    a.children.kill_all();
+    let _ = a.relay.stop();
+    let _ = std::fs::remove_dir_all(&a.dir);
+    relay::clean_domain(&a.run, a.request.relay.host.as_deref())
+}
+
+fn parse<T: serde::de::DeserializeOwned>(q: &Query) -> Result<T, String> {
+    let bytes = q
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default();
+    serde_json::from_slice(&bytes).map_err(|e| format!("malformed request: {e}"))
+}
+
+fn answer<T: serde::Serialize>(q: &Query, name: &str, reply: &T) {
+    if let Ok(bytes) = serde_json::to_vec(reply) {
+        if let Err(e) = q.reply(q.key_expr().clone(), bytes).wait() {
+            eprintln!("crawler host {name}: cannot answer {}: {e}", q.key_expr());
+        }
+    }
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "host".into())
+}

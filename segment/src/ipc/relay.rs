@@ -1,0 +1,400 @@
+//! The relay of a multi-host run (cargo feature `hosts`): it carries the run's services
+//! between the iceoryx2 domains of its hosts over zenoh, with iceoryx2's own link
+//! (`iceoryx2-link` with the tunnel backend and the zenoh carrier). Every host of a run
+//! (the coordinator's and every `crawler host` agent's) runs one relay in a thread.
+//!
+//! The segments do not know they are distributed: a segment publishes and subscribes in
+//! its host's domain exactly as in a one-host run, and the relay mirrors the services that
+//! cross hosts. The only differences for a segment are its domain
+//! ([`super::housekeeping::config_on`]) and how many subscribers it waits for before the
+//! start (the relay counts as one, [`super::process::ProcessConfig::subscribers`]).
+//!
+//! # What is relayed
+//! Only the data services of [`RelayPlan::services`] (the link's name filter): round
+//! messages of segments with receivers on other hosts, telemetry of the segments not on
+//! the coordinator's host, and the coordinator's start signal. Event services are not
+//! relayed: wake-ups stay in their domain.
+//! - Out: a segment whose receiver is on another host notifies that receiver's wake-up
+//!   service in its own domain, where nobody but the relay listens
+//!   ([`RelayPlan::wake_out`]); the relay wakes up and sends the sample at once.
+//! - In: when the carrier brought something, the relay publishes it into the domain and
+//!   then notifies the wake-up services of the local segments with remote sources
+//!   ([`RelayPlan::wake_in`]), so a woken segment always finds its sample.
+//! - Everything else (telemetry, the start signal) goes out within [`TICK`].
+//!
+//! # Readiness
+//! [`Relay::bridged`] says when every planned service has a bridge on this host: the
+//! service exists here and its zenoh channel is declared. A run starts only after every
+//! host's relay is bridged and every host has seen every other's declarations (the
+//! coordinator's start barrier), because zenoh does not keep samples for subscribers that
+//! are not known yet.
+
+use std::collections::HashSet;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{mpsc, Arc};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::{ipc, CallbackProgression, ServiceName, WaitSetBuilder};
+use iceoryx2::service::messaging_pattern::MessagingPattern;
+use iceoryx2::service::service_hash::ServiceHash;
+use iceoryx2::service::Service;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_tunnel::Tunnel;
+use serde::{Deserialize, Serialize};
+
+use super::error::LinkCreateError;
+use super::housekeeping;
+use super::names::{self, Kind, RunId};
+use super::ports::{open_data, open_wake, PubSub};
+use super::wire::{Boundary, Start, Telemetry, WaveMessage};
+
+/// The longest the relay sleeps: telemetry and the start signal wake nobody, so they go
+/// out at most this late.
+pub const TICK: Duration = Duration::from_millis(1);
+/// How often the relay looks for new services while some planned one is not bridged yet.
+const DISCOVER_EARLY: Duration = Duration::from_millis(5);
+/// How often it looks once everything is bridged (to notice services that go away).
+const DISCOVER_LATE: Duration = Duration::from_millis(100);
+
+/// What one host's relay carries: which of the run's services, and which wake-ups.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RelayPlan {
+    /// The run.
+    pub run: String,
+    /// The host (its domain); `None`: the coordinator's host.
+    pub host: Option<String>,
+    /// The data services to bridge, as (kind, owner segment; 0 is the coordinator).
+    pub services: Vec<(RelayedKind, u32)>,
+    /// Segments on other hosts that segments of this host send round messages to.
+    pub wake_out: Vec<u32>,
+    /// Segments of this host that receive round messages from other hosts.
+    pub wake_in: Vec<u32>,
+}
+
+/// The data kinds a relay carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RelayedKind {
+    /// Boundaries of the Jacobi scheme.
+    Boundary,
+    /// Waveforms of the overlap scheme.
+    Wave,
+    /// A segment's reports to the coordinator.
+    Telemetry,
+    /// The coordinator's start signal.
+    Control,
+}
+
+impl From<RelayedKind> for Kind {
+    fn from(k: RelayedKind) -> Kind {
+        match k {
+            RelayedKind::Boundary => Kind::Boundary,
+            RelayedKind::Wave => Kind::Wave,
+            RelayedKind::Telemetry => Kind::Telemetry,
+            RelayedKind::Control => Kind::Control,
+        }
+    }
+}
+
+/// Why a relay could not start or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum RelayError {
+    /// The plan's run id is not valid.
+    #[error("relay: invalid run id")]
+    RunId(#[from] names::RunIdError),
+    /// A port, node, service or the zenoh carrier could not be created.
+    #[error("relay of host {host}: cannot {what}: {detail}")]
+    Create {
+        /// The host (`coordinator` for the coordinator's).
+        host: String,
+        /// What failed.
+        what: &'static str,
+        /// The failure.
+        detail: String,
+    },
+    /// The relay's thread failed while running.
+    #[error("relay of host {host} failed: {detail}")]
+    Failed {
+        /// The host.
+        host: String,
+        /// The failure.
+        detail: String,
+    },
+}
+
+/// Counters of a relay.
+#[derive(Debug, Default)]
+struct Counters {
+    /// Propagation cycles.
+    cycles: AtomicU64,
+    /// Cycles woken by the carrier (something arrived).
+    arrivals: AtomicU64,
+}
+
+/// A running relay; [`Relay::stop`] ends it (dropping it does too).
+#[derive(Debug)]
+pub struct Relay {
+    host: String,
+    stop: Arc<AtomicBool>,
+    bridged: Arc<AtomicBool>,
+    counters: Arc<Counters>,
+    thread: Option<JoinHandle<Result<(), RelayError>>>,
+}
+
+impl Relay {
+    /// Start the relay of `plan` on `session` (the host's zenoh session); returns once its
+    /// ports exist.
+    pub fn start(plan: RelayPlan, session: zenoh::Session) -> Result<Relay, RelayError> {
+        let host = plan.host.clone().unwrap_or_else(|| "coordinator".into());
+        let stop = Arc::new(AtomicBool::new(false));
+        let bridged = Arc::new(AtomicBool::new(false));
+        let counters = Arc::new(Counters::default());
+        let (tx, rx) = mpsc::channel();
+        let thread = {
+            let (stop, bridged, counters) = (stop.clone(), bridged.clone(), counters.clone());
+            std::thread::Builder::new()
+                .name(format!("relay-{host}"))
+                .spawn(move || relay_thread(plan, session, stop, bridged, counters, tx))
+                .map_err(|e| RelayError::Create {
+                    host: host.clone(),
+                    what: "start its thread",
+                    detail: e.to_string(),
+                })?
+        };
+        match rx.recv() {
+            Ok(()) => Ok(Relay {
+                host,
+                stop,
+                bridged,
+                counters,
+                thread: Some(thread),
+            }),
+            // The thread ended before it was up: its error says why.
+            Err(_) => Err(thread
+                .join()
+                .unwrap_or_else(|_| {
+                    Err(RelayError::Failed {
+                        host: host.clone(),
+                        detail: "its thread panicked".into(),
+                    })
+                })
+                .err()
+                .unwrap_or(RelayError::Failed {
+                    host,
+                    detail: "it ended before it started".into(),
+                })),
+        }
+    }
+
+    /// Whether every planned service is bridged on this host.
+    pub fn bridged(&self) -> bool {
+        self.bridged.load(Ordering::Acquire)
+    }
+
+    /// Whether the thread still runs.
+    pub fn running(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
+    }
+
+    /// (propagation cycles, cycles woken by arrivals) so far.
+    pub fn counters(&self) -> (u64, u64) {
+        (
+            self.counters.cycles.load(Ordering::Relaxed),
+            self.counters.arrivals.load(Ordering::Relaxed),
+        )
+    }
+
+    /// Stop the relay and wait for its thread; its ports and node are gone afterwards.
+    pub fn stop(mut self) -> Result<(), RelayError> {
+        self.shut()
+    }
+
+    fn shut(&mut self) -> Result<(), RelayError> {
+        self.stop.store(true, Ordering::Release);
+        match self.thread.take() {
+            Some(t) => t.join().unwrap_or_else(|_| {
+                Err(RelayError::Failed {
+                    host: self.host.clone(),
+                    detail: "its thread panicked".into(),
+                })
+            }),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for Relay {
+    fn drop(&mut self) {
+        let _ = self.shut();
+    }
+}
+
+/// A relayed service kept open by the relay (so it exists with the run's QoS).
+#[allow(dead_code)] // held for its lifetime only
+enum Held {
+    Boundary(PubSub<ipc::Service, Boundary>),
+    Wave(PubSub<ipc::Service, WaveMessage>),
+    Telemetry(PubSub<ipc::Service, Telemetry>),
+    Control(PubSub<ipc::Service, Start>),
+}
+
+/// The hash iceoryx2 gives the publish-subscribe service `name` (what the link's bridges
+/// are keyed by).
+fn pubsub_hash(name: &ServiceName) -> ServiceHash {
+    ServiceHash::new::<<ipc::Service as Service>::ServiceNameHasher>(
+        name,
+        MessagingPattern::PublishSubscribe,
+    )
+}
+
+fn relay_thread(
+    plan: RelayPlan,
+    session: zenoh::Session,
+    stop: Arc<AtomicBool>,
+    bridged: Arc<AtomicBool>,
+    counters: Arc<Counters>,
+    up: mpsc::Sender<()>,
+) -> Result<(), RelayError> {
+    let host_name = plan.host.clone().unwrap_or_else(|| "coordinator".into());
+    let create = |what: &'static str| {
+        let host = host_name.clone();
+        move |e: &dyn std::fmt::Display| RelayError::Create {
+            host,
+            what,
+            detail: e.to_string(),
+        }
+    };
+    let run = RunId::new(&plan.run)?;
+    let host = plan.host.as_deref();
+    let config = housekeeping::config_on(&run, host);
+    let names: Vec<ServiceName> = plan
+        .services
+        .iter()
+        .map(|&(kind, owner)| names::service(&run, kind.into(), owner))
+        .collect();
+    let hashes: Vec<ServiceHash> = names.iter().map(pubsub_hash).collect();
+    let admitted: HashSet<String> = names.iter().map(|n| n.as_str().to_string()).collect();
+
+    // Every planned service exists here with the run's QoS before the link looks: the
+    // link would otherwise mirror a service it finds only on another host with iceoryx2's
+    // default settings (2-sample buffers, no history), which a segment cannot open and
+    // which drops samples. A service that exists on both sides is bridged both ways.
+    let services_node = housekeeping::node_on::<ipc::Service>(&run, host, "relay-services")
+        .map_err(|e| create("create its services node")(&e))?;
+    let hold = |kind: RelayedKind, owner: u32| -> Result<Held, LinkCreateError> {
+        let (node, k) = (&services_node, kind.into());
+        Ok(match kind {
+            RelayedKind::Boundary => Held::Boundary(open_data(node, &run, k, owner, 0)?.1),
+            RelayedKind::Wave => Held::Wave(open_data(node, &run, k, owner, 0)?.1),
+            RelayedKind::Telemetry => Held::Telemetry(open_data(node, &run, k, owner, 0)?.1),
+            RelayedKind::Control => Held::Control(open_data(node, &run, k, owner, 0)?.1),
+        })
+    };
+    let services = plan
+        .services
+        .iter()
+        .map(|&(kind, owner)| hold(kind, owner))
+        .collect::<Result<Vec<Held>, _>>()
+        .map_err(|e| create("create a relayed service")(&e))?;
+    let node = housekeeping::node_on::<ipc::Service>(&run, host, "relay")
+        .map_err(|e| create("create its node")(&e))?;
+    let carrier = ZenohCarrier::open(session).map_err(|e| create("open the zenoh carrier")(&e))?;
+    let mut link = Link::new(node, Tunnel::new(carrier, &config))
+        .with_filter(move |name| admitted.contains(name.as_str()));
+    let arrivals = link
+        .listener()
+        .map_err(|e| create("create the link's wake-up listener")(&e))?;
+    // The wake-ups stay in this domain: their ports live on a node of their own.
+    let wake_node = housekeeping::node_on::<ipc::Service>(&run, host, "relay-wake")
+        .map_err(|e| create("create its wake-up node")(&e))?;
+    let mut outgoing: Vec<Listener<ipc::Service>> = Vec::new();
+    for &j in &plan.wake_out {
+        let (_, service) =
+            open_wake(&wake_node, &run, j, 0).map_err(|e| create("open a wake-up service")(&e))?;
+        outgoing.push(
+            service
+                .listener_builder()
+                .create()
+                .map_err(|e| create("listen to a wake-up service")(&e))?,
+        );
+    }
+    let mut incoming: Vec<Notifier<ipc::Service>> = Vec::new();
+    for &j in &plan.wake_in {
+        let (_, service) =
+            open_wake(&wake_node, &run, j, 0).map_err(|e| create("open a wake-up service")(&e))?;
+        incoming.push(
+            service
+                .notifier_builder()
+                .create()
+                .map_err(|e| create("notify a wake-up service")(&e))?,
+        );
+    }
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| create("create its wait set")(&e))?;
+    let _arrivals_guard = waitset
+        .attach_notification(&arrivals)
+        .map_err(|e| create("wait for arrivals")(&e))?;
+    let mut guards = Vec::new();
+    for l in &outgoing {
+        guards.push(
+            waitset
+                .attach_notification(l)
+                .map_err(|e| create("wait for outgoing wake-ups")(&e))?,
+        );
+    }
+    let _ = up.send(());
+
+    let failed = |e: &dyn std::fmt::Display| RelayError::Failed {
+        host: host_name.clone(),
+        detail: e.to_string(),
+    };
+    let mut last_discovery: Option<Instant> = None;
+    let mut all_bridged = false;
+    while !stop.load(Ordering::Acquire) {
+        waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK)
+            .map_err(|e| failed(&e))?;
+        let arrived = arrivals.try_wait(|_| {}).map_err(|e| failed(&e))? > 0;
+        for l in &outgoing {
+            l.try_wait(|_| {}).map_err(|e| failed(&e))?;
+        }
+        let every = if all_bridged {
+            DISCOVER_LATE
+        } else {
+            DISCOVER_EARLY
+        };
+        if last_discovery.is_none_or(|t| t.elapsed() >= every) || arrived && !all_bridged {
+            // A failed cycle leaves the link usable (it retries on the next one).
+            let _ = link.discover();
+            last_discovery = Some(Instant::now());
+            all_bridged = hashes.iter().all(|h| link.bridges().contains(h));
+            bridged.store(all_bridged, Ordering::Release);
+        }
+        let _ = link.propagate();
+        counters.cycles.fetch_add(1, Ordering::Relaxed);
+        if arrived {
+            counters.arrivals.fetch_add(1, Ordering::Relaxed);
+            for n in &incoming {
+                n.notify().map_err(|e| failed(&e))?;
+            }
+        }
+    }
+    drop(link);
+    drop(services);
+    Ok(())
+}
+
+/// After a host's part of a run ended (its segments and relay are gone): remove what
+/// dead nodes left in `run`'s domain on `host`; returns the run's files still there.
+pub fn clean_domain(run: &RunId, host: Option<&str>) -> Vec<String> {
+    let _ = housekeeping::cleanup_on::<ipc::Service>(run, host);
+    housekeeping::leftovers_on(run, host)
+        .into_iter()
+        .map(|p| p.display().to_string())
+        .collect()
+}
