@@ -407,3 +407,75 @@ fn a_busy_agent_refuses_a_second_run_and_unreachable_hosts_are_located() {
         &["nobody.toml", "host \"far\"", &format!("127.0.0.1:{port}")],
     );
 }
+
+/// An agent refuses a start whose segment configs belong to another run, a start meant
+/// for another host, and a stop for a run it does not run; it still takes a proper run
+/// afterwards.
+#[test]
+fn an_agent_refuses_configs_of_another_run_and_stops_of_unknown_runs() {
+    use coordinator::hosts::{HostSpec, HostsFile};
+    use coordinator::remote::protocol::{Reply, StartRequest, StopRequest};
+    use coordinator::remote::Remote;
+    use segment::exchange::{RunId, Transport as _};
+
+    let b = Agent::start("b");
+    let hosts = HostsFile {
+        source: "test".into(),
+        hosts: vec![HostSpec {
+            name: "b".into(),
+            connect: b.endpoint.clone(),
+            segments: vec![2],
+        }],
+        zenoh_config: None,
+    };
+    let remote = Remote::connect(&hosts).expect("the agent answers");
+    let topo = coordinator::topology::load(&repo().join("topologies/chain4_direct.toml")).unwrap();
+    let spec = coordinator::run::lockstep::specs(&topo)[1].clone();
+    let other = RunId::new("someone-else").unwrap();
+    let text = segment::ipc::Shm
+        .segment_config(&other, &spec, None, vec![1, 3], 5, Duration::from_secs(10))
+        .unwrap();
+    let config: segment::ipc::process::ProcessConfig = serde_json::from_str(&text).unwrap();
+    let plan = |run: &str| segment::ipc::relay::RelayPlan {
+        run: run.into(),
+        host: Some("b".into()),
+        services: Vec::new(),
+        wake_out: Vec::new(),
+        wake_in: Vec::new(),
+    };
+    let start = |run: &str, host: &str| StartRequest {
+        run: run.into(),
+        host: host.into(),
+        segments: vec![config.clone()],
+        chain: None,
+        relay: plan(run),
+        peers: vec![None],
+    };
+    let refused = |reply: Reply, want: &str| match reply {
+        Reply::Refused(why) => assert!(why.contains(want), "refused for {why:?}, not {want:?}"),
+        other => panic!("not refused: {other:?}"),
+    };
+    refused(
+        remote.ask(0, "start", &start("mine", "b")).unwrap(),
+        "belongs to run someone-else",
+    );
+    refused(
+        remote.ask(0, "start", &start("someone-else", "c")).unwrap(),
+        "this agent is host b",
+    );
+    refused(
+        remote
+            .ask(
+                0,
+                "stop",
+                &StopRequest {
+                    run: "never-started".into(),
+                },
+            )
+            .unwrap(),
+        "runs nothing",
+    );
+    // Nothing was started by the refused requests: a real run goes through.
+    drop(remote);
+    same_as_one_host("chain4_direct", 5.0, &[&b], &[&[2]]);
+}

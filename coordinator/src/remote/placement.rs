@@ -300,6 +300,22 @@ impl Remote {
         Ok(())
     }
 
+    /// Send the query `what` (`hello`, `start`, `stop`) with `request` to the `k`-th host
+    /// of the hosts file and parse its answer (what `start` and `stop` do; tests use it to
+    /// send what a coordinator never would).
+    pub fn ask<Q: serde::Serialize, R: serde::de::DeserializeOwned>(
+        &self,
+        k: usize,
+        what: &str,
+        request: &Q,
+    ) -> anyhow::Result<R> {
+        query(
+            &self.session,
+            &agent_key(&self.agents[k].name, what),
+            request,
+        )
+    }
+
     /// (segment, pid) of every remote segment process.
     pub fn pids(&self) -> Vec<(usize, u32)> {
         self.agents.iter().flat_map(|a| a.pids.clone()).collect()
