@@ -231,7 +231,7 @@ fn the_jacobi_scheme_runs_across_hosts_too() {
 /// A run whose agent is killed (`SIGKILL`) or stopped (`SIGSTOP`: alive, but silent as
 /// a cut link) part-way: exit 1 within the stall deadline, the host and its segments
 /// named, the outputs written incomplete, nothing left running or on disk.
-fn lost_agent(signal: i32, what: &str) {
+fn lost_agent(signal: i32, what: &str, says: &str) {
     let dir = tempfile::tempdir().unwrap();
     let b = Agent::start("b");
     let topo = topology(dir.path(), "chain4_direct", 400.0);
@@ -298,8 +298,8 @@ fn lost_agent(signal: i32, what: &str) {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(
-        stderr.contains("host \"b\"") && stderr.contains("[3, 4]"),
-        "the host and its segments are named: {stderr}"
+        stderr.contains("host \"b\"") && stderr.contains(says),
+        "the host is named and {says:?} said: {stderr}"
     );
     assert!(took < Duration::from_secs(8), "stopped after {took:?}");
     let summary: serde_json::Value =
@@ -323,12 +323,19 @@ fn lost_agent(signal: i32, what: &str) {
 
 #[test]
 fn a_killed_agent_stops_the_run_naming_the_host() {
-    lost_agent(libc::SIGKILL, "killed");
+    lost_agent(libc::SIGKILL, "killed", "with segments [3, 4]");
+}
+
+/// An agent stopped by SIGTERM says so before it goes: the run stops at once, not after
+/// the lease.
+#[test]
+fn a_terminated_agent_says_so_and_the_run_stops() {
+    lost_agent(libc::SIGTERM, "terminated", "stopped by SIGTERM");
 }
 
 #[test]
 fn a_silent_agent_stops_the_run_naming_the_host() {
-    lost_agent(libc::SIGSTOP, "stopped");
+    lost_agent(libc::SIGSTOP, "stopped", "with segments [3, 4]");
 }
 
 #[test]
@@ -348,36 +355,48 @@ fn a_busy_agent_refuses_a_second_run_and_unreachable_hosts_are_located() {
             "--quiet".into(),
         ]
     };
+    let first_id = format!("first-{}", std::process::id());
+    let mut first_args = args("first");
+    first_args.extend(["--run-id".to_string(), first_id.clone()]);
     let mut first = Command::new(env!("CARGO_BIN_EXE_crawler"))
-        .args(args("first"))
+        .args(first_args)
         .current_dir(dir.path())
         .env("IOX2_LOG_LEVEL", "Error")
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(dir.path().join("first.stderr")).unwrap())
         .spawn()
         .unwrap();
+    // Until the first run's segment runs on the agent.
+    let agent_dir = std::env::temp_dir().join(format!("crawler-host-b-{first_id}"));
     let started = Instant::now();
-    let busy = loop {
+    while !agent_dir.join("segment-4.json").exists() {
         if let Some(status) = first.try_wait().unwrap() {
             panic!(
-                "the first run ended ({status}) before a second was refused: {}",
+                "the first run ended ({status}) before it started on the agent: {}",
                 read(&dir.path().join("first.stderr"))
             );
         }
-        let second: Vec<String> = args("second");
-        let second: Vec<&str> = second.iter().map(String::as_str).collect();
-        let r = crawler(dir.path(), &second);
-        if r.stderr.contains("busy with run") {
-            break r;
-        }
         assert!(
             started.elapsed() < Duration::from_secs(30),
-            "{}",
-            r.explain()
+            "the agent never started"
         );
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    busy.expect(2, &["hosts.toml", "host \"b\"", "busy with run"]);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let second: Vec<String> = args("second");
+    let second: Vec<&str> = second.iter().map(String::as_str).collect();
+    let busy = crawler(dir.path(), &second);
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the first run is still going"
+    );
+    busy.expect(
+        2,
+        &[
+            "hosts.toml",
+            "host \"b\"",
+            &format!("busy with run {first_id}"),
+        ],
+    );
     let _ = first.kill();
     let _ = first.wait();
 

@@ -88,8 +88,12 @@ pub fn serve(
     println!("crawler host {name} listening on {listen}");
     let mut active: Option<Active> = None;
     loop {
-        if crate::interrupt::requested().is_some() {
-            if let Some(a) = active.take() {
+        if let Some(signal) = crate::interrupt::requested() {
+            if let Some(mut a) = active.take() {
+                // Say why before going, so the coordinator need not wait for the lease.
+                a.error = Some(format!("the agent of host {name} was stopped by {signal}"));
+                a.last_status = Instant::now() - STATUS_PERIOD;
+                tend(&session, &mut a);
                 end(a);
             }
             return Ok(());

@@ -37,7 +37,9 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::prelude::{ipc, CallbackProgression, ServiceName, WaitSetBuilder};
+use iceoryx2::prelude::{
+    ipc, CallbackProgression, ServiceName, SignalHandlingMode, WaitSetBuilder,
+};
 use iceoryx2::service::messaging_pattern::MessagingPattern;
 use iceoryx2::service::service_hash::ServiceHash;
 use iceoryx2::service::Service;
@@ -333,7 +335,10 @@ fn relay_thread(
                 .map_err(|e| create("notify a wake-up service")(&e))?,
         );
     }
+    // The process owns its signal policy (the coordinator's and the agent's Ctrl-C
+    // handling), as every node of this crate does.
     let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| create("create its wait set")(&e))?;
     let _arrivals_guard = waitset
