@@ -170,6 +170,43 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
             vec!["invalid value '100000' for '--jobs <JOBS>'", "0..=1024"],
         ),
         (
+            v(&["sweep", sweep, "--shard", "2/2"]),
+            vec![
+                "invalid value '2/2' for '--shard <I/N>'",
+                "I must be less than N = 2",
+            ],
+        ),
+        (
+            v(&["sweep", sweep, "--shard", "0/0"]),
+            vec![
+                "invalid value '0/0' for '--shard <I/N>'",
+                "N must be 1 to 4096",
+            ],
+        ),
+        (
+            v(&["sweep", sweep, "--shard", "0/4097"]),
+            vec![
+                "invalid value '0/4097' for '--shard <I/N>'",
+                "N must be 1 to 4096",
+            ],
+        ),
+        (
+            v(&["sweep", sweep, "--shard", "-1/2"]),
+            vec!["invalid value '-1/2' for '--shard <I/N>'", "expected I/N"],
+        ),
+        (
+            v(&["sweep", sweep, "--shard", "1"]),
+            vec!["invalid value '1' for '--shard <I/N>'", "expected I/N"],
+        ),
+        (
+            v(&["sweep", sweep, "--shard", "+1/2"]),
+            vec!["invalid value '+1/2' for '--shard <I/N>'", "expected I/N"],
+        ),
+        (
+            v(&["sweep", "merge", "--out", "x"]),
+            vec!["required arguments were not provided", "<DIRS>..."],
+        ),
+        (
             v(&["simulate", &topo, "--method", "foo"]),
             vec![
                 "invalid value 'foo' for '--method <METHOD>'",

@@ -594,6 +594,129 @@ fn sweep_output_does_not_depend_on_the_thread_count() {
     crawler(tmp.path(), &["sweep", bad.to_str().unwrap()]).expect_code(2);
 }
 
+/// sweep.json of `dir`, with the fields that depend on the machines and not on the sweep
+/// (`wall_seconds`, `threads`, `point_wall_seconds`) taken from `like`, as text: equal
+/// texts mean equal files up to those fields.
+fn sweep_json_like(dir: &Path, like: &Value) -> String {
+    let mut json: Value = serde_json::from_str(&read(&dir.join("sweep.json"))).unwrap();
+    for key in ["wall_seconds", "threads", "point_wall_seconds"] {
+        assert!(json.get(key).is_some(), "{}: no {key}", dir.display());
+        json[key] = like[key].clone();
+    }
+    serde_json::to_string_pretty(&json).unwrap()
+}
+
+/// `crawler sweep --shard I/N` in 2 and in 3 shards, merged (shards given in any order),
+/// gives the unsharded sweep.csv byte for byte and its sweep.json byte for byte up to the
+/// run-dependent times and thread count, onset refinement (the file's `[refine]`) included;
+/// `merge` refuses duplicate, missing and foreign shards, mixed counts, a directory that
+/// is not a shard and an output path that is a file, each with exit code 2.
+#[test]
+fn sweep_shards_merge_to_the_unsharded_sweep() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let topo = shortened(dir, "single.toml", 150.0);
+    let write_sweep = |name: &str, steps: usize| {
+        std::fs::write(
+            dir.join(name),
+            format!(
+                "base = {topo:?}\n[[key]]\nname = \"params.pi_s\"\nfrom = 1e4\nto = 3e4\n\
+                 steps = {steps}\nscale = \"log\"\n[refine]\ntolerance = 1e-2\n"
+            ),
+        )
+        .unwrap();
+    };
+    write_sweep("s.toml", 7);
+    write_sweep("other.toml", 6);
+    crawler(dir, &["sweep", "s.toml", "--out", "full", "--quiet"]).expect_code(0);
+    let full_csv = read(&dir.join("full/sweep.csv"));
+    let full_text = read(&dir.join("full/sweep.json"));
+    let full: Value = serde_json::from_str(&full_text).unwrap();
+    assert!(full["onset"].is_object(), "the sweep has an onset: {full}");
+    assert!(full.get("shard").is_none(), "no shard record unsharded");
+    for n in [2usize, 3] {
+        let mut dirs = Vec::new();
+        for i in (0..n).rev() {
+            let out = format!("s{n}-{i}");
+            let shard = format!("{i}/{n}");
+            crawler(dir, &["sweep", "s.toml", "--shard", &shard, "--out", &out]).expect_code(0);
+            let json: Value =
+                serde_json::from_str(&read(&dir.join(&out).join("sweep.json"))).unwrap();
+            let points: Vec<usize> = (i..7).step_by(n).collect();
+            assert_eq!(
+                json["shard"],
+                serde_json::json!({"index": i, "count": n, "points": points})
+            );
+            assert_eq!(json["onset"], Value::Null, "a shard does not refine");
+            let csv = read(&dir.join(&out).join("sweep.csv"));
+            assert_eq!(csv.lines().count(), 1 + points.len(), "{csv}");
+            dirs.push(out);
+        }
+        let merged = format!("merged{n}");
+        let mut args = vec!["sweep", "merge"];
+        args.extend(dirs.iter().map(String::as_str));
+        args.extend(["--out", &merged]);
+        crawler(dir, &args).expect_code(0);
+        assert_eq!(
+            read(&dir.join(&merged).join("sweep.csv")),
+            full_csv,
+            "{n} shards"
+        );
+        assert_eq!(
+            sweep_json_like(&dir.join(&merged), &full),
+            full_text,
+            "{n} shards"
+        );
+        let json: Value =
+            serde_json::from_str(&read(&dir.join(&merged).join("sweep.json"))).unwrap();
+        assert_eq!(json["point_wall_seconds"].as_array().unwrap().len(), 7);
+    }
+    // Refusals, each naming the directories.
+    crawler(
+        dir,
+        &["sweep", "other.toml", "--shard", "1/2", "--out", "o1"],
+    )
+    .expect_code(0);
+    let refuse = |args: &[&str], wants: &[&str]| {
+        let mut all = vec!["sweep", "merge"];
+        all.extend(args);
+        crawler(dir, &all).expect(2, wants);
+        assert!(!dir.join("bad").exists(), "nothing written");
+    };
+    refuse(
+        &["s2-0", "s2-1", "s2-0", "--out", "bad"],
+        &["duplicate shard 0/2: s2-0 and s2-0"],
+    );
+    refuse(
+        &["s3-0", "s3-2", "--out", "bad"],
+        &["missing shard 1/3", "s3-0 (shard 0/3)", "s3-2 (shard 2/3)"],
+    );
+    refuse(
+        &["s2-0", "o1", "--out", "bad"],
+        &[
+            "s2-0 and o1 are shards of different sweeps",
+            "source",
+            "definition",
+        ],
+    );
+    refuse(
+        &["s2-0", "s3-1", "s3-2", "--out", "bad"],
+        &["shards of different splits: s2-0 (shard 0/2) and s3-1 (shard 1/3)"],
+    );
+    refuse(
+        &["s2-0", "full", "--out", "bad"],
+        &["full is not a shard of a sweep", "no `shard` record"],
+    );
+    refuse(
+        &["s2-0", "s2-1", "--out", "s.toml"],
+        &["--out s.toml: exists and is not a directory"],
+    );
+    crawler(dir, &["sweep", "s.toml", "--shard", "0/2", "--refine"]).expect(
+        2,
+        &["refine on the merged sweep: crawler sweep merge DIR... --out DIR --refine"],
+    );
+}
+
 #[test]
 fn plot_draws_a_run_and_rejects_other_directories() {
     let tmp = tempfile::tempdir().unwrap();

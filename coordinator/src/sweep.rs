@@ -210,6 +210,47 @@ pub struct Sweep {
     pub refine: Option<f64>,
 }
 
+/// The most machines a sweep may be split over ([`Shard::count`]).
+pub const MAX_SHARDS: usize = 4096;
+
+/// One of `count` parts of a sweep (`--shard index/count`): the points whose 0-based index
+/// `p` in the sweep's row order ([`Sweep::points`]) has `p % count == index`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Shard {
+    /// Which part, `0..count`.
+    pub index: usize,
+    /// How many parts, `1..=MAX_SHARDS`.
+    pub count: usize,
+}
+
+impl Shard {
+    /// Parse `I/N` (digits only, `0 <= I < N <= MAX_SHARDS`).
+    pub fn parse(text: &str) -> Result<Shard, String> {
+        let number = |s: &str| {
+            (!s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()))
+                .then(|| s.parse::<usize>().ok())
+                .flatten()
+        };
+        let usage = "expected I/N: shard I of N, 0 <= I < N, 1 <= N <= 4096 (e.g. 0/4)";
+        let (i, n) = text
+            .split_once('/')
+            .and_then(|(i, n)| Some((number(i)?, number(n)?)))
+            .ok_or_else(|| usage.to_string())?;
+        if !(1..=MAX_SHARDS).contains(&n) {
+            return Err(format!("N must be 1 to {MAX_SHARDS}, found {n}; {usage}"));
+        }
+        if i >= n {
+            return Err(format!("I must be less than N = {n}, found {i}; {usage}"));
+        }
+        Ok(Shard { index: i, count: n })
+    }
+
+    /// The indices of this shard's points in a sweep of `total` points, ascending.
+    pub fn points(self, total: usize) -> Vec<usize> {
+        (self.index..total).step_by(self.count).collect()
+    }
+}
+
 /// How a point ended (the `status` column of sweep.csv).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -232,6 +273,18 @@ impl Status {
             Some(stop) if stop.signal().is_some() => Status::Interrupted,
             Some(_) => Status::Failed,
         }
+    }
+
+    /// The status of a `status` field of sweep.csv.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [
+            Status::Ok,
+            Status::Failed,
+            Status::Interrupted,
+            Status::Skipped,
+        ]
+        .into_iter()
+        .find(|s| s.name() == name)
     }
 
     /// The name written to sweep.csv.
@@ -631,7 +684,13 @@ impl Sweep {
     /// are (status `interrupted`) and the points not yet started are not run (`skipped`);
     /// the finished rows are kept as they are.
     pub fn run(&self, tick: impl Fn() + Sync) -> Vec<Row> {
-        self.points()
+        self.run_points(&self.points(), tick)
+    }
+
+    /// [`Sweep::run`] for the given points only (a shard's, [`Shard::points`]), rows in
+    /// the order given.
+    pub fn run_points(&self, points: &[Vec<f64>], tick: impl Fn() + Sync) -> Vec<Row> {
+        points
             .par_iter()
             .map(|p| {
                 let row = match crate::interrupt::requested() {
@@ -714,19 +773,26 @@ pub struct Onset {
 /// Bisect the first transition between non-oscillating and oscillating rows along the one
 /// key with several values, to a relative bracket width `tol`.
 pub fn refine_onset(s: &Sweep, rows: &[Row], tol: f64) -> Option<Onset> {
+    let oscillating: Vec<bool> = rows.iter().map(|r| r.metrics.oscillating).collect();
+    refine_onset_of(s, &oscillating, tol)
+}
+
+/// [`refine_onset`] from the `oscillating` flag of every point of the sweep, in row order
+/// (the `oscillating` column of a sweep.csv: what `crawler sweep merge` has of the rows).
+pub fn refine_onset_of(s: &Sweep, oscillating: &[bool], tol: f64) -> Option<Onset> {
     let ki = s.varied_key()?;
     let key = &s.keys[ki];
-    let pair = rows
-        .windows(2)
-        .find(|w| w[0].metrics.oscillating != w[1].metrics.oscillating)?;
-    let (mut off, mut on) = if pair[0].metrics.oscillating {
-        (pair[1].values[ki], pair[0].values[ki])
+    let points = s.points();
+    let first = oscillating.windows(2).position(|w| w[0] != w[1])?;
+    let pair = [&points[first], &points[first + 1]];
+    let (mut off, mut on) = if oscillating[first] {
+        (pair[1][ki], pair[0][ki])
     } else {
-        (pair[0].values[ki], pair[1].values[ki])
+        (pair[0][ki], pair[1][ki])
     };
-    let coarse = [pair[0].values[ki], pair[1].values[ki]];
+    let coarse = [pair[0][ki], pair[1][ki]];
     let at = |v: f64| {
-        let mut p = pair[0].values.clone();
+        let mut p = pair[0].clone();
         p[ki] = v;
         p
     };
@@ -826,14 +892,25 @@ pub fn csv_fields(index: usize, r: &Row) -> Vec<String> {
 /// holds a comma, a quote or a line break (a failure reason can), so it reads back as it
 /// was ([`crate::output::read_csv`]).
 pub fn csv(s: &Sweep, rows: &[Row]) -> String {
+    csv_text(
+        csv_header(s),
+        rows.iter().enumerate().map(|(i, r)| csv_fields(i, r)),
+    )
+}
+
+/// The text of a sweep.csv of this header and these records, written as [`csv`] writes
+/// them (a shard's rows with their indices in the whole sweep, merged rows).
+pub fn csv_text<R, F>(header: Vec<String>, records: R) -> String
+where
+    R: IntoIterator<Item = Vec<F>>,
+    F: AsRef<[u8]>,
+{
     let mut w = crate::output::csv_writer();
-    let write = |w: &mut csv::Writer<Vec<u8>>, fields: Vec<String>| {
+    w.write_record(&header)
+        .expect("writing CSV into memory cannot fail");
+    for fields in records {
         w.write_record(&fields)
             .expect("writing CSV into memory cannot fail");
-    };
-    write(&mut w, csv_header(s));
-    for (i, r) in rows.iter().enumerate() {
-        write(&mut w, csv_fields(i, r));
     }
     let bytes = w.into_inner().expect("flushing into memory cannot fail");
     String::from_utf8(bytes).expect("CSV of UTF-8 fields is UTF-8")

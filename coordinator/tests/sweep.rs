@@ -193,3 +193,36 @@ fn a_point_that_breaks_a_rule_is_refused_with_the_rules_message() {
     let ok = s.topology_at(&[4700.0]).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(ok.params()[0].pi_eps, 4700.0);
 }
+
+/// `--shard I/N`: digits only, `0 <= I < N <= 4096`; the shards of one count split the
+/// points `0..total` into disjoint sets (`p % N == I`) that together hold every point.
+#[test]
+fn shards_parse_strictly_and_partition_the_points() {
+    for good in ["0/1", "0/4", "3/4", "4095/4096"] {
+        let s = sweep::Shard::parse(good).unwrap_or_else(|e| panic!("{good}: {e}"));
+        assert_eq!(format!("{}/{}", s.index, s.count), good);
+    }
+    for bad in [
+        "", "1", "/4", "0/", "4/4", "5/4", "0/0", "0/4097", "-1/4", "+1/4", "1/+4", " 1/4", "1/4 ",
+        "1/4/5", "a/4", "1.0/4",
+    ] {
+        assert!(sweep::Shard::parse(bad).is_err(), "{bad:?} accepted");
+    }
+    for total in [0usize, 1, 7, 10] {
+        for count in [1usize, 2, 3, 4, 11] {
+            let mut all: Vec<usize> = (0..count)
+                .flat_map(|index| {
+                    let points = sweep::Shard { index, count }.points(total);
+                    assert!(points.iter().all(|p| p % count == index));
+                    points
+                })
+                .collect();
+            all.sort_unstable();
+            assert_eq!(
+                all,
+                (0..total).collect::<Vec<_>>(),
+                "{total} points / {count}"
+            );
+        }
+    }
+}

@@ -8,6 +8,7 @@ pub mod plot;
 pub mod run;
 pub mod simulate;
 pub mod sweep;
+pub mod sweep_merge;
 pub mod validate;
 
 use std::fmt::Write as _;

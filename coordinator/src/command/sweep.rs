@@ -1,8 +1,9 @@
-//! `crawler sweep SWEEP.toml [--out DIR] [--jobs N] [--refine]`: a parallel parameter
-//! sweep writing `sweep.csv` and `sweep.json` (the base topology and the sweep
-//! definition, so a sweep is reproducible from its output alone).
+//! `crawler sweep SWEEP.toml [--out DIR] [--jobs N] [--refine] [--shard I/N]`: a
+//! parallel parameter sweep writing `sweep.csv` and `sweep.json` (the base topology and
+//! the sweep definition, so a sweep is reproducible from its output alone), or one shard
+//! of it; `crawler sweep merge` ([`super::sweep_merge`]) joins the shards.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 
@@ -11,9 +12,18 @@ use crate::sweep;
 
 /// Arguments of `crawler sweep`.
 #[derive(Debug, clap::Args)]
+#[command(
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true,
+    disable_help_subcommand = true
+)]
 pub struct Args {
+    /// `crawler sweep merge DIR... --out DIR` (a sweep file named `merge`: `./merge`).
+    #[command(subcommand)]
+    merge: Option<Merge>,
     /// The sweep file.
-    file: PathBuf,
+    #[arg(required = true)]
+    file: Option<PathBuf>,
     /// Output directory (default out/<sweep file stem>).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -25,14 +35,37 @@ pub struct Args {
     /// unless the file's [refine] sets another.
     #[arg(long)]
     refine: bool,
+    /// Compute only shard I of N: the points whose 0-based index p in the sweep's row
+    /// order has p % N == I (0 <= I < N <= 4096); merge the shards with `crawler sweep
+    /// merge`.
+    #[arg(long, value_name = "I/N", allow_hyphen_values = true, value_parser = sweep::Shard::parse)]
+    shard: Option<sweep::Shard>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
 }
 
-/// Run the sweep.
+/// The subcommand of `crawler sweep`.
+#[derive(Debug, clap::Subcommand)]
+enum Merge {
+    /// Join the output directories of `crawler sweep --shard I/N` (every I of 0..N once)
+    /// into the sweep.csv and sweep.json the unsharded sweep writes.
+    Merge(super::sweep_merge::Args),
+}
+
+/// Run the sweep (or, with `merge`, join shards).
 pub fn run(args: Args) -> Result<(), CommandError> {
-    let s = sweep::load(&args.file).map_err(config)?;
+    if let Some(Merge::Merge(m)) = args.merge {
+        return super::sweep_merge::run(m);
+    }
+    let file = args.file.expect("clap requires FILE without a subcommand");
+    let s = sweep::load(&file).map_err(config)?;
+    if args.refine && args.shard.is_some() {
+        return Err(config(anyhow::anyhow!(
+            "--refine with --shard: a shard has only some of the rows; refine on the merged \
+             sweep: crawler sweep merge DIR... --out DIR --refine"
+        )));
+    }
     let tol = match (s.refine, args.refine) {
         (Some(t), _) => Some(t),
         (None, true) if s.varied_key().is_some() => Some(1e-3),
@@ -44,8 +77,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         }
         (None, false) => None,
     };
-    let stem = args
-        .file
+    let stem = file
         .file_stem()
         .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
     let dir = args.out.unwrap_or_else(|| PathBuf::from("out").join(stem));
@@ -55,9 +87,16 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         .build()
         .context("cannot start the worker threads")
         .map_err(failed)?;
-    let n = s.points().len();
+    let all = s.points();
+    let n = all.len();
+    // A shard computes only its points (their indices in the whole sweep).
+    let indices: Vec<usize> = match args.shard {
+        Some(shard) => shard.points(n),
+        None => (0..n).collect(),
+    };
+    let points: Vec<Vec<f64>> = indices.iter().map(|&p| all[p].clone()).collect();
     let progress = !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let bar = indicatif::ProgressBar::new(n as u64);
+    let bar = indicatif::ProgressBar::new(points.len() as u64);
     if !progress {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
@@ -65,64 +104,60 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         .context("cannot install the Ctrl-C handler")
         .map_err(failed)?;
     let start = std::time::Instant::now();
-    let rows = pool.install(|| s.run(|| bar.inc(1)));
+    let rows = pool.install(|| s.run_points(&points, || bar.inc(1)));
     bar.finish_and_clear();
-    // An interrupted sweep keeps its rows but does not refine.
+    // An interrupted sweep keeps its rows but does not refine; a shard does not refine
+    // (the merge does).
     let interrupted = crate::interrupt::requested();
-    let onset = match interrupted {
-        None => tol.and_then(|t| pool.install(|| sweep::refine_onset(&s, &rows, t))),
-        Some(_) => None,
+    let onset = match (interrupted, args.shard) {
+        (None, None) => tol.and_then(|t| pool.install(|| sweep::refine_onset(&s, &rows, t))),
+        _ => None,
     };
     let status_count = |st: sweep::Status| rows.iter().filter(|r| r.status == st).count();
     let wall = start.elapsed().as_secs_f64();
-    std::fs::create_dir_all(&dir)
-        .and_then(|_| std::fs::write(dir.join("sweep.csv"), sweep::csv(&s, &rows)))
-        .and_then(|_| {
-            let json = serde_json::json!({
-                "source": s.source,
-                "base_path": s.base_path,
-                "base": s.base,
-                "mode": s.mode,
-                "method": s.method,
-                "keys": s.keys.iter().map(|k| &k.name).collect::<Vec<_>>(),
-                "definition": s.keys,
-                "refine_tolerance": tol,
-                "onset": onset,
-                "points": n,
-                "complete": interrupted.is_none(),
-                "interrupted": interrupted.map(|s| s.to_string()),
-                "rows_ok": status_count(sweep::Status::Ok),
-                "rows_failed": status_count(sweep::Status::Failed),
-                "rows_interrupted": status_count(sweep::Status::Interrupted),
-                "rows_skipped": status_count(sweep::Status::Skipped),
-                "wall_seconds": wall,
-                "threads": pool.current_num_threads(),
-                "point_wall_seconds": rows.iter().map(|r| r.wall_seconds).collect::<Vec<_>>(),
-            });
-            std::fs::write(
-                dir.join("sweep.json"),
-                serde_json::to_string_pretty(&json).expect("plain data serialises"),
-            )
-        })
-        .with_context(|| format!("cannot write the sweep outputs to {}", dir.display()))
-        .map_err(failed)?;
+    let csv = sweep::csv_text(
+        sweep::csv_header(&s),
+        indices
+            .iter()
+            .zip(&rows)
+            .map(|(&p, r)| sweep::csv_fields(p, r)),
+    );
+    let mut json = outputs_json(
+        definition(&s),
+        &Outcome {
+            tol,
+            onset: onset.as_ref(),
+            interrupted: interrupted.map(|s| s.to_string()),
+            statuses: rows.iter().map(|r| r.status).collect(),
+            wall_seconds: wall,
+            threads: pool.current_num_threads(),
+            point_wall_seconds: rows.iter().map(|r| r.wall_seconds).collect(),
+        },
+    );
+    if let Some(shard) = args.shard {
+        json["shard"] = serde_json::json!({
+            "index": shard.index,
+            "count": shard.count,
+            "points": indices,
+        });
+    }
+    write_outputs(&dir, &csv, &json)?;
     let oscillating = rows.iter().filter(|r| r.metrics.oscillating).count();
     let failures = status_count(sweep::Status::Failed);
+    let share = args.shard.map_or(String::new(), |sh| {
+        format!(" (shard {}/{}: {} of {n})", sh.index, sh.count, rows.len())
+    });
     println!(
-        "{}: {n} points ({} keys, {:?}), {oscillating} oscillating, {failures} failed, {:.2} s on {} threads",
+        "{}: {n} points{share} ({} keys, {:?}), {oscillating} oscillating, {failures} failed, {:.2} s on {} threads",
         s.source,
         s.keys.len(),
         s.mode,
         wall,
         pool.current_num_threads()
     );
-    if let Some(o) = &onset {
-        println!(
-            "onset of oscillation in {}: between {} (no) and {} (yes), critical ~ {} ({} bisection runs; coarse bracket {:?})",
-            o.key, o.not_oscillating, o.oscillating, o.critical, o.runs, o.coarse_bracket
-        );
-    } else if tol.is_some() {
-        println!("no transition between oscillating and non-oscillating points to refine");
+    print_onset(onset.as_ref(), tol.is_some() && args.shard.is_none());
+    if args.shard.is_some() && tol.is_some() {
+        println!("the file's [refine] runs on the merged sweep (crawler sweep merge)");
     }
     println!("wrote {}/{{sweep.csv,sweep.json}}", dir.display());
     match interrupted {
@@ -135,4 +170,91 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             status_count(sweep::Status::Skipped)
         ))),
     }
+}
+
+/// The onset found, or that there was none to refine (`refined`: refinement was asked).
+pub(super) fn print_onset(onset: Option<&sweep::Onset>, refined: bool) {
+    if let Some(o) = onset {
+        println!(
+            "onset of oscillation in {}: between {} (no) and {} (yes), critical ~ {} ({} bisection runs; coarse bracket {:?})",
+            o.key, o.not_oscillating, o.oscillating, o.critical, o.runs, o.coarse_bracket
+        );
+    } else if refined {
+        println!("no transition between oscillating and non-oscillating points to refine");
+    }
+}
+
+/// The part of sweep.json that depends only on the sweep file (and the path it was given
+/// by): equal in every shard of one sweep. `refine_tolerance` is the file's.
+pub(super) fn definition(s: &sweep::Sweep) -> serde_json::Value {
+    serde_json::json!({
+        "source": s.source,
+        "base_path": s.base_path,
+        "base": s.base,
+        "mode": s.mode,
+        "method": s.method,
+        "keys": s.keys.iter().map(|k| &k.name).collect::<Vec<_>>(),
+        "definition": s.keys,
+        "refine_tolerance": s.refine,
+        "points": s.points().len(),
+    })
+}
+
+/// What a sweep's run adds to its [`definition`] in sweep.json.
+pub(super) struct Outcome<'a> {
+    /// The relative width of the refinement applied (the file's or `--refine`'s).
+    pub tol: Option<f64>,
+    /// The onset found.
+    pub onset: Option<&'a sweep::Onset>,
+    /// The signal that interrupted the sweep.
+    pub interrupted: Option<String>,
+    /// The status of every row written.
+    pub statuses: Vec<sweep::Status>,
+    /// Seconds the sweep took.
+    pub wall_seconds: f64,
+    /// Worker threads.
+    pub threads: usize,
+    /// Seconds of each row's run.
+    pub point_wall_seconds: Vec<f64>,
+}
+
+/// sweep.json: the [`definition`] with the [`Outcome`].
+pub(super) fn outputs_json(definition: serde_json::Value, o: &Outcome) -> serde_json::Value {
+    let count = |st: sweep::Status| o.statuses.iter().filter(|&&s| s == st).count();
+    let mut json = definition;
+    let outcome = serde_json::json!({
+        "refine_tolerance": o.tol,
+        "onset": o.onset,
+        "complete": o.interrupted.is_none(),
+        "interrupted": o.interrupted,
+        "rows_ok": count(sweep::Status::Ok),
+        "rows_failed": count(sweep::Status::Failed),
+        "rows_interrupted": count(sweep::Status::Interrupted),
+        "rows_skipped": count(sweep::Status::Skipped),
+        "wall_seconds": o.wall_seconds,
+        "threads": o.threads,
+        "point_wall_seconds": o.point_wall_seconds,
+    });
+    if let (Some(map), serde_json::Value::Object(more)) = (json.as_object_mut(), outcome) {
+        map.extend(more);
+    }
+    json
+}
+
+/// Write `DIR/sweep.csv` and `DIR/sweep.json`.
+pub(super) fn write_outputs(
+    dir: &Path,
+    csv: &str,
+    json: &serde_json::Value,
+) -> Result<(), CommandError> {
+    std::fs::create_dir_all(dir)
+        .and_then(|_| std::fs::write(dir.join("sweep.csv"), csv))
+        .and_then(|_| {
+            std::fs::write(
+                dir.join("sweep.json"),
+                serde_json::to_string_pretty(json).expect("plain data serialises"),
+            )
+        })
+        .with_context(|| format!("cannot write the sweep outputs to {}", dir.display()))
+        .map_err(failed)
 }
