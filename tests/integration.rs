@@ -671,6 +671,41 @@ fn sweep_shards_merge_to_the_unsharded_sweep() {
             serde_json::from_str(&read(&dir.join(&merged).join("sweep.json"))).unwrap();
         assert_eq!(json["point_wall_seconds"].as_array().unwrap().len(), 7);
     }
+    // `merge --refine` on a file without [refine]: as `crawler sweep --refine`.
+    let plain = read(&dir.join("s.toml")).replace("[refine]\ntolerance = 1e-2\n", "");
+    std::fs::write(dir.join("plain.toml"), plain).unwrap();
+    crawler(dir, &["sweep", "plain.toml", "--refine", "--out", "pfull"]).expect_code(0);
+    for i in ["0", "1"] {
+        let shard = format!("{i}/2");
+        let out = format!("p-{i}");
+        crawler(
+            dir,
+            &["sweep", "plain.toml", "--shard", &shard, "--out", &out],
+        )
+        .expect_code(0);
+    }
+    crawler(dir, &["sweep", "merge", "p-1", "p-0", "--out", "pmerged"]).expect_code(0);
+    let unrefined: Value = serde_json::from_str(&read(&dir.join("pmerged/sweep.json"))).unwrap();
+    assert_eq!(
+        unrefined["onset"],
+        Value::Null,
+        "no refinement unless asked"
+    );
+    crawler(
+        dir,
+        &[
+            "sweep", "merge", "p-1", "p-0", "--out", "prefined", "--refine",
+        ],
+    )
+    .expect_code(0);
+    let pfull_text = read(&dir.join("pfull/sweep.json"));
+    let pfull: Value = serde_json::from_str(&pfull_text).unwrap();
+    assert!(pfull["onset"].is_object(), "{pfull}");
+    assert_eq!(sweep_json_like(&dir.join("prefined"), &pfull), pfull_text);
+    assert_eq!(
+        read(&dir.join("prefined/sweep.csv")),
+        read(&dir.join("pfull/sweep.csv"))
+    );
     // Refusals, each naming the directories.
     crawler(
         dir,

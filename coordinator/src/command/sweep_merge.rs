@@ -138,6 +138,21 @@ fn read_part(dir: &Path) -> Result<Part, CommandError> {
             ),
         ));
     }
+    // The columns the merge reads: every status one of sweep.csv's, every flag true/false.
+    let column = |name: &str| header.iter().position(|c| c == name);
+    let readable = match (column("status"), column("oscillating")) {
+        (Some(s), Some(o)) => rows.iter().all(|r| {
+            Status::from_name(&r[s]).is_some() && matches!(r[o].as_str(), "true" | "false")
+        }),
+        _ => false,
+    };
+    if !readable {
+        return Err(not_a_shard(
+            dir,
+            "sweep.csv needs a status (ok, failed, interrupted, skipped) and an oscillating \
+             (true, false) column",
+        ));
+    }
     let point_wall_seconds: Vec<f64> = json["point_wall_seconds"]
         .as_array()
         .and_then(|a| a.iter().map(Value::as_f64).collect())
@@ -254,18 +269,14 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         .collect();
     let header = &parts[0].header;
     let column = |name: &str| header.iter().position(|c| c == name);
-    let (status_col, osc_col) = match (column("status"), column("oscillating")) {
-        (Some(s), Some(o)) => (s, o),
-        _ => {
-            return Err(not_a_shard(
-                &parts[0].dir,
-                "sweep.csv has no status or oscillating column",
-            ))
-        }
-    };
+    // Both checked by read_part.
+    let (status_col, osc_col) = (
+        column("status").unwrap_or(0),
+        column("oscillating").unwrap_or(0),
+    );
     let statuses: Vec<Status> = rows
         .iter()
-        .map(|r| Status::from_name(&r[status_col]).unwrap_or(Status::Failed))
+        .map(|r| Status::from_name(&r[status_col]).expect("read_part checked the statuses"))
         .collect();
     // Refinement needs the sweep itself: the file the shards recorded, unchanged.
     let start = std::time::Instant::now();
