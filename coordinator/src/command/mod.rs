@@ -9,6 +9,7 @@ pub mod run;
 pub mod simulate;
 pub mod sweep;
 pub mod sweep_merge;
+pub mod sweep_outputs;
 pub mod validate;
 
 use std::fmt::Write as _;

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use anyhow::anyhow;
 use serde_json::Value;
 
-use super::sweep::{definition, outputs_json, print_onset, write_outputs, Outcome};
+use super::sweep_outputs::{definition, outputs_json, print_onset, write_outputs, Outcome};
 use super::{check_out_dir, config, CommandError};
 use crate::sweep::{self, Shard, Status};
 
