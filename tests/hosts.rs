@@ -132,7 +132,10 @@ fn same_as_one_host(name: &str, t_end: f64, agents: &[&Agent], segments: &[&[usi
     let dir = tempfile::tempdir().unwrap();
     let topo = topology(dir.path(), name, t_end);
     let hosts = hosts_file(dir.path(), agents, segments);
-    let run_id = format!("h-{name}-{}", std::process::id());
+    // Unique within this test process too: two tests run chain4_direct at once.
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let run_id = format!("h-{name}-{}-{call}", std::process::id());
     let placed = crawler(
         dir.path(),
         &[
