@@ -321,41 +321,24 @@ impl Remote {
         self.agents.iter().flat_map(|a| a.pids.clone()).collect()
     }
 
-    /// The host a segment runs on, if it is remote.
-    pub fn host_of(&self, segment: usize) -> Option<&str> {
-        self.agents
-            .iter()
-            .find(|a| a.segments.contains(&segment))
-            .map(|a| a.name.as_str())
-    }
-
-    fn last(&self, agent: &Agent) -> Option<Status> {
-        agent
-            .status
-            .lock()
-            .expect("status lock")
-            .as_ref()
-            .map(|(_, s)| s.clone())
+    /// `f` of the agent's last status and when it came (`None`: none yet), under its lock:
+    /// the watch loop asks every pass, so nothing is cloned.
+    fn with_last<R>(agent: &Agent, f: impl FnOnce(Option<&(Instant, Status)>) -> R) -> R {
+        f(agent.status.lock().expect("status lock").as_ref())
     }
 
     /// Whether every agent passed the start barrier.
     pub fn synced(&self) -> bool {
         self.agents
             .iter()
-            .all(|a| self.last(a).is_some_and(|s| s.synced))
+            .all(|a| Self::with_last(a, |l| l.is_some_and(|(_, s)| s.synced)))
     }
 
     /// A host not heard of for [`LEASE`] since it started: (name, segments, seconds since
     /// its last status).
     pub fn lost(&self) -> Option<(String, Vec<usize>, f64)> {
         self.agents.iter().find_map(|a| {
-            let last = a
-                .status
-                .lock()
-                .expect("status lock")
-                .as_ref()
-                .map(|(t, _)| *t);
-            let since = last.or(a.started)?;
+            let since = Self::with_last(a, |l| l.map(|(t, _)| *t)).or(a.started)?;
             (since.elapsed() > LEASE).then(|| {
                 (
                     a.name.clone(),
@@ -370,11 +353,13 @@ impl Remote {
     /// (host, how the segment ended, or the host's error).
     pub fn failed(&self) -> Option<(String, Result<Exited, String>)> {
         self.agents.iter().find_map(|a| {
-            let s = self.last(a)?;
-            if let Some(e) = s.exited.iter().find(|e| !e.success) {
-                return Some((a.name.clone(), Ok(e.clone())));
-            }
-            s.error.map(|e| (a.name.clone(), Err(e)))
+            Self::with_last(a, |l| {
+                let (_, s) = l?;
+                if let Some(e) = s.exited.iter().find(|e| !e.success) {
+                    return Some((a.name.clone(), Ok(e.clone())));
+                }
+                s.error.clone().map(|e| (a.name.clone(), Err(e)))
+            })
         })
     }
 
@@ -382,18 +367,20 @@ impl Remote {
     pub fn stopped(&self) -> Vec<usize> {
         self.agents
             .iter()
-            .filter_map(|a| self.last(a))
-            .flat_map(|s| s.stopped)
+            .flat_map(|a| Self::with_last(a, |l| l.map(|(_, s)| s.stopped.clone())))
+            .flatten()
             .collect()
     }
 
     /// Whether every remote segment exited successfully.
     pub fn all_succeeded(&self) -> bool {
         self.agents.iter().all(|a| {
-            self.last(a).is_some_and(|s| {
-                a.segments
-                    .iter()
-                    .all(|id| s.exited.iter().any(|e| e.segment == *id && e.success))
+            Self::with_last(a, |l| {
+                l.is_some_and(|(_, s)| {
+                    a.segments
+                        .iter()
+                        .all(|id| s.exited.iter().any(|e| e.segment == *id && e.success))
+                })
             })
         })
     }

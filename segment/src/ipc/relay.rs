@@ -30,7 +30,7 @@
 //! are not known yet.
 
 use std::collections::HashSet;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -128,22 +128,12 @@ pub enum RelayError {
     },
 }
 
-/// Counters of a relay.
-#[derive(Debug, Default)]
-struct Counters {
-    /// Propagation cycles.
-    cycles: AtomicU64,
-    /// Cycles woken by the carrier (something arrived).
-    arrivals: AtomicU64,
-}
-
 /// A running relay; [`Relay::stop`] ends it (dropping it does too).
 #[derive(Debug)]
 pub struct Relay {
     host: String,
     stop: Arc<AtomicBool>,
     bridged: Arc<AtomicBool>,
-    counters: Arc<Counters>,
     thread: Option<JoinHandle<Result<(), RelayError>>>,
 }
 
@@ -154,13 +144,12 @@ impl Relay {
         let host = plan.host.clone().unwrap_or_else(|| "coordinator".into());
         let stop = Arc::new(AtomicBool::new(false));
         let bridged = Arc::new(AtomicBool::new(false));
-        let counters = Arc::new(Counters::default());
         let (tx, rx) = mpsc::channel();
         let thread = {
-            let (stop, bridged, counters) = (stop.clone(), bridged.clone(), counters.clone());
+            let (stop, bridged) = (stop.clone(), bridged.clone());
             std::thread::Builder::new()
                 .name(format!("relay-{host}"))
-                .spawn(move || relay_thread(plan, session, stop, bridged, counters, tx))
+                .spawn(move || relay_thread(plan, session, stop, bridged, tx))
                 .map_err(|e| RelayError::Create {
                     host: host.clone(),
                     what: "start its thread",
@@ -172,7 +161,6 @@ impl Relay {
                 host,
                 stop,
                 bridged,
-                counters,
                 thread: Some(thread),
             }),
             // The thread ended before it was up: its error says why.
@@ -200,14 +188,6 @@ impl Relay {
     /// Whether the thread still runs.
     pub fn running(&self) -> bool {
         self.thread.as_ref().is_some_and(|t| !t.is_finished())
-    }
-
-    /// (propagation cycles, cycles woken by arrivals) so far.
-    pub fn counters(&self) -> (u64, u64) {
-        (
-            self.counters.cycles.load(Ordering::Relaxed),
-            self.counters.arrivals.load(Ordering::Relaxed),
-        )
     }
 
     /// Stop the relay and wait for its thread; its ports and node are gone afterwards.
@@ -258,7 +238,6 @@ fn relay_thread(
     session: zenoh::Session,
     stop: Arc<AtomicBool>,
     bridged: Arc<AtomicBool>,
-    counters: Arc<Counters>,
     up: mpsc::Sender<()>,
 ) -> Result<(), RelayError> {
     let host_name = plan.host.clone().unwrap_or_else(|| "coordinator".into());
@@ -381,9 +360,7 @@ fn relay_thread(
             bridged.store(all_bridged, Ordering::Release);
         }
         let _ = link.propagate();
-        counters.cycles.fetch_add(1, Ordering::Relaxed);
         if arrived {
-            counters.arrivals.fetch_add(1, Ordering::Relaxed);
             for n in &incoming {
                 n.notify().map_err(|e| failed(&e))?;
             }
