@@ -150,6 +150,20 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
         v.extend(extra.iter().map(|s| s.to_string()));
         v
     };
+    let cont = |key: &str, from: &str, to: &str, extra: &[&str]| -> Vec<String> {
+        let mut a = v(&[
+            "continue",
+            topo.as_str(),
+            "--param",
+            key,
+            "--from",
+            from,
+            "--to",
+            to,
+        ]);
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
     let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
         // clap: types, values, flags, subcommands, missing arguments.
         (
@@ -379,6 +393,42 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
         (
             v(&["groups", "empty"]),
             vec!["empty: cannot read the topology file"],
+        ),
+        // crawler continue: the key, the range, the tolerances.
+        (
+            cont("params.pi_x", "1", "2", &[]),
+            vec!["--param params.pi_x", "unknown group \"pi_x\""],
+        ),
+        (
+            cont("segment.1.v0", "1", "2", &[]),
+            vec!["--param segment.1.v0", "does not change the ODE"],
+        ),
+        (
+            cont("params.pi_s", "2e4", "2e4", &[]),
+            vec!["a range of zero length"],
+        ),
+        (
+            cont("params.pi_eps", "10", "-10", &[]),
+            vec![
+                "--to -10",
+                "pi_eps: must be a positive finite number, found -10",
+            ],
+        ),
+        (
+            cont("params.nf", "-1", "1", &[]),
+            vec!["--from -1", "the friction law assumes nf >= 0"],
+        ),
+        (
+            cont("params.pi_s", "nan", "1", &[]),
+            vec!["--from: must be a finite number"],
+        ),
+        (
+            cont("params.pi_s", "1", "2", &["--rtol", "0"]),
+            vec!["--rtol: must be in (0, 1e-2), found 0"],
+        ),
+        (
+            cont("params.pi_s", "1", "2", &["--out", "regular_file"]),
+            vec!["--out regular_file: exists and is not a directory"],
         ),
     ];
     for (args, wants) in &cases {

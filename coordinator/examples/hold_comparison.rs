@@ -9,7 +9,7 @@ use segment::local::Hold;
 fn main() {
     for name in std::env::args().skip(1) {
         let base = coordinator::topology::load(std::path::Path::new(&name)).unwrap();
-        let r = coupled::simulate(&base, false).record.metrics();
+        let r = coupled::simulate(&base, false).record.metrics(None);
         let (p, c) = (r.period.unwrap(), r.crawl_speed.unwrap());
         for h in [0.02, 0.01, 0.005] {
             for hold in [Hold::Linear, Hold::Continuous] {
@@ -22,7 +22,7 @@ fn main() {
                 let s = std::time::Instant::now();
                 let l = lockstep::simulate(&t, false);
                 let w = s.elapsed().as_secs_f64();
-                let m = l.record.metrics();
+                let m = l.record.metrics(None);
                 let lag = |m: &coordinator::analysis::Metrics| {
                     m.phase_lags
                         .iter()

@@ -47,7 +47,7 @@ fn overlap(topo: &Topology, cfg: OverlapConfig) -> Result<(Metrics, u64, f64, St
     for _ in 0..run.windows() {
         run.window(|r| asm.push(r)).map_err(|e| e.to_string())?;
     }
-    let metrics = asm.finish(topo.time().t_end).metrics();
+    let metrics = asm.finish(topo.time().t_end).metrics(None);
     let stats = run.stats();
     let note = format!(
         "msg <= {} B, mean {:.1} nodes, relaxed {}, steps {} rej {}",
@@ -189,7 +189,7 @@ fn main() {
             })
             .unwrap();
         let s = Instant::now();
-        let reference = coupled::simulate(&tight, false).record.metrics();
+        let reference = coupled::simulate(&tight, false).record.metrics(None);
         let ref_wall = s.elapsed().as_secs_f64();
         let t_end = topo.time().t_end;
         let mut rows = vec![Row {
@@ -208,7 +208,7 @@ fn main() {
             h: 0.0,
             k: 0,
             rounds: 0,
-            metrics: c.record.metrics(),
+            metrics: c.record.metrics(None),
             wall: s.elapsed().as_secs_f64(),
             note: String::new(),
         });
@@ -219,7 +219,7 @@ fn main() {
             h: topo.time().h,
             k: 1,
             rounds: (t_end / topo.time().h).round() as u64,
-            metrics: l.record.metrics(),
+            metrics: l.record.metrics(None),
             wall: s.elapsed().as_secs_f64(),
             note: format!("steps {} rej {}", l.stats.steps, l.stats.rejected),
         });

@@ -85,6 +85,8 @@ pub struct Record {
     seg1_up: Vec<(f64, f64)>,
     /// Bin `b` holds the extrema between segment 1's `b`-th and `b+1`-th upward switch.
     bins: Vec<Bin>,
+    /// The voltages' extremes over the last half of the run.
+    tail: Tail,
 }
 
 impl Record {
@@ -95,6 +97,7 @@ impl Record {
         events: Vec<Event>,
         seg1_up: Vec<(f64, f64)>,
         bins: Vec<Bin>,
+        tail: Tail,
     ) -> Self {
         debug_assert_eq!(bins.len(), seg1_up.len() + 1);
         Record {
@@ -103,6 +106,7 @@ impl Record {
             events,
             seg1_up,
             bins,
+            tail,
         }
     }
 
@@ -126,9 +130,202 @@ impl Record {
         self.layout
     }
 
-    /// The gait measures of what was recorded.
-    pub fn metrics(&self) -> Metrics {
-        metrics(self)
+    /// The gait measures of what was recorded, with the [`Regime`] when the run's end is
+    /// known (`None`: a point that was not run).
+    pub fn metrics(&self, settling: Option<&Settling>) -> Metrics {
+        let mut m = metrics(self);
+        m.regime = settling.map(|s| regime(self, s));
+        m.oscillating = m.regime == Some(Regime::Relaxation);
+        m
+    }
+}
+
+/// What a run settled into (docs/model.md section 4, "Regime").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Regime {
+    /// A relaxation oscillation: in segment 1's last complete period every segment
+    /// switched up and down and reached its outer branches (`max |V_i| >= 1.5 V_fold`),
+    /// and the run ended within two periods of that period's end.
+    Relaxation,
+    /// A sustained oscillation that never reaches the outer branches: not at rest, every
+    /// voltage turning back at least twice in each of the last two quarters of the run,
+    /// its range over the last quarter at least 90 % of the range over the quarter
+    /// before, and `max |V_i| < 1.5 V_fold` over the last half.
+    SmallOscillation,
+    /// An equilibrium: the right-hand side at the final state is below [`REST_RESIDUAL`].
+    Rest,
+    /// None of the above yet: the run ended before it settled (too short for the
+    /// period, or still converging).
+    Transient,
+}
+
+impl Regime {
+    /// The name in summary.json and sweep.csv.
+    pub fn name(self) -> &'static str {
+        match self {
+            Regime::Relaxation => "relaxation",
+            Regime::SmallOscillation => "small_oscillation",
+            Regime::Rest => "rest",
+            Regime::Transient => "transient",
+        }
+    }
+
+    /// The regime named `name` (as [`Regime::name`] writes it).
+    pub fn from_name(name: &str) -> Option<Regime> {
+        [
+            Regime::Relaxation,
+            Regime::SmallOscillation,
+            Regime::Rest,
+            Regime::Transient,
+        ]
+        .into_iter()
+        .find(|r| r.name() == name)
+    }
+}
+
+/// A final state is at rest when every component of the chain ODE's right-hand side is
+/// below this (velocities, accelerations and `V_i' / pi_c_i`).
+pub const REST_RESIDUAL: f64 = 1e-6;
+
+/// What classifying a run needs beyond its record.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settling {
+    /// The time reached.
+    pub t: f64,
+    /// `V_fold` of every segment (0 without bistability, `pi_l <= 0`).
+    pub v_fold: Vec<f64>,
+    /// The right-hand side at the final state, as [`REST_RESIDUAL`] measures it.
+    pub residual: f64,
+}
+
+fn regime(r: &Record, s: &Settling) -> Regime {
+    let n = r.layout.segments;
+    if s.residual < REST_RESIDUAL {
+        return Regime::Rest;
+    }
+    let m = r.seg1_up.len();
+    if m >= 2 {
+        let (a, b) = (r.seg1_up[m - 2].0, r.seg1_up[m - 1].0);
+        let eps = 1e-9 * b.abs().max(1.0);
+        let switched = |i: usize, d: Direction| {
+            r.events
+                .iter()
+                .any(|e| e.segment == i && e.direction == d && e.t >= a - eps && e.t <= b + eps)
+        };
+        let bin = &r.bins[m - 1];
+        let relaxing = (1..=n).all(|i| {
+            let vf = s.v_fold[i - 1];
+            vf > 0.0
+                && bin.max_v[i - 1] >= 1.5 * vf
+                && switched(i, Direction::Up)
+                && switched(i, Direction::Down)
+        });
+        if relaxing && s.t - b <= 2.0 * (b - a) {
+            return Regime::Relaxation;
+        }
+    }
+    let sustained_small = (1..=n).all(|i| {
+        let vf = s.v_fold[i - 1];
+        match (r.tail.range(0, i), r.tail.range(1, i), r.tail.max_abs(i)) {
+            (Some(third), Some(last), Some(big)) => {
+                r.tail.oscillates(i)
+                    && last > 0.0
+                    && last >= 0.9 * third
+                    && (vf <= 0.0 || big < 1.5 * vf)
+            }
+            _ => false,
+        }
+    });
+    if sustained_small {
+        Regime::SmallOscillation
+    } else {
+        Regime::Transient
+    }
+}
+
+/// The signed extremes of every voltage over the third and the last quarter of a run
+/// (`[t_end / 2, 3 t_end / 4)` and `[3 t_end / 4, t_end]`), from the states a runner
+/// passes it: whether an oscillation is sustained or dying out, and how large it is.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tail {
+    t_end: f64,
+    /// `[min, max]` of `V_i` (index `i - 1`) in each span; `[inf, -inf]` before any.
+    spans: [Vec<[f64; 2]>; 2],
+    /// The last value taken of `V_i` and the sign of its last change.
+    last: Vec<Option<(f64, i8)>>,
+    /// Turning points of `V_i` (its change reversing sign) in each span.
+    turns: [Vec<u32>; 2],
+}
+
+impl Tail {
+    /// No states seen yet, for `n` segments and a run to `t_end`.
+    pub fn new(n: usize, t_end: f64) -> Self {
+        let empty = vec![[f64::INFINITY, f64::NEG_INFINITY]; n];
+        Tail {
+            t_end,
+            spans: [empty.clone(), empty],
+            last: vec![None; n],
+            turns: [vec![0; n], vec![0; n]],
+        }
+    }
+
+    /// Take in `V_i = v` at time `t` (segment `i`, 1-based; in time order per segment).
+    pub fn take(&mut self, t: f64, i: usize, v: f64) {
+        let span = if t >= 0.75 * self.t_end {
+            Some(1)
+        } else if t >= 0.5 * self.t_end {
+            Some(0)
+        } else {
+            None
+        };
+        let dir = match self.last[i - 1] {
+            Some((prev, d)) => {
+                let now = if v > prev {
+                    1
+                } else if v < prev {
+                    -1
+                } else {
+                    d
+                };
+                if let (Some(k), true) = (span, d != 0 && now != d) {
+                    self.turns[k][i - 1] += 1;
+                }
+                now
+            }
+            None => 0,
+        };
+        self.last[i - 1] = Some((v, dir));
+        let Some(span) = span else {
+            return;
+        };
+        let e = &mut self.spans[span][i - 1];
+        e[0] = e[0].min(v);
+        e[1] = e[1].max(v);
+    }
+
+    /// Whether `V_i` turned at least twice in both spans.
+    fn oscillates(&self, i: usize) -> bool {
+        self.turns[0][i - 1] >= 2 && self.turns[1][i - 1] >= 2
+    }
+
+    /// Take in every voltage of the chain state `y` at `t`.
+    pub fn take_state(&mut self, t: f64, l: Layout, y: &[f64]) {
+        for i in 1..=l.segments {
+            self.take(t, i, y[l.voltage(i)]);
+        }
+    }
+
+    fn range(&self, span: usize, i: usize) -> Option<f64> {
+        let [lo, hi] = self.spans[span][i - 1];
+        (lo <= hi).then_some(hi - lo)
+    }
+
+    fn max_abs(&self, i: usize) -> Option<f64> {
+        let (a, b) = (self.spans[0][i - 1], self.spans[1][i - 1]);
+        let lo = a[0].min(b[0]);
+        let hi = a[1].max(b[1]);
+        (lo <= hi).then_some(lo.abs().max(hi.abs()))
     }
 }
 
@@ -157,6 +354,7 @@ impl Recorder {
                 events: Vec::new(),
                 seg1_up: Vec::new(),
                 bins: vec![Bin::new(n)],
+                tail: Tail::new(n, t_end),
             },
             sample_every,
             t_end,
@@ -243,10 +441,12 @@ impl Recorder {
             }
             if s == SAMPLES_PER_STEP {
                 self.credit(step.y1);
+                self.record.tail.take_state(t1, l, step.y1);
             } else {
                 let mut y = std::mem::take(&mut self.scratch);
                 step.eval_into(ts, &mut y);
                 self.credit(&y);
+                self.record.tail.take_state(ts, l, &y);
                 self.scratch = y;
             }
         }
@@ -299,8 +499,10 @@ pub struct SegmentMetrics {
 /// The gait measures of docs/model.md section 4.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Metrics {
-    /// Whether a measuring window exists (segment 1 has at least 5 upward switches).
+    /// Whether the run settled into a relaxation oscillation (`regime` is `relaxation`).
     pub oscillating: bool,
+    /// What the run settled into; `None` for a point that was not run.
+    pub regime: Option<Regime>,
     /// The measuring window `[t0, t1]`.
     pub window: Option<[f64; 2]>,
     /// Period of segment 1.
@@ -426,7 +628,8 @@ fn metrics(r: &Record) -> Metrics {
             .all(|p| p.is_some_and(|p| (p - p0).abs() <= 1e-3 * p0))
     });
     Metrics {
-        oscillating: window.is_some(),
+        oscillating: false,
+        regime: None,
         window,
         period,
         crawl_speed,

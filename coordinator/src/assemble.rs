@@ -17,7 +17,7 @@ use segment::local::{IntervalReport, OwnState};
 use segment::model::Layout;
 use segment::solver::Stats;
 
-use crate::analysis::{Bin, Direction, Event, Record};
+use crate::analysis::{Bin, Direction, Event, Record, Tail};
 
 /// Collects interval reports of all segments.
 #[derive(Clone, Debug)]
@@ -34,6 +34,8 @@ pub struct Assembler {
     /// Segment 1's upward switches so far: `(t, interval index k)`.
     seg1_up: Vec<(f64, u64)>,
     bins: Vec<Bin>,
+    /// The voltages at the communication points of the last half of the run.
+    tail: Tail,
     /// Last step of segment 1 whose report was taken in.
     seg1_done: Option<u64>,
     /// Reports of other segments waiting for segment 1's report of their step.
@@ -83,6 +85,7 @@ impl Assembler {
             events: Vec::new(),
             seg1_up: Vec::new(),
             bins: vec![bin0],
+            tail: Tail::new(n, t_end),
             seg1_done: None,
             waiting: Vec::new(),
             ends: BTreeMap::new(),
@@ -147,6 +150,7 @@ impl Assembler {
                 self.bins.push(Bin::new(n));
             }
         }
+        self.tail.take(r.t1, i, r.end.voltage);
         // Credit the interval's extrema to every period of segment 1 it overlaps.
         let first = self.seg1_up.partition_point(|&(t, _)| t <= r.t0);
         let last = self.seg1_up.partition_point(|&(t, _)| t <= r.t1);
@@ -312,7 +316,7 @@ impl Assembler {
                 .count();
             rows.truncate(keep * columns);
         }
-        Record::from_parts(self.layout, rows, events, seg1_up, bins)
+        Record::from_parts(self.layout, rows, events, seg1_up, bins, self.tail)
     }
 }
 

@@ -39,6 +39,10 @@ enum Command {
     Host(command::host::Args),
     /// Run a parameter sweep in parallel; write sweep.csv and sweep.json.
     Sweep(command::sweep::Args),
+    /// Follow equilibria and periodic orbits in one parameter (continuation); locate
+    /// folds, Hopf points and the onset of oscillation; write continuation.json, .csv and
+    /// a figure.
+    Continue(command::continuation::Args),
     /// Draw SVG figures of an output directory (run or sweep) into DIR/figures.
     Plot(command::plot::Args),
     /// Check topology files; print every problem with its location.
@@ -77,6 +81,7 @@ pub fn main() -> ExitCode {
         Command::LatencyPeer(a) => crate::bench::latency::peer(a).map_err(command::failed),
         Command::Validate(a) => command::validate::run(a),
         Command::Sweep(a) => command::sweep::run(a),
+        Command::Continue(a) => command::continuation::run(a),
         Command::Plot(a) => command::plot::run(a),
         Command::Groups(a) => command::groups::run(a),
         Command::Bench(a) => command::bench::run(a),

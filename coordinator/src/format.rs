@@ -18,6 +18,17 @@ pub fn shown(t: f64) -> f64 {
     format!("{t:.11e}").parse().unwrap_or(t)
 }
 
+/// `v` with `digits` decimals, or `none` (a closed form that does not exist, such as
+/// `s_switch` without strain feedback).
+pub fn fixed_or_none(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "none".to_string(), |v| format!("{v:.digits$}"))
+}
+
+/// `v` in scientific notation with 6 decimals, or `none`.
+pub fn sci_or_none(v: Option<f64>) -> String {
+    v.map_or_else(|| "none".to_string(), |v| format!("{v:.6e}"))
+}
+
 #[cfg(test)]
 mod shown_tests {
     use super::shown;

@@ -19,6 +19,7 @@ pub mod assemble;
 pub mod bench;
 pub mod cli;
 pub mod command;
+pub mod dynamics;
 pub mod format;
 pub mod hosts;
 pub mod interrupt;

@@ -59,16 +59,58 @@ impl StatsOut {
     }
 }
 
-/// The singular-perturbation predictions for segment 1's parameters (docs/model.md
-/// section 1).
+/// The closed forms of docs/model.md section 1 and docs/dynamics.md for one segment's
+/// parameters (segment 1's in a summary).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ClosedForm {
     /// Fold of the slow manifold `sqrt(pi_l / (3 pi_c))`.
     pub v_fold: f64,
     /// Landing voltage after the jump, `V_switch+`.
     pub v_switch_plus: f64,
-    /// Switching strain `s_switch`.
-    pub s_switch: f64,
+    /// Switching strain `s_switch`; `None` without strain feedback (`pi_s = 0`).
+    pub s_switch: Option<f64>,
+    /// The onset of relaxation oscillation of the single segment.
+    pub onset: OnsetForm,
+}
+
+/// The single segment's onset: singular limit `pi_s pi_v = pi_l / 3`, solved for each of
+/// the three groups, and the exact Hopf gain of the 4-state model.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OnsetForm {
+    /// `pi_l / 3`: the loop gain `pi_s pi_v` at the onset (singular limit).
+    pub gain: f64,
+    /// `3 pi_s pi_v / pi_l - 1`: > 0 oscillates, < 0 rests (singular limit); `None`
+    /// without bistability (`pi_l <= 0`).
+    pub margin: Option<f64>,
+    /// `pi_l / (3 pi_v)`: the onset in `pi_s` at this `pi_v`, `pi_l`.
+    pub pi_s: Option<f64>,
+    /// `pi_l / (3 pi_s)`: the onset in `pi_v` at this `pi_s`, `pi_l`.
+    pub pi_v: Option<f64>,
+    /// `3 pi_s pi_v`: the onset in `pi_l` at this `pi_s`, `pi_v`.
+    pub pi_l: f64,
+    /// The loop gain `pi_s pi_v` of the Hopf bifurcation of the outer-branch equilibria
+    /// (exact, 4-state model).
+    pub hopf_gain: Option<f64>,
+}
+
+impl ClosedForm {
+    /// The closed forms of `p`.
+    pub fn of(p: &segment::model::Params) -> Self {
+        let solve = |num: f64, den: f64| (den != 0.0).then(|| num / den);
+        ClosedForm {
+            v_fold: p.v_fold(),
+            v_switch_plus: p.v_landing(),
+            s_switch: p.s_switch(),
+            onset: OnsetForm {
+                gain: p.onset_gain(),
+                margin: (p.pi_l > 0.0).then(|| p.onset_margin()),
+                pi_s: solve(p.onset_gain(), p.pi_v),
+                pi_v: solve(p.onset_gain(), p.pi_s),
+                pi_l: 3.0 * p.pi_s * p.pi_v,
+                hopf_gain: p.hopf_gain(),
+            },
+        }
+    }
 }
 
 /// Solver settings used.
@@ -139,7 +181,7 @@ impl Summary {
             t_end: topo.time().t_end,
             h: topo.time().h,
             sample_every: topo.time().sample_every,
-            metrics: run.record.metrics(),
+            metrics: run.metrics(topo),
             final_state: FinalState {
                 t: run.t,
                 x: (0..=l.segments).map(|j| y[l.x(j)]).collect(),
@@ -153,11 +195,7 @@ impl Summary {
                 atol: topo.solver().atol,
                 linear: run.linear_solver.clone(),
             },
-            closed_form: ClosedForm {
-                v_fold: p.v_fold(),
-                v_switch_plus: p.v_landing(),
-                s_switch: p.s_switch(),
-            },
+            closed_form: ClosedForm::of(p),
             complete: run.complete(),
             failure: run.stop.as_ref().map(ToString::to_string),
             coupling: run.coupling.clone(),

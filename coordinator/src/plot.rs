@@ -36,6 +36,7 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
+pub mod continuation;
 mod draw;
 mod run;
 mod sweep;

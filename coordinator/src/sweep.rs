@@ -30,7 +30,7 @@ use toml::Spanned;
 
 use segment::model::Group;
 
-use crate::analysis::Metrics;
+use crate::analysis::{Metrics, Regime};
 use crate::run::{lockstep, Scheme};
 use crate::topology::{self, line_col, Draft, Table, Tables, Topology, TopologyError};
 
@@ -316,7 +316,8 @@ pub struct Row {
     pub wall_seconds: f64,
 }
 
-fn target(name: &str, base: &Topology) -> Result<Target, String> {
+/// What the key `name` (as in sweep files) sets in `base`, or why it names nothing.
+pub fn target(name: &str, base: &Topology) -> Result<Target, String> {
     let parts: Vec<&str> = name.split('.').collect();
     let group = |g: &str| -> Result<Group, String> {
         Group::from_name(g)
@@ -656,17 +657,23 @@ impl Sweep {
                 return self.unrun(values, Status::Failed, reason);
             }
         };
+        self.row_of(values, &t)
+    }
+
+    /// Run topology `t` of the point `values`.
+    fn row_of(&self, values: &[f64], t: &Topology) -> Row {
         // A topology the lockstep cannot run fails in its first step: a failed row.
-        let r = self.method.simulate(&t, false);
-        let metrics = r.record.metrics();
+        let r = self.method.simulate(t, false);
+        let metrics = r.metrics(t);
         let status = Status::of(r.stop.as_ref());
-        let reason = match (&r.stop, metrics.oscillating) {
+        let reason = match (&r.stop, metrics.regime) {
             (Some(stop), _) => Some(stop.to_string()),
-            (None, false) => Some(format!(
-                "no oscillation (segment 1 switched up {} times)",
+            (None, Some(Regime::Relaxation)) => None,
+            (None, regime) => Some(format!(
+                "no relaxation oscillation: {} (segment 1 switched up {} times)",
+                regime.map_or("not classified", Regime::name),
                 metrics.per_segment[0].up_switches.len()
             )),
-            (None, true) => None,
         };
         Row {
             values: values.to_vec(),
@@ -676,6 +683,27 @@ impl Sweep {
             reason,
             wall_seconds: r.wall_seconds,
         }
+    }
+
+    /// [`Sweep::run_point`] with the point's `t_end` multiplied by `factor` (the onset
+    /// refinement's longer reruns).
+    pub fn run_point_longer(&self, values: &[f64], factor: f64) -> Row {
+        if factor == 1.0 {
+            return self.run_point(values);
+        }
+        let t = match self.base.modify(|t| {
+            for (k, &v) in self.keys.iter().zip(values) {
+                apply(t, &k.target, v);
+            }
+            t.time.t_end *= factor;
+        }) {
+            Ok(t) => t,
+            Err(e) => {
+                let reason = format!("invalid topology: {}", summarize(&e.messages()));
+                return self.unrun(values, Status::Failed, reason);
+            }
+        };
+        self.row_of(values, &t)
     }
 
     /// Run every point on the current rayon pool, calling `tick` after each.
@@ -719,19 +747,21 @@ impl Sweep {
             Vec::new(),
             Vec::new(),
             vec![crate::analysis::Bin::new(n)],
+            crate::analysis::Tail::new(n, self.base.time().t_end),
         );
         Row {
             values: values.to_vec(),
             status,
             complete: false,
-            metrics: empty.metrics(),
+            metrics: empty.metrics(None),
             reason: Some(reason),
             wall_seconds: 0.0,
         }
     }
 }
 
-fn apply(t: &mut Draft, target: &Target, v: f64) {
+/// Set what `target` names in `t` to `v` (a factor for `edges.scale`).
+pub fn apply(t: &mut Draft, target: &Target, v: f64) {
     match target {
         Target::Param(g) => {
             for p in &mut t.params {
@@ -757,35 +787,84 @@ fn apply(t: &mut Draft, target: &Target, v: f64) {
 pub struct Onset {
     /// The key refined.
     pub key: String,
-    /// The largest value found not to oscillate (when oscillation needs a larger value;
-    /// otherwise the bracket end on the non-oscillating side).
+    /// The bracket end found not to oscillate (regime rest or small oscillation).
     pub not_oscillating: f64,
-    /// The value found to oscillate at the other end of the bracket.
+    /// The bracket end found in a relaxation oscillation.
     pub oscillating: f64,
     /// The midpoint of the final bracket (geometric for log keys).
     pub critical: f64,
-    /// Bisection runs made.
+    /// Refinement runs made (bisection midpoints and longer reruns).
     pub runs: usize,
-    /// The key value of the coarse sweep's transition pair.
+    /// The key values of the coarse transition pair.
     pub coarse_bracket: [f64; 2],
+    /// Runs that ended `transient` and were made again, twice as long each time.
+    pub extended_runs: usize,
+    /// Points still `transient` at [`MAX_EXTENSION`] times the sweep's `t_end` (counted
+    /// as not oscillating).
+    pub unresolved: usize,
 }
 
-/// Bisect the first transition between non-oscillating and oscillating rows along the one
-/// key with several values, to a relative bracket width `tol`.
+/// The longest the onset refinement makes a run whose regime is `transient` (too short
+/// for a long period, or still converging): this many times the sweep's `t_end`.
+pub const MAX_EXTENSION: f64 = 16.0;
+
+/// Bisect the first transition between points that do not oscillate and points in a
+/// relaxation oscillation along the one key with several values, to a relative bracket
+/// width `tol`.
 pub fn refine_onset(s: &Sweep, rows: &[Row], tol: f64) -> Option<Onset> {
-    let oscillating: Vec<bool> = rows.iter().map(|r| r.metrics.oscillating).collect();
-    refine_onset_of(s, &oscillating, tol)
+    let regimes: Vec<Option<Regime>> = rows.iter().map(|r| r.metrics.regime).collect();
+    refine_onset_of(s, &regimes, tol)
 }
 
-/// [`refine_onset`] from the `oscillating` flag of every point of the sweep, in row order
-/// (the `oscillating` column of a sweep.csv: what `crawler sweep merge` has of the rows).
-pub fn refine_onset_of(s: &Sweep, oscillating: &[bool], tol: f64) -> Option<Onset> {
+/// [`refine_onset`] from the regime of every point of the sweep, in row order (the
+/// `regime` column of a sweep.csv: what `crawler sweep merge` has of the rows; `None`
+/// for a point not run).
+///
+/// Period-aware: a point (coarse or midpoint) whose run ended `transient` is run again
+/// with `t_end` doubled, up to [`MAX_EXTENSION`] times, before it counts; so a slow
+/// oscillation near the onset, whose period grows, is not taken for rest.
+pub fn refine_onset_of(s: &Sweep, regimes: &[Option<Regime>], tol: f64) -> Option<Onset> {
     let ki = s.varied_key()?;
     let key = &s.keys[ki];
     let points = s.points();
-    let first = oscillating.windows(2).position(|w| w[0] != w[1])?;
+    let (mut runs, mut extended, mut unresolved) = (0, 0, 0);
+    let mut settle = |values: &[f64], first: Option<Regime>| -> bool {
+        let mut regime = first;
+        let mut factor = 1.0;
+        if regime.is_none() {
+            regime = s.run_point_longer(values, factor).metrics.regime;
+            runs += 1;
+        }
+        while regime == Some(Regime::Transient) && factor < MAX_EXTENSION {
+            factor *= 2.0;
+            regime = s.run_point_longer(values, factor).metrics.regime;
+            runs += 1;
+            extended += 1;
+        }
+        if regime == Some(Regime::Transient) {
+            unresolved += 1;
+        }
+        regime == Some(Regime::Relaxation)
+    };
+    // The coarse rows, settled in order until the first change.
+    let mut previous = None;
+    let mut first = None;
+    for (i, p) in points.iter().enumerate() {
+        let regime = regimes.get(i).copied().flatten();
+        // A row that was not run (failed, skipped) ends the scan: no bracket across it.
+        regime?;
+        let osc = settle(p, regime);
+        if let Some(prev) = previous {
+            if prev != osc {
+                first = Some((i - 1, prev));
+                break;
+            }
+        }
+        previous = Some(osc);
+    }
+    let (first, first_osc) = first?;
     let pair = [&points[first], &points[first + 1]];
-    let (mut off, mut on) = if oscillating[first] {
+    let (mut off, mut on) = if first_osc {
         (pair[1][ki], pair[0][ki])
     } else {
         (pair[0][ki], pair[1][ki])
@@ -803,12 +882,11 @@ pub fn refine_onset_of(s: &Sweep, oscillating: &[bool], tol: f64) -> Option<Onse
             0.5 * (a + b)
         }
     };
-    let mut runs = 0;
-    while (on - off).abs() > tol * on.abs().max(off.abs()) && runs < 60 {
+    let mut bisections = 0;
+    while (on - off).abs() > tol * on.abs().max(off.abs()) && bisections < 60 {
         let m = mid(off, on);
-        let row = s.run_point(&at(m));
-        runs += 1;
-        if row.metrics.oscillating {
+        bisections += 1;
+        if settle(&at(m), None) {
             on = m;
         } else {
             off = m;
@@ -821,13 +899,16 @@ pub fn refine_onset_of(s: &Sweep, oscillating: &[bool], tol: f64) -> Option<Onse
         critical: mid(off, on),
         runs,
         coarse_bracket: coarse,
+        extended_runs: extended,
+        unresolved,
     })
 }
 
 /// The columns of sweep.csv after the swept keys.
-pub const CSV_TAIL: [&str; 11] = [
+pub const CSV_TAIL: [&str; 12] = [
     "status",
     "oscillating",
+    "regime",
     "period",
     "crawl_speed",
     "stride",
@@ -864,6 +945,7 @@ pub fn csv_fields(index: usize, r: &Row) -> Vec<String> {
     f.extend(r.values.iter().map(|&v| n(v)));
     f.push(r.status.name().to_string());
     f.push(flag(m.oscillating));
+    f.push(m.regime.map(Regime::name).unwrap_or_default().to_string());
     for v in [
         m.period,
         m.crawl_speed,
@@ -886,7 +968,7 @@ pub fn csv_fields(index: usize, r: &Row) -> Vec<String> {
 }
 
 /// `sweep.csv`: `index`, the keys, `status` (`ok`/`failed`/`interrupted`/`skipped`),
-/// `oscillating`, `period`, `crawl_speed`, `stride`, `max_abs_voltage`, `max_abs_strain`,
+/// `oscillating`, `regime` (empty for a point not run), `period`, `crawl_speed`, `stride`, `max_abs_voltage`, `max_abs_strain`,
 /// `wave_speed`, `locked`, `phase_lags` (space-separated), `reason`; empty fields where a
 /// measure does not exist. Written with the csv crate: a field is quoted only when it
 /// holds a comma, a quote or a line break (a failure reason can), so it reads back as it

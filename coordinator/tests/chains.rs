@@ -8,7 +8,7 @@
 //! voltages, the friction law is untouched). So a chain and its mirror have the same
 //! period and crawl speed, and the mirror's down switches are the original's up switches.
 
-use coordinator::analysis::{Direction, Metrics};
+use coordinator::analysis::{Direction, Metrics, Regime};
 use coordinator::run::coupled::{self, LinearAlgebra};
 use coordinator::run::RunResult;
 use coordinator::topology::{self, Topology};
@@ -21,7 +21,7 @@ fn parse(text: &str) -> Topology {
 fn run(t: &Topology) -> (RunResult, Metrics) {
     let r = coupled::simulate(t, false);
     assert!(r.complete(), "{:?}", r.stop);
-    let m = r.record.metrics();
+    let m = r.metrics(t);
     (r, m)
 }
 
@@ -129,8 +129,8 @@ fn a_stimulus_pulse_starts_a_resting_chain() {
     let text = "name = \"rest\"\nsegments = 3\n[time]\nt_end = 200.0\n";
     let (_, rest) = run(&parse(text));
     assert!(
-        !rest.oscillating,
-        "all voltages at 0 and the body at rest is an equilibrium"
+        !rest.oscillating && rest.regime == Some(Regime::Rest),
+        "all voltages at 0 and the body at rest is an equilibrium: {rest:?}"
     );
     let kicked =
         format!("{text}[[stimulus]]\nsegment = 2\nstart = 1.0\nend = 1.5\ncurrent = 2000.0\n");

@@ -21,9 +21,10 @@ fn paper(t_end: f64, rtol: f64, atol: f64) -> Topology {
 }
 
 fn run(t_end: f64, rtol: f64, atol: f64) -> (RunResult, Metrics) {
-    let r = coupled::simulate(&paper(t_end, rtol, atol), false);
+    let topo = paper(t_end, rtol, atol);
+    let r = coupled::simulate(&topo, false);
     assert!(r.complete(), "run failed: {:?}", r.stop);
-    let m = r.record.metrics();
+    let m = r.metrics(&topo);
     (r, m)
 }
 
@@ -36,7 +37,7 @@ fn limit_cycle_amplitudes_match_the_closed_forms() {
     println!(
         "max |V| = {v} (closed form {}), max |S| = {s} (closed form {})",
         p.v_landing(),
-        p.s_switch()
+        p.s_switch().unwrap()
     );
     assert!(
         (v / p.v_landing() - 1.0).abs() < 1e-3,
@@ -44,9 +45,9 @@ fn limit_cycle_amplitudes_match_the_closed_forms() {
         p.v_landing()
     );
     assert!(
-        (s / p.s_switch() - 1.0).abs() < 1e-3,
+        (s / p.s_switch().unwrap() - 1.0).abs() < 1e-3,
         "max |S| = {s}, s_switch = {}",
-        p.s_switch()
+        p.s_switch().unwrap()
     );
 }
 

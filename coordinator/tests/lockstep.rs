@@ -25,7 +25,7 @@ fn one_segment_lockstep_reproduces_the_coupled_solution() {
     let c = coupled::simulate(&t, false);
     let l = lockstep::simulate(&t, false);
     assert!(c.complete() && l.complete(), "{:?} {:?}", c.stop, l.stop);
-    let (mc, ml) = (c.record.metrics(), l.record.metrics());
+    let (mc, ml) = (c.record.metrics(None), l.record.metrics(None));
     let (pc, pl) = (mc.period.unwrap(), ml.period.unwrap());
     println!(
         "period coupled {pc}, lockstep {pl} ({:e} relative)",
@@ -52,7 +52,7 @@ fn lockstep_runs_are_deterministic() {
 #[test]
 fn lockstep_converges_to_the_coupled_solution_as_h_falls() {
     let base = bundled("chain4_direct.toml");
-    let reference = coupled::simulate(&base, false).record.metrics();
+    let reference = coupled::simulate(&base, false).record.metrics(None);
     let (p_ref, c_ref) = (reference.period.unwrap(), reference.crawl_speed.unwrap());
     let hs = [0.02, 0.01, 0.005];
     let mut period_err = Vec::new();
@@ -66,7 +66,7 @@ fn lockstep_converges_to_the_coupled_solution_as_h_falls() {
             .unwrap();
         let r = lockstep::simulate(&t, false);
         assert!(r.complete(), "{:?}", r.stop);
-        let m = r.record.metrics();
+        let m = r.record.metrics(None);
         period_err.push((m.period.unwrap() / p_ref - 1.0).abs());
         crawl_err.push((m.crawl_speed.unwrap() / c_ref - 1.0).abs());
     }
@@ -95,13 +95,13 @@ fn lockstep_converges_to_the_coupled_solution_as_h_falls() {
 #[test]
 fn continuous_hold_rejects_fewer_steps_at_the_same_accuracy() {
     let base = bundled("chain4_direct.toml");
-    let reference = coupled::simulate(&base, false).record.metrics();
+    let reference = coupled::simulate(&base, false).record.metrics(None);
     let (p_ref, c_ref) = (reference.period.unwrap(), reference.crawl_speed.unwrap());
     let run = |hold: Hold| {
         let t = base.modify(|d| d.time.hold = hold).unwrap();
         let r = lockstep::simulate(&t, false);
         assert!(r.complete(), "{hold:?}: {:?}", r.stop);
-        let m = r.record.metrics();
+        let m = r.record.metrics(None);
         let errors = (
             (m.period.unwrap() / p_ref - 1.0).abs(),
             (m.crawl_speed.unwrap() / c_ref - 1.0).abs(),

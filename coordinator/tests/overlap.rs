@@ -28,7 +28,7 @@ fn overlap(topo: &Topology, cfg: OverlapConfig) -> (Metrics, u64) {
     for _ in 0..run.windows() {
         run.window(|r| asm.push(r)).unwrap();
     }
-    (asm.finish(topo.time().t_end).metrics(), run.rounds())
+    (asm.finish(topo.time().t_end).metrics(None), run.rounds())
 }
 
 #[test]
@@ -36,11 +36,11 @@ fn overlap_beats_the_lockstep_with_a_fifth_of_the_rounds() {
     let topo = bundled("chain4_direct.toml")
         .modify(|t| t.time.t_end = 120.0)
         .unwrap();
-    let c = coupled::simulate(&topo, false).record.metrics();
+    let c = coupled::simulate(&topo, false).record.metrics(None);
     let jacobi = topo
         .modify(|t| t.time.scheme = topology::CosimScheme::Jacobi)
         .unwrap();
-    let l = lockstep::simulate(&jacobi, false).record.metrics();
+    let l = lockstep::simulate(&jacobi, false).record.metrics(None);
     let cfg = OverlapConfig::chosen();
     let (o, rounds) = overlap(&topo, cfg);
     assert_eq!(rounds, 2400);

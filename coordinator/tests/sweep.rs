@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use coordinator::analysis::Regime;
 use coordinator::run::coupled;
 use coordinator::sweep;
 
@@ -41,11 +42,11 @@ fn rows_equal_the_single_runs_of_their_points() {
     for r in &rows {
         let t = s.topology_at(&r.values).unwrap_or_else(|e| panic!("{e}"));
         let single = coupled::simulate(&t, false);
-        assert_eq!(r.metrics, single.record.metrics(), "point {:?}", r.values);
+        assert_eq!(r.metrics, single.metrics(&t), "point {:?}", r.values);
         assert!(r.complete);
     }
     // The paper's point of the grid is the paper's case.
-    let paper = coupled::simulate(&s.base, false).record.metrics();
+    let paper = coupled::simulate(&s.base, false).metrics(&s.base);
     assert_eq!(rows[3].metrics, paper);
 }
 
@@ -69,11 +70,26 @@ fn onset_refinement_brackets_the_start_of_oscillation() {
         "oscillation starts as pi_s grows"
     );
     assert!((onset.oscillating / onset.not_oscillating - 1.0) <= 1e-3);
-    // Asserted from the runs: just below does not oscillate, just above does.
-    let below = s.run_point(&[onset.not_oscillating, 600.0]);
-    let above = s.run_point(&[onset.oscillating, 600.0]);
+    // Asserted from the runs, as long as the refinement made them: just below does not
+    // oscillate, just above is a relaxation oscillation.
+    let longest = sweep::MAX_EXTENSION;
+    let below = s.run_point_longer(&[onset.not_oscillating, 600.0], longest);
+    let above = s.run_point_longer(&[onset.oscillating, 600.0], longest);
     assert!(!below.metrics.oscillating, "{below:?}");
-    assert!(above.metrics.oscillating, "{above:?}");
+    assert_eq!(above.metrics.regime, Some(Regime::Relaxation), "{above:?}");
+    // Near the onset the period exceeds this sweep's t_end = 600: only the longer runs
+    // could tell, and the refinement made them.
+    assert!(onset.extended_runs > 0, "{onset:?}");
+    assert!(above.metrics.period.unwrap() > 600.0, "{above:?}");
+    // The singular-perturbation onset pi_s pi_v = pi_l / 3 (docs/dynamics.md), from the
+    // groups alone: 2e4 / (3 * 0.5).
+    let p = segment::model::Params::PAPER_FIG2;
+    let closed = p.pi_l / (3.0 * p.pi_v);
+    assert!(
+        (onset.critical / closed - 1.0).abs() < 1e-3,
+        "onset {} against the closed form {closed}",
+        onset.critical
+    );
     assert!(
         onset.coarse_bracket[0] <= onset.not_oscillating
             && onset.oscillating <= onset.coarse_bracket[1]

@@ -252,7 +252,7 @@ pub struct Gait {
 
 impl Gait {
     pub(crate) fn of(r: &RunResult) -> Self {
-        let m = r.record.metrics();
+        let m = r.record.metrics(None);
         Gait {
             period: m.period,
             crawl_speed: m.crawl_speed,

@@ -52,8 +52,8 @@ pub struct Point {
     pub distributed: Option<Gait>,
 }
 
-fn gait(method: &'static str, r: &crate::run::RunResult, wall: f64) -> Gait {
-    let m = r.record.metrics();
+fn gait(method: &'static str, t: &Topology, r: &crate::run::RunResult, wall: f64) -> Gait {
+    let m = r.metrics(t);
     Gait {
         method,
         complete: r.complete(),
@@ -139,12 +139,12 @@ pub fn run(
             let t = variant(base, g, t_end).check()?;
             let start = Instant::now();
             let c = coupled::simulate(&t, false);
-            let coupled = gait("coupled", &c, start.elapsed().as_secs_f64());
+            let coupled = gait("coupled", &t, &c, start.elapsed().as_secs_f64());
             let distributed = match exe {
                 Some(exe) => {
                     let start = Instant::now();
                     let (d, _) = distributed::run(&t, exe, &distributed::Options::metrics_only())?;
-                    Some(gait("distributed", &d, start.elapsed().as_secs_f64()))
+                    Some(gait("distributed", &t, &d, start.elapsed().as_secs_f64()))
                 }
                 None => None,
             };

@@ -4,6 +4,8 @@
 use std::path::PathBuf;
 
 use super::{config, CommandError};
+use crate::format::{fixed_or_none, sci_or_none};
+use crate::output::ClosedForm;
 use crate::topology;
 
 /// Arguments of `crawler groups`.
@@ -25,11 +27,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         let v = serde_json::json!({
             "groups": g,
             "scales": sc,
-            "closed_form": {
-                "v_fold": g.v_fold(),
-                "v_switch_plus": g.v_landing(),
-                "s_switch": g.s_switch(),
-            },
+            "closed_form": ClosedForm::of(g),
         });
         println!(
             "{}",
@@ -45,11 +43,23 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     for group in segment::model::Group::ALL {
         println!("  {:<8} = {:.6e}", group.name(), group.get(g));
     }
+    let cf = ClosedForm::of(g);
     println!(
-        "  closed forms: V_switch- = {:.6}  V_switch+ = {:.6}  s_switch = {:.6}",
-        g.v_fold(),
-        g.v_landing(),
-        g.s_switch()
+        "  closed forms: V_switch- = {:.6}  V_switch+ = {:.6}  s_switch = {}",
+        cf.v_fold,
+        cf.v_switch_plus,
+        fixed_or_none(cf.s_switch, 6)
+    );
+    println!(
+        "  onset (singular limit pi_s pi_v = pi_l / 3): pi_s = {}  pi_v = {}  pi_l = {:.6e}  margin {}",
+        sci_or_none(cf.onset.pi_s),
+        sci_or_none(cf.onset.pi_v),
+        cf.onset.pi_l,
+        cf.onset.margin.map_or("none".into(), |m| format!("{m:+.4}"))
+    );
+    println!(
+        "  Hopf of the outer-branch equilibria (exact): pi_s pi_v = {}",
+        sci_or_none(cf.onset.hopf_gain)
     );
     Ok(())
 }

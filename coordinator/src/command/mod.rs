@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod continuation;
 pub mod groups;
 #[cfg(feature = "hosts")]
 pub mod host;

@@ -95,18 +95,21 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
         s.solver.linear,
         topo.time().t_end
     );
+    let regime = m
+        .regime
+        .map_or("not classified", crate::analysis::Regime::name);
     match m.window {
         Some([a, b]) => {
             let periods = m.period.map_or(0.0, |p| ((b - a) / p).round());
             let _ = writeln!(
                 o,
-                "  oscillating: yes; window [{a:.4}, {b:.4}] ({periods} periods after a 3-period transient)"
+                "  regime: {regime}; window [{a:.4}, {b:.4}] ({periods} periods after a 3-period transient)"
             );
         }
         None => {
             let _ = writeln!(
                 o,
-                "  oscillating: no (segment 1 switched up {} times; a window needs 5)",
+                "  regime: {regime}; no window (segment 1 switched up {} times; a window needs 5)",
                 m.per_segment[0].up_switches.len()
             );
         }
@@ -120,11 +123,11 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
     );
     let _ = writeln!(
         o,
-        "  max |V| {} (closed form V_switch+ {:.6})   max |S| {} (closed form s_switch {:.6})",
+        "  max |V| {} (closed form V_switch+ {:.6})   max |S| {} (closed form s_switch {})",
         opt(m.max_abs_voltage, 6),
         s.closed_form.v_switch_plus,
         opt(m.max_abs_strain, 6),
-        s.closed_form.s_switch
+        crate::format::fixed_or_none(s.closed_form.s_switch, 6)
     );
     if topo.segments() > 1 {
         let _ = writeln!(

@@ -16,6 +16,7 @@ use serde_json::Value;
 
 use super::sweep_outputs::{definition, outputs_json, print_onset, write_outputs, Outcome};
 use super::{check_out_dir, config, CommandError};
+use crate::analysis::Regime;
 use crate::sweep::{self, Shard, Status};
 
 /// Arguments of `crawler sweep merge`.
@@ -304,8 +305,18 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                 )))
             }
         };
-        let oscillating: Vec<bool> = rows.iter().map(|r| r[osc_col] == "true").collect();
-        (Some(tol), sweep::refine_onset_of(&s, &oscillating, tol))
+        // The regime column; a shard without one (written before it existed) gives
+        // its `oscillating` flag: relaxation or rest.
+        let regime_col = column("regime");
+        let regimes: Vec<Option<Regime>> = rows
+            .iter()
+            .map(|r| match regime_col {
+                Some(c) => Regime::from_name(&r[c]),
+                None if r[osc_col] == "true" => Some(Regime::Relaxation),
+                None => Some(Regime::Rest),
+            })
+            .collect();
+        (Some(tol), sweep::refine_onset_of(&s, &regimes, tol))
     } else {
         (None, None)
     };

@@ -17,11 +17,12 @@ pub mod lockstep;
 pub mod neighbour_latency;
 
 use segment::local::StepError;
-use segment::solver::{SolveError, Stats};
+use segment::solver::{OdeSystem, SolveError, Stats};
 
-use crate::analysis::Record;
+use crate::analysis::{Metrics, Record, Settling};
 use crate::format::shown;
 use crate::interrupt::{stopped_by, Signal};
+use crate::topology::Topology;
 
 /// Which runner integrated a topology.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
@@ -335,6 +336,46 @@ pub struct RunResult {
 }
 
 impl RunResult {
+    /// What classifying this run needs besides its record: the time reached, every
+    /// segment's `V_fold`, and the chain ODE's right-hand side at the state reached
+    /// (largest `|x_j'|`, `|v_j'|`, `|V_i'| / pi_c_i`, with the stimulus currents of
+    /// that time).
+    pub fn settling(&self, topo: &Topology) -> Settling {
+        let n = topo.segments();
+        let mut chain = coupled::chain_of(topo);
+        let mut currents = vec![0.0; n];
+        coupled::currents_at(topo.stimuli(), n, self.t, &mut currents);
+        chain.set_currents(&currents);
+        let l = chain.layout();
+        let mut dy = vec![0.0; l.dim()];
+        chain.rhs(&self.state, &mut dy);
+        let mut residual: f64 = 0.0;
+        for j in 0..=n {
+            residual = residual.max(dy[l.x(j)].abs()).max(dy[l.v(j)].abs());
+        }
+        for (i, p) in (1..=n).zip(topo.params()) {
+            residual = residual.max(dy[l.voltage(i)].abs() / p.pi_c);
+        }
+        Settling {
+            t: self.t,
+            v_fold: topo
+                .params()
+                .iter()
+                .map(|p| if p.pi_l > 0.0 { p.v_fold() } else { 0.0 })
+                .collect(),
+            residual: if residual.is_nan() {
+                f64::INFINITY
+            } else {
+                residual
+            },
+        }
+    }
+
+    /// The gait measures of this run of `topo`, with its regime.
+    pub fn metrics(&self, topo: &Topology) -> Metrics {
+        self.record.metrics(Some(&self.settling(topo)))
+    }
+
     /// Whether the run reached `t_end`.
     pub fn complete(&self) -> bool {
         self.stop.is_none()

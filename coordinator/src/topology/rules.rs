@@ -50,8 +50,8 @@ impl Domain {
     pub(super) fn of_group(g: Group) -> Domain {
         match g {
             Group::PiEps | Group::PiC => Domain::Positive,
-            Group::Zeta | Group::PiF => Domain::NonNegative,
-            Group::PiV | Group::Nf | Group::PiL | Group::PiS => Domain::Finite,
+            Group::Zeta | Group::PiF | Group::Nf => Domain::NonNegative,
+            Group::PiV | Group::PiL | Group::PiS => Domain::Finite,
         }
     }
 }
@@ -240,7 +240,18 @@ pub(super) fn solver(s: &SolverSpec) -> Vec<Violation> {
 
 /// A group of a segment (item `[params]` or the segment).
 pub(super) fn group(g: Group, x: f64) -> Option<String> {
-    number(g.name(), x, Domain::of_group(g))
+    number(g.name(), x, Domain::of_group(g)).map(|m| m + why_domain(g))
+}
+
+/// Why a group's domain is narrower than "finite", where the reason is not obvious.
+fn why_domain(g: Group) -> &'static str {
+    match g {
+        Group::Nf => {
+            " (the friction law assumes nf >= 0: only then is backward sliding the \
+             expensive direction and sup |sigma| = 1)"
+        }
+        _ => "",
+    }
 }
 
 /// Every group of `p` that breaks [`group`], in [`Group::ALL`] order.
@@ -458,7 +469,7 @@ fn derived_hint(g: Group) -> &'static str {
     match g {
         Group::Zeta => " (zeta = b / sqrt(2 m k): check b)",
         Group::PiF => " (pi_f = f_max / (2 k l0): check f_max)",
-        _ => "",
+        _ => why_domain(g),
     }
 }
 

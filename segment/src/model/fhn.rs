@@ -47,7 +47,7 @@ mod tests {
     fn fold_and_landing_are_where_the_closed_forms_say() {
         let p = Params::PAPER_FIG2;
         // At the fold the current and its V-derivative vanish together.
-        let (vf, sf) = (p.v_fold(), p.s_switch());
+        let (vf, sf) = (p.v_fold(), p.s_switch().expect("strain feedback"));
         assert!(current(&p, -vf, -sf).abs() < 1e-9);
         assert!(d_current_dv(&p, vf).abs() < 1e-9);
         // Jumping from the lower fold lands on the upper branch at V_switch+.

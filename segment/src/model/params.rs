@@ -64,9 +64,65 @@ impl Params {
     }
 
     /// Strain at which the voltage jumps,
-    /// `s_switch = 2 pi_l^(3/2) / (3 sqrt(3) pi_c^(1/2) pi_s)`.
-    pub fn s_switch(&self) -> f64 {
-        2.0 * self.pi_l.powf(1.5) / (3.0 * 3f64.sqrt() * self.pi_c.sqrt() * self.pi_s)
+    /// `s_switch = 2 pi_l^(3/2) / (3 sqrt(3) pi_c^(1/2) pi_s)`; `None` without strain
+    /// feedback (`pi_s = 0`: no strain makes the voltage jump).
+    pub fn s_switch(&self) -> Option<f64> {
+        (self.pi_s != 0.0).then(|| self.fold_current() / self.pi_s)
+    }
+
+    /// `pi_s s_switch = 2 pi_l^(3/2) / (3 sqrt(3) pi_c^(1/2))`: the feedback current
+    /// `pi_s s` at which the cubic folds.
+    fn fold_current(&self) -> f64 {
+        2.0 * self.pi_l.powf(1.5) / (3.0 * 3f64.sqrt() * self.pi_c.sqrt())
+    }
+
+    /// The slope `sigma'(0) = pi_eps (1 - tanh nf)` of the friction law at rest.
+    pub fn friction_slope_at_rest(&self) -> f64 {
+        self.pi_eps * (1.0 - self.nf.tanh())
+    }
+
+    /// The single segment's onset of relaxation oscillation in the singular limit
+    /// (docs/dynamics.md): the loop gain `pi_s pi_v` at which the outer-branch
+    /// equilibria `s = 2 pi_v V`, `V^2 = (pi_l - 2 pi_s pi_v) / pi_c` reach the folds
+    /// `(+-s_switch, +-V_fold)`: `pi_s pi_v = pi_l / 3`. Below it the segment rests on an outer branch; above it
+    /// the equilibria lie on the repelling middle branch and the segment oscillates.
+    pub fn onset_gain(&self) -> f64 {
+        self.pi_l / 3.0
+    }
+
+    /// `3 pi_s pi_v / pi_l - 1`: positive where the singular-limit onset condition says
+    /// the single segment oscillates, negative where it rests.
+    pub fn onset_margin(&self) -> f64 {
+        3.0 * self.pi_s * self.pi_v / self.pi_l - 1.0
+    }
+
+    /// The loop gain `P = pi_s pi_v` at the Hopf bifurcation of the single segment's
+    /// outer-branch equilibria, exact for the 4-state model (docs/dynamics.md): at the
+    /// equilibrium the linearisation splits into `v_com' = -pi_f sigma'(0) v_com` and a
+    /// cubic in `(V, s, v_s)` with `a = pi_l - 3 pi_c V^2 = 6 P - 2 pi_l` and
+    /// `D = 2 zeta + pi_f sigma'(0)`; Routh-Hurwitz puts a pair on the imaginary axis
+    /// where `D a^2 - D^2 a + D - 2 P = 0`, the root next to `pi_l / 3`. `None` when that
+    /// root does not exist or lies outside `(0, pi_l / 2)` (where the equilibria exist).
+    pub fn hopf_gain(&self) -> Option<f64> {
+        let d = 2.0 * self.zeta + self.pi_f * self.friction_slope_at_rest();
+        let l = self.pi_l;
+        // 36 D P^2 - (24 D l + 6 D^2 + 2) P + (4 D l^2 + 2 D^2 l + D) = 0.
+        let (qa, qb, qc) = (
+            36.0 * d,
+            -(24.0 * d * l + 6.0 * d * d + 2.0),
+            4.0 * d * l * l + 2.0 * d * d * l + d,
+        );
+        let disc = qb * qb - 4.0 * qa * qc;
+        if !(d > 0.0 && l > 0.0 && disc >= 0.0) {
+            return None;
+        }
+        // The two roots, computed without cancellation; keep the one nearer pi_l / 3.
+        let q = -0.5 * (qb + qb.signum() * disc.sqrt());
+        let roots = [q / qa, qc / q];
+        let p = roots
+            .into_iter()
+            .min_by(|x, y| (x - l / 3.0).abs().total_cmp(&(y - l / 3.0).abs()))?;
+        (p > 0.0 && p < 0.5 * l).then_some(p)
     }
 }
 
@@ -423,7 +479,7 @@ mod tests {
         let p = Params::PAPER_FIG2;
         assert!((p.v_fold() - 0.816_496_580_927_726).abs() < 1e-12);
         assert!((p.v_landing() - 1.632_993_161_855_452).abs() < 1e-12);
-        assert!((p.s_switch() - 0.544_331_053_951_817).abs() < 1e-12);
+        assert!((p.s_switch().unwrap() - 0.544_331_053_951_817).abs() < 1e-12);
     }
 
     #[test]

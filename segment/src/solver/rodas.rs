@@ -576,6 +576,36 @@ impl<L: LinearSolver> Rodas<L> {
         Ok(Flow::Continue)
     }
 
+    /// One step of size `h` from `y` at time `t` (for messages), taken whatever its error estimate (no step-size
+    /// control): replaying an adaptive integration's step sequence from a perturbed start
+    /// makes the end state a smooth function of the start, which is what finite
+    /// differences of the flow (monodromy matrices, shooting) need. Returns the step's
+    /// scaled error estimate.
+    pub fn step_fixed<S: OdeSystem>(
+        &mut self,
+        sys: &S,
+        t: f64,
+        y: &mut [f64],
+        h: f64,
+    ) -> Result<f64, SolveError> {
+        let tab = self.opts.method;
+        sys.rhs(y, &mut self.dy1);
+        sys.jacobian(y, self.lin.jacobian_mut());
+        self.stats.rhs_evals += 1;
+        self.stats.jacobian_evals += 1;
+        self.stats.factorizations += 1;
+        if self.lin.factor(1.0 / (h * tab.gamma)).is_err() {
+            return Err(SolveError::Singular { t });
+        }
+        let err = self.stages(sys, y, h);
+        self.stats.steps += 1;
+        y.copy_from_slice(&self.ynew);
+        if y.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::NotFinite { t: t + h });
+        }
+        Ok(err)
+    }
+
     /// Compute the stages for step `h` from `y` (with `dy1 = f(y)` and the factored
     /// iteration matrix); leave the new solution in `ynew` and return the scaled RMS error.
     fn stages<S: OdeSystem>(&mut self, sys: &S, y: &[f64], h: f64) -> f64 {

@@ -1,0 +1,465 @@
+//! Branches of equilibria: Newton from seeds, pseudo-arclength continuation, eigenvalues,
+//! and the bifurcations where they change (folds, branch points, Hopf points with the
+//! first Lyapunov coefficient).
+
+use nalgebra::{Complex as C64, DMatrix, DVector};
+use serde::Serialize;
+
+use segment::solver::{DenseMatrix, OdeSystem};
+
+use super::arclength::{self, Problem, Steps};
+use super::{sorted_by, Complex, Family, Reduced};
+
+/// One point of a branch of equilibria.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Equilibrium {
+    /// The parameter.
+    pub value: f64,
+    /// The reduced state `(S_1..S_N, v_0..v_N, V_1..V_N)`.
+    pub state: Vec<f64>,
+    /// Eigenvalues of the Jacobian, largest real part first.
+    pub eigenvalues: Vec<Complex>,
+    /// Eigenvalues with positive real part.
+    pub unstable: usize,
+    /// All eigenvalues in the open left half plane.
+    pub stable: bool,
+}
+
+/// A detected bifurcation.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Bifurcation {
+    /// `fold`, `branch_point`, `hopf` (equilibria); `fold_of_cycles`,
+    /// `period_doubling`, `torus`, `branch_end` (periodic orbits).
+    pub kind: &'static str,
+    /// The parameter where it was located.
+    pub value: f64,
+    /// The branch it lies on (index into `branches`).
+    pub branch: usize,
+    /// What shows it, kind by kind (eigenvalues, Lyapunov coefficient, multipliers, fits).
+    pub evidence: serde_json::Value,
+}
+
+/// The equilibrium problem `f(z; p) = 0` in unknowns `(z, p / scale)`.
+pub struct EqProblem<'a> {
+    family: &'a Family,
+    scale: f64,
+    n: usize,
+}
+
+impl<'a> EqProblem<'a> {
+    /// The problem of `family`; the parameter is scaled by `scale` in the unknowns.
+    pub fn new(family: &'a Family, scale: f64) -> Self {
+        let n = 3 * family.base().segments() + 1;
+        EqProblem { family, scale, n }
+    }
+
+    fn system(&self, p: f64) -> Result<Reduced, String> {
+        self.family
+            .system_at(p)
+            .map_err(|e| format!("{} = {p}: {}", self.family.key(), e.messages().join("; ")))
+    }
+}
+
+/// The dense Jacobian of `sys` at `z`.
+pub fn jacobian(sys: &Reduced, z: &[f64]) -> DMatrix<f64> {
+    let n = sys.dim();
+    let mut m = DenseMatrix::zeros(n);
+    sys.jacobian(z, &mut m);
+    DMatrix::from_row_slice(n, n, &m.data)
+}
+
+fn rhs(sys: &Reduced, z: &[f64]) -> DVector<f64> {
+    let mut dz = vec![0.0; sys.dim()];
+    sys.rhs(z, &mut dz);
+    DVector::from_vec(dz)
+}
+
+impl Problem for EqProblem<'_> {
+    fn eval(&mut self, u: &DVector<f64>) -> Result<(DVector<f64>, DMatrix<f64>), String> {
+        let n = self.n;
+        let p = u[n] * self.scale;
+        let z: Vec<f64> = u.rows(0, n).iter().copied().collect();
+        let sys = self.system(p)?;
+        let f = rhs(&sys, &z);
+        let mut jac = DMatrix::zeros(n, n + 1);
+        jac.view_mut((0, 0), (n, n)).copy_from(&jacobian(&sys, &z));
+        let dp = 1e-6 * self.scale;
+        let (fp, fm) = (
+            rhs(&self.system(p + dp)?, &z),
+            rhs(&self.system(p - dp)?, &z),
+        );
+        jac.set_column(n, &((fp - fm) * (self.scale / (2.0 * dp))));
+        Ok((f, jac))
+    }
+}
+
+/// Newton's method for an equilibrium of `sys` from `z`.
+pub fn newton(sys: &Reduced, z: &[f64]) -> Option<Vec<f64>> {
+    let mut z = DVector::from_column_slice(z);
+    for _ in 0..50 {
+        let f = rhs(sys, z.as_slice());
+        let dz = jacobian(sys, z.as_slice()).lu().solve(&f)?;
+        z -= &dz;
+        if !z.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        if dz.amax() < 1e-12 * z.amax().max(1.0) {
+            let f = rhs(sys, z.as_slice());
+            return (f.amax() < 1e-8).then(|| z.iter().copied().collect());
+        }
+    }
+    None
+}
+
+/// Seeds for the equilibria of a chain: the origin, the uniform outer-branch states
+/// `V_i = +-sqrt(max(pi_l - 2 pi_s pi_v, 0) / pi_c)`, `S_i = 2 pi_v V_i` (the force
+/// balance of a chain at rest), and the topology's own initial voltages.
+pub fn seeds(sys: &Reduced, v0: &[f64]) -> Vec<Vec<f64>> {
+    let n = sys.segments();
+    let dim = sys.dim();
+    let mut out = vec![vec![0.0; dim]];
+    for sign in [1.0, -1.0] {
+        let mut z = vec![0.0; dim];
+        for i in 1..=n {
+            let p = sys.chain().params(i);
+            let v = sign * ((p.pi_l - 2.0 * p.pi_s * p.pi_v).max(0.0) / p.pi_c).sqrt();
+            z[sys.voltage(i)] = v;
+            z[sys.strain(i)] = 2.0 * p.pi_v * v;
+        }
+        out.push(z);
+    }
+    let mut z = vec![0.0; dim];
+    for i in 1..=n {
+        z[sys.voltage(i)] = v0[i - 1];
+        let p = sys.chain().params(i);
+        z[sys.strain(i)] = 2.0 * p.pi_v * v0[i - 1];
+    }
+    out.push(z);
+    out
+}
+
+/// The distinct equilibria Newton finds from [`seeds`].
+pub fn find(sys: &Reduced, v0: &[f64]) -> Vec<Vec<f64>> {
+    let mut found: Vec<Vec<f64>> = Vec::new();
+    for s in seeds(sys, v0) {
+        if let Some(z) = newton(sys, &s) {
+            let new = found.iter().all(|f| {
+                f.iter()
+                    .zip(&z)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+                    > 1e-7
+            });
+            if new {
+                found.push(z);
+            }
+        }
+    }
+    found
+}
+
+/// Eigenvalues of `jac` (a square matrix).
+pub fn eigenvalues(jac: &DMatrix<f64>) -> Vec<C64<f64>> {
+    jac.complex_eigenvalues().iter().copied().collect()
+}
+
+fn point(value: f64, z: &[f64], jac: &DMatrix<f64>) -> Equilibrium {
+    let ev = eigenvalues(jac);
+    let unstable = ev.iter().filter(|e| e.re > 0.0).count();
+    Equilibrium {
+        value,
+        state: z.to_vec(),
+        stable: ev.iter().all(|e| e.re < 0.0),
+        unstable,
+        eigenvalues: sorted_by(ev, |c| c.re),
+    }
+}
+
+/// A branch of equilibria and why it ended.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EqBranch {
+    /// The points in continuation order.
+    pub points: Vec<Equilibrium>,
+    /// Why the branch ended.
+    pub end: String,
+}
+
+/// Continue the equilibrium `z0` at `from` towards `to`; bifurcations found on the way
+/// are pushed to `found` with branch index `index`.
+pub fn continue_branch(
+    family: &Family,
+    z0: &[f64],
+    from: f64,
+    to: f64,
+    max_points: usize,
+    index: usize,
+    found: &mut Vec<Bifurcation>,
+) -> EqBranch {
+    let scale = from.abs().max(to.abs()).max(1e-12);
+    let n = z0.len();
+    let mut problem = EqProblem::new(family, scale);
+    let steps = Steps {
+        initial: 0.01 * (to - from).abs() / scale,
+        min: 1e-9,
+        max: 0.05 * (to - from).abs() / scale,
+        tol: 1e-10,
+        max_iter: 12,
+    };
+    let (lo, hi) = (from.min(to), from.max(to));
+    let mut u = DVector::from_iterator(n + 1, z0.iter().copied().chain([from / scale]));
+    let mut points = Vec::new();
+    let (_, mut jac) = match problem.eval(&u) {
+        Ok(x) => x,
+        Err(why) => return EqBranch { points, end: why },
+    };
+    let mut prev = DVector::zeros(n + 1);
+    prev[n] = (to - from).signum();
+    let Some(mut t) = arclength::tangent(&jac, &prev) else {
+        return EqBranch {
+            points,
+            end: "no tangent at the first point".into(),
+        };
+    };
+    let jz = |j: &DMatrix<f64>| j.view((0, 0), (n, n)).into_owned();
+    points.push(point(from, z0, &jz(&jac)));
+    let mut ds = steps.initial;
+    let end = loop {
+        if points.len() >= max_points {
+            break format!("stopped after {max_points} points (--max-points)");
+        }
+        let (v, vjac) = match arclength::advance(&mut problem, &u, &t, &mut ds, &steps, None) {
+            Ok(x) => x,
+            Err(why) => {
+                break format!(
+                    "cannot continue beyond {} = {}: {why}",
+                    family.key(),
+                    u[n] * scale
+                )
+            }
+        };
+        let Some(vt) = arclength::tangent(&vjac, &t) else {
+            break "no tangent (singular extended Jacobian)".into();
+        };
+        let p = v[n] * scale;
+        let unstable_of =
+            |j: &DMatrix<f64>| eigenvalues(&jz(j)).iter().filter(|e| e.re > 0.0).count();
+        let (ca, cb) = (unstable_of(&jac), unstable_of(&vjac));
+        let mut branch_point = false;
+        if ca != cb {
+            // Located where the count of unstable eigenvalues changes; the eigenvalues
+            // nearest the imaginary axis there say which bifurcation it is.
+            if let Ok((w, wjac)) = arclength::bisect(&mut problem, &u, &v, &steps, 40, |_, j| {
+                unstable_of(j) != ca
+            }) {
+                let ev = eigenvalues(&jz(&wjac));
+                let nearest = ev
+                    .iter()
+                    .copied()
+                    .min_by(|x, y| x.re.abs().total_cmp(&y.re.abs()))
+                    .expect("a nonempty spectrum");
+                let scale_ev = ev.iter().map(|e| e.norm()).fold(0.0, f64::max).max(1.0);
+                if nearest.im.abs() > 1e-9 * scale_ev {
+                    found.push(hopf(&problem, &w, &jz(&wjac), index, scale, n, (ca, cb)));
+                } else {
+                    let fold = t[n].signum() != vt[n].signum();
+                    branch_point = !fold;
+                    found.push(Bifurcation {
+                        kind: if fold { "fold" } else { "branch_point" },
+                        value: w[n] * scale,
+                        branch: index,
+                        evidence: serde_json::json!({
+                            "state": w.rows(0, n).iter().collect::<Vec<_>>(),
+                            "eigenvalue_nearest_zero": [nearest.re, nearest.im],
+                            "unstable_before": ca,
+                            "unstable_after": cb,
+                        }),
+                    });
+                }
+            }
+        }
+        if p < lo || p > hi {
+            // The last step left the range: end on its edge.
+            let edge = if p < lo { lo } else { hi };
+            if let Ok(sys) = problem.system(edge) {
+                let guess: Vec<f64> = v.rows(0, n).iter().copied().collect();
+                if let Some(z) = newton(&sys, &guess) {
+                    let j = jacobian(&sys, &z);
+                    points.push(point(edge, &z, &j));
+                }
+            }
+            break "reached the end of the range".into();
+        }
+        let z: Vec<f64> = v.rows(0, n).iter().copied().collect();
+        points.push(point(p, &z, &jz(&vjac)));
+        if branch_point {
+            break format!(
+                "a branch point at {} = {p}: the branches through it are followed from their \
+                 own seeds",
+                family.key()
+            );
+        }
+        u = v;
+        jac = vjac;
+        t = vt;
+    };
+    EqBranch { points, end }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn hopf(
+    problem: &EqProblem<'_>,
+    w: &DVector<f64>,
+    a: &DMatrix<f64>,
+    index: usize,
+    scale: f64,
+    n: usize,
+    counts: (usize, usize),
+) -> Bifurcation {
+    let value = w[n] * scale;
+    let z: Vec<f64> = w.rows(0, n).iter().copied().collect();
+    let ev = eigenvalues(a);
+    // The complex pair nearest the imaginary axis.
+    let pair = ev
+        .iter()
+        .filter(|e| e.im > 0.0)
+        .min_by(|x, y| x.re.abs().total_cmp(&y.re.abs()))
+        .copied();
+    let l1 = match (pair, problem.system(value)) {
+        (Some(pair), Ok(sys)) => first_lyapunov(
+            a,
+            pair.im,
+            |x, y| {
+                let mut out = vec![C64::new(0.0, 0.0); n];
+                sys.second(&z, x, y, &mut out);
+                out
+            },
+            |x, y, v| {
+                let mut out = vec![C64::new(0.0, 0.0); n];
+                sys.third(&z, x, y, v, &mut out);
+                out
+            },
+        ),
+        _ => None,
+    };
+    let criticality = match l1 {
+        Some(l) if l < 0.0 => "supercritical",
+        Some(l) if l > 0.0 => "subcritical",
+        _ => "undetermined",
+    };
+    Bifurcation {
+        kind: "hopf",
+        value,
+        branch: index,
+        evidence: serde_json::json!({
+            "state": z,
+            "eigenvalue": pair.map(|c| [c.re, c.im]),
+            "omega": pair.map(|c| c.im),
+            "period_at_onset": pair.map(|c| 2.0 * std::f64::consts::PI / c.im),
+            "first_lyapunov_coefficient": l1,
+            "criticality": criticality,
+            "unstable_before": counts.0,
+            "unstable_after": counts.1,
+        }),
+    }
+}
+
+/// The first Lyapunov coefficient at a Hopf point (Kuznetsov, *Elements of Applied
+/// Bifurcation Theory*, eq. (10.52) in n dimensions): `a` the Jacobian with eigenvalues
+/// `+-i omega`, `b` and `c` the second and third derivatives of the right-hand side as
+/// multilinear forms. Negative: supercritical (a stable cycle is born); positive:
+/// subcritical.
+pub fn first_lyapunov<B, Cf>(a: &DMatrix<f64>, omega: f64, b: B, c: Cf) -> Option<f64>
+where
+    B: Fn(&[C64<f64>], &[C64<f64>]) -> Vec<C64<f64>>,
+    Cf: Fn(&[C64<f64>], &[C64<f64>], &[C64<f64>]) -> Vec<C64<f64>>,
+{
+    let n = a.nrows();
+    let i = C64::new(0.0, 1.0);
+    let ac: DMatrix<C64<f64>> = a.map(|x| C64::new(x, 0.0));
+    let id = DMatrix::<C64<f64>>::identity(n, n);
+    // Null vectors by inverse iteration: A q = i omega q, A^T p = -i omega p.
+    let null = |m: DMatrix<C64<f64>>| -> Option<DVector<C64<f64>>> {
+        let lu = m.lu();
+        let mut x = DVector::from_fn(n, |k, _| C64::new(1.0 + 0.1 * k as f64, 0.3));
+        for _ in 0..6 {
+            x = lu.solve(&x)?;
+            let norm = x.norm();
+            if !(norm.is_finite() && norm > 0.0) {
+                return None;
+            }
+            x /= C64::new(norm, 0.0);
+        }
+        Some(x)
+    };
+    let q = null(&ac - &id * (i * omega))?;
+    let p = null(ac.transpose() + &id * (i * omega))?;
+    // <p, q> = conj(p)^T q = 1.
+    let pq = p.dotc(&q);
+    let p = p / pq.conj();
+    let qb: Vec<C64<f64>> = q.iter().map(|x| x.conj()).collect();
+    let qv: Vec<C64<f64>> = q.iter().copied().collect();
+    let dot = |v: &[C64<f64>]| p.dotc(&DVector::from_column_slice(v));
+    let b_qqb = DVector::from_vec(b(&qv, &qb));
+    let b_qq = DVector::from_vec(b(&qv, &qv));
+    let h11 = ac.clone().lu().solve(&b_qqb)?;
+    let h20 = (&id * (i * (2.0 * omega)) - &ac).lu().solve(&b_qq)?;
+    let h11: Vec<C64<f64>> = h11.iter().copied().collect();
+    let h20: Vec<C64<f64>> = h20.iter().copied().collect();
+    let sum = dot(&c(&qv, &qv, &qb)) - dot(&b(&qv, &h11)) * 2.0 + dot(&b(&qb, &h20));
+    let l1 = sum.re / (2.0 * omega);
+    l1.is_finite().then_some(l1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Hopf normal form `z' = i omega z + sigma z |z|^2` (x = Re z, y = Im z) in the
+    /// coordinates `xi = T^-1 (x, y)` of a non-orthogonal `T`: its first Lyapunov
+    /// coefficient is `sigma / omega` in any coordinates.
+    #[test]
+    fn the_first_lyapunov_coefficient_of_the_normal_form() {
+        let (omega, sigma) = (2.5, -0.7);
+        let t = DMatrix::from_row_slice(2, 2, &[1.0, 0.4, -0.3, 2.0]);
+        let ti = t.clone().try_inverse().unwrap();
+        let a0 = DMatrix::from_row_slice(2, 2, &[0.0, -omega, omega, 0.0]);
+        let a = &ti * &a0 * &t;
+        let tc = t.map(|x| C64::new(x, 0.0));
+        let tic = ti.map(|x| C64::new(x, 0.0));
+        let to_x = |v: &[C64<f64>]| &tc * DVector::from_column_slice(v);
+        // Third derivative of (sigma (x^2 + y^2) x, sigma (x^2 + y^2) y).
+        let c = |u: &[C64<f64>], v: &[C64<f64>], w: &[C64<f64>]| -> Vec<C64<f64>> {
+            let (u, v, w) = (to_x(u), to_x(v), to_x(w));
+            let s = |a: usize, b: usize, c: usize| u[a] * v[b] * w[c];
+            let c1 = (s(0, 0, 0) * 6.0 + (s(0, 1, 1) + s(1, 0, 1) + s(1, 1, 0)) * 2.0) * sigma;
+            let c2 = (s(1, 1, 1) * 6.0 + (s(1, 0, 0) + s(0, 1, 0) + s(0, 0, 1)) * 2.0) * sigma;
+            (&tic * DVector::from_vec(vec![c1, c2]))
+                .iter()
+                .copied()
+                .collect()
+        };
+        let b = |_: &[C64<f64>], _: &[C64<f64>]| vec![C64::new(0.0, 0.0); 2];
+        let l1 = first_lyapunov(&a, omega, b, c).unwrap();
+        assert!(
+            (l1 - sigma / omega).abs() < 1e-12,
+            "{l1} vs {}",
+            sigma / omega
+        );
+        // With quadratic terms f = x^2 + x y, g = y^2 added, the planar formula
+        // (Guckenheimer & Holmes, eq. (3.4.11)) gives a = sigma + (1/(16 omega))
+        // [f_xy (f_xx + f_yy) - g_xy (g_xx + g_yy) - f_xx g_xx + f_yy g_yy]
+        // = sigma + 2 / (16 omega), and l1 = a / omega.
+        let bq = |u: &[C64<f64>], v: &[C64<f64>]| -> Vec<C64<f64>> {
+            let (u, v) = (to_x(u), to_x(v));
+            let b1 = u[0] * v[0] * 2.0 + u[0] * v[1] + u[1] * v[0];
+            let b2 = u[1] * v[1] * 2.0;
+            (&tic * DVector::from_vec(vec![b1, b2]))
+                .iter()
+                .copied()
+                .collect()
+        };
+        let l1 = first_lyapunov(&a, omega, bq, c).unwrap();
+        let expected = (sigma + 2.0 / (16.0 * omega)) / omega;
+        assert!((l1 - expected).abs() < 1e-12, "{l1} vs {expected}");
+    }
+}

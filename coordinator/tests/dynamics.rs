@@ -1,0 +1,221 @@
+//! The dynamics toolkit against independent methods: the continuation's Hopf points
+//! against the closed-form onset (the singular-perturbation condition pi_s pi_v = pi_l / 3
+//! and the exact Routh-Hurwitz Hopf gain), the shooting method's periods against long
+//! direct simulations, the Floquet multiplier of the phase direction against 1, the end
+//! of the periodic branch against the closed-form onset, and the regime classification
+//! of runs on both sides of the onset.
+
+use coordinator::analysis::Regime;
+use coordinator::dynamics::driver::{self, Branch, Continuation, Settings};
+use coordinator::dynamics::orbits::Tolerance;
+use coordinator::dynamics::Family;
+use coordinator::run::coupled;
+use coordinator::topology::{self, Topology};
+use segment::model::Params;
+
+fn single(t_end: f64, extra: &str) -> Topology {
+    let text = format!(
+        "name = \"single\"\nsegments = 1\n[time]\nt_end = {t_end:?}\nsample_every = 1.0\n\
+         [params]\n{extra}\n[[segment]]\nid = 1\nv0 = 2.0\n[solver]\nrtol = 1e-8\natol = 1e-11\n"
+    );
+    topology::parse(&text, "single.toml").unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn settings(from: f64, to: f64, equilibria: bool, orbits: bool, rtol: f64) -> Settings {
+    Settings {
+        from,
+        to,
+        max_points: 400,
+        equilibria,
+        orbits,
+        tol: Tolerance {
+            rtol,
+            atol: 1e-5 * rtol,
+        },
+        settle: 20_000.0,
+    }
+}
+
+fn hopf_values(c: &Continuation) -> Vec<f64> {
+    c.bifurcations
+        .iter()
+        .filter(|b| b.kind == "hopf")
+        .map(|b| b.value)
+        .collect()
+}
+
+/// In each of pi_s, pi_v and pi_l the equilibria of the outer branches lose stability in
+/// a Hopf bifurcation where the closed forms say: to 1e-3 of the singular-limit onset
+/// `pi_s pi_v = pi_l / 3`, and to 1e-7 of the exact Hopf gain, which comes from the
+/// Routh-Hurwitz condition while the continuation counts numerical eigenvalues.
+#[test]
+fn hopf_points_of_the_equilibria_are_where_the_closed_forms_say() {
+    let p = Params::PAPER_FIG2;
+    let hopf = p.hopf_gain().expect("a Hopf gain for the paper's groups");
+    let cases = [
+        (
+            "params.pi_s",
+            2.0e4,
+            1.0e4,
+            p.pi_l / (3.0 * p.pi_v),
+            hopf / p.pi_v,
+        ),
+        (
+            "params.pi_v",
+            0.5,
+            0.2,
+            p.pi_l / (3.0 * p.pi_s),
+            hopf / p.pi_s,
+        ),
+        ("params.pi_l", 2.0e4, 3.5e4, 3.0 * p.pi_s * p.pi_v, f64::NAN),
+    ];
+    for (key, from, to, singular, exact) in cases {
+        let family = Family::new(single(10.0, ""), key).unwrap();
+        let c = driver::run(&family, &settings(from, to, true, false, 1e-7));
+        let found = hopf_values(&c);
+        assert!(
+            !found.is_empty(),
+            "{key}: no Hopf point: {:?}",
+            c.bifurcations
+        );
+        for h in &found {
+            assert!(
+                (h / singular - 1.0).abs() < 1e-3,
+                "{key}: Hopf at {h}, closed form {singular}"
+            );
+            if exact.is_finite() {
+                assert!(
+                    (h / exact - 1.0).abs() < 1e-7,
+                    "{key}: Hopf at {h}, exact {exact}"
+                );
+            }
+        }
+        // Supercritical or subcritical: the first Lyapunov coefficient decides, and both
+        // symmetric equilibria agree.
+        let l1: Vec<f64> = c
+            .bifurcations
+            .iter()
+            .filter(|b| b.kind == "hopf")
+            .map(|b| b.evidence["first_lyapunov_coefficient"].as_f64().unwrap())
+            .collect();
+        assert!(
+            l1.windows(2).all(|w| (w[0] / w[1] - 1.0).abs() < 1e-4),
+            "{key}: {l1:?}"
+        );
+    }
+}
+
+/// The exact Hopf gain in pi_l (the closed form solved for pi_l by bisection on the
+/// quadratic's root) lies where the continuation in pi_l finds it.
+#[test]
+fn the_hopf_gain_in_pi_l_matches_the_continuation() {
+    let family = Family::new(single(10.0, ""), "params.pi_l").unwrap();
+    let c = driver::run(&family, &settings(2.0e4, 3.5e4, true, false, 1e-7));
+    let h = hopf_values(&c)[0];
+    let mut p = Params::PAPER_FIG2;
+    p.pi_l = h;
+    let gain = p.hopf_gain().unwrap();
+    assert!(
+        (gain / (p.pi_s * p.pi_v) - 1.0).abs() < 1e-7,
+        "{gain} at pi_l = {h}"
+    );
+}
+
+fn periodic(c: &Continuation) -> &coordinator::dynamics::orbits::OrbitBranch {
+    c.branches
+        .iter()
+        .find_map(|b| match b {
+            Branch::Periodic(o) => Some(o),
+            Branch::Equilibrium(_) => None,
+        })
+        .expect("a periodic branch")
+}
+
+/// The shooting method's period of the paper's orbit equals the period a long direct
+/// simulation measures from its switch times (an independent computation: the coupled
+/// solver, event location, the gait window), and the phase direction's Floquet multiplier
+/// is 1 to 1e-6.
+#[test]
+fn shooting_periods_match_direct_simulation_and_the_phase_multiplier_is_one() {
+    let family = Family::new(single(10.0, ""), "params.pi_s").unwrap();
+    let c = driver::run(&family, &settings(2.0e4, 1.9e4, false, true, 1e-9));
+    let branch = periodic(&c);
+    assert!(branch.points.len() >= 3, "{}", branch.end);
+    for o in [&branch.points[0], branch.points.last().unwrap()] {
+        let mu = o.trivial_multiplier;
+        assert!(
+            (mu[0] - 1.0).abs() < 1e-6 && mu[1] == 0.0,
+            "{mu:?} at {}",
+            o.value
+        );
+        assert!(
+            o.stable,
+            "the crawling orbit is stable: {:?}",
+            o.multipliers
+        );
+        let t = single(60.0 * o.period, &format!("pi_s = {:?}", o.value));
+        let r = coupled::simulate(&t, false);
+        let m = r.metrics(&t);
+        let direct = m.period.expect("a period");
+        assert!(
+            (direct / o.period - 1.0).abs() < 1e-6,
+            "pi_s = {}: shooting {} vs direct {direct}",
+            o.value,
+            o.period
+        );
+        let speed = m.crawl_speed.unwrap();
+        assert!(
+            (speed / o.crawl_speed - 1.0).abs() < 1e-4,
+            "{speed} vs {}",
+            o.crawl_speed
+        );
+    }
+}
+
+/// Followed down in pi_s, the relaxation orbit persists to within 1e-3 of the
+/// singular-limit onset and ends there (the canard explosion next to the Hopf point),
+/// with its period still finite.
+#[test]
+fn the_periodic_branch_ends_at_the_closed_form_onset() {
+    let family = Family::new(single(10.0, ""), "params.pi_s").unwrap();
+    let c = driver::run(&family, &settings(2.0e4, 1.3e4, false, true, 1e-7));
+    let branch = periodic(&c);
+    let last = branch.points.last().unwrap();
+    let p = Params::PAPER_FIG2;
+    let closed = p.pi_l / (3.0 * p.pi_v);
+    assert!(branch.end.starts_with("cannot continue"), "{}", branch.end);
+    assert!(
+        (last.value / closed - 1.0).abs() < 1e-3,
+        "the branch ends at {} (closed form {closed})",
+        last.value
+    );
+    assert!(branch.points.iter().all(|o| o.stable));
+    let end = c
+        .bifurcations
+        .iter()
+        .find(|b| b.kind == "branch_end")
+        .unwrap();
+    assert!(end.evidence["period"].as_f64().unwrap() < 2000.0);
+}
+
+/// Runs either side of the onset are classified by what they settle into, whatever the
+/// run length: rest below it, relaxation above it (with a long run for the long period),
+/// a small oscillation without bistability (pi_l = 0), transient when the run is too
+/// short to tell.
+#[test]
+fn runs_are_classified_by_their_regime() {
+    let cases = [
+        (8000.0, "pi_s = 13300.0", Regime::Rest),
+        (8000.0, "pi_s = 13400.0", Regime::Relaxation),
+        (200.0, "", Regime::Relaxation),
+        (200.0, "pi_l = 0.0", Regime::SmallOscillation),
+        (300.0, "pi_s = 13400.0", Regime::Transient),
+    ];
+    for (t_end, extra, want) in cases {
+        let t = single(t_end, extra);
+        let r = coupled::simulate(&t, false);
+        let m = r.metrics(&t);
+        assert_eq!(m.regime, Some(want), "{extra} t_end {t_end}: {m:?}");
+        assert_eq!(m.oscillating, want == Regime::Relaxation);
+    }
+}
