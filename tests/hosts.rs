@@ -1,8 +1,9 @@
 //! Multi-host runs (cargo feature `hosts`), end to end on this one machine: every "host"
 //! is a real `crawler host` agent process with its own iceoryx2 domain (its own file
 //! prefix, so the hosts share no shared memory), talking to the coordinator over zenoh on
-//! TCP loopback. Each test starts its own agents on free ports and uses unique run ids,
-//! so the tests run in parallel.
+//! TCP loopback, or over mutual TLS on loopback with certificates made at run time. Each
+//! test starts its own agents on free ports and uses unique run ids, so the tests run in
+//! parallel.
 #![cfg(feature = "hosts")]
 
 use std::io::{BufRead as _, BufReader};
@@ -20,17 +21,31 @@ struct Agent {
     child: Child,
 }
 
+/// A loopback port nobody listens on now.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
 impl Agent {
-    /// Start agent `name` on a free loopback port; returns once it listens.
+    /// Start agent `name` on a free loopback TCP port; returns once it listens.
     fn start(name: &str) -> Agent {
-        let port = std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        let endpoint = format!("tcp/127.0.0.1:{port}");
+        Agent::start_on(name, "tcp", None)
+    }
+
+    /// Start agent `name` on a free loopback port with zenoh link `protocol` (`tcp`,
+    /// `tls`) and an optional `--zenoh-config`; returns once it listens.
+    fn start_on(name: &str, protocol: &str, zenoh_config: Option<&Path>) -> Agent {
+        let endpoint = format!("{protocol}/127.0.0.1:{}", free_port());
+        let mut args = vec!["host", "--listen", &endpoint, "--name", name];
+        if let Some(file) = zenoh_config {
+            args.extend(["--zenoh-config", file.to_str().unwrap()]);
+        }
         let mut child = Command::new(env!("CARGO_BIN_EXE_crawler"))
-            .args(["host", "--listen", &endpoint, "--name", name])
+            .args(args)
             .env("IOX2_LOG_LEVEL", "Error")
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
@@ -63,7 +78,20 @@ impl Drop for Agent {
 
 /// A hosts file in `dir` placing `segments[k]` on `agents[k]`.
 fn hosts_file(dir: &Path, agents: &[&Agent], segments: &[&[usize]]) -> PathBuf {
+    hosts_file_with(dir, None, agents, segments)
+}
+
+/// [`hosts_file`] with an optional `zenoh_config` for the coordinator's session.
+fn hosts_file_with(
+    dir: &Path,
+    zenoh_config: Option<&Path>,
+    agents: &[&Agent],
+    segments: &[&[usize]],
+) -> PathBuf {
     let mut text = String::new();
+    if let Some(file) = zenoh_config {
+        text += &format!("zenoh_config = {:?}\n\n", file.to_str().unwrap());
+    }
     for (a, s) in agents.iter().zip(segments) {
         text += &format!(
             "[[host]]\nname = \"{}\"\nconnect = \"{}\"\nsegments = {:?}\n\n",
@@ -73,6 +101,22 @@ fn hosts_file(dir: &Path, agents: &[&Agent], segments: &[&[usize]]) -> PathBuf {
     let path = dir.join("hosts.toml");
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// `path:line:column` of host `name`'s `connect` value in the hosts file at `path`, found
+/// in the file's text: where errors about reaching that host must point.
+fn connect_location(path: &Path, name: &str) -> String {
+    let mut host = None;
+    for (i, line) in read(path).lines().enumerate() {
+        if let Some(n) = line.strip_prefix("name = ") {
+            host = Some(n.trim_matches('"').to_string());
+        }
+        if line.starts_with("connect = ") && host.as_deref() == Some(name) {
+            let column = line.find('"').unwrap() + 1;
+            return format!("{}:{}:{column}", path.display(), i + 1);
+        }
+    }
+    panic!("{}: no connect of host {name}", path.display())
 }
 
 /// A bundled topology with a shorter t_end.
@@ -127,11 +171,32 @@ fn alive(pid: u32) -> bool {
         .is_ok_and(|s| !s.rsplit_once(") ").is_some_and(|r| r.1.starts_with('Z')))
 }
 
-/// `crawler run` with and without the hosts file: the same bytes.
-fn same_as_one_host(name: &str, t_end: f64, agents: &[&Agent], segments: &[&[usize]]) {
+/// The live processes whose command line names `run` and contains `what`.
+fn processes_of(run: &str, what: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
+        .filter(|&pid| {
+            alive(pid)
+                && std::fs::read_to_string(format!("/proc/{pid}/cmdline"))
+                    .is_ok_and(|c| c.contains(run) && c.contains(what))
+        })
+        .collect()
+}
+
+/// `crawler run` with and without the hosts file (whose coordinator session gets
+/// `zenoh_config`, if any): the same bytes.
+fn same_as_one_host(
+    name: &str,
+    t_end: f64,
+    agents: &[&Agent],
+    segments: &[&[usize]],
+    zenoh_config: Option<&Path>,
+) {
     let dir = tempfile::tempdir().unwrap();
     let topo = topology(dir.path(), name, t_end);
-    let hosts = hosts_file(dir.path(), agents, segments);
+    let hosts = hosts_file_with(dir.path(), zenoh_config, agents, segments);
     // Unique within this test process too: two tests run chain4_direct at once.
     static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -190,14 +255,20 @@ fn same_as_one_host(name: &str, t_end: f64, agents: &[&Agent], segments: &[&[usi
 #[test]
 fn chain4_split_2_2_is_byte_identical_to_one_host() {
     let b = Agent::start("b");
-    same_as_one_host("chain4_direct", 20.0, &[&b], &[&[3, 4]]);
+    same_as_one_host("chain4_direct", 20.0, &[&b], &[&[3, 4]], None);
 }
 
 #[test]
 fn chain8_split_3_3_2_is_byte_identical_to_one_host() {
     let b = Agent::start("b");
     let c = Agent::start("c");
-    same_as_one_host("chain8_direct", 10.0, &[&b, &c], &[&[4, 5, 6], &[7, 8]]);
+    same_as_one_host(
+        "chain8_direct",
+        10.0,
+        &[&b, &c],
+        &[&[4, 5, 6], &[7, 8]],
+        None,
+    );
 }
 
 #[test]
@@ -271,15 +342,7 @@ fn lost_agent(signal: i32, what: &str, says: &str) {
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(700));
-    let segment_pids: Vec<u32> = std::fs::read_dir("/proc")
-        .unwrap()
-        .flatten()
-        .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
-        .filter(|pid| {
-            std::fs::read_to_string(format!("/proc/{pid}/cmdline"))
-                .is_ok_and(|c| c.contains(&run_id) && c.contains("segment"))
-        })
-        .collect();
+    let segment_pids = processes_of(&run_id, "segment");
     assert!(
         segment_pids.len() >= 2,
         "segments of the run: {segment_pids:?}"
@@ -395,38 +458,48 @@ fn a_busy_agent_refuses_a_second_run_and_unreachable_hosts_are_located() {
     busy.expect(
         2,
         &[
-            "hosts.toml",
-            "host \"b\"",
+            &format!("{}: host \"b\"", connect_location(&hosts, "b")),
             &format!("busy with run {first_id}"),
         ],
     );
     let _ = first.kill();
     let _ = first.wait();
 
-    // Nobody listens on a fresh port: exit 2, the host and its endpoint named.
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    // Nobody listens on a fresh port: exit 2, the host named at its `connect` line, and
+    // its endpoint.
+    let port = free_port();
     let nobody = dir.path().join("nobody.toml");
     std::fs::write(
         &nobody,
         format!("[[host]]\nname = \"far\"\nconnect = \"tcp/127.0.0.1:{port}\"\nsegments = [2]\n"),
     )
     .unwrap();
-    crawler(
+    unanswered(
         dir.path(),
-        &[
-            "run",
-            topo.to_str().unwrap(),
-            "--hosts",
-            nobody.to_str().unwrap(),
-        ],
-    )
-    .expect(
+        &topo,
+        &nobody,
+        &[],
+        "far",
+        &format!("tcp/127.0.0.1:{port}"),
+    );
+}
+
+/// `crawler run TOPO --hosts HOSTS EXTRA...` in `dir` ends with exit 2: no agent answers
+/// for host `name` at `endpoint`, the host named at its `connect` value.
+fn unanswered(dir: &Path, topo: &Path, hosts: &Path, extra: &[&str], name: &str, endpoint: &str) {
+    let mut args = vec![
+        "run",
+        topo.to_str().unwrap(),
+        "--hosts",
+        hosts.to_str().unwrap(),
+    ];
+    args.extend(extra);
+    crawler(dir, &args).expect(
         2,
-        &["nobody.toml", "host \"far\"", &format!("127.0.0.1:{port}")],
+        &[
+            &format!("{}: host \"{name}\"", connect_location(hosts, name)),
+            &format!("no `crawler host` agent answers at {endpoint}"),
+        ],
     );
 }
 
@@ -447,6 +520,7 @@ fn an_agent_refuses_configs_of_another_run_and_stops_of_unknown_runs() {
             name: "b".into(),
             connect: b.endpoint.clone(),
             segments: vec![2],
+            connect_at: None,
         }],
         zenoh_config: None,
     };
@@ -499,5 +573,186 @@ fn an_agent_refuses_configs_of_another_run_and_stops_of_unknown_runs() {
     );
     // Nothing was started by the refused requests: a real run goes through.
     drop(remote);
-    same_as_one_host("chain4_direct", 5.0, &[&b], &[&[2]]);
+    same_as_one_host("chain4_direct", 5.0, &[&b], &[&[2]], None);
+}
+
+/// Mutual TLS on loopback, made at run time in a temporary directory: a CA, the agents'
+/// certificate (for 127.0.0.1 and localhost, for listening and for connecting: agents
+/// connect to one another as well), the coordinator's client certificate, and a client
+/// certificate of another CA; and the zenoh configs that use them.
+struct Tls {
+    _dir: tempfile::TempDir,
+    /// The agents' `--zenoh-config`: listen and connect with the agents' certificate,
+    /// require a client certificate of the CA.
+    agent: PathBuf,
+    /// The coordinator's `zenoh_config`: trust the CA, connect with its client
+    /// certificate.
+    coordinator: PathBuf,
+    /// A coordinator that trusts the CA but has no client certificate.
+    no_client_certificate: PathBuf,
+    /// A coordinator whose client certificate another CA signed.
+    other_ca: PathBuf,
+}
+
+impl Tls {
+    fn new() -> Tls {
+        use rcgen::ExtendedKeyUsagePurpose::{ClientAuth, ServerAuth};
+        let dir = tempfile::tempdir().unwrap();
+        // A file of `dir`, as a JSON5 string.
+        let file = |name: &str, text: &str| -> String {
+            let path = dir.path().join(name);
+            std::fs::write(&path, text).unwrap();
+            serde_json::to_string(path.to_str().unwrap()).unwrap()
+        };
+        let (ca_pem, issuer) = certificate_authority("crawler test CA");
+        let (_, other) = certificate_authority("another CA");
+        let ca = file("ca.pem", &ca_pem);
+        let pair =
+            |name: &str, issuer: &rcgen::Issuer<'_, rcgen::KeyPair>, names: &[&str], uses| {
+                let (cert, key) = leaf_certificate(issuer, name, names, uses);
+                (
+                    file(&format!("{name}-cert.pem"), &cert),
+                    file(&format!("{name}-key.pem"), &key),
+                )
+            };
+        let agent = pair(
+            "agent",
+            &issuer,
+            &["127.0.0.1", "localhost"],
+            &[ServerAuth, ClientAuth],
+        );
+        let client = pair("coordinator", &issuer, &[], &[ClientAuth]);
+        let stranger = pair("stranger", &other, &[], &[ClientAuth]);
+        let config = |name: &str, keys: &[(&str, &str)]| -> PathBuf {
+            let mut text = "{\n  transport: { link: { tls: {\n".to_string();
+            for (k, v) in keys {
+                text += &format!("    {k}: {v},\n");
+            }
+            text += "  } } },\n}\n";
+            let path = dir.path().join(name);
+            std::fs::write(&path, text).unwrap();
+            path
+        };
+        // Trust the CA; connect with the certificate and key `pair`.
+        fn connect_with<'a>(ca: &'a str, pair: &'a (String, String)) -> Vec<(&'a str, &'a str)> {
+            vec![
+                ("root_ca_certificate", ca),
+                ("enable_mtls", "true"),
+                ("connect_certificate", &pair.0),
+                ("connect_private_key", &pair.1),
+            ]
+        }
+        let mut agent_keys = connect_with(&ca, &agent);
+        agent_keys.extend([
+            ("listen_certificate", agent.0.as_str()),
+            ("listen_private_key", agent.1.as_str()),
+        ]);
+        Tls {
+            agent: config("agent.json5", &agent_keys),
+            coordinator: config("coordinator.json5", &connect_with(&ca, &client)),
+            no_client_certificate: config(
+                "no-client-certificate.json5",
+                &[("root_ca_certificate", ca.as_str())],
+            ),
+            other_ca: config("other-ca.json5", &connect_with(&ca, &stranger)),
+            _dir: dir,
+        }
+    }
+}
+
+/// A self-signed CA: its certificate (PEM) and its issuer.
+fn certificate_authority(name: &str) -> (String, rcgen::Issuer<'static, rcgen::KeyPair>) {
+    let mut params = rcgen::CertificateParams::new(Vec::<String>::new()).unwrap();
+    params
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, name);
+    params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    params.key_usages = vec![
+        rcgen::KeyUsagePurpose::KeyCertSign,
+        rcgen::KeyUsagePurpose::DigitalSignature,
+    ];
+    let key = rcgen::KeyPair::generate().unwrap();
+    let cert = params.self_signed(&key).unwrap();
+    (cert.pem(), rcgen::Issuer::new(params, key))
+}
+
+/// A certificate of `issuer` for the subject alternative `names` (IP addresses or DNS
+/// names) and the extended key `uses`: (certificate, private key), PEM.
+fn leaf_certificate(
+    issuer: &rcgen::Issuer<'_, rcgen::KeyPair>,
+    name: &str,
+    names: &[&str],
+    uses: &[rcgen::ExtendedKeyUsagePurpose],
+) -> (String, String) {
+    let names: Vec<String> = names.iter().map(|n| n.to_string()).collect();
+    let mut params = rcgen::CertificateParams::new(names).unwrap();
+    params
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, name);
+    params.key_usages = vec![rcgen::KeyUsagePurpose::DigitalSignature];
+    params.extended_key_usages = uses.to_vec();
+    params.use_authority_key_identifier_extension = true;
+    let key = rcgen::KeyPair::generate().unwrap();
+    let cert = params.signed_by(&key, issuer).unwrap();
+    (cert.pem(), key.serialize_pem())
+}
+
+/// chain4_direct split 2+1+1 (segments 1-2 here, 3 on agent b, 4 on agent c) with agents
+/// that listen only on `tls/` endpoints and require a client certificate of the test's CA:
+/// every link of the run is mutual TLS (the coordinator's to each agent, and the agents'
+/// to one another, which zenoh's gossip makes them open), and the bytes are those of one
+/// host.
+#[test]
+fn chain4_split_2_1_1_over_mutual_tls_is_byte_identical_to_one_host() {
+    let tls = Tls::new();
+    let b = Agent::start_on("b", "tls", Some(&tls.agent));
+    let c = Agent::start_on("c", "tls", Some(&tls.agent));
+    same_as_one_host(
+        "chain4_direct",
+        20.0,
+        &[&b, &c],
+        &[&[3], &[4]],
+        Some(&tls.coordinator),
+    );
+}
+
+/// An agent that requires mutual TLS takes no run from a coordinator without a client
+/// certificate, nor from one whose certificate another CA signed: exit 2 naming the host
+/// at its `connect` line, before anything starts (no output, no process or file of the
+/// run). The same agent then answers a coordinator with the right certificate.
+#[test]
+fn a_mutual_tls_agent_refuses_coordinators_without_its_client_certificate() {
+    let tls = Tls::new();
+    let b = Agent::start_on("b", "tls", Some(&tls.agent));
+    let dir = tempfile::tempdir().unwrap();
+    let topo = topology(dir.path(), "chain4_direct", 5.0);
+    for (k, config) in [&tls.no_client_certificate, &tls.other_ca]
+        .into_iter()
+        .enumerate()
+    {
+        let hosts = hosts_file_with(dir.path(), Some(config), &[&b], &[&[3, 4]]);
+        let run_id = format!("tls-refused-{}-{k}", std::process::id());
+        let out = format!("out-{k}");
+        let extra = ["--out", &out, "--quiet", "--run-id", &run_id];
+        unanswered(dir.path(), &topo, &hosts, &extra, "b", &b.endpoint);
+        assert!(
+            !dir.path().join(&out).exists(),
+            "{}: output written",
+            config.display()
+        );
+        assert_eq!(processes_of(&run_id, ""), Vec::<u32>::new());
+        assert_eq!(files_of(&run_id), Vec::<String>::new());
+        let agent_dir = std::env::temp_dir().join(format!("crawler-host-b-{run_id}"));
+        assert!(!agent_dir.exists(), "the agent started {run_id}");
+        assert!(alive(b.pid()), "the agent ended");
+    }
+    // The refusals were the certificates': the agent answers, idle, over mutual TLS.
+    let hosts = coordinator::hosts::load(
+        &hosts_file_with(dir.path(), Some(&tls.coordinator), &[&b], &[&[3, 4]]),
+        4,
+    )
+    .unwrap();
+    if let Err(e) = coordinator::remote::Remote::connect(&hosts) {
+        panic!("the right certificate is refused too: {e}");
+    }
 }

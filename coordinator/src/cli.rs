@@ -62,7 +62,9 @@ pub fn main() -> ExitCode {
         // Like every Unix filter: end quietly when the reader of stdout goes away
         // (`crawler ... | head`) instead of panicking in `println!` (Rust ignores SIGPIPE
         // by default). Outputs are written before anything is printed. The processes a
-        // run starts keep SIGPIPE ignored, so a vanished peer is an error they report.
+        // run starts keep SIGPIPE ignored, so a vanished peer is an error they report; so
+        // does a multi-host run's coordinator while its zenoh session is open
+        // (`remote::Remote::connect` to `remote::sessions_closed`).
         // SAFETY: setting a signal's disposition to the default action before any thread
         // is started has no preconditions.
         unsafe {

@@ -54,6 +54,10 @@ pub struct HostSpec {
     pub connect: String,
     /// 1-based segment ids of the topology, non-empty, none placed elsewhere.
     pub segments: Vec<usize>,
+    /// Where the `connect` value is in the hosts file: 1-based (line, column); `None` for
+    /// a host built in code. Errors about reaching the host point there
+    /// ([`HostsFile::connect_location`]).
+    pub connect_at: Option<(usize, usize)>,
 }
 
 impl HostsFile {
@@ -63,6 +67,13 @@ impl HostsFile {
         self.hosts
             .iter()
             .position(|h| h.segments.contains(&segment))
+    }
+
+    /// Where host `k`'s `connect` value is, as the checker locates its problems:
+    /// `file:line:column` (the file alone for a host built in code).
+    pub fn connect_location(&self, k: usize) -> String {
+        let at = self.hosts[k].connect_at;
+        At(&self.source, at.map(|a| a.0), at.map(|a| a.1)).to_string()
     }
 }
 
@@ -112,20 +123,30 @@ impl HostsError {
     }
 }
 
+/// `path:line:column` (`path:line`, or `path` alone, where less is known).
+struct At<'a>(&'a str, Option<usize>, Option<usize>);
+
+impl fmt::Display for At<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let At(path, line, column) = self;
+        write!(f, "{path}")?;
+        if let Some(line) = line {
+            write!(f, ":{line}")?;
+            if let Some(column) = column {
+                write!(f, ":{column}")?;
+            }
+        }
+        Ok(())
+    }
+}
+
 /// `path:line:column: message` (compiler style).
 struct Located<'a>(&'a str, &'a Problem);
 
 impl fmt::Display for Located<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let Located(path, p) = self;
-        write!(f, "{path}:")?;
-        if let Some(line) = p.line {
-            write!(f, "{line}:")?;
-            if let Some(column) = p.column {
-                write!(f, "{column}:")?;
-            }
-        }
-        write!(f, " {}", p.message)
+        write!(f, "{}: {}", At(path, p.line, p.column), p.message)
     }
 }
 
@@ -430,6 +451,7 @@ impl Checker<'_> {
                 name: name.clone(),
                 connect: connect.clone(),
                 segments,
+                connect_at: Some(line_col(self.text, host.connect.span().start)),
             });
         }
         HostsFile {
@@ -493,6 +515,12 @@ mod tests {
         );
         assert_eq!(f.host_of(0), None);
         assert_eq!(f.zenoh_config, None);
+        // Errors about reaching a host point at its `connect` value.
+        assert_eq!(f.hosts[1].connect_at, Some((7, 11)));
+        assert_eq!(f.connect_location(1), "hosts.toml:7:11");
+        let mut built = f.clone();
+        built.hosts[1].connect_at = None;
+        assert_eq!(built.connect_location(1), "hosts.toml");
     }
 
     #[test]

@@ -113,6 +113,7 @@ pub fn run(
                 name: "bench-b".into(),
                 connect: agent.endpoint.clone(),
                 segments: remote.clone(),
+                connect_at: None,
             }],
             zenoh_config: None,
         };
@@ -121,12 +122,14 @@ pub fn run(
             let start = Instant::now();
             let (r, info) = if placed {
                 let remote = Remote::connect(&hosts)?;
-                distributed::run_placed(
+                let placed = distributed::run_placed(
                     &t,
                     exe,
                     &opts,
                     Box::new(Hosted::new(hosts.clone(), remote)),
-                )?
+                );
+                crate::remote::sessions_closed();
+                placed?
             } else {
                 distributed::run(&t, exe, &opts)?
             };

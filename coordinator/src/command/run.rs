@@ -74,7 +74,12 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     };
     let (result, info) = match placement {
         None => run::distributed::run(&topo, &exe, &opts),
-        Some(p) => run::distributed::run_placed(&topo, &exe, &opts, p),
+        Some(p) => {
+            let placed = run::distributed::run_placed(&topo, &exe, &opts, p);
+            #[cfg(feature = "hosts")]
+            crate::remote::sessions_closed();
+            placed
+        }
     }
     .map_err(|e| {
         // An agent that refuses the run refuses before anything was computed.

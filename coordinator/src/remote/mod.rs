@@ -24,7 +24,7 @@ pub mod protocol;
 use std::path::Path;
 use std::time::Duration;
 
-pub use placement::{plan, HostPlan, Hosted, Remote, RemoteError};
+pub use placement::{plan, sessions_closed, HostPlan, Hosted, Remote, RemoteError};
 pub use segment::ipc::relay::{Relay, RelayPlan};
 
 /// How often an agent publishes its status and the coordinator its heartbeat.

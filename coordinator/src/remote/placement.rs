@@ -116,21 +116,24 @@ pub enum RemoteError {
         /// What failed.
         detail: String,
     },
-    /// No agent answered at a host's endpoint.
-    #[error("{source_file}: host {host:?}: no `crawler host` agent answers at {endpoint} (within {} s): is it started, and is the endpoint reachable?", QUERY_TIMEOUT.as_secs())]
+    /// No agent answered at a host's endpoint (or none that this session's TLS settings
+    /// let it talk to).
+    #[error("{at}: host {host:?}: no `crawler host` agent answers at {endpoint} (within {} s): is it started, is the endpoint reachable, and do both ends' TLS settings match?", QUERY_TIMEOUT.as_secs())]
     Unreachable {
-        /// The hosts file.
-        source_file: String,
+        /// The host's `connect` value in the hosts file
+        /// ([`HostsFile::connect_location`]).
+        at: String,
         /// The host.
         host: String,
         /// Its endpoint.
         endpoint: String,
     },
     /// An agent answered, but it is not the one the hosts file names, or not usable.
-    #[error("{source_file}: host {host:?} at {endpoint}: {detail}")]
+    #[error("{at}: host {host:?} at {endpoint}: {detail}")]
     Refused {
-        /// The hosts file.
-        source_file: String,
+        /// The host's `connect` value in the hosts file
+        /// ([`HostsFile::connect_location`]).
+        at: String,
         /// The host.
         host: String,
         /// Its endpoint.
@@ -144,6 +147,8 @@ pub enum RemoteError {
 struct Agent {
     name: String,
     endpoint: String,
+    /// Its `connect` value in the hosts file, for errors.
+    at: String,
     segments: Vec<usize>,
     /// The last status and when it came.
     status: Arc<Mutex<Option<(Instant, Status)>>>,
@@ -176,7 +181,8 @@ impl std::fmt::Debug for Remote {
 
 impl Remote {
     /// Open the coordinator's session to every host of `hosts` and make sure an idle agent
-    /// of the right name and version answers on each.
+    /// of the right name and version answers on each. From here on the process ignores
+    /// SIGPIPE, until [`sessions_closed`].
     pub fn connect(hosts: &HostsFile) -> Result<Remote, RemoteError> {
         let source = hosts.source.clone();
         let endpoints: Vec<String> = hosts.hosts.iter().map(|h| h.connect.clone()).collect();
@@ -186,18 +192,30 @@ impl Remote {
         };
         let config = zenoh_config(Role::Coordinator, &endpoints, hosts.zenoh_config.as_deref())
             .map_err(session_error)?;
+        // The session writes to sockets its peers may close at any moment (an agent that
+        // requires mutual TLS closes the connection of a coordinator whose certificate it
+        // rejects right after the handshake, while zenoh writes its first message): like
+        // the agent and the segment processes, a coordinator with a session must get EPIPE
+        // from such a write, not die of SIGPIPE (which `cli::main` set to its default
+        // action so that a closed stdout ends the command quietly; [`sessions_closed`]
+        // sets it back).
+        // SAFETY: signal(2) setting SIGPIPE to SIG_IGN has no preconditions.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_IGN);
+        }
         let session = zenoh::open(config)
             .wait()
             .map_err(|e| session_error(format!("cannot open the zenoh session: {e}")))?;
         let mut agents = Vec::new();
-        for h in &hosts.hosts {
+        for (k, h) in hosts.hosts.iter().enumerate() {
+            let at = hosts.connect_location(k);
             let hello = hello(&session, &h.name).ok_or_else(|| RemoteError::Unreachable {
-                source_file: source.clone(),
+                at: at.clone(),
                 host: h.name.clone(),
                 endpoint: h.connect.clone(),
             })?;
             let refused = |detail: String| RemoteError::Refused {
-                source_file: source.clone(),
+                at: at.clone(),
                 host: h.name.clone(),
                 endpoint: h.connect.clone(),
                 detail,
@@ -215,6 +233,7 @@ impl Remote {
             agents.push(Agent {
                 name: h.name.clone(),
                 endpoint: h.connect.clone(),
+                at,
                 segments: h.segments.clone(),
                 status: Arc::new(Mutex::new(None)),
                 _subscriber: None,
@@ -287,7 +306,7 @@ impl Remote {
                 Reply::Done { pids, .. } => agent.pids = pids,
                 Reply::Refused(why) => {
                     return Err(RemoteError::Refused {
-                        source_file: self.source.clone(),
+                        at: agent.at.clone(),
                         host: agent.name.clone(),
                         endpoint: agent.endpoint.clone(),
                         detail: format!("refused the run: {why}"),
@@ -415,6 +434,16 @@ impl Remote {
 impl Drop for Remote {
     fn drop(&mut self) {
         self.stop();
+    }
+}
+
+/// Once every zenoh session of the process is closed (a placed run returned, its
+/// [`Remote`] and relay dropped): SIGPIPE back to its default action, which
+/// [`Remote::connect`] had set aside, so that a closed stdout ends the command quietly.
+pub fn sessions_closed() {
+    // SAFETY: signal(2) setting SIGPIPE to SIG_DFL has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
