@@ -61,6 +61,8 @@ fn simulate_single_writes_the_interface_outputs() {
         "phase_lags",
         "wave_speed",
         "per_segment",
+        "cost_of_transport",
+        "energy",
         "final",
         "stats",
         "complete",
@@ -70,6 +72,38 @@ fn simulate_single_writes_the_interface_outputs() {
             "summary.json lacks {key}: {summary}"
         );
     }
+    // The energy ledgers (docs/interface.md): the whole run and the gait window.
+    let cot = summary["cost_of_transport"].as_f64().expect("a number");
+    assert!(cot.is_finite() && cot > 0.0, "{cot}");
+    for span in ["run", "window"] {
+        let ledger = &summary["energy"][span];
+        for key in [
+            "span",
+            "actuator_work",
+            "positive_actuator_work",
+            "damper_dissipation",
+            "friction_dissipation",
+            "stored_start",
+            "stored_end",
+            "balance_residual",
+            "displacement",
+        ] {
+            assert!(
+                ledger[key].is_number() || ledger[key].is_array(),
+                "energy.{span} lacks {key}: {ledger}"
+            );
+        }
+        assert_eq!(
+            ledger["per_segment"].as_array().unwrap().len(),
+            1,
+            "{ledger}"
+        );
+    }
+    assert_eq!(
+        summary["energy"]["run"]["span"],
+        serde_json::json!([0.0, 200.0])
+    );
+    assert_eq!(summary["energy"]["window"]["span"], summary["window"]);
     for key in ["steps", "rhs_evals", "jacobian_evals", "wall_seconds"] {
         assert!(summary["stats"].get(key).is_some(), "stats lacks {key}");
     }
@@ -321,6 +355,8 @@ fn same_files(a: &Path, b: &Path) {
         "wave_speed",
         "locked",
         "per_segment",
+        "cost_of_transport",
+        "energy",
         "final",
         "complete",
     ] {

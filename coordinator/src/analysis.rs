@@ -16,8 +16,10 @@
 
 use serde::Serialize;
 
-use segment::model::Layout;
+use segment::model::{Chain, Layout};
 use segment::solver::{DenseStep, SignTracker};
+
+use crate::energy::{EnergyMeasures, EnergyRecord, Meter};
 
 /// Interior points of every step at which the extrema are sampled.
 pub const SAMPLES_PER_STEP: usize = 8;
@@ -85,6 +87,8 @@ pub struct Record {
     seg1_up: Vec<(f64, f64)>,
     /// Bin `b` holds the extrema between segment 1's `b`-th and `b+1`-th upward switch.
     bins: Vec<Bin>,
+    /// Energy snapshots (docs/model.md section 5).
+    energy: EnergyRecord,
 }
 
 impl Record {
@@ -103,7 +107,20 @@ impl Record {
             events,
             seg1_up,
             bins,
+            energy: EnergyRecord::empty(layout.segments),
         }
+    }
+
+    /// The record with its energy snapshots (one per upward switch of segment 1).
+    pub fn with_energy(mut self, energy: EnergyRecord) -> Self {
+        debug_assert_eq!(energy.at_up.len(), self.seg1_up.len());
+        self.energy = energy;
+        self
+    }
+
+    /// The energy measures (docs/model.md section 5) of what was recorded.
+    pub fn energy(&self) -> EnergyMeasures {
+        self.energy.measures()
     }
 
     /// Number of columns of a trajectory row.
@@ -137,6 +154,7 @@ impl Record {
 #[derive(Clone, Debug)]
 pub struct Recorder {
     record: Record,
+    energy: Meter,
     sample_every: Option<f64>,
     t_end: f64,
     next_sample: u64,
@@ -146,9 +164,10 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// A recorder for a chain with layout `layout` starting at state `y0` at `t = 0`.
+    /// A recorder for `chain` starting at state `y0` at `t = 0`.
     /// `sample_every = None` keeps no trajectory (sweeps).
-    pub fn new(layout: Layout, y0: &[f64], t_end: f64, sample_every: Option<f64>) -> Self {
+    pub fn new(chain: &Chain, y0: &[f64], t_end: f64, sample_every: Option<f64>) -> Self {
+        let layout = chain.layout();
         let n = layout.segments;
         let mut r = Recorder {
             record: Record {
@@ -157,7 +176,9 @@ impl Recorder {
                 events: Vec::new(),
                 seg1_up: Vec::new(),
                 bins: vec![Bin::new(n)],
+                energy: EnergyRecord::empty(n),
             },
+            energy: Meter::new(chain, y0),
             sample_every,
             t_end,
             next_sample: 0,
@@ -182,7 +203,7 @@ impl Recorder {
 
     /// The finished record.
     pub fn finish(self) -> Record {
-        self.record
+        self.record.with_energy(self.energy.finish())
     }
 
     /// Credit state `y` to the extrema of the current period.
@@ -268,6 +289,12 @@ impl Recorder {
                 self.next_sample += 1;
             }
         }
+        // 4. Energy integrals, with a snapshot at each of segment 1's upward switches.
+        let ups = self
+            .pending
+            .iter()
+            .filter(|e| e.1 == 1 && e.2 == Direction::Up);
+        self.energy.on_step(step, ups.map(|e| e.0));
     }
 }
 

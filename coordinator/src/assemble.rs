@@ -13,11 +13,13 @@
 
 use std::collections::BTreeMap;
 
+use segment::energy::{IntervalEnergy, Power};
 use segment::local::{IntervalReport, OwnState};
 use segment::model::Layout;
 use segment::solver::Stats;
 
 use crate::analysis::{Bin, Direction, Event, Record};
+use crate::energy::{EnergyRecord, Snapshot};
 
 /// Collects interval reports of all segments.
 #[derive(Clone, Debug)]
@@ -38,8 +40,9 @@ pub struct Assembler {
     seg1_done: Option<u64>,
     /// Reports of other segments waiting for segment 1's report of their step.
     waiting: Vec<IntervalReport>,
-    /// Owned states at `t_(k+1)` until all segments have reported step `k`.
-    ends: BTreeMap<u64, Vec<Option<OwnState>>>,
+    /// Owned states at `t_(k+1)` and energy reports of interval `k` until all segments
+    /// have reported step `k`.
+    ends: BTreeMap<u64, Vec<Option<(OwnState, IntervalEnergy)>>>,
     /// `(t_k, x_com, v_com)` at the last two communication points formed, `k = com_len - 2`
     /// (index 0) and `com_len - 1` (index 1; at the start point 0 = rest). A switch of
     /// segment 1 in interval `k` needs points `k` and `k + 1`, and it is taken in before
@@ -49,6 +52,10 @@ pub struct Assembler {
     com_len: u64,
     /// `x_com` at each of `seg1_up`, once its interval's end point is formed.
     seg1_x: Vec<Option<f64>>,
+    /// The energy integrals to the last point formed ([`Tally`]).
+    energy: Tally,
+    /// The energy snapshot at each of `seg1_up`, formed with its `x_com`.
+    seg1_energy: Vec<Option<Snapshot>>,
     last: Vec<Option<IntervalReport>>,
     /// The largest `sweep_change` taken in, with its `(step, segment)` (the earliest
     /// step, then the lowest segment, among equals: independent of arrival order).
@@ -89,6 +96,8 @@ impl Assembler {
             com: [(0.0, 0.0, 0.0); 2],
             com_len: 1,
             seg1_x: Vec::new(),
+            energy: Tally::new(n),
+            seg1_energy: Vec::new(),
             last: vec![None; n],
             worst_sweep: None,
         }
@@ -143,6 +152,7 @@ impl Assembler {
                 self.seg1_up.push((e.t, r.step));
                 // Interval `step` ends at point `step + 1`: formed already, or later.
                 let x = (self.com_len > r.step + 1).then(|| self.x_com_at(e.t, r.step));
+                self.seg1_energy.push(x.map(|x| self.energy.at(e.t, x)));
                 self.seg1_x.push(x);
                 self.bins.push(Bin::new(n));
             }
@@ -183,10 +193,11 @@ impl Assembler {
     fn collect_end(&mut self, r: &IntervalReport) {
         let n = self.layout.segments;
         let slot = self.ends.entry(r.step).or_insert_with(|| vec![None; n]);
-        slot[r.segment as usize - 1] = Some(r.end);
+        slot[r.segment as usize - 1] = Some((r.end, r.energy));
         if slot.iter().all(Option::is_some) {
             let slot = self.ends.remove(&r.step).expect("just seen");
-            let states: Vec<OwnState> = slot.into_iter().map(|s| s.expect("complete")).collect();
+            let (states, energies): (Vec<OwnState>, Vec<IntervalEnergy>) =
+                slot.into_iter().map(|s| s.expect("complete")).unzip();
             let (mut sx, mut sv) = (states[0].x_tail, states[0].v_tail);
             for s in &states {
                 sx += s.x;
@@ -198,13 +209,16 @@ impl Assembler {
             debug_assert_eq!(self.com_len, r.step + 1);
             self.com = [self.com[1], (r.t1, sx / m, sv / m)];
             self.com_len += 1;
+            self.energy.complete(r.t1, &energies, &states, sx / m);
             // Segment 1's switches in interval `step` waited for this point.
             for j in (0..self.seg1_up.len()).rev() {
                 let (t, k) = self.seg1_up[j];
                 if k != r.step || self.seg1_x[j].is_some() {
                     break;
                 }
-                self.seg1_x[j] = Some(self.x_com_at(t, k));
+                let x = self.x_com_at(t, k);
+                self.seg1_x[j] = Some(x);
+                self.seg1_energy[j] = Some(self.energy.at(t, x));
             }
         }
     }
@@ -300,6 +314,12 @@ impl Assembler {
             .filter(|&(&(_, k), _)| k < complete)
             .map(|(&(t, _), x)| (t, x.expect("the end point of a completed interval")))
             .collect();
+        let at_up: Vec<Snapshot> = self
+            .seg1_energy
+            .into_iter()
+            .take(seg1_up.len())
+            .map(|s| s.expect("formed with x_com"))
+            .collect();
         let mut bins = self.bins;
         bins.truncate(seg1_up.len() + 1);
         let mut rows = self.rows;
@@ -313,7 +333,116 @@ impl Assembler {
             rows.truncate(keep * columns);
         }
         Record::from_parts(self.layout, rows, events, seg1_up, bins)
+            .with_energy(self.energy.finish(at_up))
     }
+}
+
+/// The lockstep and distributed runs' energy, from the segments' interval reports: the
+/// [`Snapshot`] at the last communication point every segment has reported, and the
+/// interval before it.
+#[derive(Clone, Debug)]
+pub struct Tally {
+    start: Snapshot,
+    /// At the communication point before `now` (the start of `interval`).
+    before: Snapshot,
+    /// At the last communication point formed.
+    now: Snapshot,
+    /// The reports of the interval between them (index `i - 1`).
+    interval: Vec<IntervalEnergy>,
+}
+
+impl Tally {
+    /// A tally for `n` segments starting at rest (stored energy 0, `x_com = 0`).
+    pub fn new(n: usize) -> Self {
+        let start = Snapshot::start(n, 0.0, 0.0);
+        Tally {
+            before: start.clone(),
+            now: start.clone(),
+            start,
+            interval: vec![IntervalEnergy::default(); n],
+        }
+    }
+
+    /// Every segment has reported the interval ending at `t1`: its energy reports and the
+    /// owned end states (index `i - 1`), and `x_com` there.
+    pub fn complete(&mut self, t1: f64, reports: &[IntervalEnergy], ends: &[OwnState], x_com: f64) {
+        std::mem::swap(&mut self.before, &mut self.now);
+        self.now.t = t1;
+        self.now.x_com = x_com;
+        self.now.stored = stored_of(ends);
+        for ((now, before), r) in self
+            .now
+            .integrals
+            .iter_mut()
+            .zip(&self.before.integrals)
+            .zip(reports)
+        {
+            *now = before.plus(1.0, r.integral);
+        }
+        self.interval.copy_from_slice(reports);
+    }
+
+    /// The snapshot at `t` inside the last interval completed, with `x_com` there.
+    pub fn at(&self, t: f64, x_com: f64) -> Snapshot {
+        let (t0, t1) = (self.before.t, self.now.t);
+        let h = |f: fn(&Power) -> f64, r: &IntervalEnergy| {
+            hermite(t, t0, 0.0, f(&r.start), t1, f(&r.integral), f(&r.end))
+        };
+        let integrals = self
+            .before
+            .integrals
+            .iter()
+            .zip(&self.interval)
+            .map(|(b, r)| Power {
+                actuator: b.actuator + h(|p| p.actuator, r),
+                positive: b.positive + h(|p| p.positive, r),
+                damper: b.damper + h(|p| p.damper, r),
+                friction: b.friction + h(|p| p.friction, r),
+            })
+            .collect();
+        let net = |f: fn(&IntervalEnergy) -> Power| -> f64 {
+            self.interval.iter().map(|r| f(r).net()).sum()
+        };
+        let stored = hermite(
+            t,
+            t0,
+            self.before.stored,
+            net(|r| r.start),
+            t1,
+            self.now.stored,
+            net(|r| r.end),
+        );
+        Snapshot {
+            t,
+            integrals,
+            stored,
+            x_com,
+        }
+    }
+
+    /// The record, with the snapshots `at_up` taken at segment 1's upward switches.
+    pub fn finish(self, at_up: Vec<Snapshot>) -> EnergyRecord {
+        EnergyRecord {
+            start: self.start,
+            end: self.now,
+            at_up,
+        }
+    }
+}
+
+/// The stored energy of the chain whose owned states are `ends` (index `i - 1`), summed
+/// in mass order.
+fn stored_of(ends: &[OwnState]) -> f64 {
+    let n = ends.len();
+    let l = Layout { segments: n };
+    let mut y = vec![0.0; l.dim()];
+    y[l.x(0)] = ends[0].x_tail;
+    y[l.v(0)] = ends[0].v_tail;
+    for (k, s) in ends.iter().enumerate() {
+        y[l.x(k + 1)] = s.x;
+        y[l.v(k + 1)] = s.v;
+    }
+    segment::energy::stored(l, &y)
 }
 
 /// The cubic Hermite interpolant through `(t0, x0, x0' = v0)` and `(t1, x1, v1)` at `t`.

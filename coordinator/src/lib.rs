@@ -6,6 +6,8 @@
 //! - [`run`]: the runners (the coupled stiff solver in this process).
 //! - [`analysis`]: switch events and gait measures (docs/model.md section 4).
 //! - [`assemble`]: segment interval reports -> the same record as a coupled run.
+//! - [`energy`]: actuator work, dissipation, stored energy, cost of transport (docs/model.md
+//!   section 5).
 //! - [`output`]: `summary.json`, `trajectory.csv`, `events.csv`.
 //! - [`sweep`]: parallel parameter sweeps and the onset refinement.
 //! - [`plot`]: SVG figures of a run or sweep output directory (`crawler plot`).
@@ -19,6 +21,7 @@ pub mod assemble;
 pub mod bench;
 pub mod cli;
 pub mod command;
+pub mod energy;
 pub mod format;
 pub mod hosts;
 pub mod interrupt;

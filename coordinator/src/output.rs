@@ -104,6 +104,9 @@ pub struct Summary {
     /// The gait measures.
     #[serde(flatten)]
     pub metrics: Metrics,
+    /// `cost_of_transport` and the `energy` ledgers (docs/model.md section 5).
+    #[serde(flatten)]
+    pub energy: crate::energy::EnergyMeasures,
     /// The state at the end.
     #[serde(rename = "final")]
     pub final_state: FinalState,
@@ -140,6 +143,7 @@ impl Summary {
             h: topo.time().h,
             sample_every: topo.time().sample_every,
             metrics: run.record.metrics(),
+            energy: run.record.energy(),
             final_state: FinalState {
                 t: run.t,
                 x: (0..=l.segments).map(|j| y[l.x(j)]).collect(),

@@ -309,6 +309,8 @@ pub struct Row {
     pub complete: bool,
     /// The gait measures (of what was computed).
     pub metrics: Metrics,
+    /// The energy measures (of what was computed).
+    pub energy: crate::energy::EnergyMeasures,
     /// Why the point failed or does not oscillate.
     pub reason: Option<String>,
     /// Wall-clock seconds of the point's run (reported in sweep.json, not sweep.csv, which
@@ -673,6 +675,7 @@ impl Sweep {
             status,
             complete: r.complete(),
             metrics,
+            energy: r.record.energy(),
             reason,
             wall_seconds: r.wall_seconds,
         }
@@ -725,6 +728,7 @@ impl Sweep {
             status,
             complete: false,
             metrics: empty.metrics(),
+            energy: empty.energy(),
             reason: Some(reason),
             wall_seconds: 0.0,
         }
@@ -825,7 +829,7 @@ pub fn refine_onset_of(s: &Sweep, oscillating: &[bool], tol: f64) -> Option<Onse
 }
 
 /// The columns of sweep.csv after the swept keys.
-pub const CSV_TAIL: [&str; 11] = [
+pub const CSV_TAIL: [&str; 14] = [
     "status",
     "oscillating",
     "period",
@@ -837,6 +841,9 @@ pub const CSV_TAIL: [&str; 11] = [
     "locked",
     "phase_lags",
     "reason",
+    "cost_of_transport",
+    "actuator_work",
+    "positive_actuator_work",
 ];
 
 /// The header of sweep.csv: `index`, the keys, [`CSV_TAIL`].
@@ -882,12 +889,19 @@ pub fn csv_fields(index: usize, r: &Row) -> Vec<String> {
         .collect();
     f.push(lags.join(" "));
     f.push(r.reason.clone().unwrap_or_default());
+    // Energy over the window (docs/model.md section 5), after the reason so that the
+    // columns before keep their places.
+    let w = r.energy.energy.window.as_ref();
+    f.push(opt(r.energy.cost_of_transport));
+    f.push(opt(w.map(|w| w.actuator_work)));
+    f.push(opt(w.map(|w| w.positive_actuator_work)));
     f
 }
 
 /// `sweep.csv`: `index`, the keys, `status` (`ok`/`failed`/`interrupted`/`skipped`),
 /// `oscillating`, `period`, `crawl_speed`, `stride`, `max_abs_voltage`, `max_abs_strain`,
-/// `wave_speed`, `locked`, `phase_lags` (space-separated), `reason`; empty fields where a
+/// `wave_speed`, `locked`, `phase_lags` (space-separated), `reason`, `cost_of_transport`,
+/// `actuator_work`, `positive_actuator_work` (over the window); empty fields where a
 /// measure does not exist. Written with the csv crate: a field is quoted only when it
 /// holds a comma, a quote or a line break (a failure reason can), so it reads back as it
 /// was ([`crate::output::read_csv`]).

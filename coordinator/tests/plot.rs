@@ -147,14 +147,16 @@ fn write_run(dir: &Path, name: &str, n: usize, window: Option<(f64, f64)>) -> us
 }
 
 const SWEEP_HEADER_TAIL: &str = "status,oscillating,period,crawl_speed,stride,max_abs_voltage,\
-                                 max_abs_strain,wave_speed,locked,phase_lags,reason";
+                                 max_abs_strain,wave_speed,locked,phase_lags,reason,\
+                                 cost_of_transport,actuator_work,positive_actuator_work";
 
-/// A sweep directory: `rows` are the fields after `index`, comma-separated.
+/// A sweep directory: `rows` are the fields after `index` up to `reason`, comma-separated
+/// (the energy columns after it are left empty).
 fn write_sweep(dir: &Path, keys: &[&str], mode: &str, rows: &[&str]) {
     fs::create_dir_all(dir).unwrap();
     let mut csv = format!("index,{},{SWEEP_HEADER_TAIL}\n", keys.join(","));
     for (k, r) in rows.iter().enumerate() {
-        csv += &format!("{k},{r}\n");
+        csv += &format!("{k},{r},,,\n");
     }
     fs::write(dir.join("sweep.csv"), csv).unwrap();
     let json = serde_json::json!({"keys": keys, "mode": mode, "points": rows.len()});

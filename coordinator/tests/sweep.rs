@@ -42,7 +42,31 @@ fn rows_equal_the_single_runs_of_their_points() {
         let t = s.topology_at(&r.values).unwrap_or_else(|e| panic!("{e}"));
         let single = coupled::simulate(&t, false);
         assert_eq!(r.metrics, single.record.metrics(), "point {:?}", r.values);
+        assert_eq!(r.energy, single.record.energy(), "point {:?}", r.values);
         assert!(r.complete);
+    }
+    // sweep.csv carries the window's energy after the reason: the row's numbers.
+    let records = coordinator::output::read_csv(&sweep::csv(&s, &rows)).unwrap();
+    let header: Vec<&str> = records[0].1.iter().collect();
+    let column = |name: &str| header.iter().position(|&c| c == name).unwrap();
+    let reason = column("reason");
+    for (name, k) in [
+        ("cost_of_transport", 1),
+        ("actuator_work", 2),
+        ("positive_actuator_work", 3),
+    ] {
+        assert_eq!(column(name), reason + k, "{header:?}");
+    }
+    for (r, (_, rec)) in rows.iter().zip(&records[1..]) {
+        let number = |name: &str| rec[column(name)].parse::<f64>().ok();
+        let window = r.energy.energy.window.as_ref();
+        assert_eq!(number("cost_of_transport"), r.energy.cost_of_transport);
+        assert_eq!(number("actuator_work"), window.map(|w| w.actuator_work));
+        assert!(
+            r.energy.cost_of_transport.is_some_and(|c| c > 0.0),
+            "{:?}",
+            r.values
+        );
     }
     // The paper's point of the grid is the paper's case.
     let paper = coupled::simulate(&s.base, false).record.metrics();
@@ -159,8 +183,9 @@ fn a_reason_with_comma_quote_and_newline_round_trips_through_sweep_csv() {
         lines.next().unwrap(),
         sweep::csv_fields(0, &rows[0]).join(",")
     );
+    // (Then the empty energy columns: t_end = 20 has no window.)
     assert!(
-        text.contains("\"the solver failed at t = 3.5, step 1e-12: \"\"singular\"\" matrix\nsee segment 1\"\n"),
+        text.contains("\"the solver failed at t = 3.5, step 1e-12: \"\"singular\"\" matrix\nsee segment 1\",,,\n"),
         "{text}"
     );
 }

@@ -9,6 +9,8 @@
 //! - [`solver`]: an adaptive Rosenbrock method (RODAS) with dense output, in-place linear
 //!   algebra, and sign-change location on the dense output.
 //!
+//! - [`energy`]: mechanical power terms, stored energy, and their quadrature on the dense
+//!   output (docs/model.md section 5).
 //! - [`local`]: one segment's own subsystem over one communication interval of the
 //!   co-simulation (no IPC).
 //! - [`exchange`]: the seam between a segment and a transport: the port a segment loop
@@ -22,6 +24,7 @@
 // Index loops mirror the equations (rows, columns, stages) in the numerical code.
 #![allow(clippy::needless_range_loop)]
 
+pub mod energy;
 pub mod exchange;
 #[cfg(feature = "ipc")]
 pub mod ipc;

@@ -27,6 +27,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::energy::{self, IntervalEnergy, Power};
 use crate::model::{fhn, Edge, Friction, Params, Signal, Stimulus};
 use crate::solver::{
     DenseStep, FixedLu, Flow, JacobianWriter, Method, OdeSystem, Options, Rodas, SignTracker,
@@ -244,6 +245,11 @@ pub struct IntervalReport {
     /// The overlap scheme: how much the window's last sweep changed this segment's
     /// waveform (relative to `max(1, |y|)`; 0 with one sweep and in the Jacobi scheme).
     pub sweep_change: f64,
+    /// The segment's power terms integrated over the interval, and at its ends
+    /// (`crate::energy`): its actuator and damper (with the strain rate the segment
+    /// integrates: the held tail velocity for `i > 1` in the Jacobi scheme) and the friction
+    /// of the masses it owns.
+    pub energy: IntervalEnergy,
 }
 
 impl IntervalReport {
@@ -378,16 +384,33 @@ impl LocalSystem {
             (0, 1, 2, 3)
         }
     }
+    /// Position and velocity of the tail mass: live (segment 1) or held.
+    #[inline]
+    fn tail(&self, y: &[f64]) -> (f64, f64) {
+        if self.first {
+            (y[0], y[1])
+        } else {
+            let tau = y[self.idx().3];
+            (self.tail_x.at(tau), self.tail_v.at(tau))
+        }
+    }
+
     /// Strain with the live head and the live (segment 1) or held tail.
     #[inline]
     fn strain(&self, y: &[f64]) -> f64 {
-        let (xh, _, _, tau) = self.idx();
-        let xt = if self.first {
-            y[0]
-        } else {
-            self.tail_x.at(y[tau])
-        };
-        y[xh] - xt
+        y[self.idx().0] - self.tail(y).0
+    }
+
+    /// The segment's power terms in state `y` (`crate::energy`): strain rate with the live
+    /// or held tail velocity, friction of the owned masses.
+    fn power(&self, y: &[f64]) -> Power {
+        let (_, vh, iv, _) = self.idx();
+        let vt = self.tail(y).1;
+        let mut friction = self.fric_head.force(y[vh]) * y[vh];
+        if self.first {
+            friction += self.fric_tail.force(y[1]) * y[1];
+        }
+        Power::of(&self.p, y[iv], y[vh] - vt, friction)
     }
 }
 
@@ -399,11 +422,7 @@ impl OdeSystem for LocalSystem {
     fn rhs(&self, y: &[f64], dy: &mut [f64]) {
         let (xh, vh, iv, it) = self.idx();
         let tau = y[it];
-        let (xt, vt) = if self.first {
-            (y[0], y[1])
-        } else {
-            (self.tail_x.at(tau), self.tail_v.at(tau))
-        };
+        let (xt, vt) = self.tail(y);
         let p = &self.p;
         let s = y[xh] - xt;
         let w = y[vh] - vt;
@@ -632,6 +651,7 @@ impl LocalSegment {
         let mut t = t0;
         let tau_index = self.sys.idx().3;
         self.y[tau_index] = 0.0;
+        report.energy.start = self.sys.power(&self.y);
         let mut result = Ok(());
         for piece in 0..self.pieces.len() {
             let end = self.pieces[piece];
@@ -664,6 +684,7 @@ impl LocalSegment {
         report.rhs_evals = stats.rhs_evals;
         report.jacobian_evals = stats.jacobian_evals;
         report.end = own_state(&self.sys, &self.y);
+        report.energy.end = self.sys.power(&self.y);
         if result.is_ok() {
             if let Some(what) = self.probe.overflow.take() {
                 result = Err(StepError::Overflow {
@@ -825,6 +846,16 @@ fn observe(
         report.max_abs_voltage = report.max_abs_voltage.max(y[iv].abs());
         report.max_abs_strain = report.max_abs_strain.max(sys.strain(y).abs());
     }
+    let mut integral = [report.energy.integral];
+    energy::integrate(
+        st,
+        (st.t0, st.t1),
+        scratch,
+        &mut [Power::default()],
+        |y, p| p[0] = sys.power(y),
+        &mut integral,
+    );
+    report.energy.integral = integral[0];
     loop {
         let ts = probe.next_sample as f64 * probe.sample_every;
         if ts > st.t1 || ts > probe.t_end * (1.0 + 1e-12) {

@@ -46,6 +46,7 @@
 
 use std::cell::RefCell;
 
+use crate::energy::{self, Power};
 use crate::local::{IntervalReport, OwnSample, OwnState, SwitchEvent, WaveCounters, MAX_SAMPLES};
 use crate::model::{Chain, Edge, Layout, Params, Signal, Stimulus};
 use crate::solver::{
@@ -661,6 +662,24 @@ impl ExtSystem {
             o[V_TAIL] = y[1];
         }
         o
+    }
+
+    /// Segment `i`'s power terms in the compact state `y` (`crate::energy`): its strain
+    /// rate with the live tail mass `i-1` (live in every extended subsystem), the friction
+    /// of the masses it owns.
+    fn power(&self, i: usize, y: &[f64]) -> Power {
+        let (l, il) = (self.layout(), i + 1 - self.a);
+        let (vh, vt) = (y[self.at(l.v(il))], y[self.at(l.v(il - 1))]);
+        let mut friction = self.chain.friction(il).force(vh) * vh;
+        if i == 1 {
+            friction += self.chain.friction(0).force(vt) * vt;
+        }
+        Power::of(
+            self.chain.params(il),
+            y[self.at(l.voltage(il))],
+            vh - vt,
+            friction,
+        )
     }
 
     #[inline]
@@ -1546,6 +1565,7 @@ fn run_member(
                 ..IntervalReport::default()
             });
         }
+        reports[first].energy.start = m.sys.power(i, &m.y);
         Probe {
             reports,
             first,
@@ -1628,6 +1648,28 @@ fn run_member(
                     r.max_abs_voltage = r.max_abs_voltage.max(volt);
                     r.max_abs_strain = r.max_abs_strain.max(strain);
                 }
+                // The power integrals: the step's part in every report interval it spans.
+                let mut lo = st.t0;
+                while lo < st.t1 {
+                    let last = probe.ends.len() - 1;
+                    let k = probe.ends.partition_point(|&e| e <= lo).min(last);
+                    let hi = probe.ends[k].min(st.t1);
+                    if hi <= lo {
+                        break;
+                    }
+                    let r = &mut probe.reports[probe.first + k];
+                    let mut integral = [r.energy.integral];
+                    energy::integrate(
+                        st,
+                        (lo, hi),
+                        scratch,
+                        &mut [Power::default()],
+                        |y, p| p[0] = sys.power(i, y),
+                        &mut integral,
+                    );
+                    r.energy.integral = integral[0];
+                    lo = hi;
+                }
                 loop {
                     let ts = *next_sample as f64 * sample_every;
                     if ts > st.t1 || ts > t_end * (1.0 + 1e-12) {
@@ -1662,6 +1704,11 @@ fn run_member(
                             scratch
                         };
                         probe.reports[probe.first + k].end = to_own(&sys.own(i, y));
+                        let p = sys.power(i, y);
+                        probe.reports[probe.first + k].energy.end = p;
+                        if k + 1 < probe.ends.len() {
+                            probe.reports[probe.first + k + 1].energy.start = p;
+                        }
                     }
                 }
             }

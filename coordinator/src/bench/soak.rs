@@ -48,8 +48,11 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
+use segment::energy::Power;
+
 use super::Machine;
 use crate::analysis::{Bin, Event};
+use crate::energy::Snapshot;
 use crate::run::lockstep;
 use crate::topology::{self, Topology};
 
@@ -699,8 +702,9 @@ fn rows(path: &Path) -> anyhow::Result<(u64, u64)> {
 
 /// What the coordinator recorded (from the run's files) and the memory growth that
 /// implies: the trajectory rows (doubles), per switch one [`Event`], per period of
-/// segment 1 one `(t, k)`, one `x_com` and one [`Bin`] with its two heap vectors (counted
-/// with 16 bytes of allocator overhead each).
+/// segment 1 one `(t, k)`, one `x_com`, one [`Bin`] with its two heap vectors and one
+/// energy [`Snapshot`] with its vector of N power terms (heap vectors counted with 16
+/// bytes of allocator overhead each).
 fn recording(out: &Path, topo: &Topology, steps: u64) -> anyhow::Result<Recording> {
     let (trajectory_rows, trajectory_bytes) = rows(&out.join("trajectory.csv"))?;
     let events_text = std::fs::read_to_string(out.join("events.csv"))?;
@@ -715,9 +719,10 @@ fn recording(out: &Path, topo: &Topology, steps: u64) -> anyhow::Result<Recordin
     let rows_alloc =
         (topo.time().t_end / topo.time().sample_every * (1.0 + 1e-12)).floor() as u64 + 1;
     let bin = std::mem::size_of::<Bin>() + 2 * (8 * n + 16);
+    let snapshot = std::mem::size_of::<Option<Snapshot>>() + n * std::mem::size_of::<Power>() + 16;
     let bytes = (rows_alloc * columns as u64 * 8) as f64
         + events as f64 * std::mem::size_of::<Event>() as f64
-        + periods as f64 * (std::mem::size_of::<(f64, u64)>() + 16 + bin) as f64;
+        + periods as f64 * (std::mem::size_of::<(f64, u64)>() + 16 + bin + snapshot) as f64;
     let kib = bytes / 1024.0;
     Ok(Recording {
         trajectory_rows,

@@ -126,6 +126,17 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
         opt(m.max_abs_strain, 6),
         s.closed_form.s_switch
     );
+    if let Some(w) = &s.energy.energy.window {
+        let _ = writeln!(
+            o,
+            "  energy over the window: actuator work {:.6} (positive {:.6}), damper {:.6}, friction {:.6}; cost of transport {}",
+            w.actuator_work,
+            w.positive_actuator_work,
+            w.damper_dissipation,
+            w.friction_dissipation,
+            opt(s.energy.cost_of_transport, 6)
+        );
+    }
     if topo.segments() > 1 {
         let _ = writeln!(
             o,

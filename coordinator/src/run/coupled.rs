@@ -121,7 +121,7 @@ fn simulate_with<L: LinearSolver>(
     let mut y = layout.initial_state(topo.v0());
     let t_end = topo.time().t_end;
     let sample = keep_trajectory.then_some(topo.time().sample_every);
-    let mut recorder = Recorder::new(layout, &y, t_end, sample);
+    let mut recorder = Recorder::new(&chain, &y, t_end, sample);
     let mut solver = Rodas::new(chain.dim(), options_of(topo), lin);
     let mut currents = vec![0.0; topo.segments()];
     let mut t = 0.0;

@@ -218,6 +218,11 @@ impl Chain {
         &self.params[i - 1]
     }
 
+    /// The friction law of mass `j` (`0..=N`; the parameters of segment `max(j, 1)`).
+    pub fn friction(&self, j: usize) -> &Friction {
+        &self.friction[j]
+    }
+
     /// The coupling edges.
     pub fn edges(&self) -> &[Edge] {
         &self.edges
