@@ -16,8 +16,10 @@
 
 use serde::Serialize;
 
-use segment::model::Layout;
+use segment::model::{Chain, Layout};
 use segment::solver::{DenseStep, SignTracker};
+
+use crate::energy::{EnergyMeasures, EnergyRecord, Meter};
 
 /// Interior points of every step at which the extrema are sampled.
 pub const SAMPLES_PER_STEP: usize = 8;
@@ -87,6 +89,8 @@ pub struct Record {
     bins: Vec<Bin>,
     /// The voltages' extremes over the last half of the run.
     tail: Tail,
+    /// Energy snapshots (docs/model.md section 5).
+    energy: EnergyRecord,
 }
 
 impl Record {
@@ -107,7 +111,20 @@ impl Record {
             seg1_up,
             bins,
             tail,
+            energy: EnergyRecord::empty(layout.segments),
         }
+    }
+
+    /// The record with its energy snapshots (one per upward switch of segment 1).
+    pub fn with_energy(mut self, energy: EnergyRecord) -> Self {
+        debug_assert_eq!(energy.at_up.len(), self.seg1_up.len());
+        self.energy = energy;
+        self
+    }
+
+    /// The energy measures (docs/model.md section 5) of what was recorded.
+    pub fn energy(&self) -> EnergyMeasures {
+        self.energy.measures()
     }
 
     /// Number of columns of a trajectory row.
@@ -334,6 +351,7 @@ impl Tail {
 #[derive(Clone, Debug)]
 pub struct Recorder {
     record: Record,
+    energy: Meter,
     sample_every: Option<f64>,
     t_end: f64,
     next_sample: u64,
@@ -343,9 +361,10 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// A recorder for a chain with layout `layout` starting at state `y0` at `t = 0`.
+    /// A recorder for `chain` starting at state `y0` at `t = 0`.
     /// `sample_every = None` keeps no trajectory (sweeps).
-    pub fn new(layout: Layout, y0: &[f64], t_end: f64, sample_every: Option<f64>) -> Self {
+    pub fn new(chain: &Chain, y0: &[f64], t_end: f64, sample_every: Option<f64>) -> Self {
+        let layout = chain.layout();
         let n = layout.segments;
         let mut r = Recorder {
             record: Record {
@@ -355,7 +374,9 @@ impl Recorder {
                 seg1_up: Vec::new(),
                 bins: vec![Bin::new(n)],
                 tail: Tail::new(n, t_end),
+                energy: EnergyRecord::empty(n),
             },
+            energy: Meter::new(chain, y0),
             sample_every,
             t_end,
             next_sample: 0,
@@ -380,7 +401,7 @@ impl Recorder {
 
     /// The finished record.
     pub fn finish(self) -> Record {
-        self.record
+        self.record.with_energy(self.energy.finish())
     }
 
     /// Credit state `y` to the extrema of the current period.
@@ -468,6 +489,12 @@ impl Recorder {
                 self.next_sample += 1;
             }
         }
+        // 4. Energy integrals, with a snapshot at each of segment 1's upward switches.
+        let ups = self
+            .pending
+            .iter()
+            .filter(|e| e.1 == 1 && e.2 == Direction::Up);
+        self.energy.on_step(step, ups.map(|e| e.0));
     }
 }
 
