@@ -146,7 +146,8 @@ fn write_run(dir: &Path, name: &str, n: usize, window: Option<(f64, f64)>) -> us
     ev.len()
 }
 
-const SWEEP_HEADER_TAIL: &str = "status,oscillating,regime,period,crawl_speed,stride,max_abs_voltage,\
+const SWEEP_HEADER_TAIL: &str =
+    "status,oscillating,regime,period,crawl_speed,stride,max_abs_voltage,\
                                  max_abs_strain,wave_speed,locked,phase_lags,reason,\
                                  cost_of_transport,actuator_work,positive_actuator_work";
 
