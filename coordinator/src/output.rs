@@ -158,6 +158,8 @@ pub struct Summary {
     pub solver: SolverOut,
     /// Closed-form predictions for segment 1.
     pub closed_form: ClosedForm,
+    /// The eight groups of every segment (index `i - 1`).
+    pub params: Vec<segment::model::Params>,
     /// Whether the run reached `t_end`.
     pub complete: bool,
     /// Why it did not, when it did not.
@@ -200,6 +202,7 @@ impl Summary {
                 linear: run.linear_solver.clone(),
             },
             closed_form: ClosedForm::of(p),
+            params: topo.params().clone(),
             complete: run.complete(),
             failure: run.stop.as_ref().map(ToString::to_string),
             coupling: run.coupling.clone(),

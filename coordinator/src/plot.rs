@@ -38,6 +38,7 @@ use thiserror::Error;
 
 pub mod continuation;
 mod draw;
+mod paper;
 mod run;
 mod sweep;
 mod work_precision;

@@ -136,6 +136,7 @@ fn write_run(dir: &Path, name: &str, n: usize, window: Option<(f64, f64)>) -> us
         "window": window.map(|(a, b)| vec![a, b]),
         "period": 9.7,
         "closed_form": {"v_fold": V_FOLD, "v_switch_plus": V_SWITCH, "s_switch": S_SWITCH},
+        "params": vec![serde_json::json!({"pi_f": 2.5, "pi_eps": 4700.0, "nf": 1.5}); n],
         "complete": true,
     });
     fs::write(
@@ -157,7 +158,12 @@ fn write_sweep(dir: &Path, keys: &[&str], mode: &str, rows: &[&str]) {
     fs::create_dir_all(dir).unwrap();
     let mut csv = format!("index,{},{SWEEP_HEADER_TAIL}\n", keys.join(","));
     for (k, r) in rows.iter().enumerate() {
-        csv += &format!("{k},{r},,,\n");
+        // The rows give the fields up to `reason` without `regime`: it is left empty.
+        let mut f: Vec<&str> = r.split(',').collect();
+        if f.len() > keys.len() + 2 {
+            f.insert(keys.len() + 2, "");
+        }
+        csv += &format!("{k},{},,,\n", f.join(","));
     }
     fs::write(dir.join("sweep.csv"), csv).unwrap();
     let json = serde_json::json!({"keys": keys, "mode": mode, "points": rows.len()});
@@ -325,7 +331,7 @@ fn data_strokes(svg: &Svg, min_points: usize) -> Vec<String> {
 // Runs
 
 #[test]
-fn one_segment_run_gives_five_figures_with_the_closed_form_levels() {
+fn one_segment_run_gives_seven_figures_with_the_closed_form_levels() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("single");
     let events = write_run(&dir, "synthetic1", 1, Some((20.0, 50.0)));
@@ -339,7 +345,9 @@ fn one_segment_run_gives_five_figures_with_the_closed_form_levels() {
             "velocities.svg",
             "strains.svg",
             "voltages.svg",
-            "limit_cycle.svg"
+            "limit_cycle.svg",
+            "limit_cycle_3d.svg",
+            "friction_law.svg"
         ]
     );
     for f in &files {
@@ -347,6 +355,23 @@ fn one_segment_run_gives_five_figures_with_the_closed_form_levels() {
         Svg::load(f);
     }
     let fig = |name: &str| Svg::load(&dir.join("figures").join(name));
+    // The paper's Fig. 1a: sigma between its two limits, the forward one
+    // (1 - tanh 1.5) / (1 + tanh 1.5) = 0.0498 for nf = 1.5.
+    let friction = fig("friction_law.svg");
+    let forward = (1.0 - 1.5f64.tanh()) / (1.0 + 1.5f64.tanh());
+    assert!(friction.has_text(&format!("forward limit {forward:.4}")));
+    assert!(friction.has_text("-1 (backward limit)"));
+    assert!(
+        !data_strokes(&friction, 300).is_empty(),
+        "the law as one line"
+    );
+    // Fig. 3a: the orbit in 3-D over the slow manifold.
+    let cycle3d = fig("limit_cycle_3d.svg");
+    assert!(cycle3d.has_text("grey: the slow manifold S = s_switch (3u - u^3)/2,"));
+    assert!(
+        !data_strokes(&cycle3d, 100).is_empty(),
+        "the orbit as one line"
+    );
 
     // Positions: tail and head, as in the paper's Fig. 2a.
     let pos = fig("positions.svg");
@@ -511,6 +536,8 @@ fn four_segment_run_adds_a_kymograph() {
             "strains.svg",
             "voltages.svg",
             "limit_cycle.svg",
+            "limit_cycle_3d.svg",
+            "friction_law.svg",
             "kymograph.svg"
         ]
     );
@@ -981,7 +1008,7 @@ fn non_finite_samples_and_a_single_sample_still_plot() {
     }
     fs::write(&p, lines.join("\n")).unwrap();
     let files = plot_dir(&dir).unwrap();
-    assert_eq!(files.len(), 6);
+    assert_eq!(files.len(), 8);
     for f in &files {
         Svg::load(f);
     }
@@ -999,7 +1026,7 @@ fn non_finite_samples_and_a_single_sample_still_plot() {
     fs::write(&p, two.join("\n")).unwrap();
     fs::write(one.join("events.csv"), "segment,t,direction\n").unwrap();
     let files = plot_dir(&one).unwrap();
-    assert_eq!(files.len(), 5);
+    assert_eq!(files.len(), 7);
     for f in &files {
         Svg::load(f);
     }

@@ -258,7 +258,9 @@ pub fn continue_branch(
                     .min_by(|x, y| x.re.abs().total_cmp(&y.re.abs()))
                     .expect("a nonempty spectrum");
                 let scale_ev = ev.iter().map(|e| e.norm()).fold(0.0, f64::max).max(1.0);
-                if nearest.im.abs() > 1e-9 * scale_ev {
+                // A pair whose frequency is not resolved against the spectrum is a real
+                // pair meeting (a Bogdanov-Takens-like degeneracy), not a Hopf point.
+                if nearest.im.abs() > 1e-7 * scale_ev {
                     found.push(hopf(&problem, &w, &jz(&wjac), index, scale, n, (ca, cb)));
                 } else {
                     let fold = t[n].signum() != vt[n].signum();

@@ -29,6 +29,8 @@ struct Summary {
     v_switch_plus: Option<f64>,
     s_switch: Option<f64>,
     window: Option<(f64, f64)>,
+    /// Segment 1's friction law `(pi_f, pi_eps, nf)`, when summary.json has `params`.
+    friction: Option<(f64, f64, f64)>,
 }
 
 impl Summary {
@@ -89,6 +91,13 @@ impl Summary {
             }
             Some(_) => return Err(bad("key `window`: expected null or [t0, t1]".into())),
         };
+        let group = |k: &str| v.pointer(&format!("/params/0/{k}")).and_then(Value::as_f64);
+        let friction = match (group("pi_f"), group("pi_eps"), group("nf")) {
+            (Some(f), Some(e), Some(nf)) if f.is_finite() && e > 0.0 && nf.is_finite() => {
+                Some((f, e, nf))
+            }
+            _ => None,
+        };
         Ok(Summary {
             topology,
             segments,
@@ -97,6 +106,7 @@ impl Summary {
             v_switch_plus: level("v_switch_plus")?,
             s_switch: level("s_switch")?,
             window,
+            friction,
         })
     }
 }
@@ -278,7 +288,15 @@ impl RunInput {
             self.strains(out)?,
             self.voltages(out)?,
             self.limit_cycle(out)?,
+            self.limit_cycle_3d(out)?,
         ];
+        if let Some(law) = self.summary.friction {
+            written.push(super::paper::friction_law(
+                out,
+                &self.summary.topology,
+                law,
+            )?);
+        }
         if self.n() >= 2 {
             written.push(self.kymograph(out)?);
         }
@@ -437,6 +455,38 @@ impl RunInput {
         (
             lo..t.len(),
             format!("{note}: t in {}", interval(t[lo], t[t.len() - 1])),
+        )
+    }
+
+    /// The paper's Fig. 3a: segment 1's orbit in `(S_1, W_1, V_1)` over the slow
+    /// manifold (a surface independent of the strain rate `W_1 = v_1 - v_0`).
+    fn limit_cycle_3d(&self, out: &Path) -> Result<PathBuf, PlotError> {
+        let (range, note) = self.cycle_samples();
+        let strains = self.traj.strains();
+        let stride = range.len().div_ceil(CYCLE_POINTS).max(1);
+        let orbit: Vec<(f64, f64, f64)> = range
+            .step_by(stride)
+            .map(|k| {
+                (
+                    strains[0][k],
+                    self.traj.v[1][k] - self.traj.v[0][k],
+                    self.traj.volt[0][k],
+                )
+            })
+            .collect();
+        let manifold = match (self.summary.v_fold, self.summary.s_switch) {
+            (Some(vf), Some(s)) if vf > 0.0 => Some((vf, s, self.summary.v_switch_plus)),
+            _ => None,
+        };
+        super::paper::limit_cycle_3d(
+            &out.join("limit_cycle_3d.svg"),
+            &format!(
+                "{}: segment 1's orbit on the slow manifold",
+                self.summary.topology
+            ),
+            &orbit,
+            manifold,
+            &note,
         )
     }
 
