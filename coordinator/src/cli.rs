@@ -43,6 +43,9 @@ enum Command {
     /// folds, Hopf points and the onset of oscillation; write continuation.json, .csv and
     /// a figure.
     Continue(command::continuation::Args),
+    /// The phase response curve of the topology's periodic orbit (adjoint and direct);
+    /// write prc.json, prc.csv and a figure.
+    Prc(command::prc::Args),
     /// Draw SVG figures of an output directory (run or sweep) into DIR/figures.
     Plot(command::plot::Args),
     /// Check topology files; print every problem with its location.
@@ -84,6 +87,7 @@ pub fn main() -> ExitCode {
         Command::Validate(a) => command::validate::run(a),
         Command::Sweep(a) => command::sweep::run(a),
         Command::Continue(a) => command::continuation::run(a),
+        Command::Prc(a) => command::prc::run(a),
         Command::Plot(a) => command::plot::run(a),
         Command::Groups(a) => command::groups::run(a),
         Command::Bench(a) => command::bench::run(a),

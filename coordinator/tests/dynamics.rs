@@ -219,3 +219,65 @@ fn runs_are_classified_by_their_regime() {
         assert_eq!(m.oscillating, want == Regime::Relaxation);
     }
 }
+
+/// The phase response of the paper's orbit: the adjoint (from the exact tangents of the
+/// shooting integration) against direct kicks of V_1 and S_1, within 1e-3 of the curve's
+/// largest value; the adjoint's normalisation `Z . f = 1` holds along the backward sweep
+/// without drift; and the orbit's symmetry `(V, s, v_s) -> (-V, -s, -v_s)` a half-period
+/// later shows in the curve: `Z(t + T/2) = -Z(t)` in both components.
+#[test]
+fn the_adjoint_phase_response_matches_direct_kicks_and_the_orbit_symmetry() {
+    use coordinator::dynamics::{orbits, phase};
+    let family = Family::new(single(10.0, ""), "edges.scale").unwrap();
+    let tol = Tolerance {
+        rtol: 1e-9,
+        atol: 1e-14,
+    };
+    let (z0, period) = orbits::orbit_at(&family, 1.0, 20_000.0, tol).unwrap();
+    let sys = family.system_at(1.0).unwrap();
+    let samples = 40;
+    let p = phase::prc(&sys, &z0, period, tol, samples, 4, 1e-4).unwrap();
+    assert!(p.normalization_drift < 1e-6, "{}", p.normalization_drift);
+    for (index, direct) in [
+        (
+            p.voltage_index,
+            (|q: &phase::PrcPoint| q.direct_voltage) as fn(&phase::PrcPoint) -> Option<f64>,
+        ),
+        (p.strain_index, |q: &phase::PrcPoint| q.direct_strain),
+    ] {
+        let scale = p
+            .points
+            .iter()
+            .map(|q| q.adjoint[index].abs())
+            .fold(0.0, f64::max);
+        let mut measured = 0;
+        for q in &p.points {
+            if let Some(d) = direct(q) {
+                measured += 1;
+                let a = q.adjoint[index];
+                assert!(
+                    (d - a).abs() < 1e-3 * scale,
+                    "phase {}: direct {d}, adjoint {a}",
+                    q.phase
+                );
+            }
+        }
+        assert_eq!(measured, samples / 4);
+        // Half a period later: the mirror image. Samples lie on step boundaries, so
+        // compare points whose phases differ by 1/2 to within the local step.
+        let mut pairs = 0;
+        for j in 0..samples / 2 {
+            let (a, b) = (&p.points[j], &p.points[j + samples / 2]);
+            if (b.phase - a.phase - 0.5).abs() < 1e-4 {
+                pairs += 1;
+                let (za, zb) = (a.adjoint[index], b.adjoint[index]);
+                assert!(
+                    (za + zb).abs() < 2e-3 * scale,
+                    "phase {}: {za} vs {zb}",
+                    a.phase
+                );
+            }
+        }
+        assert!(pairs >= samples / 4, "only {pairs} mirrored pairs compared");
+    }
+}

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{anyhow, Context as _};
 
-use super::{check_out_dir, config, failed, CommandError};
+use super::{check_open, check_out_dir, config, failed, CommandError};
 use crate::dynamics::driver::{self, Branch, Continuation};
 use crate::dynamics::orbits::Tolerance;
 use crate::dynamics::Family;
@@ -74,23 +74,8 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             args.from
         )));
     }
-    if !(args.rtol.is_finite() && args.rtol > 0.0 && args.rtol < 1e-2) {
-        return Err(config(anyhow!(
-            "--rtol: must be in (0, 1e-2), found {}",
-            args.rtol
-        )));
-    }
-    if !(args.settle.is_finite() && args.settle > 0.0) {
-        return Err(config(anyhow!(
-            "--settle: must be a positive finite number, found {}",
-            args.settle
-        )));
-    }
-    let dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(format!("{name}-continue")));
-    check_out_dir("--out", &dir)?;
+    let tol = shooting(args.rtol, args.settle)?;
+    let dir = out_dir(&args.out, &name, "continue")?;
     if !family.base().stimuli().is_empty() {
         eprintln!("note: the topology's stimuli are not part of the continued (autonomous) system");
     }
@@ -100,10 +85,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         max_points: args.max_points as usize,
         equilibria: !args.orbits_only,
         orbits: !args.equilibria_only,
-        tol: Tolerance {
-            rtol: args.rtol,
-            atol: 1e-5 * args.rtol,
-        },
+        tol,
         settle: args.settle,
     };
     let start = std::time::Instant::now();
@@ -144,6 +126,35 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         dir.display()
     );
     Ok(())
+}
+
+/// The shooting tolerances of `--rtol` (the absolute one 1e-5 of it), after checking
+/// `--rtol` and `--settle`.
+pub(super) fn shooting(rtol: f64, settle: f64) -> Result<Tolerance, CommandError> {
+    check_open("--rtol", rtol, (0.0, 1e-2), "in (0, 1e-2)")?;
+    check_open(
+        "--settle",
+        settle,
+        (0.0, f64::INFINITY),
+        "a positive finite number",
+    )?;
+    Ok(Tolerance {
+        rtol,
+        atol: 1e-5 * rtol,
+    })
+}
+
+/// `--out`, or `out/<name>-<suffix>`, checked.
+pub(super) fn out_dir(
+    out: &Option<PathBuf>,
+    name: &str,
+    suffix: &str,
+) -> Result<PathBuf, CommandError> {
+    let dir = out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(format!("{name}-{suffix}")));
+    check_out_dir("--out", &dir)?;
+    Ok(dir)
 }
 
 /// The onset of oscillation the continuation shows, next to the closed forms: the Hopf

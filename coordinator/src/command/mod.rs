@@ -6,6 +6,7 @@ pub mod groups;
 #[cfg(feature = "hosts")]
 pub mod host;
 pub mod plot;
+pub mod prc;
 pub mod run;
 pub mod simulate;
 pub mod sweep;
@@ -60,6 +61,23 @@ pub fn check_out_dir(flag: &str, dir: &Path) -> Result<(), CommandError> {
             dir.display()
         ))),
         _ => Ok(()),
+    }
+}
+
+/// A number given by `flag` must be finite and in the open interval `(lo, hi)`;
+/// `expected` says so in the message.
+pub fn check_open(
+    flag: &str,
+    v: f64,
+    (lo, hi): (f64, f64),
+    expected: &str,
+) -> Result<(), CommandError> {
+    if v.is_finite() && v > lo && v < hi {
+        Ok(())
+    } else {
+        Err(config(anyhow::anyhow!(
+            "{flag}: must be {expected}, found {v}"
+        )))
     }
 }
 

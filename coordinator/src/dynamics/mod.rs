@@ -18,6 +18,7 @@ pub mod arclength;
 pub mod driver;
 pub mod equilibria;
 pub mod orbits;
+pub mod phase;
 mod reduced;
 
 pub use reduced::Reduced;

@@ -59,9 +59,9 @@ pub struct Orbit {
 
 /// An adaptive integration over one period.
 #[derive(Clone, Debug)]
-struct Flowed {
-    end: Vec<f64>,
-    steps: Vec<f64>,
+pub(crate) struct Flowed {
+    pub(crate) end: Vec<f64>,
+    pub(crate) steps: Vec<f64>,
     max_v: f64,
     max_s: f64,
     displacement: f64,
@@ -79,7 +79,7 @@ fn options(tol: Tolerance) -> Options {
 
 /// Integrate `sys` from `z0` over `[0, t]`, keeping the step sequence, the amplitudes and
 /// the centre-of-mass displacement (3-point Gauss on the dense output of every step).
-fn flow(sys: &Reduced, z0: &[f64], t: f64, tol: Tolerance) -> Result<Flowed, String> {
+pub(crate) fn flow(sys: &Reduced, z0: &[f64], t: f64, tol: Tolerance) -> Result<Flowed, String> {
     let n = sys.segments();
     let mut solver = Rodas::new(sys.dim(), options(tol), DenseLu::new(sys.dim()));
     let mut y = z0.to_vec();
@@ -145,70 +145,84 @@ fn replay_with_tangent(
     z0: &[f64],
     steps: &[f64],
 ) -> Result<(Vec<f64>, DMatrix<f64>), String> {
-    let tab = &segment::solver::RODAS4;
     let n = z0.len();
     let mut y = DVector::from_column_slice(z0);
     let mut phi = DMatrix::<f64>::identity(n, n);
+    for &h in steps {
+        tangent_step(sys, &mut y, &mut phi, h)?;
+    }
+    Ok((y.iter().copied().collect(), phi))
+}
+
+/// One Rodas4 step of size `h` from `y` with its tangent: `y` becomes the new state and
+/// `phi` becomes `(d y_new / d y) phi` (see [`replay_with_tangent`]).
+pub(crate) fn tangent_step(
+    sys: &Reduced,
+    y: &mut DVector<f64>,
+    phi: &mut DMatrix<f64>,
+    h: f64,
+) -> Result<(), String> {
+    let tab = &segment::solver::RODAS4;
+    let n = y.len();
     let stages = tab.a.len();
-    let mut k: Vec<DVector<f64>> = vec![DVector::zeros(n); stages];
-    let mut dk: Vec<DMatrix<f64>> = vec![DMatrix::zeros(n, n); stages];
+    let mut k: Vec<DVector<f64>> = Vec::with_capacity(stages);
+    let mut dk: Vec<DMatrix<f64>> = Vec::with_capacity(stages);
     let rhs = |z: &DVector<f64>| -> DVector<f64> {
         let mut dz = vec![0.0; n];
         sys.rhs(z.as_slice(), &mut dz);
         DVector::from_vec(dz)
     };
-    for &h in steps {
-        let hinv = 1.0 / h;
-        let j0 = super::equilibria::jacobian(sys, y.as_slice());
-        let w = DMatrix::<f64>::identity(n, n) * (1.0 / (h * tab.gamma)) - &j0;
-        let lu = w.lu();
-        let mut last_y = y.clone();
-        let mut last_dy = phi.clone();
-        for s in 0..stages {
-            let (r, mut dr) = if s == 0 {
-                (rhs(&y), &j0 * &phi)
-            } else {
-                let mut ys = y.clone();
-                let mut dys = phi.clone();
-                for (j, &a) in tab.a[s].iter().enumerate() {
-                    ys.axpy(a, &k[j], 1.0);
-                    dys += &dk[j] * a;
-                }
-                let js = super::equilibria::jacobian(sys, ys.as_slice());
-                let mut r = rhs(&ys);
-                let mut dr = &js * &dys;
-                for (j, &c) in tab.c[s].iter().enumerate() {
-                    r.axpy(c * hinv, &k[j], 1.0);
-                    dr += &dk[j] * (c * hinv);
-                }
-                last_y = ys;
-                last_dy = dys;
-                (r, dr)
-            };
-            let ks = lu
-                .solve(&r)
-                .ok_or("a singular iteration matrix in a replay")?;
-            let kv: Vec<f64> = ks.iter().copied().collect();
-            for c in 0..n {
-                let eta: Vec<f64> = phi.column(c).iter().copied().collect();
-                let mut extra = vec![0.0; n];
-                sys.second(y.as_slice(), &eta, &kv, &mut extra);
-                for (row, e) in extra.into_iter().enumerate() {
-                    dr[(row, c)] += e;
-                }
+    let hinv = 1.0 / h;
+    let j0 = super::equilibria::jacobian(sys, y.as_slice());
+    let w = DMatrix::<f64>::identity(n, n) * (1.0 / (h * tab.gamma)) - &j0;
+    let lu = w.lu();
+    let mut last_y = y.clone();
+    let mut last_dy = phi.clone();
+    for s in 0..stages {
+        let (r, mut dr) = if s == 0 {
+            (rhs(y), &j0 * &*phi)
+        } else {
+            let mut ys = y.clone();
+            let mut dys = phi.clone();
+            for (j, &a) in tab.a[s].iter().enumerate() {
+                ys.axpy(a, &k[j], 1.0);
+                dys += &dk[j] * a;
             }
-            dk[s] = lu
-                .solve(&dr)
-                .ok_or("a singular iteration matrix in a replay")?;
-            k[s] = ks;
+            let js = super::equilibria::jacobian(sys, ys.as_slice());
+            let mut r = rhs(&ys);
+            let mut dr = &js * &dys;
+            for (j, &c) in tab.c[s].iter().enumerate() {
+                r.axpy(c * hinv, &k[j], 1.0);
+                dr += &dk[j] * (c * hinv);
+            }
+            last_y = ys;
+            last_dy = dys;
+            (r, dr)
+        };
+        let ks = lu
+            .solve(&r)
+            .ok_or("a singular iteration matrix in a replay")?;
+        let kv: Vec<f64> = ks.iter().copied().collect();
+        for c in 0..phi.ncols() {
+            let eta: Vec<f64> = phi.column(c).iter().copied().collect();
+            let mut extra = vec![0.0; n];
+            sys.second(y.as_slice(), &eta, &kv, &mut extra);
+            for (row, e) in extra.into_iter().enumerate() {
+                dr[(row, c)] += e;
+            }
         }
-        y = last_y + &k[stages - 1];
-        phi = last_dy + &dk[stages - 1];
-        if !y.iter().all(|x| x.is_finite()) {
-            return Err("a replay of the shooting integration diverged".into());
-        }
+        dk.push(
+            lu.solve(&dr)
+                .ok_or("a singular iteration matrix in a replay")?,
+        );
+        k.push(ks);
     }
-    Ok((y.iter().copied().collect(), phi))
+    *y = last_y + &k[stages - 1];
+    *phi = last_dy + &dk[stages - 1];
+    if !y.iter().all(|x| x.is_finite()) {
+        return Err("a replay of the shooting integration diverged".into());
+    }
+    Ok(())
 }
 
 /// The shooting problem of a family.
@@ -426,6 +440,38 @@ pub fn initial(
             ups.len()
         )
     })
+}
+
+/// The periodic orbit of `family` at `p`, converged by shooting from the orbit a
+/// simulation settles on: its state on the section `S_1 = 0` and its period.
+pub fn orbit_at(
+    family: &Family,
+    p: f64,
+    t_max: f64,
+    tol: Tolerance,
+) -> Result<(Vec<f64>, f64), String> {
+    let (z0, period) = initial(family, p, t_max, tol)?;
+    let scale = p.abs().max(1e-12);
+    let mut problem = Shooting::new(family, scale, tol);
+    let guess = problem.unknowns(&z0, period, p);
+    let m = guess.len();
+    let mut along_p = DVector::zeros(m);
+    along_p[m - 1] = 1.0;
+    let steps = Steps {
+        initial: 0.0,
+        min: 0.0,
+        max: 0.0,
+        tol: (100.0 * tol.rtol).max(1e-10),
+        max_iter: 12,
+    };
+    let (u, _, _) =
+        arclength::correct(&mut problem, &guess, &along_p, &steps, None).map_err(|why| {
+            format!(
+                "the orbit at {} = {p} did not converge: {why}",
+                family.key()
+            )
+        })?;
+    Ok((problem.state(&u), u[m - 2].exp()))
 }
 
 /// A branch of periodic orbits and why it ended.

@@ -146,3 +146,58 @@ pub fn figure(path: &Path, c: &Continuation, key: &str) -> Result<PathBuf, PlotE
         amplitude.draw(&panels[1])
     })
 }
+
+/// The phase response figure of `crawler prc`: `Z_(V_1)` (top) and `Z_(S_1)` (bottom)
+/// against the phase, the adjoint as a line and the direct measurements as dots.
+pub fn prc_figure(
+    path: &Path,
+    topology: &str,
+    p: &crate::dynamics::phase::Prc,
+) -> Result<PathBuf, PlotError> {
+    let panel =
+        |what: &str, index: usize, direct: fn(&crate::dynamics::phase::PrcPoint) -> Option<f64>| {
+            let mut chart = LineChart {
+                title: format!(
+                    "{topology}: phase response to {what} (period {:.4})",
+                    p.period
+                ),
+                x_label: "phase t / T (0: S_1 = 0 upwards)".into(),
+                y_label: "phase advance per unit kick (time units)".into(),
+                notes: vec![format!("direct: kicks of +-{} (central)", p.kick)],
+                ..LineChart::default()
+            };
+            let line: Vec<(f64, f64)> = p
+                .points
+                .iter()
+                .map(|q| (q.phase, q.adjoint[index]))
+                .collect();
+            chart.series.push(Series::line(
+                Some("adjoint".into()),
+                palette(0, 2).to_rgba(),
+                2,
+                line,
+            ));
+            let dots: Vec<(f64, f64)> = p
+                .points
+                .iter()
+                .filter_map(|q| direct(q).map(|d| (q.phase, d)))
+                .collect();
+            chart.series.push(Series::markers(
+                Some("direct".into()),
+                palette(1, 2).to_rgba(),
+                Marker::Dot,
+                4,
+                dots,
+            ));
+            chart
+        };
+    let v = panel("a current pulse (V_1 kick)", p.voltage_index, |q| {
+        q.direct_voltage
+    });
+    let s = panel("a strain kick (S_1)", p.strain_index, |q| q.direct_strain);
+    render_sized(path, (SIZE.0, 2 * SIZE.1), |root| {
+        let panels = root.split_evenly((2, 1));
+        v.draw(&panels[0])?;
+        s.draw(&panels[1])
+    })
+}

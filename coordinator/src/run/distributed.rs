@@ -588,20 +588,28 @@ impl<'t, T: Transport> Session<'t, T> {
         let bar = opts.progress.then(|| progress_bar(steps));
         let mut received = vec![0u64; n];
         let mut failed: Option<Stop> = None;
-        // A window not accepted (docs/overlap.md): nothing after it is taken in.
-        let mut refused = false;
+        // The earliest window not accepted (docs/overlap.md), as `(step, segment)`: the
+        // outputs end before it, as the in-process lockstep's do. Reports of earlier
+        // windows may still be on their way from other segments (arrival order across
+        // segments is free): they are taken in, and the run stops once every segment
+        // has delivered every window before it.
+        let mut refused: Option<(u64, u64)> = None;
+        let mut refusal: Option<Stop> = None;
         let time_of = |k: u64| self.specs[0].time_of(k);
         // Time without progress, not counting time this process spent stopped (Ctrl-Z).
         let mut silence = WaitClock::new();
         let stop = loop {
             let news = self.hub.drain(&mut |report, stamps| {
-                if refused {
+                if refused.is_some_and(|(k, _)| report.step >= k) {
                     return;
                 }
                 if let Some(stop) = lockstep::not_converged(topo, report) {
                     // Not accepted: the outputs end before this window.
-                    failed = failed.take().or(Some(stop));
-                    refused = true;
+                    let key = (report.step, report.segment);
+                    if refused.is_none_or(|r| key < r) {
+                        refused = Some(key);
+                        refusal = Some(stop);
+                    }
                     return;
                 }
                 asm.push(report);
@@ -625,6 +633,11 @@ impl<'t, T: Transport> Session<'t, T> {
             }
             if failed.is_some() {
                 break failed.take();
+            }
+            if let Some((k, _)) = refused {
+                if received.iter().all(|&r| r >= k) {
+                    break refusal.take();
+                }
             }
             if received.iter().all(|&r| r >= steps) {
                 break None;
