@@ -281,3 +281,34 @@ fn the_adjoint_phase_response_matches_direct_kicks_and_the_orbit_symmetry() {
         assert!(pairs >= samples / 4, "only {pairs} mirrored pairs compared");
     }
 }
+
+/// The resonance sweep's finding (docs/sweeps.md (d)), from independent runs: with the
+/// electrical groups scaled together by lambda, the crawl speed rises with lambda (no
+/// maximum at matched time scales) while the stride is largest where the circuit's time
+/// scale 1 / (lambda pi_l) is near the body's (lambda = 1e-5).
+#[test]
+fn a_faster_circuit_crawls_faster_but_matched_time_scales_stride_further() {
+    let mut seen: Vec<(f64, f64, f64)> = Vec::new();
+    for lambda in [1e-5, 1e-4, 1e-2, 1.0] {
+        let extra = format!(
+            "pi_c = {:?}\npi_l = {:?}\npi_s = {:?}",
+            1e4 * lambda,
+            2e4 * lambda,
+            2e4 * lambda
+        );
+        let t = single(4000.0, &extra);
+        let r = coupled::simulate(&t, false);
+        let m = r.metrics(&t);
+        assert_eq!(m.regime, Some(Regime::Relaxation), "lambda {lambda}");
+        seen.push((lambda, m.crawl_speed.unwrap(), m.stride.unwrap()));
+    }
+    assert!(
+        seen.windows(2).all(|w| w[1].1 > w[0].1),
+        "speed rises: {seen:?}"
+    );
+    assert!(
+        seen.iter().all(|s| s.2 <= seen[0].2),
+        "stride largest at 1e-5: {seen:?}"
+    );
+    assert!(seen[0].2 > 1.2 * seen[3].2, "{seen:?}");
+}
