@@ -604,20 +604,21 @@ fn sweep_output_does_not_depend_on_the_thread_count() {
     let lines: Vec<Vec<&str>> = records.iter().map(|(_, r)| r.iter().collect()).collect();
     assert_eq!(lines.len(), 11, "header + 5 x 2 points");
     assert_eq!(
-        lines[0][..6],
+        lines[0][..7],
         [
             "index",
             "params.pi_s",
             "params.zeta",
             "status",
             "oscillating",
+            "regime",
             "period"
         ]
     );
     // A non-oscillating point is a row with its reason, not an aborted sweep.
     let reason = lines[0].iter().position(|&c| c == "reason").unwrap();
     assert!(
-        lines[1][reason].contains("no oscillation"),
+        lines[1][reason].contains("no relaxation oscillation"),
         "{:?}",
         lines[1]
     );

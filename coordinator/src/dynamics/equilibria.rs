@@ -393,8 +393,11 @@ where
         }
         Some(x)
     };
-    let q = null(&ac - &id * (i * omega))?;
-    let p = null(ac.transpose() + &id * (i * omega))?;
+    // Shifted off the eigenvalue by a hair, so the factorisation of an exactly singular
+    // matrix (an exact `omega`) does not fail; inverse iteration converges at once.
+    let shift = C64::new(1e-10 * (1.0 + a.amax()), 0.0);
+    let q = null(&ac - &id * (i * omega + shift))?;
+    let p = null(ac.transpose() + &id * (i * omega - shift))?;
     // <p, q> = conj(p)^T q = 1.
     let pq = p.dotc(&q);
     let p = p / pq.conj();
@@ -416,52 +419,66 @@ where
 mod tests {
     use super::*;
 
-    /// The Hopf normal form `z' = i omega z + sigma z |z|^2` (x = Re z, y = Im z) in the
-    /// coordinates `xi = T^-1 (x, y)` of a non-orthogonal `T`: its first Lyapunov
-    /// coefficient is `sigma / omega` in any coordinates.
+    /// The Hopf normal form `x' = -omega y + sigma r^2 x`, `y' = omega x + sigma r^2 y`
+    /// (`r^2 = x^2 + y^2`), with and without the quadratic terms `f = x^2 + x y`,
+    /// `g = y^2`, in the coordinates `xi = T^-1 (x, y)`. The planar formula of Guckenheimer
+    /// and Holmes (eq. (3.4.11)) gives the radial coefficient
+    /// `a = (1/16)(f_xxx + f_xyy + g_xxy + g_yyy) + (1/(16 omega))(f_xy (f_xx + f_yy)
+    /// - g_xy (g_xx + g_yy) - f_xx g_xx + f_yy g_yy)` (`r' = a r^3`). Kuznetsov's `l1`
+    /// normalises the eigenvector to `<q, q> = 1`, so `r^2 = 2 |z|^2` and `l1 = 2 a / omega`:
+    /// exactly so for any rotation `T` (which keeps `<q, q>`), with the same sign for any
+    /// invertible `T` (the sign decides super- or subcritical; the size scales with `q`).
     #[test]
     fn the_first_lyapunov_coefficient_of_the_normal_form() {
         let (omega, sigma) = (2.5, -0.7);
-        let t = DMatrix::from_row_slice(2, 2, &[1.0, 0.4, -0.3, 2.0]);
-        let ti = t.clone().try_inverse().unwrap();
-        let a0 = DMatrix::from_row_slice(2, 2, &[0.0, -omega, omega, 0.0]);
-        let a = &ti * &a0 * &t;
-        let tc = t.map(|x| C64::new(x, 0.0));
-        let tic = ti.map(|x| C64::new(x, 0.0));
-        let to_x = |v: &[C64<f64>]| &tc * DVector::from_column_slice(v);
-        // Third derivative of (sigma (x^2 + y^2) x, sigma (x^2 + y^2) y).
-        let c = |u: &[C64<f64>], v: &[C64<f64>], w: &[C64<f64>]| -> Vec<C64<f64>> {
-            let (u, v, w) = (to_x(u), to_x(v), to_x(w));
-            let s = |a: usize, b: usize, c: usize| u[a] * v[b] * w[c];
-            let c1 = (s(0, 0, 0) * 6.0 + (s(0, 1, 1) + s(1, 0, 1) + s(1, 1, 0)) * 2.0) * sigma;
-            let c2 = (s(1, 1, 1) * 6.0 + (s(1, 0, 0) + s(0, 1, 0) + s(0, 0, 1)) * 2.0) * sigma;
-            (&tic * DVector::from_vec(vec![c1, c2]))
-                .iter()
-                .copied()
-                .collect()
-        };
-        let b = |_: &[C64<f64>], _: &[C64<f64>]| vec![C64::new(0.0, 0.0); 2];
-        let l1 = first_lyapunov(&a, omega, b, c).unwrap();
-        assert!(
-            (l1 - sigma / omega).abs() < 1e-12,
-            "{l1} vs {}",
-            sigma / omega
-        );
-        // With quadratic terms f = x^2 + x y, g = y^2 added, the planar formula
-        // (Guckenheimer & Holmes, eq. (3.4.11)) gives a = sigma + (1/(16 omega))
-        // [f_xy (f_xx + f_yy) - g_xy (g_xx + g_yy) - f_xx g_xx + f_yy g_yy]
-        // = sigma + 2 / (16 omega), and l1 = a / omega.
-        let bq = |u: &[C64<f64>], v: &[C64<f64>]| -> Vec<C64<f64>> {
-            let (u, v) = (to_x(u), to_x(v));
-            let b1 = u[0] * v[0] * 2.0 + u[0] * v[1] + u[1] * v[0];
-            let b2 = u[1] * v[1] * 2.0;
-            (&tic * DVector::from_vec(vec![b1, b2]))
-                .iter()
-                .copied()
-                .collect()
-        };
-        let l1 = first_lyapunov(&a, omega, bq, c).unwrap();
-        let expected = (sigma + 2.0 / (16.0 * omega)) / omega;
-        assert!((l1 - expected).abs() < 1e-12, "{l1} vs {expected}");
+        let (c, s) = (0.7f64.cos(), 0.7f64.sin());
+        let transforms = [
+            (DMatrix::identity(2, 2), true),
+            (DMatrix::from_row_slice(2, 2, &[c, -s, s, c]), true),
+            (DMatrix::from_row_slice(2, 2, &[1.0, 0.4, -0.3, 2.0]), false),
+        ];
+        for (t, exact) in transforms {
+            let ti = t.clone().try_inverse().unwrap();
+            let a0 = DMatrix::from_row_slice(2, 2, &[0.0, -omega, omega, 0.0]);
+            let a = &ti * &a0 * &t;
+            let tc = t.map(|x| C64::new(x, 0.0));
+            let tic = ti.map(|x| C64::new(x, 0.0));
+            let to_x = |v: &[C64<f64>]| &tc * DVector::from_column_slice(v);
+            // Third derivative of (sigma r^2 x, sigma r^2 y).
+            let c = |u: &[C64<f64>], v: &[C64<f64>], w: &[C64<f64>]| -> Vec<C64<f64>> {
+                let (u, v, w) = (to_x(u), to_x(v), to_x(w));
+                let s = |a: usize, b: usize, c: usize| u[a] * v[b] * w[c];
+                let c1 = (s(0, 0, 0) * 6.0 + (s(0, 1, 1) + s(1, 0, 1) + s(1, 1, 0)) * 2.0) * sigma;
+                let c2 = (s(1, 1, 1) * 6.0 + (s(1, 0, 0) + s(0, 1, 0) + s(0, 0, 1)) * 2.0) * sigma;
+                (&tic * DVector::from_vec(vec![c1, c2]))
+                    .iter()
+                    .copied()
+                    .collect()
+            };
+            let zero = |_: &[C64<f64>], _: &[C64<f64>]| vec![C64::new(0.0, 0.0); 2];
+            let bq = |u: &[C64<f64>], v: &[C64<f64>]| -> Vec<C64<f64>> {
+                let (u, v) = (to_x(u), to_x(v));
+                let b1 = u[0] * v[0] * 2.0 + u[0] * v[1] + u[1] * v[0];
+                let b2 = u[1] * v[1] * 2.0;
+                (&tic * DVector::from_vec(vec![b1, b2]))
+                    .iter()
+                    .copied()
+                    .collect()
+            };
+            let cubic = first_lyapunov(&a, omega, zero, c).unwrap();
+            let both = first_lyapunov(&a, omega, bq, c).unwrap();
+            let want_cubic = 2.0 * sigma / omega;
+            let want_both = 2.0 * (sigma + 2.0 / (16.0 * omega)) / omega;
+            if exact {
+                assert!(
+                    (cubic - want_cubic).abs() < 1e-12,
+                    "{cubic} vs {want_cubic}"
+                );
+                assert!((both - want_both).abs() < 1e-12, "{both} vs {want_both}");
+            } else {
+                assert_eq!(cubic.signum(), want_cubic.signum(), "{cubic}");
+                assert_eq!(both.signum(), want_both.signum(), "{both}");
+            }
+        }
     }
 }
