@@ -642,24 +642,23 @@ impl Sweep {
     /// The base topology with the keys set to `values`, checked by the rules of a
     /// topology file: `Err` names the item of every rule the point breaks.
     pub fn topology_at(&self, values: &[f64]) -> Result<Topology, TopologyError> {
+        self.topology_longer(values, 1.0)
+    }
+
+    /// [`Sweep::topology_at`] with its `t_end` multiplied by `factor`.
+    fn topology_longer(&self, values: &[f64], factor: f64) -> Result<Topology, TopologyError> {
         self.base.modify(|t| {
             for (k, &v) in self.keys.iter().zip(values) {
                 apply(t, &k.target, v);
             }
+            t.time.t_end *= factor;
         })
     }
 
     /// Run one point; a point that breaks a rule of a topology (only possible for points
     /// [`load`] did not check, such as refinement midpoints) is a failed row naming it.
     pub fn run_point(&self, values: &[f64]) -> Row {
-        let t = match self.topology_at(values) {
-            Ok(t) => t,
-            Err(e) => {
-                let reason = format!("invalid topology: {}", summarize(&e.messages()));
-                return self.unrun(values, Status::Failed, reason);
-            }
-        };
-        self.row_of(values, &t)
+        self.run_point_longer(values, 1.0)
     }
 
     /// Run topology `t` of the point `values`.
@@ -691,22 +690,13 @@ impl Sweep {
     /// [`Sweep::run_point`] with the point's `t_end` multiplied by `factor` (the onset
     /// refinement's longer reruns).
     pub fn run_point_longer(&self, values: &[f64], factor: f64) -> Row {
-        if factor == 1.0 {
-            return self.run_point(values);
-        }
-        let t = match self.base.modify(|t| {
-            for (k, &v) in self.keys.iter().zip(values) {
-                apply(t, &k.target, v);
-            }
-            t.time.t_end *= factor;
-        }) {
-            Ok(t) => t,
+        match self.topology_longer(values, factor) {
+            Ok(t) => self.row_of(values, &t),
             Err(e) => {
                 let reason = format!("invalid topology: {}", summarize(&e.messages()));
-                return self.unrun(values, Status::Failed, reason);
+                self.unrun(values, Status::Failed, reason)
             }
-        };
-        self.row_of(values, &t)
+        }
     }
 
     /// Run every point on the current rayon pool, calling `tick` after each.

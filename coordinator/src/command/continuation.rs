@@ -221,12 +221,6 @@ fn csv(c: &Continuation) -> String {
             Branch::Equilibrium(e) => {
                 for p in &e.points {
                     let lead = p.eigenvalues.first().copied().unwrap_or([f64::NAN; 2]);
-                    let voltage = p.state[2 * (p.state.len() - 1) / 3 + 1..]
-                        .iter()
-                        .fold(0.0f64, |m, v| m.max(v.abs()));
-                    let strain = p.state[..(p.state.len() - 1) / 3]
-                        .iter()
-                        .fold(0.0f64, |m, v| m.max(v.abs()));
                     w.write_record([
                         i.to_string(),
                         "equilibrium".into(),
@@ -234,8 +228,8 @@ fn csv(c: &Continuation) -> String {
                         String::new(),
                         p.stable.to_string(),
                         p.unstable.to_string(),
-                        num(voltage),
-                        num(strain),
+                        num(p.max_abs_voltage()),
+                        num(p.max_abs_strain()),
                         num(0.0),
                         num(lead[0]),
                         num(lead[1]),

@@ -67,14 +67,9 @@ pub fn run(family: &Family, s: &Settings) -> Continuation {
             };
             for z in equilibria::find(&sys, &v0) {
                 // A branch already followed through this point is not followed again.
-                let seen = ends.iter().any(|(p, w)| {
-                    *p == start
-                        && w.iter()
-                            .zip(&z)
-                            .map(|(a, b)| (a - b).abs())
-                            .fold(0.0, f64::max)
-                            < 1e-6
-                });
+                let seen = ends
+                    .iter()
+                    .any(|(p, w)| *p == start && super::distance(w, &z) < 1e-6);
                 if seen {
                     continue;
                 }

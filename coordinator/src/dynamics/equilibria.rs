@@ -5,7 +5,7 @@
 use nalgebra::{Complex as C64, DMatrix, DVector};
 use serde::Serialize;
 
-use segment::solver::{DenseMatrix, OdeSystem};
+use segment::solver::OdeSystem;
 
 use super::arclength::{self, Problem, Steps};
 use super::{sorted_by, Complex, Family, Reduced};
@@ -23,6 +23,22 @@ pub struct Equilibrium {
     pub unstable: usize,
     /// All eigenvalues in the open left half plane.
     pub stable: bool,
+}
+
+impl Equilibrium {
+    /// max |S_i| at this equilibrium.
+    pub fn max_abs_strain(&self) -> f64 {
+        max_abs(&self.state[..(self.state.len() - 1) / 3])
+    }
+
+    /// max |V_i| at this equilibrium.
+    pub fn max_abs_voltage(&self) -> f64 {
+        max_abs(&self.state[2 * (self.state.len() - 1) / 3 + 1..])
+    }
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
 /// A detected bifurcation.
@@ -54,24 +70,8 @@ impl<'a> EqProblem<'a> {
     }
 
     fn system(&self, p: f64) -> Result<Reduced, String> {
-        self.family
-            .system_at(p)
-            .map_err(|e| format!("{} = {p}: {}", self.family.key(), e.messages().join("; ")))
+        self.family.system_at(p)
     }
-}
-
-/// The dense Jacobian of `sys` at `z`.
-pub fn jacobian(sys: &Reduced, z: &[f64]) -> DMatrix<f64> {
-    let n = sys.dim();
-    let mut m = DenseMatrix::zeros(n);
-    sys.jacobian(z, &mut m);
-    DMatrix::from_row_slice(n, n, &m.data)
-}
-
-fn rhs(sys: &Reduced, z: &[f64]) -> DVector<f64> {
-    let mut dz = vec![0.0; sys.dim()];
-    sys.rhs(z, &mut dz);
-    DVector::from_vec(dz)
 }
 
 impl Problem for EqProblem<'_> {
@@ -80,13 +80,13 @@ impl Problem for EqProblem<'_> {
         let p = u[n] * self.scale;
         let z: Vec<f64> = u.rows(0, n).iter().copied().collect();
         let sys = self.system(p)?;
-        let f = rhs(&sys, &z);
+        let f = sys.rhs_at(&z);
         let mut jac = DMatrix::zeros(n, n + 1);
-        jac.view_mut((0, 0), (n, n)).copy_from(&jacobian(&sys, &z));
+        jac.view_mut((0, 0), (n, n)).copy_from(&sys.jacobian_at(&z));
         let dp = 1e-6 * self.scale;
         let (fp, fm) = (
-            rhs(&self.system(p + dp)?, &z),
-            rhs(&self.system(p - dp)?, &z),
+            self.system(p + dp)?.rhs_at(&z),
+            self.system(p - dp)?.rhs_at(&z),
         );
         jac.set_column(n, &((fp - fm) * (self.scale / (2.0 * dp))));
         Ok((f, jac))
@@ -97,14 +97,14 @@ impl Problem for EqProblem<'_> {
 pub fn newton(sys: &Reduced, z: &[f64]) -> Option<Vec<f64>> {
     let mut z = DVector::from_column_slice(z);
     for _ in 0..50 {
-        let f = rhs(sys, z.as_slice());
-        let dz = jacobian(sys, z.as_slice()).lu().solve(&f)?;
+        let f = sys.rhs_at(z.as_slice());
+        let dz = sys.jacobian_at(z.as_slice()).lu().solve(&f)?;
         z -= &dz;
         if !z.iter().all(|x| x.is_finite()) {
             return None;
         }
         if dz.amax() < 1e-12 * z.amax().max(1.0) {
-            let f = rhs(sys, z.as_slice());
+            let f = sys.rhs_at(z.as_slice());
             return (f.amax() < 1e-8).then(|| z.iter().copied().collect());
         }
     }
@@ -143,13 +143,7 @@ pub fn find(sys: &Reduced, v0: &[f64]) -> Vec<Vec<f64>> {
     let mut found: Vec<Vec<f64>> = Vec::new();
     for s in seeds(sys, v0) {
         if let Some(z) = newton(sys, &s) {
-            let new = found.iter().all(|f| {
-                f.iter()
-                    .zip(&z)
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0, f64::max)
-                    > 1e-7
-            });
+            let new = found.iter().all(|f| super::distance(f, &z) > 1e-7);
             if new {
                 found.push(z);
             }
@@ -285,7 +279,7 @@ pub fn continue_branch(
             if let Ok(sys) = problem.system(edge) {
                 let guess: Vec<f64> = v.rows(0, n).iter().copied().collect();
                 if let Some(z) = newton(&sys, &guess) {
-                    let j = jacobian(&sys, &z);
+                    let j = sys.jacobian_at(&z);
                     points.push(point(edge, &z, &j));
                 }
             }

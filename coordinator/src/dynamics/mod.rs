@@ -94,14 +94,26 @@ impl Family {
         self.base.modify(|t| sweep::apply(t, &self.target, p))
     }
 
-    /// The reduced chain ODE at value `p` (stimuli off).
-    pub fn system_at(&self, p: f64) -> Result<Reduced, TopologyError> {
-        let t = self.topology_at(p)?;
-        Ok(Reduced::new(Chain::new(
-            t.params().clone(),
-            t.edges().clone(),
-        )))
+    /// The reduced chain ODE at value `p` (stimuli off); `Err` names the key, the value
+    /// and the rules the topology there breaks.
+    pub fn system_at(&self, p: f64) -> Result<Reduced, String> {
+        self.topology_at(p)
+            .map(|t| Self::system_of(&t))
+            .map_err(|e| format!("{} = {p}: {}", self.key, e.messages().join("; ")))
     }
+
+    /// The reduced chain ODE of topology `t` (stimuli off).
+    pub fn system_of(t: &Topology) -> Reduced {
+        Reduced::new(Chain::new(t.params().clone(), t.edges().clone()))
+    }
+}
+
+/// The max-norm distance of two states.
+pub(crate) fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 /// A complex number as the outputs write it: `[re, im]`.

@@ -67,7 +67,8 @@ pub(crate) struct Flowed {
     displacement: f64,
 }
 
-fn options(tol: Tolerance) -> Options {
+/// The solver options of the shooting integrations.
+pub(crate) fn options(tol: Tolerance) -> Options {
     Options {
         rtol: tol.rtol,
         atol: tol.atol,
@@ -167,20 +168,15 @@ pub(crate) fn tangent_step(
     let stages = tab.a.len();
     let mut k: Vec<DVector<f64>> = Vec::with_capacity(stages);
     let mut dk: Vec<DMatrix<f64>> = Vec::with_capacity(stages);
-    let rhs = |z: &DVector<f64>| -> DVector<f64> {
-        let mut dz = vec![0.0; n];
-        sys.rhs(z.as_slice(), &mut dz);
-        DVector::from_vec(dz)
-    };
     let hinv = 1.0 / h;
-    let j0 = super::equilibria::jacobian(sys, y.as_slice());
+    let j0 = sys.jacobian_at(y.as_slice());
     let w = DMatrix::<f64>::identity(n, n) * (1.0 / (h * tab.gamma)) - &j0;
     let lu = w.lu();
     let mut last_y = y.clone();
     let mut last_dy = phi.clone();
     for s in 0..stages {
         let (r, mut dr) = if s == 0 {
-            (rhs(y), &j0 * &*phi)
+            (sys.rhs_at(y.as_slice()), &j0 * &*phi)
         } else {
             let mut ys = y.clone();
             let mut dys = phi.clone();
@@ -188,8 +184,8 @@ pub(crate) fn tangent_step(
                 ys.axpy(a, &k[j], 1.0);
                 dys += &dk[j] * a;
             }
-            let js = super::equilibria::jacobian(sys, ys.as_slice());
-            let mut r = rhs(&ys);
+            let js = sys.jacobian_at(ys.as_slice());
+            let mut r = sys.rhs_at(ys.as_slice());
             let mut dr = &js * &dys;
             for (j, &c) in tab.c[s].iter().enumerate() {
                 r.axpy(c * hinv, &k[j], 1.0);
@@ -253,9 +249,7 @@ impl<'a> Shooting<'a> {
     }
 
     fn system(&self, p: f64) -> Result<Reduced, String> {
-        self.family
-            .system_at(p)
-            .map_err(|e| format!("{} = {p}: {}", self.family.key(), e.messages().join("; ")))
+        self.family.system_at(p)
     }
 
     /// The state `z0` of the unknowns `u` (with `S_1 = 0`).
@@ -284,6 +278,24 @@ impl<'a> Shooting<'a> {
         DVector::from_vec(u)
     }
 
+    /// The system, start state, flow over one period and residual `phi_T(z0) - z0` of
+    /// the unknowns `u`.
+    fn flow_at(
+        &self,
+        u: &DVector<f64>,
+    ) -> Result<(Reduced, Vec<f64>, Flowed, DVector<f64>), String> {
+        let n = self.n;
+        let t = u[n - 1].exp();
+        if !(t.is_finite() && t > 0.0) {
+            return Err("the period left the positive numbers".into());
+        }
+        let sys = self.system(u[n] * self.scale)?;
+        let z0 = self.state(u);
+        let f = flow(&sys, &z0, t, self.tol)?;
+        let g = DVector::from_iterator(n, f.end.iter().zip(&z0).map(|(a, b)| a - b));
+        Ok((sys, z0, f, g))
+    }
+
     /// The orbit at the unknowns `u` (evaluated last).
     fn orbit(&mut self, u: &DVector<f64>) -> Result<Orbit, String> {
         if self.last.as_ref().is_none_or(|(v, _, _)| v != u) {
@@ -302,26 +314,17 @@ impl<'a> Shooting<'a> {
                     .total_cmp(&(b - C64::new(1.0, 0.0)).norm())
             })
             .unwrap_or(C64::new(f64::NAN, 0.0));
-        let mut skipped = false;
-        let nontrivial: Vec<C64<f64>> = mu
-            .iter()
-            .copied()
-            .filter(|&x| {
-                if !skipped && x == trivial {
-                    skipped = true;
-                    false
-                } else {
-                    true
-                }
-            })
-            .collect();
-        let unstable = nontrivial.iter().filter(|x| x.norm() > 1.0).count();
+        let multipliers = sorted_by(mu, |c| c.norm());
+        let trivial = [trivial.re, trivial.im];
+        let unstable = nontrivial(&multipliers, trivial)
+            .filter(|m| m[0].hypot(m[1]) > 1.0)
+            .count();
         Ok(Orbit {
             value: u[n] * self.scale,
             period,
             state: self.state(u),
-            multipliers: sorted_by(mu, |c| c.norm()),
-            trivial_multiplier: [trivial.re, trivial.im],
+            multipliers,
+            trivial_multiplier: trivial,
             unstable,
             stable: unstable == 0,
             max_abs_voltage: f.max_v,
@@ -333,31 +336,13 @@ impl<'a> Shooting<'a> {
 
 impl Problem for Shooting<'_> {
     fn residual(&mut self, u: &DVector<f64>) -> Result<DVector<f64>, String> {
-        let n = self.n;
-        let t = u[n - 1].exp();
-        if !(t.is_finite() && t > 0.0) {
-            return Err("the period left the positive numbers".into());
-        }
-        let sys = self.system(u[n] * self.scale)?;
-        let z0 = self.state(u);
-        let f = flow(&sys, &z0, t, self.tol)?;
-        Ok(DVector::from_iterator(
-            n,
-            f.end.iter().zip(&z0).map(|(a, b)| a - b),
-        ))
+        Ok(self.flow_at(u)?.3)
     }
 
     fn eval(&mut self, u: &DVector<f64>) -> Result<(DVector<f64>, DMatrix<f64>), String> {
         let n = self.n;
-        let t = u[n - 1].exp();
-        let p = u[n] * self.scale;
-        if !(t.is_finite() && t > 0.0) {
-            return Err("the period left the positive numbers".into());
-        }
-        let sys = self.system(p)?;
-        let z0 = self.state(u);
-        let f = flow(&sys, &z0, t, self.tol)?;
-        let g = DVector::from_iterator(n, f.end.iter().zip(&z0).map(|(a, b)| a - b));
+        let (t, p) = (u[n - 1].exp(), u[n] * self.scale);
+        let (sys, z0, f, g) = self.flow_at(u)?;
         // The monodromy matrix: the exact derivative of the replayed step sequence.
         let (_, m) = replay_with_tangent(&sys, &z0, &f.steps)?;
         // Small enough that the switches of the perturbed replays stay inside the steps
@@ -400,9 +385,7 @@ pub fn initial(
     let topo = family
         .topology_at(p)
         .map_err(|e| format!("{} = {p}: {}", family.key(), e.messages().join("; ")))?;
-    let sys = family
-        .system_at(p)
-        .map_err(|e| format!("{} = {p}: {}", family.key(), e.messages().join("; ")))?;
+    let sys = Family::system_of(&topo);
     let layout = sys.chain().layout();
     let y0 = layout.initial_state(topo.v0());
     let mut z = sys.reduce(&y0);
@@ -486,15 +469,9 @@ pub struct OrbitBranch {
 /// Counts that change at bifurcations of cycles: nontrivial real multipliers `> 1`,
 /// real multipliers `< -1`, complex multipliers outside the unit circle.
 fn multiplier_counts(o: &Orbit) -> (usize, usize, usize) {
-    let mut skipped = false;
     let (mut plus, mut minus, mut complex) = (0, 0, 0);
-    for m in &o.multipliers {
-        if !skipped && *m == o.trivial_multiplier {
-            skipped = true;
-            continue;
-        }
-        let norm = (m[0] * m[0] + m[1] * m[1]).sqrt();
-        if norm <= 1.0 {
+    for m in nontrivial(&o.multipliers, o.trivial_multiplier) {
+        if m[0].hypot(m[1]) <= 1.0 {
             continue;
         }
         if m[1] != 0.0 {
@@ -506,6 +483,16 @@ fn multiplier_counts(o: &Orbit) -> (usize, usize, usize) {
         }
     }
     (plus, minus, complex)
+}
+
+/// The multipliers without the trivial one (its first occurrence).
+fn nontrivial(multipliers: &[Complex], trivial: Complex) -> impl Iterator<Item = &Complex> {
+    let skip = multipliers.iter().position(|m| *m == trivial);
+    multipliers
+        .iter()
+        .enumerate()
+        .filter(move |&(k, _)| Some(k) != skip)
+        .map(|(_, m)| m)
 }
 
 /// Continue periodic orbits of `family` from `from` towards `to`, starting from the

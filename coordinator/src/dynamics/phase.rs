@@ -16,9 +16,9 @@
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
-use segment::solver::{DenseLu, Flow, OdeSystem, Options, Rodas, SignTracker};
+use segment::solver::{DenseLu, Flow, OdeSystem, Rodas, SignTracker};
 
-use super::orbits::{flow, tangent_step, Tolerance};
+use super::orbits::{flow, options, tangent_step, Tolerance};
 use super::Reduced;
 
 /// One phase of the response curve.
@@ -52,12 +52,6 @@ pub struct Prc {
     pub normalization_drift: f64,
     /// The kick of the direct method.
     pub kick: f64,
-}
-
-fn rhs(sys: &Reduced, z: &DVector<f64>) -> DVector<f64> {
-    let mut dz = vec![0.0; z.len()];
-    sys.rhs(z.as_slice(), &mut dz);
-    DVector::from_vec(dz)
 }
 
 /// The phase response of the orbit `(z0, period)` of `sys`: the adjoint at `samples`
@@ -97,7 +91,7 @@ pub fn prc(
         .map(|(k, _)| k)
         .ok_or("an empty spectrum")?;
     let mut z = v_t.row(k_min).transpose();
-    let f0 = rhs(sys, &DVector::from_column_slice(z0));
+    let f0 = sys.rhs_at(z0);
     z /= z.dot(&f0);
     // Backward: Z(t_k) = A_k^T Z(t_(k+1)), renormalised to Z . f = 1.
     let kk = f.steps.len();
@@ -106,7 +100,7 @@ pub fn prc(
     let mut drift: f64 = 0.0;
     for k in (0..kk).rev() {
         let mut zk = tangents[k].transpose() * &adjoint[k + 1];
-        let dot = zk.dot(&rhs(sys, &states[k]));
+        let dot = zk.dot(&sys.rhs_at(states[k].as_slice()));
         drift = drift.max((dot - 1.0).abs());
         zk /= dot;
         adjoint[k] = zk;
@@ -168,13 +162,7 @@ fn crossing_after(
     tol: Tolerance,
 ) -> Result<f64, String> {
     let target = (periods as f64 + 1.0) * period;
-    let opts = Options {
-        rtol: tol.rtol,
-        atol: tol.atol,
-        h_init: 1e-6,
-        ..Options::default()
-    };
-    let mut solver = Rodas::new(sys.dim(), opts, DenseLu::new(sys.dim()));
+    let mut solver = Rodas::new(sys.dim(), options(tol), DenseLu::new(sys.dim()));
     let mut y = z.to_vec();
     let mut t = t0;
     let mut tracker = SignTracker::new(y[section]);

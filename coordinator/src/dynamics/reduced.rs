@@ -8,6 +8,8 @@
 
 use std::cell::RefCell;
 
+use nalgebra::{DMatrix, DVector};
+
 use segment::model::{Chain, Friction, Layout};
 use segment::solver::{DenseMatrix, JacobianWriter, OdeSystem};
 
@@ -191,38 +193,51 @@ impl OdeSystem for Reduced {
         full.data.fill(0.0);
         self.chain.jacobian(y, full);
         // Rows: S_i' = x_i' - x_(i-1)'; v_j' and V_i' as they are. Columns: d/dS_k sums
-        // d/dx_m over the masses m >= k ahead of it (x_m = x_0 + S_1 + ... + S_m).
-        let row_of = |r: usize| -> (usize, Option<usize>) {
-            if r < n {
+        // d/dx_m over the masses m >= k ahead of it (x_m = x_0 + S_1 + ... + S_m), one
+        // running sum from the head backwards.
+        for r in 0..=3 * n {
+            let (plus, minus) = if r < n {
                 (l.x(r + 1), Some(l.x(r)))
             } else if r <= 2 * n {
                 (l.v(r - n), None)
             } else {
                 (l.voltage(r - 2 * n), None)
-            }
-        };
-        let entry = |a: usize, b: usize| -> f64 {
-            // d (row a of the full rhs) / d z_b
-            if b < n {
-                (b + 1..=n).map(|m| full.get(a, l.x(m))).sum()
-            } else if b <= 2 * n {
-                full.get(a, l.v(b - n))
-            } else {
-                full.get(a, l.voltage(b - 2 * n))
-            }
-        };
-        for r in 0..=3 * n {
-            let (plus, minus) = row_of(r);
-            for c in 0..=3 * n {
-                let mut d = entry(plus, c);
-                if let Some(m) = minus {
-                    d -= entry(m, c);
+            };
+            let d = |col: usize| full.get(plus, col) - minus.map_or(0.0, |m| full.get(m, col));
+            let mut add = |c: usize, v: f64| {
+                if v != 0.0 {
+                    jac.add(r, c, v);
                 }
-                if d != 0.0 {
-                    jac.add(r, c, d);
-                }
+            };
+            let mut suffix = 0.0;
+            for k in (0..n).rev() {
+                suffix += d(l.x(k + 1));
+                add(k, suffix);
+            }
+            for j in 0..=n {
+                add(n + j, d(l.v(j)));
+            }
+            for i in 1..=n {
+                add(2 * n + i, d(l.voltage(i)));
             }
         }
+    }
+}
+
+impl Reduced {
+    /// The right-hand side at `z` as a vector.
+    pub fn rhs_at(&self, z: &[f64]) -> DVector<f64> {
+        let mut dz = vec![0.0; self.dim()];
+        self.rhs(z, &mut dz);
+        DVector::from_vec(dz)
+    }
+
+    /// The Jacobian at `z` as a dense matrix.
+    pub fn jacobian_at(&self, z: &[f64]) -> DMatrix<f64> {
+        let n = self.dim();
+        let mut m = DenseMatrix::zeros(n);
+        self.jacobian(z, &mut m);
+        DMatrix::from_row_slice(n, n, &m.data)
     }
 }
 

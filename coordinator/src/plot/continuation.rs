@@ -77,15 +77,10 @@ pub fn figure(path: &Path, c: &Continuation, key: &str) -> Result<PathBuf, PlotE
                     .extend(runs(label, colour, &along(|p| p.max_abs_strain)));
             }
             Branch::Equilibrium(e) => {
-                let strains = |s: &[f64]| {
-                    s[..(s.len() - 1) / 3]
-                        .iter()
-                        .fold(0.0f64, |m, v| m.max(v.abs()))
-                };
                 let amp: Vec<(f64, f64, bool)> = e
                     .points
                     .iter()
-                    .map(|p| (p.value, strains(&p.state), p.stable))
+                    .map(|p| (p.value, p.max_abs_strain(), p.stable))
                     .collect();
                 amplitude
                     .series
