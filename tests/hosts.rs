@@ -271,6 +271,20 @@ fn chain8_split_3_3_2_is_byte_identical_to_one_host() {
     );
 }
 
+/// Every segment on an agent, none on the coordinator's host: all telemetry crosses the
+/// link. The coordinator's relay used to look for new services every 100 ms, 60-125 ms
+/// per look with nothing moved meanwhile, and the zenoh carrier's inbox (64 frames) then
+/// dropped reports: 3 of 5 runs lost rows of trajectory.csv by hand, 1 of 4 runs of this
+/// test at t_end 20 (now the coordinator stops with "the telemetry of segment 1 lost steps
+/// 1604..1610"). Three runs at t_end 40, each compared.
+#[test]
+fn chain4_split_2_2_over_two_agents_loses_no_telemetry() {
+    let a = Agent::start("a");
+    let b = Agent::start("b");
+    for _ in 0..3 {
+        same_as_one_host("chain4_direct", 40.0, &[&a, &b], &[&[1, 2], &[3, 4]], None);
+    }
+}
 #[test]
 fn the_jacobi_scheme_runs_across_hosts_too() {
     let dir = tempfile::tempdir().unwrap();

@@ -189,6 +189,23 @@ pub enum Stop {
         /// The time of that step.
         t: f64,
     },
+    /// Reports of a segment never reached the coordinator: one arrived out of sequence.
+    /// Telemetry within one host is lossless (a full buffer makes the segment wait); a
+    /// multi-host run's link can drop frames when the receiving relay falls behind.
+    #[error(
+        "the telemetry of segment {segment} lost steps {expected}..{got} on its way to the coordinator (t = {})",
+        shown(*t)
+    )]
+    TelemetryLost {
+        /// The segment.
+        segment: usize,
+        /// The step that was due.
+        expected: u64,
+        /// The step that came instead.
+        got: u64,
+        /// The time of the step that was due.
+        t: f64,
+    },
     /// A segment process exited with a failure after the last step.
     #[error("segment process {segment} exited with {status}: {stderr}")]
     SegmentExited {

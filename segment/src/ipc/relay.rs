@@ -58,9 +58,12 @@ use super::wire::{Boundary, Start, Telemetry, WaveMessage};
 /// out at most this late.
 pub const TICK: Duration = Duration::from_millis(1);
 /// How often the relay looks for new services while some planned one is not bridged yet.
+/// Once every planned service is bridged it stops looking: a discovery cycle takes
+/// 60-125 ms on the 2-core machine (it scans the domain), no sample moves meanwhile, and
+/// the zenoh carrier's inbox of an incoming service holds only 64 frames (drops beyond,
+/// with a warning): with a discovery every 100 ms, a chain4 split 2+2 over two agents lost
+/// telemetry in about half its runs. A run's services exist from its start to its end.
 const DISCOVER_EARLY: Duration = Duration::from_millis(5);
-/// How often it looks once everything is bridged (to notice services that go away).
-const DISCOVER_LATE: Duration = Duration::from_millis(100);
 
 /// What one host's relay carries: which of the run's services, and which wake-ups.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -347,12 +350,8 @@ fn relay_thread(
         for l in &outgoing {
             l.try_wait(|_| {}).map_err(|e| failed(&e))?;
         }
-        let every = if all_bridged {
-            DISCOVER_LATE
-        } else {
-            DISCOVER_EARLY
-        };
-        if last_discovery.is_none_or(|t| t.elapsed() >= every) || arrived && !all_bridged {
+        let due = last_discovery.is_none_or(|t| t.elapsed() >= DISCOVER_EARLY) || arrived;
+        if !all_bridged && due {
             // A failed cycle leaves the link usable (it retries on the next one).
             let _ = link.discover();
             last_discovery = Some(Instant::now());
