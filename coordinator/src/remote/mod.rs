@@ -95,6 +95,20 @@ pub fn zenoh_config(
     set(&mut config, "mode", mode)?;
     set(&mut config, key, &list)?;
     set(&mut config, "scouting/multicast/enabled", "false")?;
+    // Zenoh drops a put whose transmission queue is full (congestion control `drop`, the
+    // default); the run's messages must not be lost, so its puts wait for room instead.
+    // (With `express` puts, which fill the queue faster, chain4_direct over a local agent
+    // lost a round message.) A base config's own overwrites are kept.
+    let own = config
+        .get_json("qos/publication")
+        .is_ok_and(|v| v.trim() != "[]");
+    if !own {
+        set(
+            &mut config,
+            "qos/publication",
+            r#"[{key_exprs: ["**"], config: {congestion_control: "block"}}]"#,
+        )?;
+    }
     if role == Role::Coordinator {
         // A router listens on 7447 by default; the coordinator needs no listener (and
         // two coordinators on one machine must not meet there).
@@ -150,5 +164,31 @@ impl Barrier {
         self.others
             .iter()
             .all(|p| p.matching_status().wait().is_ok_and(|m| m.matching()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_run_s_puts_wait_for_room_unless_the_base_config_says_otherwise() {
+        let ours = zenoh_config(Role::Agent, &["tcp/127.0.0.1:7000".into()], None).unwrap();
+        let q = ours.get_json("qos/publication").unwrap();
+        assert!(q.contains("\"block\""), "{q}");
+        let dir = tempfile::tempdir().unwrap();
+        let base = dir.path().join("z.json5");
+        std::fs::write(
+            &base,
+            r#"{ qos: { publication: [ { key_exprs: ["a/**"], config: { priority: "data_high" } } ] } }"#,
+        )
+        .unwrap();
+        let theirs = zenoh_config(Role::Coordinator, &[], Some(&base)).unwrap();
+        let q = theirs.get_json("qos/publication").unwrap();
+        assert!(q.contains("data_high") && !q.contains("block"), "{q}");
+        assert_eq!(
+            theirs.get_json("scouting/multicast/enabled").unwrap(),
+            "false"
+        );
     }
 }
