@@ -1950,14 +1950,9 @@ mod tests {
     }
 
     fn chain4(t_end: f64) -> ChainSpec {
-        let mut edges = Vec::new();
-        for i in 1..4 {
-            edges.push(edge(i + 1, i, Signal::Strain, -2e4));
-            edges.push(edge(i, i + 1, Signal::Strain, 2e4));
-        }
         ChainSpec {
             params: vec![Params::PAPER_FIG2; 4],
-            edges,
+            edges: crate::model::Edge::direct_wave(4, 2e4),
             stimuli: vec![],
             v0: vec![0.3, -1.2, -0.8, 1.5],
             t_end,

@@ -39,20 +39,10 @@ fn integration_allocates_nothing() {
 /// accepted, over a chain of 4 with neighbour strain edges and a stimulus pulse.
 #[test]
 fn an_overlap_segment_allocates_nothing_per_window() {
-    use segment::model::{Edge, Signal, Stimulus};
+    use segment::model::{Edge, Stimulus};
     use segment::overlap::{ChainSpec, OverlapConfig, OverlapSegment, Wave};
     use segment::solver::Method;
-    let mut edges = Vec::new();
-    for i in 1..4 {
-        for (from, to, gain) in [(i + 1, i, -2e4), (i, i + 1, 2e4)] {
-            edges.push(Edge {
-                from,
-                to,
-                signal: Signal::Strain,
-                gain,
-            });
-        }
-    }
+    let edges = Edge::direct_wave(4, 2e4);
     let spec = ChainSpec {
         params: vec![Params::PAPER_FIG2; 4],
         edges,

@@ -153,8 +153,45 @@ pub fn find(sys: &Reduced, v0: &[f64]) -> Vec<Vec<f64>> {
 }
 
 /// Eigenvalues of `jac` (a square matrix).
+///
+/// nalgebra's Francis QR (`complex_eigenvalues`) iterates without a cap, and it deflates
+/// only when a subdiagonal entry falls below `eps` times the neighbouring diagonal entries:
+/// relative to them, so eigenvalues at 0 (the paper's parameters sit on the pitchfork of
+/// the rest state, pi_s pi_v = pi_l / 2) are hard to split off. On chain4_direct's rest
+/// states it ran for seconds per matrix: 795 s for 26 continuation points. Here the
+/// matrix is balanced (a diagonal similarity: the same eigenvalues, rows and columns of
+/// comparable size) and shifted by its largest entry sigma, so the test is relative to
+/// |m|, as LAPACK's is; the eigenvalues move by roundoff of sigma only (~1e-16 |m|). The
+/// iterations are capped; a capped failure is retried from the Hessenberg forms of
+/// fixed Householder reflections of the matrix (orthogonal similarities).
 pub fn eigenvalues(jac: &DMatrix<f64>) -> Vec<C64<f64>> {
-    jac.complex_eigenvalues().iter().copied().collect()
+    let n = jac.nrows();
+    let mut m = jac.clone();
+    nalgebra::linalg::balancing::balance_parlett_reinsch(&mut m);
+    let sigma = m.amax().max(f64::MIN_POSITIVE);
+    let shifted = |a: DMatrix<f64>| a + DMatrix::identity(n, n) * sigma;
+    let unshift = |s: nalgebra::linalg::Schur<f64, nalgebra::Dyn>| -> Vec<C64<f64>> {
+        s.complex_eigenvalues()
+            .iter()
+            .map(|e| C64::new(e.re - sigma, e.im))
+            .collect()
+    };
+    let cap = 100 * n.max(1);
+    for eps in [f64::EPSILON, 1e-13, 1e-11] {
+        let mut start = m.clone();
+        for k in 0..=4 {
+            if k > 0 {
+                let u = DVector::from_fn(n, |i, _| 1.0 + ((i * k) % 7) as f64);
+                let h = DMatrix::identity(n, n) - (&u * u.transpose()) * (2.0 / u.norm_squared());
+                start = &h * &m * &h;
+            }
+            if let Some(s) = nalgebra::linalg::Schur::try_new(shifted(start.clone()), eps, cap) {
+                return unshift(s);
+            }
+        }
+    }
+    // Every capped attempt failed: the uncapped iteration.
+    unshift(nalgebra::linalg::Schur::new(shifted(m)))
 }
 
 fn point(value: f64, z: &[f64], jac: &DMatrix<f64>) -> Equilibrium {
@@ -412,6 +449,44 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// chain4_direct's rest state at the paper's parameters (each segment on the pitchfork
+    /// of its rest state; four eigenvalues near +pi_l): the Jacobian nalgebra's uncapped QR took
+    /// seconds on. Checked against what does not come from the routine: the trace, and
+    /// for every eigenvalue the smallest singular value of (J - lambda I) against |J|.
+    #[test]
+    fn eigenvalues_of_the_chain_rest_state_are_found_and_are_eigenvalues() {
+        use segment::model::{Chain, Edge, Params};
+        let edges = Edge::direct_wave(4, 2e4);
+        let r = Reduced::new(Chain::new(vec![Params::PAPER_FIG2; 4], edges));
+        let jac = r.jacobian_at(&[0.0; 13]);
+        let ev = eigenvalues(&jac);
+        assert_eq!(ev.len(), 13);
+        let sum: C64<f64> = ev.iter().sum();
+        assert!(
+            (sum.re - jac.trace()).abs() <= 1e-9 * jac.amax(),
+            "{sum} vs {}",
+            jac.trace()
+        );
+        assert!(sum.im.abs() <= 1e-9 * jac.amax());
+        let jc = jac.map(|x| C64::new(x, 0.0));
+        for e in &ev {
+            let shifted = &jc - DMatrix::<C64<f64>>::identity(13, 13) * *e;
+            let smallest = shifted.singular_values().min();
+            assert!(
+                smallest <= 1e-9 * jac.amax(),
+                "{e}: smallest singular value {smallest}"
+            );
+        }
+        // Each segment on its own is on the pitchfork (a zero eigenvalue); coupled, four
+        // eigenvalues stay near 0 (and four near +pi_l, one per voltage).
+        assert_eq!(ev.iter().filter(|e| e.norm() < 1e-2).count(), 4, "{ev:?}");
+        assert_eq!(
+            ev.iter().filter(|e| (e.re - 2e4).abs() < 1.0).count(),
+            4,
+            "{ev:?}"
+        );
+    }
 
     /// The Hopf normal form `x' = -omega y + sigma r^2 x`, `y' = omega x + sigma r^2 y`
     /// (`r^2 = x^2 + y^2`), with and without the quadratic terms `f = x^2 + x y`,

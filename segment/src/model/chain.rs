@@ -62,6 +62,23 @@ pub struct Edge {
     pub gain: f64,
 }
 
+impl Edge {
+    /// The neighbour strain coupling of the bundled `chain*_direct` topologies over `n`
+    /// segments: segment i feels its head neighbour's strain with gain `-gain` and its
+    /// tail neighbour's with `+gain` (edges i+1 -> i and i -> i+1, in that order).
+    pub fn direct_wave(n: usize, gain: f64) -> Vec<Edge> {
+        let strain = |from, to, gain| Edge {
+            from,
+            to,
+            signal: Signal::Strain,
+            gain,
+        };
+        (1..n)
+            .flat_map(|i| [strain(i + 1, i, -gain), strain(i, i + 1, gain)])
+            .collect()
+    }
+}
+
 /// A pulse of external current `current` into segment `segment` on `[start, end)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Stimulus {
