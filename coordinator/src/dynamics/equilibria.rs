@@ -2,7 +2,8 @@
 //! and the bifurcations where they change (folds, branch points, Hopf points with the
 //! first Lyapunov coefficient).
 
-use nalgebra::{Complex as C64, DMatrix, DVector};
+use nalgebra::linalg::{balancing, Schur};
+use nalgebra::{Complex as C64, DMatrix, DVector, Dyn};
 use serde::Serialize;
 
 use segment::solver::OdeSystem;
@@ -160,17 +161,27 @@ pub fn find(sys: &Reduced, v0: &[f64]) -> Vec<Vec<f64>> {
 /// the rest state, pi_s pi_v = pi_l / 2) are hard to split off. On chain4_direct's rest
 /// states it ran for seconds per matrix: 795 s for 26 continuation points. Here the
 /// matrix is balanced (a diagonal similarity: the same eigenvalues, rows and columns of
-/// comparable size) and shifted by its largest entry sigma, so the test is relative to
-/// |m|, as LAPACK's is; the eigenvalues move by roundoff of sigma only (~1e-16 |m|). The
-/// iterations are capped; a capped failure is retried from the Hessenberg forms of
-/// fixed Householder reflections of the matrix (orthogonal similarities).
+/// comparable size) and shifted by its largest entry sigma, so the deflation test is
+/// relative to |m|, as LAPACK's is. The iterations are capped; a capped failure is
+/// retried from the Hessenberg forms of fixed Householder reflections of the matrix
+/// (orthogonal similarities), then with the deflation tolerance loosened to 1e-13 and
+/// 1e-11 of |m| (chain4_direct's rest states need 1e-13).
 pub fn eigenvalues(jac: &DMatrix<f64>) -> Vec<C64<f64>> {
     let n = jac.nrows();
     let mut m = jac.clone();
-    nalgebra::linalg::balancing::balance_parlett_reinsch(&mut m);
+    balancing::balance_parlett_reinsch(&mut m);
     let sigma = m.amax().max(f64::MIN_POSITIVE);
-    let shifted = |a: DMatrix<f64>| a + DMatrix::identity(n, n) * sigma;
-    let unshift = |s: nalgebra::linalg::Schur<f64, nalgebra::Dyn>| -> Vec<C64<f64>> {
+    // The shifted start of attempt k: m itself, or H m H for the k-th reflection H.
+    let start = |k: usize| -> DMatrix<f64> {
+        let shift = DMatrix::identity(n, n) * sigma;
+        if k == 0 {
+            return &m + shift;
+        }
+        let u = DVector::from_fn(n, |i, _| 1.0 + ((i * k) % 7) as f64);
+        let h = DMatrix::identity(n, n) - (&u * u.transpose()) * (2.0 / u.norm_squared());
+        &h * &m * &h + shift
+    };
+    let unshift = |s: Schur<f64, Dyn>| -> Vec<C64<f64>> {
         s.complex_eigenvalues()
             .iter()
             .map(|e| C64::new(e.re - sigma, e.im))
@@ -178,20 +189,14 @@ pub fn eigenvalues(jac: &DMatrix<f64>) -> Vec<C64<f64>> {
     };
     let cap = 100 * n.max(1);
     for eps in [f64::EPSILON, 1e-13, 1e-11] {
-        let mut start = m.clone();
         for k in 0..=4 {
-            if k > 0 {
-                let u = DVector::from_fn(n, |i, _| 1.0 + ((i * k) % 7) as f64);
-                let h = DMatrix::identity(n, n) - (&u * u.transpose()) * (2.0 / u.norm_squared());
-                start = &h * &m * &h;
-            }
-            if let Some(s) = nalgebra::linalg::Schur::try_new(shifted(start.clone()), eps, cap) {
+            if let Some(s) = Schur::try_new(start(k), eps, cap) {
                 return unshift(s);
             }
         }
     }
     // Every capped attempt failed: the uncapped iteration.
-    unshift(nalgebra::linalg::Schur::new(shifted(m)))
+    unshift(Schur::new(start(0)))
 }
 
 fn point(value: f64, z: &[f64], jac: &DMatrix<f64>) -> Equilibrium {

@@ -595,9 +595,6 @@ impl<'t, T: Transport> Session<'t, T> {
         // has delivered every window before it.
         let mut refused: Option<(u64, u64)> = None;
         let mut refusal: Option<Stop> = None;
-        // A segment's reports arrive in step order (one publisher, an in-order transport):
-        // a report beyond the next one due means some were lost.
-        let mut lost: Option<Stop> = None;
         let time_of = |k: u64| self.specs[0].time_of(k);
         // Time without progress, not counting time this process spent stopped (Ctrl-Z).
         let mut silence = WaitClock::new();
@@ -606,10 +603,12 @@ impl<'t, T: Transport> Session<'t, T> {
                 if refused.is_some_and(|(k, _)| report.step >= k) {
                     return;
                 }
+                // A segment's reports arrive in step order (one publisher, an in-order
+                // transport): a report beyond the next one due means some were lost.
                 let due = received[report.segment as usize - 1];
                 if report.step != due {
-                    if lost.is_none() {
-                        lost = Some(Stop::TelemetryLost {
+                    if failed.is_none() {
+                        failed = Some(Stop::TelemetryLost {
                             segment: report.segment as usize,
                             expected: due,
                             got: report.step,
@@ -648,9 +647,6 @@ impl<'t, T: Transport> Session<'t, T> {
             }
             if failed.is_some() {
                 break failed.take();
-            }
-            if lost.is_some() {
-                break lost.take();
             }
             if let Some((k, _)) = refused {
                 if received.iter().all(|&r| r >= k) {
