@@ -146,6 +146,19 @@ impl Children {
         out
     }
 
+    /// What each child wrote to stderr (the last 5 lines), for those that wrote anything:
+    /// (id, text), in spawn order.
+    pub fn stderr_tails(&self) -> Vec<(usize, String)> {
+        self.running
+            .iter()
+            .filter_map(|r| {
+                let text = std::fs::read_to_string(&r.stderr).unwrap_or_default();
+                let text = tail(text.trim_end(), 5);
+                (!text.is_empty()).then_some((r.id, text))
+            })
+            .collect()
+    }
+
     /// The children that are still running but stopped (SIGSTOP, or traced), from the state
     /// letter of `/proc/<pid>/stat` (`T` or `t`): their ids.
     pub fn stopped(&self) -> Vec<usize> {

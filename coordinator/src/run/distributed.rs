@@ -39,6 +39,9 @@ use crate::topology::{CosimScheme, Topology};
 
 /// How long the segments may take to connect.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+/// How often the start signal is repeated while some segment has reported nothing.
+const START_REPEAT: Duration = Duration::from_millis(50);
+
 /// The default of [`Options::stall_timeout`]: generous, since a shared machine stalls a
 /// process for 100 ms now and then, and a run on a loaded laptop for seconds.
 pub const STALL_TIMEOUT: Duration = Duration::from_secs(10);
@@ -598,6 +601,7 @@ impl<'t, T: Transport> Session<'t, T> {
         let time_of = |k: u64| self.specs[0].time_of(k);
         // Time without progress, not counting time this process spent stopped (Ctrl-Z).
         let mut silence = WaitClock::new();
+        let mut last_start = Instant::now();
         let stop = loop {
             let news = self.hub.drain(&mut |report, stamps| {
                 if refused.is_some_and(|(k, _)| report.step >= k) {
@@ -717,6 +721,11 @@ impl<'t, T: Transport> Session<'t, T> {
             if silence.waited() > opts.stall_timeout {
                 break Some(self.stalled(&received, opts.stall_timeout));
             }
+            if received.contains(&0) && last_start.elapsed() > START_REPEAT {
+                // A segment that missed the start would stall the chain: say it again.
+                self.hub.start()?;
+                last_start = Instant::now();
+            }
             if news == 0 {
                 // Telemetry does not wake the coordinator (a wake-up per step would cost
                 // the segments); the transport buffers reports, so short sleeps lose
@@ -759,6 +768,7 @@ impl<'t, T: Transport> Session<'t, T> {
                     t: self.specs[0].time_of(received[id - 1]),
                 })
                 .collect(),
+            said: self.children.stderr_tails(),
         }
     }
 }

@@ -155,10 +155,11 @@ pub enum Stop {
     },
     /// No segment reported progress for the stall deadline.
     #[error(
-        "the run stalled: no segment reported progress for {} s; {}: {}",
+        "the run stalled: no segment reported progress for {} s; {}: {}{}",
         stall_seconds,
         if *stopped { "stopped (SIGSTOP)" } else { "furthest behind" },
-        laggards.iter().map(|l| format!("segment {} (pid {}) at step {} (t = {})", l.segment, l.pid, l.step, shown(l.t))).collect::<Vec<_>>().join(", ")
+        laggards.iter().map(|l| format!("segment {} (pid {}) at step {} (t = {})", l.segment, l.pid, l.step, shown(l.t))).collect::<Vec<_>>().join(", "),
+        said.iter().map(|(id, text)| format!("\nsegment {id} wrote to stderr:\n{text}")).collect::<String>()
     )]
     Stalled {
         /// The stall deadline.
@@ -168,6 +169,9 @@ pub enum Stop {
         stopped: bool,
         /// The segments named.
         laggards: Vec<Laggard>,
+        /// What the segments on this host wrote to stderr (the end of it), for those that
+        /// wrote anything: (segment, text).
+        said: Vec<(usize, String)>,
     },
     /// A host of a multi-host run was not heard of within its lease (its agent was killed
     /// or stopped, or the connection to it was cut).
@@ -401,5 +405,41 @@ impl RunResult {
     /// The signal that stopped the run, when it was interrupted.
     pub fn interrupted(&self) -> Option<Signal> {
         self.stop.as_ref().and_then(Stop::signal)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stall_names_the_laggards_and_quotes_what_segments_wrote() {
+        let stop = Stop::Stalled {
+            stall_seconds: 10.0,
+            stopped: false,
+            laggards: vec![Laggard {
+                segment: 2,
+                pid: 77,
+                step: 0,
+                t: 0.0,
+            }],
+            said: vec![(3, "a warning\nthe last line".into())],
+        };
+        let text = stop.to_string();
+        assert!(
+            text.contains("furthest behind: segment 2 (pid 77) at step 0"),
+            "{text}"
+        );
+        assert!(
+            text.ends_with("\nsegment 3 wrote to stderr:\na warning\nthe last line"),
+            "{text}"
+        );
+        let quiet = Stop::Stalled {
+            stall_seconds: 10.0,
+            stopped: true,
+            laggards: vec![],
+            said: vec![],
+        };
+        assert!(!quiet.to_string().contains("wrote"), "{quiet}");
     }
 }

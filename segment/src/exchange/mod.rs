@@ -198,7 +198,9 @@ pub trait Hub {
     /// segment.
     fn expect_start_subscribers(&mut self, _subscribers: usize) {}
 
-    /// Tell every segment to start stepping (once all are connected).
+    /// Tell every segment to start stepping (once all are connected). Called again while
+    /// some segment has reported nothing: a repeat must be harmless to the segments that
+    /// started, and reaches one that missed the first.
     fn start(&mut self) -> Result<(), Self::Error>;
 
     /// Hand every report that has arrived, in arrival order per segment, to `sink`; returns

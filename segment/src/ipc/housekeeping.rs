@@ -47,8 +47,15 @@ pub fn config_on(run: &RunId, host: Option<&str>) -> Config {
     // [A-Za-z0-9_-] + ".": a valid file name (host names are checked by the caller).
     config.global.prefix = FileName::new(names::file_prefix_on(run, host).as_bytes())
         .expect("a validated run id and host name always give a valid file prefix");
+    // How long a process waits for a shared resource another one is initialising (a
+    // connection both ends open at once): iceoryx2's 1 s is short for a 2-core machine
+    // with dozens of busy processes, and a connection that times out is never retried.
+    config.global.creation_timeout = CREATION_TIMEOUT;
     config
 }
+
+/// See [`config_on`]: below the coordinator's default stall deadline.
+pub const CREATION_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
 
 /// Creates a node of `run` named `name` with the run's [`config`].
 ///

@@ -134,6 +134,8 @@ struct HubPorts {
     inboxes: Vec<Inbox<ipc::Service, Telemetry>>,
     starter: Outbox<ipc::Service, Start>,
     start_subscribers: usize,
+    /// Whether the start was published once.
+    started: bool,
     connected: Vec<bool>,
     // Last: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
@@ -157,6 +159,7 @@ impl ShmHub {
             inboxes,
             starter,
             start_subscribers: n,
+            started: false,
             connected: vec![false; n],
             _node: node,
         });
@@ -192,12 +195,19 @@ impl Hub for ShmHub {
         Ok(missing)
     }
 
-    /// A message reaches only subscribers that exist when it is sent: waits (bounded by
-    /// [`CONNECT_TIMEOUT`]) for every segment's subscription first.
+    /// A message reaches only subscribers that exist when it is sent: the first call waits
+    /// (bounded by [`CONNECT_TIMEOUT`]) for every segment's subscription. That count can
+    /// include a subscriber still registering, which the send then misses (docs/transport.md
+    /// pitfall 13): the coordinator repeats the start until every segment has reported.
+    /// Repeats only publish; the service keeps the newest messages (safe overflow), so
+    /// they never block, and a segment that started ignores them.
     fn start(&mut self) -> Result<(), ShmError> {
         let p = self.ports();
-        p.starter
-            .wait_for_subscribers(p.start_subscribers, CONNECT_TIMEOUT)?;
+        if !p.started {
+            p.starter
+                .wait_for_subscribers(p.start_subscribers, CONNECT_TIMEOUT)?;
+            p.started = true;
+        }
         p.starter.publish(&Start { step: 0 })?;
         Ok(())
     }

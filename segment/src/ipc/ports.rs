@@ -15,7 +15,10 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::{BackpressureAction, BackpressureInfo, ReceiveError};
+use iceoryx2::port::{
+    BackpressureAction, BackpressureInfo, DegradationAction, DegradationCause, DegradationInfo,
+    ReceiveError,
+};
 use iceoryx2::prelude::{
     CallbackProgression, Config, Node, NodeState, PortFactory as _, ServiceName, ZeroCopySend,
 };
@@ -52,6 +55,14 @@ pub const MAX_WAKE_NOTIFIERS: usize = 64;
 pub const MAX_WAKE_LISTENERS: usize = 4;
 /// Poll period while waiting for connections ([`Outbox::wait_for_subscribers`]).
 const CONNECT_POLL: Duration = Duration::from_millis(1);
+
+/// A connection to a port that cannot be established is an error of the send or receive
+/// that found it. iceoryx2 0.10 only warns by default and tries again only when the
+/// service's ports change, so a message sent once, like the start signal, would be lost
+/// without a trace and the run would stall.
+fn fail_on_degradation(_: DegradationCause, _: &DegradationInfo) -> DegradationAction {
+    DegradationAction::DegradeAndFail
+}
 
 /// How [`Peers::recv_step`] waits for missing messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -264,7 +275,10 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T
         receivers: &[u32],
     ) -> Result<Self, LinkCreateError> {
         let (name, factory) = open_data::<S, T>(node, run, kind, segment, segment)?;
-        let mut builder = factory.publisher_builder().max_loaned_samples(1);
+        let mut builder = factory
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .set_degradation_handler(fail_on_degradation);
         if kind == Kind::Telemetry {
             // Telemetry must not be lost: a full receiver buffer makes the sender wait (a
             // slow coordinator slows the run down), but never longer than
@@ -417,6 +431,7 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + 'static> Inbox<S, T> {
         let (name, factory) = open_data::<S, T>(node, run, kind, source, segment)?;
         let subscriber = factory
             .subscriber_builder()
+            .set_degradation_handler(fail_on_degradation)
             .buffer_size(if kind == Kind::Telemetry {
                 TELEMETRY_BUFFER
             } else {
