@@ -312,3 +312,105 @@ fn a_faster_circuit_crawls_faster_but_matched_time_scales_stride_further() {
     );
     assert!(seen[0].2 > 1.2 * seen[3].2, "{seen:?}");
 }
+
+/// chain4_direct with its own gain lowered to `pi_s` (and its edges scaled by `scale`,
+/// or removed when `scale` is 0): the topology the wave-birth analysis of docs/dynamics.md
+/// continues.
+fn chain4_direct_at(pi_s: f64, scale: f64) -> Topology {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../topologies/chain4_direct.toml"
+    ))
+    .unwrap();
+    let text = if scale == 0.0 {
+        text.split("[[edge]]").next().unwrap().to_string()
+    } else {
+        text
+    };
+    let text = text.replacen(
+        "segments = 4",
+        &format!("segments = 4\n[params]\npi_s = {pi_s:?}"),
+        1,
+    );
+    let t = topology::parse(&text, "chain4.toml").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(t.edges().is_empty(), scale == 0.0);
+    t
+}
+
+/// The Hopf points where a stable rest state of the chain loses stability (the first
+/// unstable eigenvalues appear), with their evidence.
+fn first_losses(c: &Continuation) -> Vec<(f64, serde_json::Value)> {
+    c.bifurcations
+        .iter()
+        .filter(|b| b.kind == "hopf" && b.evidence["unstable_before"] == 0)
+        .map(|b| (b.value, b.evidence.clone()))
+        .collect()
+}
+
+/// Which gain starts the chain's oscillation, checked against closed forms (docs/dynamics.md,
+/// "Which gain starts the wave"):
+/// - Without edges, the uniform rest states of the mechanically coupled chain (every
+///   segment at the single segment's outer equilibrium: the springs balance, so each
+///   segment sees the single segment's force balance) lose stability in own gain pi_s at
+///   the single segment's singular onset pi_s pi_v = pi_l / 3 (to 1e-6), subcritically.
+/// - With chain4_direct's edges at own gain 8000 (below that onset), the edges' scale
+///   destabilises both rest states in a Hopf whose mode is the tail segment alone, and
+///   there the tail's voltage sits at the fold of its cubic, V_fold = sqrt(pi_l / (3 pi_c))
+///   (to 1e-3), as the single segment's does at its onset: the tail is pushed to its
+///   fold by its head neighbour's strain, a singular Hopf of one segment.
+///
+/// The eigenvectors are checked as eigenvectors (residual), not against earlier output.
+#[test]
+fn the_chains_oscillation_starts_where_a_segment_reaches_its_fold() {
+    let p = Params::PAPER_FIG2;
+    let onset = p.pi_l / (3.0 * p.pi_v);
+    let c = driver::run(
+        &Family::new(chain4_direct_at(8000.0, 0.0), "params.pi_s").unwrap(),
+        &settings(8000.0, 20000.0, true, false, 1e-8),
+    );
+    let lost = first_losses(&c);
+    assert!(!lost.is_empty(), "{:?}", c.bifurcations);
+    for (value, e) in &lost {
+        assert!(((value - onset) / onset).abs() < 1e-6, "{value} vs {onset}");
+        assert!(
+            e["first_lyapunov_coefficient"].as_f64().unwrap() > 0.0,
+            "{e}"
+        );
+        assert!(e["mode"]["residual"].as_f64().unwrap() < 1e-8, "{e}");
+    }
+    let c = driver::run(
+        &Family::new(chain4_direct_at(8000.0, 1.0), "edges.scale").unwrap(),
+        &settings(0.0, 1.0, true, false, 1e-8),
+    );
+    let lost = first_losses(&c);
+    assert_eq!(
+        lost.len(),
+        2,
+        "both uniform rest states: {:?}",
+        c.bifurcations
+    );
+    let v_fold = (p.pi_l / (3.0 * p.pi_c)).sqrt();
+    for (value, e) in &lost {
+        assert!(*value > 0.0 && *value < 1.0, "{value}");
+        assert_eq!(e["mode"]["pattern"], "localized", "{e}");
+        assert_eq!(e["mode"]["active"], serde_json::json!([1]), "{e}");
+        assert!(e["mode"]["residual"].as_f64().unwrap() < 1e-8, "{e}");
+        // The state is (S_1..S_4, velocities, V_1..V_4): the tail's voltage at its fold,
+        // the others beyond theirs.
+        let z: Vec<f64> = e["state"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let volts = &z[z.len() - 4..];
+        assert!(
+            (volts[0].abs() - v_fold).abs() < 1e-3 * v_fold,
+            "{volts:?} vs {v_fold}"
+        );
+        assert!(
+            volts[1..].iter().all(|v| v.abs() > 1.1 * v_fold),
+            "{volts:?}"
+        );
+    }
+}

@@ -294,12 +294,36 @@ fn report(c: &Continuation, wall: f64) -> String {
     }
     for b in &c.bifurcations {
         let extra = match b.kind {
-            "hopf" => format!(
-                " ({}, first Lyapunov coefficient {}, omega {})",
-                b.evidence["criticality"].as_str().unwrap_or("?"),
-                b.evidence["first_lyapunov_coefficient"],
-                b.evidence["omega"]
-            ),
+            "hopf" => {
+                let mode = &b.evidence["mode"];
+                let wave = match mode["pattern"].as_str() {
+                    Some(p) => format!(
+                        "; {} from {} unstable eigenvalues, mode {p} on segments {}, lags [{}]",
+                        if b.evidence["unstable_before"] == 0 {
+                            "stability lost"
+                        } else {
+                            "on an unstable branch"
+                        },
+                        b.evidence["unstable_before"],
+                        mode["active"],
+                        mode["lags"]
+                            .as_array()
+                            .map(|l| l
+                                .iter()
+                                .map(|x| format!("{:+.4}", x.as_f64().unwrap_or(f64::NAN)))
+                                .collect::<Vec<_>>()
+                                .join(", "))
+                            .unwrap_or_default()
+                    ),
+                    None => String::new(),
+                };
+                format!(
+                    " ({}, first Lyapunov coefficient {}, omega {}{wave})",
+                    b.evidence["criticality"].as_str().unwrap_or("?"),
+                    b.evidence["first_lyapunov_coefficient"],
+                    b.evidence["omega"]
+                )
+            }
             "branch_end" => format!(" (period {})", b.evidence["period"]),
             _ => String::new(),
         };

@@ -384,6 +384,10 @@ fn hopf(
         Some(l) if l > 0.0 => "subcritical",
         _ => "undetermined",
     };
+    let mode = match (pair, problem.system(value)) {
+        (Some(pair), Ok(sys)) => hopf_mode(a, pair.im, &sys),
+        _ => None,
+    };
     Bifurcation {
         kind: "hopf",
         value,
@@ -397,8 +401,86 @@ fn hopf(
             "criticality": criticality,
             "unstable_before": counts.0,
             "unstable_after": counts.1,
+            "mode": mode,
         }),
     }
+}
+
+/// How far (in cycles) a lag may be from 0 or 1/2 and still count as in phase or in
+/// anti-phase.
+const LOCKED_PATTERN: f64 = 0.02;
+
+/// A segment whose voltage amplitude in a Hopf mode is below this fraction of the largest
+/// takes no part in the pattern.
+const QUIET_SEGMENT: f64 = 1e-2;
+
+/// The oscillation a Hopf point starts: the eigenvector `q` of `a` for `i omega` (the
+/// right singular vector of `a - i omega I` of least singular value). Near the Hopf point
+/// the orbit is `z* + eps Re(q e^(i omega t))`, so segment `i`'s voltage has amplitude
+/// `|q_V_i|` (written relative to the largest) and phase `arg q_V_i`; segment `i+1` lags
+/// segment `i` by `(arg q_V_i - arg q_V_(i+1)) / 2 pi` cycles (wrapped to `[-0.5, 0.5)`,
+/// positive when `i+1` peaks after `i`: the sign convention of the gait's `phase_lags`).
+/// The pattern, over the segments whose amplitude is at least [`QUIET_SEGMENT`] of the
+/// largest (`active`): `localized` (one segment), `synchronous` (every lag between active
+/// neighbours within [`LOCKED_PATTERN`] of 0), `anti-phase` (of 1/2), `travelling
+/// tail-to-head` or `head-to-tail` (every lag of one sign and none near 0), or `mixed`.
+/// `residual` is `|a q - i omega q| / (|a| |q|)`. `None` for one segment or when the
+/// vector cannot be found.
+pub fn hopf_mode(a: &DMatrix<f64>, omega: f64, sys: &Reduced) -> Option<serde_json::Value> {
+    let n = a.nrows();
+    let segments = sys.segments();
+    if segments < 2 {
+        return None;
+    }
+    let ac = a.map(|x| C64::new(x, 0.0));
+    let iw = C64::new(0.0, omega);
+    let svd = (&ac - DMatrix::<C64<f64>>::identity(n, n) * iw).svd(false, true);
+    let v_t = svd.v_t?;
+    let k = svd
+        .singular_values
+        .iter()
+        .enumerate()
+        .min_by(|x, y| x.1.total_cmp(y.1))?
+        .0;
+    // The right singular vector is the conjugate of row k of V^H.
+    let q = DVector::<C64<f64>>::from_fn(n, |j, _| v_t[(k, j)].conj());
+    let residual = (&ac * &q - &q * iw).norm() / (a.norm().max(f64::MIN_POSITIVE) * q.norm());
+    let volts: Vec<C64<f64>> = (1..=segments).map(|i| q[sys.voltage(i)]).collect();
+    let largest = volts.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    if largest.is_nan() || largest <= 0.0 {
+        return None;
+    }
+    let active: Vec<usize> = (0..segments)
+        .filter(|&i| volts[i].norm() >= QUIET_SEGMENT * largest)
+        .collect();
+    let tau = std::f64::consts::TAU;
+    let wrap = |x: f64| x - (x + 0.5).floor();
+    let lag = |i: usize, j: usize| wrap((volts[i].arg() - volts[j].arg()) / tau);
+    let lags: Vec<f64> = (1..segments).map(|i| lag(i - 1, i)).collect();
+    let active_lags: Vec<f64> = active.windows(2).map(|w| lag(w[0], w[1])).collect();
+    let near = |x: f64, c: f64| (x.abs() - c).abs() <= LOCKED_PATTERN;
+    let pattern = if active.len() == 1 {
+        "localized"
+    } else if active_lags.iter().all(|&l| near(l, 0.0)) {
+        "synchronous"
+    } else if active_lags.iter().all(|&l| near(l, 0.5)) {
+        "anti-phase"
+    } else if active_lags.iter().all(|&l| l > LOCKED_PATTERN) {
+        "travelling tail-to-head"
+    } else if active_lags.iter().all(|&l| l < -LOCKED_PATTERN) {
+        "travelling head-to-tail"
+    } else {
+        "mixed"
+    };
+    let first = active[0];
+    Some(serde_json::json!({
+        "voltage_amplitudes": volts.iter().map(|v| v.norm() / largest).collect::<Vec<_>>(),
+        "voltage_phases": (0..segments).map(|i| lag(first, i)).collect::<Vec<_>>(),
+        "lags": lags,
+        "active": active.iter().map(|i| i + 1).collect::<Vec<_>>(),
+        "pattern": pattern,
+        "residual": residual,
+    }))
 }
 
 /// The first Lyapunov coefficient at a Hopf point (Kuznetsov, *Elements of Applied
