@@ -722,8 +722,10 @@ impl<'t, T: Transport> Session<'t, T> {
                 break Some(self.stalled(&received, opts.stall_timeout));
             }
             if received.contains(&0) && last_start.elapsed() > START_REPEAT {
-                // A segment that missed the start would stall the chain: say it again.
-                self.hub.start()?;
+                // A segment that missed the start would stall the chain: say it again. A
+                // repeat that fails (a subscriber that just died) is not the run's error:
+                // the checks above name what went wrong on the next pass.
+                let _ = self.hub.start();
                 last_start = Instant::now();
             }
             if news == 0 {
