@@ -64,6 +64,13 @@ struct Running {
     status: Option<ExitStatus>,
 }
 
+impl Running {
+    /// What the child wrote to stderr so far (empty when unreadable).
+    fn stderr_text(&self) -> String {
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+}
+
 /// The segment processes of a run.
 #[derive(Debug)]
 pub struct Children {
@@ -120,7 +127,7 @@ impl Children {
             }
             if let Some(s) = r.status {
                 if !s.success() {
-                    let text = std::fs::read_to_string(&r.stderr).unwrap_or_default();
+                    let text = r.stderr_text();
                     return Some((r.id, s, tail(&text, 20)));
                 }
             }
@@ -139,7 +146,7 @@ impl Children {
                 }
             }
             if let Some(s) = r.status {
-                let text = std::fs::read_to_string(&r.stderr).unwrap_or_default();
+                let text = r.stderr_text();
                 out.push((r.id, s, tail(&text, 20)));
             }
         }
@@ -152,7 +159,7 @@ impl Children {
         self.running
             .iter()
             .filter_map(|r| {
-                let text = std::fs::read_to_string(&r.stderr).unwrap_or_default();
+                let text = r.stderr_text();
                 let text = tail(text.trim_end(), 5);
                 (!text.is_empty()).then_some((r.id, text))
             })

@@ -313,19 +313,18 @@ fn a_faster_circuit_crawls_faster_but_matched_time_scales_stride_further() {
     assert!(seen[0].2 > 1.2 * seen[3].2, "{seen:?}");
 }
 
-/// chain4_direct with its own gain lowered to `pi_s` (and its edges scaled by `scale`,
-/// or removed when `scale` is 0): the topology the wave-birth analysis of docs/dynamics.md
-/// continues.
-fn chain4_direct_at(pi_s: f64, scale: f64) -> Topology {
+/// chain4_direct with its own gain set to `pi_s`, with its edges or without them: the
+/// topologies the wave-birth analysis of docs/dynamics.md continues.
+fn chain4_direct_at(pi_s: f64, edges: bool) -> Topology {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../topologies/chain4_direct.toml"
     ))
     .unwrap();
-    let text = if scale == 0.0 {
-        text.split("[[edge]]").next().unwrap().to_string()
-    } else {
+    let text = if edges {
         text
+    } else {
+        text.split("[[edge]]").next().unwrap().to_string()
     };
     let text = text.replacen(
         "segments = 4",
@@ -333,7 +332,7 @@ fn chain4_direct_at(pi_s: f64, scale: f64) -> Topology {
         1,
     );
     let t = topology::parse(&text, "chain4.toml").unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(t.edges().is_empty(), scale == 0.0);
+    assert_eq!(t.edges().is_empty(), !edges);
     t
 }
 
@@ -365,7 +364,7 @@ fn the_chains_oscillation_starts_where_a_segment_reaches_its_fold() {
     let p = Params::PAPER_FIG2;
     let onset = p.pi_l / (3.0 * p.pi_v);
     let c = driver::run(
-        &Family::new(chain4_direct_at(8000.0, 0.0), "params.pi_s").unwrap(),
+        &Family::new(chain4_direct_at(8000.0, false), "params.pi_s").unwrap(),
         &settings(8000.0, 20000.0, true, false, 1e-8),
     );
     let lost = first_losses(&c);
@@ -379,7 +378,7 @@ fn the_chains_oscillation_starts_where_a_segment_reaches_its_fold() {
         assert!(e["mode"]["residual"].as_f64().unwrap() < 1e-8, "{e}");
     }
     let c = driver::run(
-        &Family::new(chain4_direct_at(8000.0, 1.0), "edges.scale").unwrap(),
+        &Family::new(chain4_direct_at(8000.0, true), "edges.scale").unwrap(),
         &settings(0.0, 1.0, true, false, 1e-8),
     );
     let lost = first_losses(&c);

@@ -362,31 +362,30 @@ fn hopf(
         .filter(|e| e.im > 0.0)
         .min_by(|x, y| x.re.abs().total_cmp(&y.re.abs()))
         .copied();
-    let l1 = match (pair, problem.system(value)) {
-        (Some(pair), Ok(sys)) => first_lyapunov(
-            a,
-            pair.im,
-            |x, y| {
-                let mut out = vec![C64::new(0.0, 0.0); n];
-                sys.second(&z, x, y, &mut out);
-                out
-            },
-            |x, y, v| {
-                let mut out = vec![C64::new(0.0, 0.0); n];
-                sys.third(&z, x, y, v, &mut out);
-                out
-            },
+    let (l1, mode) = match (pair, problem.system(value)) {
+        (Some(pair), Ok(sys)) => (
+            first_lyapunov(
+                a,
+                pair.im,
+                |x, y| {
+                    let mut out = vec![C64::new(0.0, 0.0); n];
+                    sys.second(&z, x, y, &mut out);
+                    out
+                },
+                |x, y, v| {
+                    let mut out = vec![C64::new(0.0, 0.0); n];
+                    sys.third(&z, x, y, v, &mut out);
+                    out
+                },
+            ),
+            hopf_mode(a, pair.im, &sys),
         ),
-        _ => None,
+        _ => (None, None),
     };
     let criticality = match l1 {
         Some(l) if l < 0.0 => "supercritical",
         Some(l) if l > 0.0 => "subcritical",
         _ => "undetermined",
-    };
-    let mode = match (pair, problem.system(value)) {
-        (Some(pair), Ok(sys)) => hopf_mode(a, pair.im, &sys),
-        _ => None,
     };
     Bifurcation {
         kind: "hopf",
