@@ -373,9 +373,10 @@ fn the_jacobi_scheme_runs_across_hosts_too() {
 }
 
 /// A run whose agent is killed (`SIGKILL`) or stopped (`SIGSTOP`: alive, but silent as
-/// a cut link) part-way: exit 1 within the stall deadline, the host and its segments
-/// named, the outputs written incomplete, nothing left running or on disk.
-fn lost_agent(signal: i32, what: &str, says: &str) {
+/// a cut link) part-way, `settle` after its segments' configs arrived: exit 1 within the
+/// stall deadline, the host and its segments named, the outputs written incomplete,
+/// nothing left running or on disk.
+fn lost_agent(signal: i32, what: &str, says: &str, settle: Duration) {
     let dir = tempfile::tempdir().unwrap();
     let b = Agent::start("b");
     let topo = topology(dir.path(), "chain4_direct", 400.0);
@@ -411,12 +412,14 @@ fn lost_agent(signal: i32, what: &str, says: &str) {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    std::thread::sleep(Duration::from_millis(700));
+    std::thread::sleep(settle);
     let segment_pids = processes_of(&run_id, "segment");
-    assert!(
-        segment_pids.len() >= 2,
-        "segments of the run: {segment_pids:?}"
-    );
+    if !settle.is_zero() {
+        assert!(
+            segment_pids.len() >= 2,
+            "segments of the run: {segment_pids:?}"
+        );
+    }
     let signalled = Instant::now();
     // SAFETY: kill(2) on the agent's pid, a child of this test.
     unsafe { libc::kill(b.pid() as i32, signal) };
@@ -454,24 +457,59 @@ fn lost_agent(signal: i32, what: &str, says: &str) {
     }
     let running: Vec<u32> = segment_pids.iter().copied().filter(|&p| alive(p)).collect();
     assert!(running.is_empty(), "segment processes left: {running:?}");
-    assert_eq!(files_of(&run_id), Vec::<String>::new());
+    let mut left = files_of(&run_id);
+    if settle.is_zero() {
+        // An agent killed before its segments ran leaves its own domain's files on its
+        // host (nothing of that host is left to remove them; not swept yet): only this
+        // host's are checked.
+        left.retain(|f| !f.contains("crawler-b."));
+    }
+    assert_eq!(left, Vec::<String>::new());
 }
 
 #[test]
 fn a_killed_agent_stops_the_run_naming_the_host() {
-    lost_agent(libc::SIGKILL, "killed", "with segments [3, 4]");
+    lost_agent(
+        libc::SIGKILL,
+        "killed",
+        "with segments [3, 4]",
+        Duration::from_millis(700),
+    );
+}
+
+/// The same at once, most likely while the run is launched (as a loaded machine had it
+/// for a terminated agent): the outputs are written all the same, with nothing computed,
+/// and nothing of the run is left on the coordinator's host.
+#[test]
+fn an_agent_killed_at_the_start_stops_the_run_with_its_outputs() {
+    lost_agent(
+        libc::SIGKILL,
+        "killed-at-start",
+        "with segments [3, 4]",
+        Duration::ZERO,
+    );
 }
 
 /// An agent stopped by SIGTERM says so before it goes: the run stops at once, not after
 /// the lease.
 #[test]
 fn a_terminated_agent_says_so_and_the_run_stops() {
-    lost_agent(libc::SIGTERM, "terminated", "stopped by SIGTERM");
+    lost_agent(
+        libc::SIGTERM,
+        "terminated",
+        "stopped by SIGTERM",
+        Duration::from_millis(700),
+    );
 }
 
 #[test]
 fn a_silent_agent_stops_the_run_naming_the_host() {
-    lost_agent(libc::SIGSTOP, "stopped", "with segments [3, 4]");
+    lost_agent(
+        libc::SIGSTOP,
+        "stopped",
+        "with segments [3, 4]",
+        Duration::from_millis(700),
+    );
 }
 
 #[test]

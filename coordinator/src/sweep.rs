@@ -664,7 +664,7 @@ impl Sweep {
     /// Run topology `t` of the point `values`.
     fn row_of(&self, values: &[f64], t: &Topology) -> Row {
         // A topology the lockstep cannot run fails in its first step: a failed row.
-        let r = self.method.simulate(t, false);
+        let r = crate::run::lockstep::on_this_thread(|| self.method.simulate(t, false));
         let metrics = r.metrics(t);
         let status = Status::of(r.stop.as_ref());
         let reason = match (&r.stop, metrics.regime) {

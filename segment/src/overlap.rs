@@ -45,6 +45,11 @@
 //! docs/overlap.md.
 
 use std::cell::RefCell;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError, RwLock};
+use std::time::Instant;
+
+use crossbeam_utils::Backoff;
 
 use crate::energy::{self, Power};
 use crate::local::{IntervalReport, OwnSample, OwnState, SwitchEvent, WaveCounters, MAX_SAMPLES};
@@ -889,11 +894,14 @@ pub struct Overlap {
     rounds: u64,
     /// How many segments take each segment's waveforms as inputs (index `i - 1`).
     receivers: Vec<u64>,
-    /// Integrate the segments of a sweep on rayon's threads.
+    /// Integrate the segments of a sweep on several threads.
     parallel: bool,
     /// Storage of [`Overlap::window`]: the window-start solvers, the reports.
     saved: Vec<Rodas<DenseLu>>,
     reports: Vec<Vec<IntervalReport>>,
+    /// For each member, the members whose waveforms it reads or that read its own, and
+    /// itself (0-based): what its next sweep waits for on several threads.
+    deps: Vec<Vec<usize>>,
 }
 
 impl Overlap {
@@ -905,16 +913,24 @@ impl Overlap {
         let (states, previous) = at_rest(&spec.v0);
         let windows = windows(spec.t_end, cfg.window);
         let mut receivers = vec![0u64; n];
+        let mut deps: Vec<Vec<usize>> = (0..n).map(|k| vec![k]).collect();
         for m in &members {
             for j in m.sys.all_sources(m.id) {
                 receivers[j - 1] += 1;
+                deps[m.id - 1].push(j - 1);
+                deps[j - 1].push(m.id - 1);
             }
+        }
+        for d in &mut deps {
+            d.sort_unstable();
+            d.dedup();
         }
         Ok(Overlap {
             receivers,
             parallel: false,
             saved: Vec::new(),
             reports: Vec::new(),
+            deps,
             members,
             states,
             previous,
@@ -933,8 +949,9 @@ impl Overlap {
         self.windows
     }
 
-    /// Integrate the segments of every sweep on rayon's threads (`true`) or one after the
-    /// other (`false`, the default): the same bits either way (the sweeps are Jacobi).
+    /// Integrate the segments of every sweep on as many threads as the current rayon pool
+    /// has (`true`) or one after the other (`false`, the default): the same bits either
+    /// way (the sweeps are Jacobi).
     pub fn set_parallel(&mut self, parallel: bool) {
         self.parallel = parallel;
     }
@@ -1011,22 +1028,36 @@ impl Overlap {
     /// to `sink`, `reports` intervals per segment, segment by segment (each segment's in
     /// time order).
     pub fn window(&mut self, sink: impl FnMut(&IntervalReport)) -> Result<(), OverlapError> {
-        self.window_in_order(false, sink)
+        let next = self.window + 1;
+        self.run_windows(|w| w < next, sink)
     }
 
-    /// [`Overlap::window`] with the segments of every sweep integrated in ascending or
-    /// (`reversed`) descending order, or (`parallel`) on rayon's threads: Jacobi, so the
-    /// numbers do not depend on it (tests check; the reports come segment by segment).
-    fn window_in_order(
+    /// Run windows while `proceed(windows done)` says so, up to the last, as
+    /// [`Overlap::window`] does one by one. With [`Overlap::set_parallel`], on as many
+    /// threads as the current rayon pool has, started once for all these windows (the
+    /// private `run_on_threads` says how they share the work).
+    pub fn run_windows(
         &mut self,
-        reversed: bool,
+        mut proceed: impl FnMut(u64) -> bool,
         mut sink: impl FnMut(&IntervalReport),
     ) -> Result<(), OverlapError> {
-        let w = self.window;
-        let (t0, t1) = (self.time_of(w), self.time_of(w + 1));
+        let threads = if self.parallel {
+            rayon::current_num_threads().min(self.members.len())
+        } else {
+            1
+        };
+        if threads > 1 {
+            return self.run_on_threads(threads, proceed, sink);
+        }
+        while self.window < self.windows && proceed(self.window) {
+            self.window_in_order(false, &mut sink)?;
+        }
+        Ok(())
+    }
+
+    /// The window-start solvers and the report storage, made on first use.
+    fn storage(&mut self) -> (Vec<Rodas<DenseLu>>, Vec<Vec<IntervalReport>>) {
         let n = self.members.len();
-        // Where every sweep of the window starts, and the telemetry of its last sweep:
-        // storage kept from window to window.
         let (mut saved, mut reports) = (
             std::mem::take(&mut self.saved),
             std::mem::take(&mut self.reports),
@@ -1035,102 +1066,19 @@ impl Overlap {
             saved = self.members.iter().map(|m| m.solver.clone()).collect();
             reports = vec![Vec::with_capacity(self.cfg.reports); n];
         }
-        for (s, m) in saved.iter_mut().zip(&self.members) {
-            s.clone_from(&m.solver);
-        }
-        let probes: Vec<(SignTracker, u64)> = self
-            .members
-            .iter()
-            .map(|m| (m.tracker, m.next_sample))
-            .collect();
-        let mut ends = vec![[0.0; COMPONENTS]; n];
-        let (k_min, k_max) = (self.cfg.sweeps, self.cfg.max_sweeps.max(self.cfg.sweeps));
-        let mut sweep = 0;
-        loop {
-            sweep += 1;
-            // Telemetry only from sweeps that may be the last one.
-            let observed = sweep >= k_min;
-            let check = self.cfg.residual_tol.is_some() && observed && sweep < k_max;
-            let (spec, cfg, states) = (&self.spec, &self.cfg, &self.states);
-            let (previous, current) = (&self.previous, &self.current);
-            let inputs = if sweep == 1 { previous } else { current };
-            // One member's sweep: its end state and (with the convergence control) how much
-            // its waveform changed.
-            let one = |idx: usize,
-                       member: &mut Member,
-                       out: &mut Wave,
-                       reports: &mut Vec<IntervalReport>|
-             -> Result<([f64; COMPONENTS], f64), OverlapError> {
-                member.solver.clone_from(&saved[idx]);
-                (member.tracker, member.next_sample) = probes[idx];
-                reports.clear();
-                let end = run_member(
-                    member,
-                    spec,
-                    cfg,
-                    states,
-                    inputs,
-                    sweep,
-                    (w, t0, t1),
-                    out,
-                    observed.then_some(&mut *reports),
-                )?;
-                let comps = if member.id == 1 { 5 } else { 3 };
-                if observed && sweep >= 2 {
-                    let c = wave_change(out, &current[idx], comps);
-                    for r in reports.iter_mut() {
-                        r.sweep_change = c;
-                    }
-                }
-                let mut residual = 0.0;
-                if check {
-                    // What this sweep changed in the segment's waveform (a number each
-                    // segment can publish with it).
-                    let old = if sweep == 1 {
-                        Extrapolated(&previous[idx], cfg.extrapolation)
-                    } else {
-                        Extrapolated(&current[idx], Extrapolation::Hold)
-                    };
-                    residual = change(out, old, sweep == 1, comps);
-                }
-                Ok((end, residual))
-            };
-            type Swept = Result<([f64; COMPONENTS], f64), OverlapError>;
-            let results: Vec<Swept> = if self.parallel {
-                use rayon::prelude::*;
-                self.members
-                    .par_iter_mut()
-                    .zip(self.next.par_iter_mut())
-                    .zip(reports.par_iter_mut())
-                    .enumerate()
-                    .map(|(idx, ((m, out), r))| one(idx, m, out, r))
-                    .collect()
-            } else {
-                let mut results: Vec<Swept> = Vec::with_capacity(n);
-                results.resize_with(n, || Ok(([0.0; COMPONENTS], 0.0)));
-                for pos in 0..n {
-                    let idx = if reversed { n - 1 - pos } else { pos };
-                    let (m, out) = (&mut self.members[idx], &mut self.next[idx]);
-                    results[idx] = one(idx, m, out, &mut reports[idx]);
-                }
-                results
-            };
-            let mut residual: f64 = 0.0;
-            for (idx, r) in results.into_iter().enumerate() {
-                let (end, change) = r?;
-                ends[idx] = end;
-                residual = residual.max(change);
-            }
-            std::mem::swap(&mut self.current, &mut self.next);
-            self.rounds += 1;
-            let converged = match self.cfg.residual_tol {
-                Some(tol) => residual <= tol,
-                None => true,
-            };
-            if sweep >= k_max || (sweep >= k_min && converged) {
-                break;
-            }
-        }
+        (saved, reports)
+    }
+
+    /// What ends a window, after its sweeps: the acceptance check, the accepted states,
+    /// the waveforms kept for the next window's extrapolation (swapped in by the caller),
+    /// the telemetry.
+    fn accept(
+        &mut self,
+        t0: f64,
+        ends: Vec<[f64; COMPONENTS]>,
+        reports: &[Vec<IntervalReport>],
+        sink: &mut impl FnMut(&IntervalReport),
+    ) -> Result<(), OverlapError> {
         if let Some(tol) = self.cfg.accept_tol {
             if let Some(r) = reports.iter().flatten().find(|r| r.sweep_change > tol) {
                 return Err(OverlapError::NotConverged {
@@ -1142,13 +1090,568 @@ impl Overlap {
             }
         }
         self.states = ends;
-        std::mem::swap(&mut self.previous, &mut self.current);
         for r in reports.iter().flatten() {
             sink(r);
         }
-        (self.saved, self.reports) = (saved, reports);
         self.window += 1;
         Ok(())
+    }
+
+    /// [`Overlap::window`] with the segments of every sweep integrated in ascending or
+    /// (`reversed`) descending order: Jacobi, so the numbers do not depend on it (tests
+    /// check; the reports come segment by segment).
+    fn window_in_order(
+        &mut self,
+        reversed: bool,
+        mut sink: impl FnMut(&IntervalReport),
+    ) -> Result<(), OverlapError> {
+        let w = self.window;
+        let (t0, t1) = (self.time_of(w), self.time_of(w + 1));
+        // Where every sweep of the window starts, and the telemetry of its last sweep:
+        // storage kept from window to window.
+        let (mut saved, mut reports) = self.storage();
+        for (s, m) in saved.iter_mut().zip(&self.members) {
+            s.clone_from(&m.solver);
+        }
+        let probes: Vec<(SignTracker, u64)> = self
+            .members
+            .iter()
+            .map(|m| (m.tracker, m.next_sample))
+            .collect();
+        let ctx = SweepContext {
+            spec: &self.spec,
+            cfg: &self.cfg,
+            window: (w, t0, t1),
+        };
+        let n = self.members.len();
+        let mut ends = vec![[0.0; COMPONENTS]; n];
+        let mut sweep = 0;
+        let result = loop {
+            sweep += 1;
+            let mut residual: f64 = 0.0;
+            let mut failure = None;
+            for pos in 0..n {
+                let idx = if reversed { n - 1 - pos } else { pos };
+                let (m, out, r) = (
+                    &mut self.members[idx],
+                    &mut self.next[idx],
+                    &mut reports[idx],
+                );
+                let inputs: &[Wave] = if sweep == 1 {
+                    &self.previous
+                } else {
+                    &self.current
+                };
+                let start = (&saved[idx], probes[idx]);
+                match sweep_member(&ctx, sweep, idx, m, start, &self.states, out, r, inputs) {
+                    Ok((end, change)) => {
+                        ends[idx] = end;
+                        residual = residual.max(change);
+                    }
+                    Err(e) => {
+                        failure = Some(e);
+                        break;
+                    }
+                }
+            }
+            if let Some(e) = failure {
+                break Err(e);
+            }
+            std::mem::swap(&mut self.current, &mut self.next);
+            self.rounds += 1;
+            if ctx.last(sweep, residual) {
+                break Ok(());
+            }
+        };
+        result?;
+        // The last sweep's waveforms are in `current`.
+        std::mem::swap(&mut self.previous, &mut self.current);
+        self.accept(t0, ends, &reports, &mut sink)?;
+        (self.saved, self.reports) = (saved, reports);
+        Ok(())
+    }
+
+    /// [`Overlap::run_windows`] on `threads` threads: the caller's and `threads - 1` more
+    /// (scoped, for as long as these windows go on), the same bits as one. The members of
+    /// a sweep are independent (Jacobi): each is integrated by whichever thread claims it.
+    /// A window's threads never wait at the end of a sweep with a fixed number of sweeps:
+    /// a member's sweep `s` starts as soon as the members it reads from and that read from
+    /// it (`deps`, itself included) have finished sweep `s - 1`; with the convergence
+    /// control the thread that finishes a sweep's last member decides for all whether
+    /// another follows. Between windows the caller accepts, sends the telemetry and starts
+    /// the next while the others wait for it, awake (spinning, then yielding, then
+    /// sleeping in short naps after a millisecond). A rayon fork-join per sweep (the way
+    /// until 2026-12-17) put the other worker to sleep between sweeps, and its wake-up
+    /// across cores cost a sizable part of each sweep (docs/overlap.md).
+    fn run_on_threads(
+        &mut self,
+        threads: usize,
+        mut proceed: impl FnMut(u64) -> bool,
+        mut sink: impl FnMut(&IntervalReport),
+    ) -> Result<(), OverlapError> {
+        let n = self.members.len();
+        let (mut saved, mut reports) = self.storage();
+        let lift = |v: &mut Vec<Wave>| -> Vec<RwLock<Wave>> {
+            let mut v = std::mem::take(v);
+            v.resize_with(n, Wave::default);
+            v.into_iter().map(RwLock::new).collect()
+        };
+        let waves = [
+            lift(&mut self.previous),
+            lift(&mut self.current),
+            lift(&mut self.next),
+        ];
+        let k_max = self.cfg.max_sweeps.max(self.cfg.sweeps);
+        let crew = Crew {
+            spec: &self.spec,
+            cfg: &self.cfg,
+            deps: &self.deps,
+            slots: self
+                .members
+                .iter_mut()
+                .zip(reports.iter_mut())
+                .zip(saved.iter_mut())
+                .map(|((member, reports), saved)| {
+                    Mutex::new(Slot {
+                        member,
+                        reports,
+                        saved,
+                        probe: (SignTracker::new(0.0), 0),
+                        end: [0.0; COMPONENTS],
+                        change: 0.0,
+                        error: None,
+                    })
+                })
+                .collect(),
+            states: RwLock::new(std::mem::take(&mut self.states)),
+            waves,
+            job: Mutex::new(Job::default()),
+            published: AtomicU64::new(0),
+            busy: AtomicUsize::new(0),
+            closed: AtomicBool::new(false),
+            progress: (0..k_max).map(|_| SweepProgress::default()).collect(),
+            finished: (0..n).map(|_| AtomicUsize::new(0)).collect(),
+            failed: AtomicUsize::new(usize::MAX),
+        };
+        // Which of the three waveform buffers holds the previous window's final waveforms.
+        let mut prev = 0;
+        let (window, windows, rounds) = (&mut self.window, self.windows, &mut self.rounds);
+        let (cfg, t_end) = (&self.cfg, self.spec.t_end);
+        let time_of = |w: u64| {
+            if w >= windows {
+                t_end
+            } else {
+                w as f64 * cfg.window
+            }
+        };
+        let result = std::thread::scope(|scope| {
+            for _ in 1..threads {
+                scope.spawn(|| crew.helper());
+            }
+            let mut drive = || -> Result<(), OverlapError> {
+                while *window < windows && proceed(*window) {
+                    let w = *window;
+                    let job = Job {
+                        window: (w, time_of(w), time_of(w + 1)),
+                        prev,
+                    };
+                    crew.reset(job, threads - 1);
+                    let sweeps = crew.work(true);
+                    wait(|| crew.busy.load(Ordering::Acquire) == 0);
+                    // A failed sweep is not a round (as in turn).
+                    let (ends, last) = crew.outcome(job, sweeps).map_err(|(sweep, e)| {
+                        *rounds += sweep as u64 - 1;
+                        e
+                    })?;
+                    *rounds += sweeps as u64;
+                    prev = last;
+                    // Accept (as `Overlap::accept`, on the crew's copies).
+                    let slots: Vec<_> = crew.slots.iter().map(Crew::guard).collect();
+                    if let Some(tol) = crew.cfg.accept_tol {
+                        let mut all = slots.iter().flat_map(|s| s.reports.iter());
+                        if let Some(r) = all.find(|r| r.sweep_change > tol) {
+                            return Err(OverlapError::NotConverged {
+                                segment: r.segment as usize,
+                                t: job.window.1,
+                                change: r.sweep_change,
+                                tol,
+                            });
+                        }
+                    }
+                    *crew.states.write().unwrap_or_else(PoisonError::into_inner) = ends;
+                    for r in slots.iter().flat_map(|s| s.reports.iter()) {
+                        sink(r);
+                    }
+                    *window += 1;
+                }
+                Ok(())
+            };
+            let result = drive();
+            crew.closed.store(true, Ordering::Release);
+            result
+        });
+        let Crew { states, waves, .. } = crew;
+        self.states = states.into_inner().unwrap_or_else(PoisonError::into_inner);
+        let mut waves = waves.map(|v| {
+            v.into_iter()
+                .map(|w| w.into_inner().unwrap_or_else(PoisonError::into_inner))
+                .collect::<Vec<Wave>>()
+        });
+        self.previous = std::mem::take(&mut waves[prev]);
+        self.current = std::mem::take(&mut waves[(prev + 1) % 3]);
+        self.next = std::mem::take(&mut waves[(prev + 2) % 3]);
+        (self.saved, self.reports) = (saved, reports);
+        result
+    }
+}
+
+/// What every member's sweep of one window reads besides its own state: the chain, the
+/// settings, the window (index, start, end).
+struct SweepContext<'a> {
+    spec: &'a ChainSpec,
+    cfg: &'a OverlapConfig,
+    window: (u64, f64, f64),
+}
+
+impl SweepContext<'_> {
+    /// The fewest and the most sweeps of the window.
+    fn sweeps(&self) -> (usize, usize) {
+        let k_min = self.cfg.sweeps;
+        (k_min, self.cfg.max_sweeps.max(k_min))
+    }
+
+    /// Telemetry only from sweeps that may be the last one.
+    fn observed(&self, sweep: usize) -> bool {
+        sweep >= self.sweeps().0
+    }
+
+    /// Whether sweep `sweep` is the last: all converged (or no control) and at least the
+    /// fewest sweeps, or the most.
+    fn last(&self, sweep: usize, residual: f64) -> bool {
+        let (k_min, k_max) = self.sweeps();
+        let converged = self.cfg.residual_tol.is_none_or(|tol| residual <= tol);
+        sweep >= k_max || (sweep >= k_min && converged)
+    }
+}
+
+/// One member's sweep: its end state and (with the convergence control) how much its
+/// waveform changed.
+type Swept = Result<([f64; COMPONENTS], f64), OverlapError>;
+
+/// Member `idx`'s sweep `sweep` of the window: from `start` (its solver and telemetry
+/// probe at the window start) and the accepted `states` there, reading `inputs` (the
+/// previous window's final waveforms for sweep 1, extrapolated; the sweep before's
+/// otherwise; its own among them), writing `out`.
+#[allow(clippy::too_many_arguments)]
+fn sweep_member<I: WaveSource + ?Sized>(
+    ctx: &SweepContext<'_>,
+    sweep: usize,
+    idx: usize,
+    member: &mut Member,
+    (saved, probe): (&Rodas<DenseLu>, (SignTracker, u64)),
+    states: &[[f64; COMPONENTS]],
+    out: &mut Wave,
+    reports: &mut Vec<IntervalReport>,
+    inputs: &I,
+) -> Swept {
+    let cfg = ctx.cfg;
+    let observed = ctx.observed(sweep);
+    let check = cfg.residual_tol.is_some() && observed && sweep < ctx.sweeps().1;
+    member.solver.clone_from(saved);
+    (member.tracker, member.next_sample) = probe;
+    reports.clear();
+    let end = run_member(
+        member,
+        ctx.spec,
+        cfg,
+        states,
+        inputs,
+        sweep,
+        ctx.window,
+        out,
+        observed.then_some(&mut *reports),
+    )?;
+    let comps = if member.id == 1 { 5 } else { 3 };
+    if observed && sweep >= 2 {
+        let c = inputs.with(idx, |old| wave_change(out, old, comps));
+        for r in reports.iter_mut() {
+            r.sweep_change = c;
+        }
+    }
+    let mut residual = 0.0;
+    if check {
+        // What this sweep changed in the segment's waveform (a number each segment can
+        // publish with it).
+        residual = inputs.with(idx, |old| {
+            let old = if sweep == 1 {
+                Extrapolated(old, cfg.extrapolation)
+            } else {
+                Extrapolated(old, Extrapolation::Hold)
+            };
+            change(out, old, sweep == 1, comps)
+        });
+    }
+    Ok((end, residual))
+}
+
+/// Wait for `ready`: spin, then yield, then (after a millisecond) nap 50 us at a time.
+fn wait(ready: impl Fn() -> bool) {
+    let backoff = Backoff::new();
+    let mut idle = None;
+    while !ready() {
+        if !backoff.is_completed() {
+            backoff.snooze();
+            continue;
+        }
+        let since = *idle.get_or_insert_with(Instant::now);
+        if since.elapsed() < std::time::Duration::from_millis(1) {
+            std::thread::yield_now();
+        } else {
+            std::thread::sleep(std::time::Duration::from_micros(50));
+        }
+    }
+}
+
+/// A member's slot while windows run on several threads: whoever claims the member in a
+/// sweep locks it, integrates, and leaves its results here.
+struct Slot<'a> {
+    member: &'a mut Member,
+    reports: &'a mut Vec<IntervalReport>,
+    /// Its solver and telemetry probe at the window start.
+    saved: &'a mut Rodas<DenseLu>,
+    probe: (SignTracker, u64),
+    /// Its last sweep's end state and change.
+    end: [f64; COMPONENTS],
+    change: f64,
+    /// Its first failure in the window, with the sweep.
+    error: Option<(usize, OverlapError)>,
+}
+
+/// A sweep's progress on several threads: how many members are claimed (the first thread
+/// takes them from the chain's tail, the others from its head, so a thread keeps much the
+/// same members from sweep to sweep and the split moves to where the work is), how many
+/// are done, and (with the convergence control) the verdict of the thread that finished
+/// the last one.
+#[derive(Default)]
+struct SweepProgress {
+    claimed: AtomicUsize,
+    front: AtomicUsize,
+    back: AtomicUsize,
+    done: AtomicUsize,
+    verdict: AtomicU8,
+}
+
+const PENDING: u8 = 0;
+const ANOTHER: u8 = 1;
+const LAST: u8 = 2;
+
+/// A window as the crew's threads see it: index, start, end, and which of the three
+/// waveform buffers holds the previous window's final waveforms (sweep 1's inputs).
+#[derive(Clone, Copy, Debug, Default)]
+struct Job {
+    window: (u64, f64, f64),
+    prev: usize,
+}
+
+impl Job {
+    /// The buffer sweep `sweep` writes (the other two of three, alternating) and the one it
+    /// reads.
+    fn buffers(&self, sweep: usize) -> (usize, usize) {
+        let (a, b) = ((self.prev + 1) % 3, (self.prev + 2) % 3);
+        let out = if sweep % 2 == 1 { a } else { b };
+        let input = match sweep {
+            1 => self.prev,
+            _ if sweep % 2 == 1 => b,
+            _ => a,
+        };
+        (out, input)
+    }
+}
+
+/// A member's failure and the sweep it failed in.
+type SweepFailure = (usize, OverlapError);
+
+/// The threads of [`Overlap::run_on_threads`] and what they share.
+struct Crew<'a> {
+    spec: &'a ChainSpec,
+    cfg: &'a OverlapConfig,
+    deps: &'a [Vec<usize>],
+    slots: Vec<Mutex<Slot<'a>>>,
+    /// Accepted owned states at the current window start.
+    states: RwLock<Vec<[f64; COMPONENTS]>>,
+    waves: [Vec<RwLock<Wave>>; 3],
+    /// The current window, and how many windows have been published.
+    job: Mutex<Job>,
+    published: AtomicU64,
+    /// Helpers not yet done with the current window.
+    busy: AtomicUsize,
+    closed: AtomicBool,
+    progress: Vec<SweepProgress>,
+    /// Sweeps each member has finished in the current window.
+    finished: Vec<AtomicUsize>,
+    /// The first sweep of the current window that failed somewhere.
+    failed: AtomicUsize,
+}
+
+impl<'a> Crew<'a> {
+    fn guard<'s>(slot: &'s Mutex<Slot<'a>>) -> std::sync::MutexGuard<'s, Slot<'a>> {
+        slot.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Publish window `job` to `helpers` threads (none of which is inside a window).
+    fn reset(&self, job: Job, helpers: usize) {
+        for p in &self.progress {
+            for a in [&p.claimed, &p.front, &p.back, &p.done] {
+                a.store(0, Ordering::Relaxed);
+            }
+            p.verdict.store(PENDING, Ordering::Relaxed);
+        }
+        for f in &self.finished {
+            f.store(0, Ordering::Relaxed);
+        }
+        self.failed.store(usize::MAX, Ordering::Relaxed);
+        for slot in &self.slots {
+            Self::guard(slot).error = None;
+        }
+        *self.job.lock().unwrap_or_else(PoisonError::into_inner) = job;
+        self.busy.store(helpers, Ordering::Relaxed);
+        self.published.fetch_add(1, Ordering::Release);
+    }
+
+    /// A helper thread: every published window's work, until closed.
+    fn helper(&self) {
+        let mut seen = 0;
+        loop {
+            wait(|| {
+                self.closed.load(Ordering::Acquire)
+                    || self.published.load(Ordering::Acquire) != seen
+            });
+            if self.closed.load(Ordering::Acquire) {
+                return;
+            }
+            seen = self.published.load(Ordering::Acquire);
+            self.work(false);
+            self.busy.fetch_sub(1, Ordering::Release);
+        }
+    }
+
+    /// One thread's part of the current window; every thread returns the same number of
+    /// sweeps.
+    fn work(&self, from_tail: bool) -> usize {
+        let job = *self.job.lock().unwrap_or_else(PoisonError::into_inner);
+        let ctx = SweepContext {
+            spec: self.spec,
+            cfg: self.cfg,
+            window: job.window,
+        };
+        let n = self.slots.len();
+        let dataflow = self.cfg.residual_tol.is_none();
+        let mut sweep = 0;
+        loop {
+            sweep += 1;
+            let p = &self.progress[sweep - 1];
+            let (out, input) = job.buffers(sweep);
+            while p.claimed.fetch_add(1, Ordering::Relaxed) < n {
+                let idx = if from_tail {
+                    p.front.fetch_add(1, Ordering::Relaxed)
+                } else {
+                    n - 1 - p.back.fetch_add(1, Ordering::Relaxed)
+                };
+                if dataflow {
+                    wait(|| {
+                        self.deps[idx]
+                            .iter()
+                            .all(|&j| self.finished[j].load(Ordering::Acquire) + 1 >= sweep)
+                    });
+                }
+                let mut slot = Self::guard(&self.slots[idx]);
+                let slot = &mut *slot;
+                if sweep <= self.failed.load(Ordering::Acquire) {
+                    if sweep == 1 {
+                        slot.saved.clone_from(&slot.member.solver);
+                        slot.probe = (slot.member.tracker, slot.member.next_sample);
+                    }
+                    let states = self.states.read().unwrap_or_else(PoisonError::into_inner);
+                    let mut wave = self.waves[out][idx]
+                        .write()
+                        .unwrap_or_else(PoisonError::into_inner);
+                    let start = (&*slot.saved, slot.probe);
+                    let (m, r) = (&mut *slot.member, &mut *slot.reports);
+                    let inputs = &self.waves[input][..];
+                    match sweep_member(&ctx, sweep, idx, m, start, &states, &mut wave, r, inputs) {
+                        Ok((end, change)) => (slot.end, slot.change) = (end, change),
+                        Err(e) => {
+                            self.failed.fetch_min(sweep, Ordering::AcqRel);
+                            slot.error.get_or_insert((sweep, e));
+                        }
+                    }
+                }
+                self.finished[idx].store(sweep, Ordering::Release);
+                let count = p.done.fetch_add(1, Ordering::AcqRel) + 1;
+                if !dataflow && count == n {
+                    // The last member of the sweep is done: decide for everyone.
+                    let mut residual = slot.change;
+                    for k in (0..n).filter(|&k| k != idx) {
+                        residual = residual.max(Self::guard(&self.slots[k]).change);
+                    }
+                    let failed = self.failed.load(Ordering::Acquire) <= sweep;
+                    let last = failed || ctx.last(sweep, residual);
+                    p.verdict
+                        .store(if last { LAST } else { ANOTHER }, Ordering::Release);
+                }
+            }
+            let last = if dataflow {
+                ctx.last(sweep, 0.0)
+            } else {
+                wait(|| p.verdict.load(Ordering::Acquire) != PENDING);
+                p.verdict.load(Ordering::Acquire) == LAST
+            };
+            if last {
+                return sweep;
+            }
+        }
+    }
+
+    /// After a window's `sweeps` (every thread done): the accepted states and the buffer
+    /// holding the final waveforms, or the failure the members in turn meet first (the
+    /// earliest sweep's, the lowest segment's in it) with its sweep.
+    fn outcome(
+        &self,
+        job: Job,
+        sweeps: usize,
+    ) -> Result<(Vec<[f64; COMPONENTS]>, usize), SweepFailure> {
+        let mut ends = Vec::with_capacity(self.slots.len());
+        let mut first: Option<(usize, OverlapError)> = None;
+        for slot in &self.slots {
+            let mut slot = Self::guard(slot);
+            ends.push(slot.end);
+            if let Some((sweep, e)) = slot.error.take() {
+                if first.as_ref().is_none_or(|(s, _)| sweep < *s) {
+                    first = Some((sweep, e));
+                }
+            }
+        }
+        match first {
+            Some(failure) => Err(failure),
+            None => Ok((ends, job.buffers(sweeps).0)),
+        }
+    }
+}
+
+/// Read access to the waveforms a sweep takes as inputs, by member index.
+trait WaveSource {
+    fn with<R>(&self, idx: usize, f: impl FnOnce(&Wave) -> R) -> R;
+}
+
+impl WaveSource for [Wave] {
+    fn with<R>(&self, idx: usize, f: impl FnOnce(&Wave) -> R) -> R {
+        f(&self[idx])
+    }
+}
+
+impl WaveSource for [RwLock<Wave>] {
+    fn with<R>(&self, idx: usize, f: impl FnOnce(&Wave) -> R) -> R {
+        f(&self[idx].read().unwrap_or_else(PoisonError::into_inner))
     }
 }
 
@@ -1284,7 +1787,7 @@ impl OverlapSegment {
         if last && self.sweep >= 2 {
             self.before.clone_from(&self.own);
         }
-        let inputs = if self.sweep == 1 {
+        let inputs: &[Wave] = if self.sweep == 1 {
             &self.previous
         } else {
             &self.current
@@ -1485,12 +1988,12 @@ impl Probe<'_> {
 
 /// One sweep of one member over `[t0, t1]`; returns its owned state at `t1`.
 #[allow(clippy::too_many_arguments)]
-fn run_member(
+fn run_member<I: WaveSource + ?Sized>(
     m: &mut Member,
     spec: &ChainSpec,
     cfg: &OverlapConfig,
     states: &[[f64; COMPONENTS]],
-    inputs: &[Wave],
+    inputs: &I,
     sweep: usize,
     (w, t0, t1): (u64, f64, f64),
     out: &mut Wave,
@@ -1500,12 +2003,14 @@ fn run_member(
     let extrapolate = sweep == 1;
     // Inputs.
     for (k, &(src, comp)) in m.sys.channels.iter().enumerate() {
-        let wave = &inputs[src - 1];
-        if extrapolate {
-            m.sys.tracks[k].set_beyond(wave, comp, cfg.extrapolation);
-        } else {
-            m.sys.tracks[k].set_inside(wave, comp);
-        }
+        let track = &mut m.sys.tracks[k];
+        inputs.with(src - 1, |wave| {
+            if extrapolate {
+                track.set_beyond(wave, comp, cfg.extrapolation);
+            } else {
+                track.set_inside(wave, comp);
+            }
+        });
     }
     m.sys.t_start = t0;
     // Start state: own block and ghosts from the accepted states at t0.
@@ -2154,6 +2659,87 @@ mod tests {
         let mut forward = forward;
         forward.sort_by_key(|r| (r.step, r.segment));
         assert_eq!(format!("{forward:?}"), format!("{backward:?}"));
+    }
+
+    fn chain(n: usize, t_end: f64) -> ChainSpec {
+        let v0 = [0.3, -1.2, -0.8, 1.5];
+        ChainSpec {
+            params: vec![Params::PAPER_FIG2; n],
+            edges: crate::model::Edge::direct_wave(n, 2e4),
+            v0: (0..n).map(|k| v0[k % 4]).collect(),
+            ..chain4(t_end)
+        }
+    }
+
+    /// Every window of `spec` on `threads` threads (1: the members in turn), in two runs
+    /// of windows (the first stopped after 7 windows, as an interrupt would): the reports,
+    /// the accepted states, counters, or the first failure.
+    fn on(threads: usize, spec: &ChainSpec, cfg: OverlapConfig) -> Result<String, String> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut o = Overlap::new(spec.clone(), cfg).unwrap();
+        o.set_parallel(threads > 1);
+        let mut reports = Vec::new();
+        pool.install(|| {
+            let mut asked = Vec::new();
+            o.run_windows(
+                |w| {
+                    asked.push(w);
+                    w < 7
+                },
+                |r| reports.push(*r),
+            )
+            .map_err(|e| e.to_string())?;
+            if o.windows_done() == 7 {
+                // Asked before every window run and once more.
+                assert_eq!(asked, (0..=7).collect::<Vec<u64>>());
+            }
+            o.run_windows(|_| true, |r| reports.push(*r))
+                .map_err(|e| e.to_string())?;
+            assert_eq!(o.windows_done(), o.windows());
+            Ok::<_, String>(())
+        })?;
+        let states: Vec<OwnState> = (1..=spec.params.len()).map(|i| o.own_state(i)).collect();
+        let counters = (o.stats(), o.rounds(), o.delivered(), o.relaxed());
+        Ok(format!("{reports:?} {states:?} {counters:?}"))
+    }
+
+    #[test]
+    fn fixed_sweeps_on_threads_give_the_bits_of_the_members_in_turn() {
+        // Even and odd numbers of sweeps (the last sweep's waveforms end in either
+        // buffer), more threads than cores, and chains shorter and longer than a
+        // sub-chain's reach.
+        for (n, sweeps) in [(8, 2), (5, 3), (2, 2)] {
+            let spec = chain(n, 3.0);
+            let cfg = config(0.1, sweeps);
+            let alone = on(1, &spec, cfg).unwrap();
+            for threads in [2, 3] {
+                assert!(
+                    on(threads, &spec, cfg).unwrap() == alone,
+                    "{n} segments, {sweeps} sweeps, {threads} threads"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_failure_on_threads_is_the_one_met_in_turn() {
+        // Segment 5's circuit is broken: its own integration and its neighbours' (whose
+        // ghost it is) fail; the first met in turn is segment 4's, in sweep 1.
+        let mut spec = chain(8, 3.0);
+        spec.params[4].pi_c = f64::NAN;
+        // Too many samples for one report: every segment fails in the sweep it reports.
+        let mut crowded = chain(8, 3.0);
+        crowded.sample_every = 1e-6;
+        for (spec, expect) in [(&spec, "segment 4:"), (&crowded, "segment 1:")] {
+            let alone = on(1, spec, config(0.1, 2)).unwrap_err();
+            assert!(alone.starts_with(expect), "{alone}");
+            for threads in [2, 3] {
+                assert_eq!(on(threads, spec, config(0.1, 2)).unwrap_err(), alone);
+            }
+        }
     }
 
     /// The largest state error of `o` at `spec.t_end` against the coupled chain at tight

@@ -72,7 +72,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         stall_timeout: std::time::Duration::from_secs_f64(args.stall_timeout),
         run_id: args.run_id,
     };
-    let (result, info) = match placement {
+    let launched = match placement {
         None => run::distributed::run(&topo, &exe, &opts),
         Some(p) => {
             let placed = run::distributed::run_placed(&topo, &exe, &opts, p);
@@ -80,15 +80,19 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             crate::remote::sessions_closed();
             placed
         }
-    }
-    .map_err(|e| {
+    };
+    let (result, info) = match launched {
+        Ok(run) => run,
         // An agent that refuses the run refuses before anything was computed.
-        if refused(&e) {
-            config(e)
-        } else {
-            failed(e.context("the distributed run could not be set up"))
+        Err(e) if refused(&e) => return Err(config(e)),
+        // A segment process or a host that failed while the run was launched: the
+        // outputs say so (nothing computed, complete: false), as for a stop later.
+        Err(e) => {
+            let result = run::distributed::not_set_up(&topo, &e);
+            let summary = Summary::new(&topo, &result);
+            return simulate::finish(&topo, &dir, &summary, &result);
         }
-    })?;
+    };
     let mut summary = Summary::new(&topo, &result);
     println!(
         "{} segment processes, {} waits, run id {}",

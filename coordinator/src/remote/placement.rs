@@ -297,9 +297,10 @@ impl Remote {
             let reply: Reply = query(&self.session, &agent_key(&agent.name, "start"), &request)
                 .map_err(|e| {
                     anyhow::anyhow!(
-                        "host {:?} at {}: the start was not answered: {e}",
+                        "host {:?} at {} with segments {:?}: the start was not answered: {e}",
                         agent.name,
-                        agent.endpoint
+                        agent.endpoint,
+                        agent.segments
                     )
                 })?;
             match reply {

@@ -33,7 +33,7 @@ use super::lockstep::{self, LockstepCheckError};
 use super::neighbour_latency::{LatencySummary, NeighbourLatency};
 use super::{Laggard, Reached, RunResult, Runner, Stop};
 use crate::assemble::Assembler;
-use crate::interrupt::{self, Signal};
+use crate::interrupt;
 use crate::launch::Children;
 use crate::topology::{CosimScheme, Topology};
 
@@ -232,6 +232,20 @@ pub fn run(
     run_over(&default_transport(), topo, exe, opts)
 }
 
+/// The result of a run whose launch failed with `e` (a segment process or a host that
+/// failed before the start): nothing computed, stopped with [`Stop::Setup`].
+pub fn not_set_up(topo: &Topology, e: &anyhow::Error) -> RunResult {
+    let t = topo.time();
+    let asm = Assembler::new(topo.v0(), t.t_end, t.sample_every, false);
+    lockstep::finish(
+        topo,
+        Runner::Distributed,
+        asm,
+        Some(Stop::Setup(format!("{e:#}"))),
+        0.0,
+    )
+}
+
 /// [`run`] with some segments on other hosts.
 pub fn run_placed(
     topo: &Topology,
@@ -309,7 +323,9 @@ struct Session<'t, T: Transport> {
     pids: Vec<u32>,
     started: Instant,
     /// Set when a signal came before the segments started.
-    interrupted_at_start: Option<Signal>,
+    /// What stopped the run before its segments started (an interrupt, a segment that
+    /// died, a host lost): the outputs say so, with nothing computed.
+    stopped_at_start: Option<Stop>,
 }
 
 impl<'t, T: Transport> Session<'t, T> {
@@ -359,6 +375,9 @@ impl<'t, T: Transport> Session<'t, T> {
                 step_timeout,
             )?);
         }
+        // The coordinator's ports first: whatever fails from here on drops them, and with
+        // them the run's files on this host.
+        let mut hub = transport.hub(&run, n)?;
         // The segments this host runs, and the other hosts' parts.
         let (elsewhere, local) = match placement {
             None => (
@@ -380,7 +399,6 @@ impl<'t, T: Transport> Session<'t, T> {
             std::fs::write(&p, text)?;
             paths.push((*id, p));
         }
-        let mut hub = transport.hub(&run, n)?;
         if elsewhere.is_some() {
             // The segments here, and the relay for all the others.
             hub.expect_start_subscribers(local.len() + 1);
@@ -418,16 +436,35 @@ impl<'t, T: Transport> Session<'t, T> {
             steps,
             pids,
             started,
-            interrupted_at_start: None,
+            stopped_at_start: None,
         };
         // On an error the session drops: nothing was computed, and nothing is left behind.
-        session.interrupted_at_start = session.start_barrier()?;
+        session.stopped_at_start = session.start_barrier()?;
         Ok(session)
     }
 
-    /// Every segment's telemetry connected, then start. `Some(signal)` when interrupted
-    /// first.
-    fn start_barrier(&mut self) -> anyhow::Result<Option<Signal>> {
+    /// Every segment's telemetry connected, then start. `Some(stop)` when interrupted
+    /// first, or when a segment died or a host was lost first (the run's outputs then
+    /// say so, as for a stop later).
+    fn start_barrier(&mut self) -> anyhow::Result<Option<Stop>> {
+        let steps = self.steps;
+        let died = |segment: usize, pid: u32, status: String, stderr: String| {
+            Some(Stop::SegmentDied {
+                segment,
+                pid,
+                status: format!("{status} before the start"),
+                step: 0,
+                steps,
+                t: 0.0,
+                stderr,
+            })
+        };
+        let interrupted = |signal| {
+            Some(Stop::Interrupted {
+                signal,
+                at: Reached::Start,
+            })
+        };
         let began = Instant::now();
         loop {
             let missing = self.hub.unconnected()?;
@@ -439,24 +476,25 @@ impl<'t, T: Transport> Session<'t, T> {
                 break;
             }
             if let Some((id, status, stderr)) = self.children.failed() {
-                anyhow::bail!(
-                    "segment process {id} exited with {status} before the start: {stderr}"
-                );
+                return Ok(died(id, self.pids[id - 1], status.to_string(), stderr));
             }
             if let Some(e) = &self.elsewhere {
                 if let Some((id, status, stderr)) = e.failed() {
-                    anyhow::bail!(
-                        "segment process {id} exited with {status} before the start: {stderr}"
-                    );
+                    return Ok(died(id, self.pids[id - 1], status, stderr));
                 }
-                if let Some((host, segments, _)) = e.lost() {
-                    anyhow::bail!(
-                        "host {host:?} (segments {segments:?}) was lost before the start"
-                    );
+                if let Some((host, segments, seconds)) = e.lost() {
+                    return Ok(Some(Stop::HostLost {
+                        host,
+                        segments,
+                        seconds,
+                        step: 0,
+                        steps,
+                        t: 0.0,
+                    }));
                 }
             }
             if let Some(signal) = interrupt::requested() {
-                return Ok(Some(signal));
+                return Ok(interrupted(signal));
             }
             if began.elapsed() > CONNECT_TIMEOUT {
                 match missing.first() {
@@ -473,7 +511,7 @@ impl<'t, T: Transport> Session<'t, T> {
             std::thread::sleep(Duration::from_millis(1));
         }
         if let Some(signal) = interrupt::requested() {
-            return Ok(Some(signal));
+            return Ok(interrupted(signal));
         }
         self.hub.start()?;
         Ok(None)
@@ -493,11 +531,8 @@ impl<'t, T: Transport> Session<'t, T> {
             opts.keep_trajectory,
         );
         let mut latency = NeighbourLatency::new(self.specs.iter().map(|s| s.sources()).collect());
-        let mut stop = match self.interrupted_at_start {
-            Some(signal) => Some(Stop::Interrupted {
-                signal,
-                at: Reached::Start,
-            }),
+        let mut stop = match self.stopped_at_start.take() {
+            Some(stop) => Some(stop),
             None => self.watch(topo, &mut asm, &mut latency, opts)?,
         };
         let stepping_seconds = stepping.elapsed().as_secs_f64();

@@ -307,9 +307,28 @@ pub fn overlap_config(topo: &Topology) -> OverlapConfig {
     }
 }
 
+thread_local! {
+    /// Set while [`on_this_thread`] runs.
+    static ONE_THREAD: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Run `f` with the overlap scheme's windows on the calling thread alone: a sweep's
+/// points already keep every thread of the pool busy, and the scheme's own threads would
+/// wait for cores there.
+pub fn on_this_thread<R>(f: impl FnOnce() -> R) -> R {
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            ONE_THREAD.set(self.0);
+        }
+    }
+    let _restore = Restore(ONE_THREAD.replace(true));
+    f()
+}
+
 /// The overlapping waveform relaxation of docs/overlap.md in this process (`[time] scheme
-/// = "overlap"`, [`overlap_config`]), the segments of every sweep on the current rayon
-/// pool's threads. Its telemetry (reports of `h`) goes to the same
+/// = "overlap"`, [`overlap_config`]), its windows on as many threads as the
+/// current rayon pool has (`Overlap::run_windows`). Its telemetry (reports of `h`) goes to the same
 /// [`Assembler`] as the Jacobi scheme's, and [`finish`] reads the exchange counters off it,
 /// as for a distributed run.
 pub fn simulate_overlap(topo: &Topology, keep_trajectory: bool) -> RunResult {
@@ -320,21 +339,21 @@ pub fn simulate_overlap(topo: &Topology, keep_trajectory: bool) -> RunResult {
     match Overlap::new(chain_spec(topo), overlap_config(topo)) {
         Err(e) => stop = Some(Stop::Overlap(e)),
         Ok(mut run) => {
-            // The segments of a sweep on the threads of the pool this runs in (the
-            // `--jobs` of simulate; a sweep's worker when a sweep point): same bits.
-            run.set_parallel(rayon::current_num_threads() > 1);
-            for _ in 0..run.windows() {
-                if let Some(signal) = interrupt::requested() {
-                    stop = Some(Stop::Interrupted {
-                        signal,
-                        at: Reached::Time(crate::format::shown(run.time_of(run.windows_done()))),
-                    });
-                    break;
-                }
-                if let Err(e) = run.window(|r| asm.push(r)) {
-                    stop = Some(Stop::Overlap(e));
-                    break;
-                }
+            // The windows on as many threads as the pool this runs in has (the `--jobs`
+            // of simulate), unless a sweep's points keep them busy: same bits.
+            run.set_parallel(rayon::current_num_threads() > 1 && !ONE_THREAD.get());
+            let mut interrupted = None;
+            let proceed = |_| {
+                interrupted = interrupt::requested();
+                interrupted.is_none()
+            };
+            if let Err(e) = run.run_windows(proceed, |r| asm.push(r)) {
+                stop = Some(Stop::Overlap(e));
+            } else if let Some(signal) = interrupted {
+                stop = Some(Stop::Interrupted {
+                    signal,
+                    at: Reached::Time(crate::format::shown(run.time_of(run.windows_done()))),
+                });
             }
         }
     }

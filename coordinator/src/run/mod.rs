@@ -229,6 +229,10 @@ pub enum Stop {
     /// The in-process exchange of boundaries failed (a bug: its inputs always match).
     #[error("the segments' exchange failed: {0}")]
     Exchange(#[from] segment::exchange::ExchangeError),
+    /// The distributed run could not be set up (a segment process or a host failed while
+    /// the run was being launched): nothing was computed.
+    #[error("the distributed run could not be set up: {0}")]
+    Setup(String),
     /// SIGINT or SIGTERM.
     #[error("{}{}", stopped_by(*signal), match at {
         Reached::Time(t) => format!(" at t = {t}"),
