@@ -457,14 +457,23 @@ fn lost_agent(signal: i32, what: &str, says: &str, settle: Duration) {
     }
     let running: Vec<u32> = segment_pids.iter().copied().filter(|&p| alive(p)).collect();
     assert!(running.is_empty(), "segment processes left: {running:?}");
-    let mut left = files_of(&run_id);
     if settle.is_zero() {
         // An agent killed before its segments ran leaves its own domain's files on its
-        // host (nothing of that host is left to remove them; not swept yet): only this
-        // host's are checked.
-        left.retain(|f| !f.contains("crawler-b."));
+        // host (nothing of that host is left to remove them): this host's are gone, and
+        // the agent's go when it starts again.
+        let left = files_of(&run_id);
+        let (theirs, ours): (Vec<String>, Vec<String>) =
+            left.into_iter().partition(|f| f.contains("crawler-b."));
+        assert_eq!(ours, Vec::<String>::new());
+        let again = Agent::start("b");
+        assert_eq!(
+            files_of(&run_id),
+            Vec::<String>::new(),
+            "before: {theirs:?}"
+        );
+        drop(again);
     }
-    assert_eq!(left, Vec::<String>::new());
+    assert_eq!(files_of(&run_id), Vec::<String>::new());
 }
 
 #[test]

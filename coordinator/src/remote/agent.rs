@@ -85,7 +85,17 @@ pub fn serve(
     let hello_q = declare("hello")?;
     let start_q = declare("start")?;
     let stop_q = declare("stop")?;
+    // What agents or segments killed here left in this host's domains.
+    let swept = segment::ipc::stale::sweep_host(&name);
     println!("crawler host {name} listening on {listen}");
+    if !swept.is_empty() {
+        let ids: Vec<&str> = swept.iter().map(|r| r.as_str()).collect();
+        println!(
+            "removed the files of {} dead earlier run(s) of host {name}: {}",
+            ids.len(),
+            ids.join(", ")
+        );
+    }
     let mut active: Option<Active> = None;
     loop {
         if let Some(signal) = crate::interrupt::requested() {

@@ -48,9 +48,14 @@ pub struct StateError {
 
 /// Whether a process of `run` is alive, from its node monitors.
 pub fn state<S: Service>(run: &RunId) -> Result<RunState, StateError> {
+    state_on::<S>(run, None)
+}
+
+/// [`state`] of `run`'s domain on `host`.
+pub fn state_on<S: Service>(run: &RunId, host: Option<&str>) -> Result<RunState, StateError> {
     housekeeping::init_logging();
     let mut live = Vec::new();
-    Node::<S>::list(&housekeeping::config(run), |node| {
+    Node::<S>::list(&housekeeping::config_on(run, host), |node| {
         match node {
             NodeState::Dead(_) => {}
             NodeState::Alive(v) => live.push(
@@ -78,10 +83,22 @@ pub fn state<S: Service>(run: &RunId) -> Result<RunState, StateError> {
 /// The run ids that have files on disk (`crawler.<run>.` prefixes in `/dev/shm` and under
 /// the iceoryx2 root directory), sorted.
 pub fn runs_on_disk() -> Vec<RunId> {
+    runs_on_disk_on(None)
+}
+
+/// [`runs_on_disk`] of the domains on `host` (`crawler-<host>.<run>.` prefixes).
+pub fn runs_on_disk_on(host: Option<&str>) -> Vec<RunId> {
+    let domain = match host {
+        None => "crawler.".to_string(),
+        Some(h) => format!("crawler-{h}."),
+    };
     let mut ids = BTreeSet::new();
-    for path in files() {
+    for path in files(&domain) {
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
-        if let Some(rest) = name.as_deref().and_then(|n| n.strip_prefix("crawler.")) {
+        if let Some(rest) = name
+            .as_deref()
+            .and_then(|n| n.strip_prefix(domain.as_str()))
+        {
             if let Some((id, _)) = rest.split_once('.') {
                 if let Ok(run) = RunId::new(id) {
                     ids.insert(run);
@@ -92,7 +109,7 @@ pub fn runs_on_disk() -> Vec<RunId> {
     ids.into_iter().collect()
 }
 
-fn files() -> Vec<PathBuf> {
+fn files(prefix: &str) -> Vec<PathBuf> {
     let root = PathBuf::from(
         iceoryx2::prelude::Config::default()
             .global
@@ -100,8 +117,8 @@ fn files() -> Vec<PathBuf> {
             .to_string(),
     );
     let mut found = Vec::new();
-    housekeeping::collect_prefixed(Path::new("/dev/shm"), "crawler.", 0, &mut found);
-    housekeeping::collect_prefixed(&root, "crawler.", 2, &mut found);
+    housekeeping::collect_prefixed(Path::new("/dev/shm"), prefix, 0, &mut found);
+    housekeeping::collect_prefixed(&root, prefix, 2, &mut found);
     found
 }
 
@@ -129,8 +146,16 @@ fn is_stale<S: Service>(run: &RunId) -> bool {
 /// Remove everything `run` left on disk (its dead nodes' resources through iceoryx2, then
 /// any file of its prefix that remains). Only for a run with no live node.
 pub fn remove<S: Service>(run: &RunId) -> Result<Vec<PathBuf>, CleanupError> {
-    let mut removed = housekeeping::cleanup::<S>(run)?;
-    for path in housekeeping::leftovers(run) {
+    remove_on::<S>(run, None)
+}
+
+/// [`remove`] in `run`'s domain on `host`.
+pub fn remove_on<S: Service>(
+    run: &RunId,
+    host: Option<&str>,
+) -> Result<Vec<PathBuf>, CleanupError> {
+    let mut removed = housekeeping::cleanup_on::<S>(run, host)?;
+    for path in housekeeping::leftovers_on(run, host) {
         let gone = if path.is_dir() {
             std::fs::remove_dir_all(&path)
         } else {
@@ -152,5 +177,17 @@ pub fn sweep<S: Service>(own: &RunId) -> Vec<RunId> {
         .into_iter()
         .filter(|run| run != own && is_stale::<S>(run))
         .filter(|run| remove::<S>(run).is_ok())
+        .collect()
+}
+
+/// Sweep the runs of host `host`'s domains (a `crawler host` agent, when it starts: it runs
+/// nothing yet, so a run of its domain with no live node was left by an agent or segments
+/// that were killed there); returns the runs whose files were removed. Best effort.
+pub fn sweep_host(host: &str) -> Vec<RunId> {
+    use iceoryx2::prelude::ipc::Service as Ipc;
+    runs_on_disk_on(Some(host))
+        .into_iter()
+        .filter(|run| matches!(state_on::<Ipc>(run, Some(host)), Ok(RunState::Dead)))
+        .filter(|run| remove_on::<Ipc>(run, Some(host)).is_ok())
         .collect()
 }
