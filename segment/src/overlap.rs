@@ -1232,6 +1232,7 @@ impl Overlap {
             progress: (0..k_max).map(|_| SweepProgress::default()).collect(),
             finished: (0..n).map(|_| AtomicUsize::new(0)).collect(),
             failed: AtomicUsize::new(usize::MAX),
+            broken: AtomicBool::new(false),
         };
         // Which of the three waveform buffers holds the previous window's final waveforms.
         let mut prev = 0;
@@ -1257,7 +1258,7 @@ impl Overlap {
                     };
                     crew.reset(job, threads - 1);
                     let sweeps = crew.work(true);
-                    wait(|| crew.busy.load(Ordering::Acquire) == 0);
+                    crew.wait(|| crew.busy.load(Ordering::Acquire) == 0);
                     // A failed sweep is not a round (as in turn).
                     let (ends, last) = crew.outcome(job, sweeps).map_err(|(sweep, e)| {
                         *rounds += sweep as u64 - 1;
@@ -1286,9 +1287,11 @@ impl Overlap {
                 }
                 Ok(())
             };
-            let result = drive();
-            crew.closed.store(true, Ordering::Release);
-            result
+            // The helpers end with the windows, also when this thread panics (and they
+            // stop waiting for it then).
+            let _close = OnDrop(|| crew.closed.store(true, Ordering::Release));
+            let _broken = crew.on_panic();
+            drive()
         });
         let Crew { states, waves, .. } = crew;
         self.states = states.into_inner().unwrap_or_else(PoisonError::into_inner);
@@ -1394,11 +1397,25 @@ fn sweep_member<I: WaveSource + ?Sized>(
     Ok((end, residual))
 }
 
+/// Runs its closure when dropped.
+struct OnDrop<F: FnMut()>(F);
+
+impl<F: FnMut()> Drop for OnDrop<F> {
+    fn drop(&mut self) {
+        (self.0)();
+    }
+}
+
 /// Wait for `ready`: spin, then yield, then (after a millisecond) nap 50 us at a time.
-fn wait(ready: impl Fn() -> bool) {
+/// Panics when `broken` is set (another thread panicked: what it owed may never come).
+fn wait(ready: impl Fn() -> bool, broken: &AtomicBool) {
     let backoff = Backoff::new();
     let mut idle = None;
     while !ready() {
+        assert!(
+            !broken.load(Ordering::Acquire),
+            "another thread of the overlap scheme panicked"
+        );
         if !backoff.is_completed() {
             backoff.snooze();
             continue;
@@ -1491,6 +1508,8 @@ struct Crew<'a> {
     finished: Vec<AtomicUsize>,
     /// The first sweep of the current window that failed somewhere.
     failed: AtomicUsize,
+    /// A thread of the crew panicked.
+    broken: AtomicBool,
 }
 
 impl<'a> Crew<'a> {
@@ -1518,11 +1537,27 @@ impl<'a> Crew<'a> {
         self.published.fetch_add(1, Ordering::Release);
     }
 
+    /// [`wait`] for `ready` unless a thread of the crew panicked.
+    fn wait(&self, ready: impl Fn() -> bool) {
+        wait(ready, &self.broken);
+    }
+
+    /// A guard that marks the crew broken when its thread panics.
+    fn on_panic(&self) -> OnDrop<impl FnMut() + '_> {
+        let broken = &self.broken;
+        OnDrop(move || {
+            if std::thread::panicking() {
+                broken.store(true, Ordering::Release);
+            }
+        })
+    }
+
     /// A helper thread: every published window's work, until closed.
     fn helper(&self) {
+        let _broken = self.on_panic();
         let mut seen = 0;
         loop {
-            wait(|| {
+            self.wait(|| {
                 self.closed.load(Ordering::Acquire)
                     || self.published.load(Ordering::Acquire) != seen
             });
@@ -1558,7 +1593,7 @@ impl<'a> Crew<'a> {
                     n - 1 - p.back.fetch_add(1, Ordering::Relaxed)
                 };
                 if dataflow {
-                    wait(|| {
+                    self.wait(|| {
                         self.deps[idx]
                             .iter()
                             .all(|&j| self.finished[j].load(Ordering::Acquire) + 1 >= sweep)
@@ -1603,7 +1638,7 @@ impl<'a> Crew<'a> {
             let last = if dataflow {
                 ctx.last(sweep, 0.0)
             } else {
-                wait(|| p.verdict.load(Ordering::Acquire) != PENDING);
+                self.wait(|| p.verdict.load(Ordering::Acquire) != PENDING);
                 p.verdict.load(Ordering::Acquire) == LAST
             };
             if last {
@@ -2722,6 +2757,28 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_wait_ends_in_a_panic_when_another_thread_of_the_crew_panicked() {
+        // What a thread waits for may never come when its owner panicked: the waiter
+        // panics too instead of hanging (and the scope passes the panic on).
+        let broken = AtomicBool::new(false);
+        std::thread::scope(|s| {
+            let owner = s.spawn(|| {
+                let _mark = OnDrop(|| {
+                    if std::thread::panicking() {
+                        broken.store(true, Ordering::Release);
+                    }
+                });
+                panic!("a member's integration went wrong");
+            });
+            let waited = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                wait(|| false, &broken);
+            }));
+            assert!(waited.is_err());
+            assert!(owner.join().is_err());
+        });
     }
 
     #[test]
