@@ -314,6 +314,14 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
             vec!["--gain: must be a finite number, found inf"],
         ),
         (
+            v(&["bench", "scaling", "--threads", "1,0"]),
+            vec!["--threads: each thread count must be 1 to 1024, found 0"],
+        ),
+        (
+            v(&["bench", "scaling", "--repeats", "101"]),
+            vec!["--repeats: must be 1 to 100, found 101"],
+        ),
+        (
             v(&["bench", "latency", "--round-trips", "0"]),
             vec!["--round-trips: must be in 1..=10000000, found 0"],
         ),

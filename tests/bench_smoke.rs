@@ -397,6 +397,50 @@ fn bench_subcommands_print_their_tables_and_json() {
             "{p}"
         );
     }
+
+    // On several thread counts, each point measured `--repeats` times: a point per thread
+    // count, in turn, with the same counters (the bits do not depend on the threads), and
+    // a speed-up row per point on more than one thread in the table. Nothing is asserted
+    // of the times.
+    let args = [
+        "scaling",
+        "--sizes",
+        "3",
+        "--t-end",
+        "5",
+        "--schemes",
+        "overlap",
+        "--threads",
+        "1,2",
+        "--repeats",
+        "2",
+    ];
+    let v: serde_json::Value =
+        serde_json::from_str(&bench(&[&args[..], &["--json"]].concat())).expect("one JSON object");
+    let points = v["points"].as_array().expect("points");
+    let got: Vec<(&str, u64, u64)> = points
+        .iter()
+        .map(|p| {
+            assert_eq!(p["repeats"], 2, "{p}");
+            (
+                p["family"].as_str().unwrap(),
+                p["threads"].as_u64().unwrap(),
+                p["steps"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(got.len(), 4, "{got:?}");
+    for pair in got.chunks(2) {
+        assert_eq!((pair[0].0, pair[0].1), (pair[1].0, 1), "{got:?}");
+        assert_eq!(pair[1].1, 2, "{got:?}");
+        assert_eq!(
+            pair[0].2, pair[1].2,
+            "same steps on 1 and 2 threads: {got:?}"
+        );
+    }
+    let table = bench(&args);
+    assert!(table.contains("speed-up"), "{table}");
+    assert_eq!(table.matches("2 / 1").count(), 2, "{table}");
 }
 
 /// The chain topologies `bench wave` finds in topologies/.

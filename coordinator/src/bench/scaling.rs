@@ -50,7 +50,12 @@ pub struct Point {
     pub segments: usize,
     /// Integrated time.
     pub t_end: f64,
-    /// Wall seconds of the run.
+    /// Threads of the rayon pool it ran in (the overlap scheme's threads; the others use
+    /// one).
+    pub threads: usize,
+    /// Runs measured; the wall seconds are their median.
+    pub repeats: usize,
+    /// Wall seconds of the run (the median of `repeats`).
     pub wall_seconds: f64,
     /// Accepted steps.
     pub steps: u64,
@@ -123,6 +128,8 @@ fn measure(scheme: Scheme, family: &'static str, topo: &Topology) -> Point {
         family,
         segments: topo.segments(),
         t_end: topo.time().t_end,
+        threads: rayon::current_num_threads(),
+        repeats: 1,
         wall_seconds: wall,
         steps: r.stats.steps,
         segment_periods: ups,
@@ -144,20 +151,92 @@ pub fn run_schemes(schemes: &[Scheme], sizes: &[usize], gain: f64, t_end: f64) -
     let mut out = Vec::new();
     for &scheme in schemes {
         for &n in sizes {
-            let checked = |chain: Draft| chain.check().expect("the command checks the chains");
-            out.push(measure(
-                scheme,
-                "wave",
-                &checked(chain(n, Some(gain), t_end)),
-            ));
-            out.push(measure(
-                scheme,
-                "mechanical",
-                &checked(chain(n, None, t_end)),
-            ));
+            for (family, topo) in families(n, gain, t_end) {
+                out.push(measure(scheme, family, &topo));
+            }
         }
     }
     out
+}
+
+/// The two families' chains of `n` segments.
+fn families(n: usize, gain: f64, t_end: f64) -> [(&'static str, Topology); 2] {
+    let checked = |chain: Draft| chain.check().expect("the command checks the chains");
+    [
+        ("wave", checked(chain(n, Some(gain), t_end))),
+        ("mechanical", checked(chain(n, None, t_end))),
+    ]
+}
+
+/// [`run_schemes`] in rayon pools of each of `threads` threads, every point `repeats`
+/// times: the thread counts of one point in turn, then the next point, the whole round
+/// `repeats` times (so a drift of the machine's speed touches every thread count alike).
+/// Each point's wall seconds are the median of its runs (the counters are identical).
+pub fn run_on_threads(
+    schemes: &[Scheme],
+    sizes: &[usize],
+    gain: f64,
+    t_end: f64,
+    threads: &[usize],
+    repeats: usize,
+) -> Result<Vec<Point>, rayon::ThreadPoolBuildError> {
+    let pools = threads
+        .iter()
+        .map(|&t| rayon::ThreadPoolBuilder::new().num_threads(t).build())
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut points: Vec<Point> = Vec::new();
+    let mut walls: Vec<Vec<f64>> = Vec::new();
+    for round in 0..repeats.max(1) {
+        let mut k = 0;
+        for &scheme in schemes {
+            for &n in sizes {
+                for (family, topo) in families(n, gain, t_end) {
+                    for pool in &pools {
+                        let p = pool.install(|| measure(scheme, family, &topo));
+                        if round == 0 {
+                            walls.push(Vec::new());
+                            points.push(p.clone());
+                        }
+                        walls[k].push(p.wall_seconds);
+                        k += 1;
+                    }
+                }
+            }
+        }
+    }
+    for (p, w) in points.iter_mut().zip(&walls) {
+        let wall = super::median(w);
+        p.repeats = w.len();
+        p.wall_seconds = wall;
+        p.us_per_segment_period = wall * 1e6 / p.segment_periods.max(1) as f64;
+        p.us_per_step = wall * 1e6 / p.steps.max(1) as f64;
+    }
+    Ok(points)
+}
+
+/// Speed-ups over the fewest threads: for every point measured on more threads, the wall
+/// seconds of the same scheme, family and size on the fewest threads over its own.
+pub fn speedups(points: &[Point]) -> super::Table {
+    let mut t = super::Table::new(&["scheme", "N", "family", "threads", "speed-up"]);
+    let fewest = points.iter().map(|p| p.threads).min().unwrap_or(1);
+    for p in points.iter().filter(|p| p.threads > fewest) {
+        let base = points.iter().find(|b| {
+            b.threads == fewest
+                && b.scheme == p.scheme
+                && b.family == p.family
+                && b.segments == p.segments
+        });
+        if let Some(b) = base {
+            t.row(vec![
+                p.scheme.name().to_string(),
+                p.segments.to_string(),
+                p.family.to_string(),
+                format!("{} / {fewest}", p.threads),
+                format!("{:.2}x", b.wall_seconds / p.wall_seconds),
+            ]);
+        }
+    }
+    t
 }
 
 /// The JSON object of `bench scaling`: one point per family and size.
@@ -169,6 +248,7 @@ pub fn rows(points: &[Point]) -> super::Table {
         "scheme",
         "N",
         "family",
+        "threads",
         "wall s",
         "steps",
         "segment-periods",
@@ -182,6 +262,7 @@ pub fn rows(points: &[Point]) -> super::Table {
             p.scheme.name().to_string(),
             p.segments.to_string(),
             p.family.to_string(),
+            p.threads.to_string(),
             format!("{:.3}", p.wall_seconds),
             p.steps.to_string(),
             p.segment_periods.to_string(),

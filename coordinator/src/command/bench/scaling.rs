@@ -24,6 +24,15 @@ pub struct Args {
     /// in one process (jacobi, overlap).
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = [bench::scaling::Scheme::Coupled])]
     schemes: Vec<bench::scaling::Scheme>,
+    /// Thread counts to run every point with (rayon pools of that size; the overlap scheme
+    /// integrates its segments on them), each 1 to 1024; a speed-up table follows.
+    /// Default: the machine's cores, as one pool.
+    #[arg(long, value_delimiter = ',')]
+    threads: Vec<usize>,
+    /// Runs of every point (and thread count), alternating; the wall seconds are their
+    /// median. 1 to 100.
+    #[arg(long, default_value_t = 1)]
+    repeats: usize,
 }
 
 /// Check, run, print.
@@ -36,11 +45,44 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             format!("must be a finite number, found {}", args.gain),
         ));
     }
+    if let Some(t) = args.threads.iter().find(|t| !(1..=1024).contains(*t)) {
+        return Err(bad(
+            "--threads",
+            format!("each thread count must be 1 to 1024, found {t}"),
+        ));
+    }
+    if !(1..=100).contains(&args.repeats) {
+        return Err(bad(
+            "--repeats",
+            format!("must be 1 to 100, found {}", args.repeats),
+        ));
+    }
     check_chains("scaling", &args.sizes, args.gain, args.t_end)?;
+    let threads = if args.threads.is_empty() {
+        vec![rayon::current_num_threads()]
+    } else {
+        args.threads.clone()
+    };
+    let points = bench::scaling::run_on_threads(
+        &args.schemes,
+        &args.sizes,
+        args.gain,
+        args.t_end,
+        &threads,
+        args.repeats,
+    )
+    .map_err(|e| crate::command::failed(anyhow::anyhow!("cannot start the worker threads: {e}")))?;
     let r = bench::Points {
         bench: "scaling",
-        points: bench::scaling::run_schemes(&args.schemes, &args.sizes, args.gain, args.t_end),
+        points,
     };
-    print(args.json, &r, || bench::scaling::table(&r.points));
+    print(args.json, &r, || {
+        let mut text = bench::scaling::table(&r.points);
+        if threads.len() > 1 {
+            text.push('\n');
+            text.push_str(&bench::scaling::speedups(&r.points).text());
+        }
+        text
+    });
     Ok(())
 }
