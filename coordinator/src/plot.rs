@@ -48,6 +48,9 @@ pub use work_precision::{work_precision, Curve, CurvePoint};
 /// Why the figures of a directory could not be made.
 #[derive(Debug, Error)]
 pub enum PlotError {
+    /// `--window` does not fit the run.
+    #[error("--window {0}")]
+    Window(String),
     /// The directory holds neither a run's nor a sweep's output.
     #[error(
         "{} is neither a run nor a sweep output directory (no summary.json or sweep.csv)",
@@ -117,6 +120,12 @@ pub enum PlotError {
 ///
 /// A directory holding both a run's and a sweep's files gets the figures of both.
 pub fn plot_dir(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    plot_dir_with(dir, None)
+}
+
+/// [`plot_dir`] with the kymograph over `window` (`t0, t1`; `None`: the last four
+/// periods, or the whole run when it has no period).
+pub fn plot_dir_with(dir: &Path, window: Option<(f64, f64)>) -> Result<Vec<PathBuf>, PlotError> {
     let is_run = dir.join("summary.json").is_file();
     let is_sweep = dir.join("sweep.csv").is_file();
     if !is_run && !is_sweep {
@@ -142,7 +151,7 @@ pub fn plot_dir(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     })?;
     let mut written = Vec::new();
     if let Some(run) = run {
-        written.extend(run.plot(&out)?);
+        written.extend(run.plot(&out, window)?);
     }
     if let Some(sweep) = sweep {
         written.extend(sweep.plot(&out)?);

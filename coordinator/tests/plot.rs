@@ -11,7 +11,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use coordinator::plot::{plot_dir, PlotError};
+use coordinator::plot::{plot_dir, plot_dir_with, PlotError};
 
 const V_FOLD: f64 = 0.816_496_580_927_726;
 const V_SWITCH: f64 = 2.0 * V_FOLD;
@@ -563,14 +563,27 @@ fn four_segment_run_adds_a_kymograph() {
     );
     assert!((1..=4).all(|i| lc.has_text(&format!("(S_{i}, V_{i})"))));
 
-    // The kymograph: 4 segments x 800 columns (1201 samples, downsampled), diverging.
+    // The kymograph: the last four periods of summary.json's (9.7), one column per
+    // sample there (fewer than the 800-column cap), diverging.
+    let t = oscillation(4, 60.0, 0.05).t;
+    let from = t[t.len() - 1] - 4.0 * 9.7;
+    let inside = t.iter().filter(|&&x| x >= from).count();
+    assert!(inside < 800 && inside > 700, "{inside}");
     let k = fig("kymograph.svg");
-    let cells: Vec<El> = k
-        .elements("rect")
-        .into_iter()
-        .filter(|e| e.pts[0].0 < BAR_X && e.size.0 < 100.0)
-        .collect();
-    assert_eq!(cells.len(), 4 * 800);
+    let kymo_cells = |k: &Svg| -> Vec<El> {
+        k.elements("rect")
+            .into_iter()
+            .filter(|e| e.pts[0].0 < BAR_X && e.size.0 < 100.0)
+            .collect()
+    };
+    let cells = kymo_cells(&k);
+    assert_eq!(cells.len(), 4 * inside);
+    assert!(
+        k.all_text()
+            .contains("t in [21.2, 60] (the last four periods)"),
+        "{}",
+        k.all_text()
+    );
     let rows: Vec<f64> = {
         let mut r: Vec<f64> = cells.iter().map(|c| c.pts[0].1).collect();
         r.sort_by(f64::total_cmp);
@@ -617,6 +630,23 @@ fn four_segment_run_adds_a_kymograph() {
         assert!(k.has_text(t), "kymograph lacks {t:?}: {:?}", k.texts());
     }
     assert!(k.all_text().contains("synthetic4: strain kymograph"));
+
+    // A window of one's own: the samples of t in [10, 20] (201 at 0.05).
+    plot_dir_with(&dir, Some((10.0, 20.0))).unwrap();
+    let k = fig("kymograph.svg");
+    assert_eq!(kymo_cells(&k).len(), 4 * 201);
+    assert!(k.all_text().contains("t in [10, 20] (--window)"));
+    // Windows that do not fit the run are refused, naming the flag.
+    for (w, says) in [
+        ((20.0, 10.0), "--window 20:10 must start before it ends"),
+        (
+            (70.0, 80.0),
+            "--window 70:80 lies outside the run's t in [0, 60]",
+        ),
+    ] {
+        let e = plot_dir_with(&dir, Some(w)).unwrap_err().to_string();
+        assert_eq!(e, says);
+    }
 }
 
 // ---------------------------------------------------------------------------------------

@@ -29,6 +29,8 @@ struct Summary {
     v_switch_plus: Option<f64>,
     s_switch: Option<f64>,
     window: Option<(f64, f64)>,
+    /// The limit-cycle period, when the run measured one.
+    period: Option<f64>,
     /// Segment 1's friction law `(pi_f, pi_eps, nf)`, when summary.json has `params`.
     friction: Option<(f64, f64, f64)>,
 }
@@ -91,6 +93,17 @@ impl Summary {
             }
             Some(_) => return Err(bad("key `window`: expected null or [t0, t1]".into())),
         };
+        let period = match v.get("period") {
+            None | Some(Value::Null) => None,
+            Some(x) => match x.as_f64() {
+                Some(p) if p.is_finite() && p > 0.0 => Some(p),
+                _ => {
+                    return Err(bad(
+                        "key `period`: expected null or a positive number".into()
+                    ))
+                }
+            },
+        };
         let group = |k: &str| v.pointer(&format!("/params/0/{k}")).and_then(Value::as_f64);
         let friction = match (group("pi_f"), group("pi_eps"), group("nf")) {
             (Some(f), Some(e), Some(nf)) if f.is_finite() && e > 0.0 && nf.is_finite() => {
@@ -106,6 +119,7 @@ impl Summary {
             v_switch_plus: level("v_switch_plus")?,
             s_switch: level("s_switch")?,
             window,
+            period,
             friction,
         })
     }
@@ -280,8 +294,14 @@ impl RunInput {
         }
     }
 
-    /// Write every figure into `out`.
-    pub(super) fn plot(&self, out: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    /// Write every figure into `out`; the kymograph over `window` (default: the last four
+    /// periods, or the whole run when it has no period).
+    pub(super) fn plot(
+        &self,
+        out: &Path,
+        window: Option<(f64, f64)>,
+    ) -> Result<Vec<PathBuf>, PlotError> {
+        let window = self.kymograph_window(window)?;
         let mut written = vec![
             self.positions(out)?,
             self.velocities(out)?,
@@ -298,7 +318,7 @@ impl RunInput {
             )?);
         }
         if self.n() >= 2 {
-            written.push(self.kymograph(out)?);
+            written.push(self.kymograph(out, window)?);
         }
         Ok(written)
     }
@@ -578,10 +598,55 @@ impl RunInput {
         render(&out.join("limit_cycle.svg"), |a| chart.draw(a))
     }
 
-    fn kymograph(&self, out: &Path) -> Result<PathBuf, PlotError> {
+    /// The kymograph's time window and how it was chosen: `given` (checked against the
+    /// run's time range), or the last four periods, or the whole run.
+    fn kymograph_window(
+        &self,
+        given: Option<(f64, f64)>,
+    ) -> Result<((f64, f64), &'static str), PlotError> {
+        let (first, last) = self.time_range();
+        match given {
+            Some((a, b)) => {
+                if a >= b {
+                    return Err(PlotError::Window(format!(
+                        "{a}:{b} must start before it ends"
+                    )));
+                }
+                if b < first || a > last {
+                    return Err(PlotError::Window(format!(
+                        "{a}:{b} lies outside the run's t in [{first}, {last}]"
+                    )));
+                }
+                Ok(((a.max(first), b.min(last)), "--window"))
+            }
+            None => Ok(match self.summary.period {
+                Some(p) if last - 4.0 * p > first => {
+                    ((last - 4.0 * p, last), "the last four periods")
+                }
+                _ => ((first, last), "the whole run"),
+            }),
+        }
+    }
+
+    fn kymograph(
+        &self,
+        out: &Path,
+        ((a, b), chosen): ((f64, f64), &'static str),
+    ) -> Result<PathBuf, PlotError> {
         let n = self.n();
-        let t = &self.traj.t;
-        let strains = self.traj.strains();
+        // The samples inside the window (at least two).
+        let all = &self.traj.t;
+        let lo = all
+            .partition_point(|&x| x < a)
+            .min(all.len().saturating_sub(2));
+        let hi = all.partition_point(|&x| x <= b).max(lo + 2).min(all.len());
+        let t = &all[lo..hi];
+        let strains: Vec<Vec<f64>> = self
+            .traj
+            .strains()
+            .iter()
+            .map(|s| s[lo..hi].to_vec())
+            .collect();
         let len = t.len();
         let cols = len.min(KYMO_COLUMNS);
         let bounds: Vec<usize> = (0..=cols).map(|c| c * len / cols).collect();
@@ -611,7 +676,11 @@ impl RunInput {
         let scale = ColourScale::for_values(strains.iter().flatten().copied(), true);
         let (x0, x1) = draw::padded(extent(cells.iter().flat_map(|c| [c.x.0, c.x.1])), 0.0);
         let map = CellMap {
-            title: self.title("strain kymograph S_i(t)"),
+            title: self.title(&format!(
+                "strain kymograph S_i(t), t in [{}, {}] ({chosen})",
+                crate::format::shown(t[0]),
+                crate::format::shown(t[len - 1])
+            )),
             x_label: "t (units of t*)".into(),
             y_label: "segment i (1 = tail)".into(),
             bar_label: "S_i (strain)".into(),
