@@ -547,7 +547,15 @@ const BENCH_FLAGS: [(&str, &[&str]); 7] = [
     ("solver", &["--json", "--topology", "--sweep", "--chains"]),
     (
         "scaling",
-        &["--json", "--sizes", "--gain", "--t-end", "--schemes"],
+        &[
+            "--json",
+            "--sizes",
+            "--gain",
+            "--t-end",
+            "--schemes",
+            "--threads",
+            "--repeats",
+        ],
     ),
     ("lockstep", &["--json", "--sizes", "--t-end"]),
     (
