@@ -978,11 +978,7 @@ impl Overlap {
 
     /// The start time of window `w`.
     pub fn time_of(&self, w: u64) -> f64 {
-        if w >= self.windows {
-            self.spec.t_end
-        } else {
-            w as f64 * self.cfg.window
-        }
+        window_start(w, self.windows, self.cfg.window, self.spec.t_end)
     }
 
     /// The accepted owned state of segment `i` (1-based) at the current window start.
@@ -1079,16 +1075,7 @@ impl Overlap {
         reports: &[Vec<IntervalReport>],
         sink: &mut impl FnMut(&IntervalReport),
     ) -> Result<(), OverlapError> {
-        if let Some(tol) = self.cfg.accept_tol {
-            if let Some(r) = reports.iter().flatten().find(|r| r.sweep_change > tol) {
-                return Err(OverlapError::NotConverged {
-                    segment: r.segment as usize,
-                    t: t0,
-                    change: r.sweep_change,
-                    tol,
-                });
-            }
-        }
+        converged(&self.cfg, t0, reports.iter().flatten())?;
         self.states = ends;
         for r in reports.iter().flatten() {
             sink(r);
@@ -1238,13 +1225,7 @@ impl Overlap {
         let mut prev = 0;
         let (window, windows, rounds) = (&mut self.window, self.windows, &mut self.rounds);
         let (cfg, t_end) = (&self.cfg, self.spec.t_end);
-        let time_of = |w: u64| {
-            if w >= windows {
-                t_end
-            } else {
-                w as f64 * cfg.window
-            }
-        };
+        let time_of = |w: u64| window_start(w, windows, cfg.window, t_end);
         let result = std::thread::scope(|scope| {
             for _ in 1..threads {
                 scope.spawn(|| crew.helper());
@@ -1268,17 +1249,8 @@ impl Overlap {
                     prev = last;
                     // Accept (as `Overlap::accept`, on the crew's copies).
                     let slots: Vec<_> = crew.slots.iter().map(Crew::guard).collect();
-                    if let Some(tol) = crew.cfg.accept_tol {
-                        let mut all = slots.iter().flat_map(|s| s.reports.iter());
-                        if let Some(r) = all.find(|r| r.sweep_change > tol) {
-                            return Err(OverlapError::NotConverged {
-                                segment: r.segment as usize,
-                                t: job.window.1,
-                                change: r.sweep_change,
-                                tol,
-                            });
-                        }
-                    }
+                    let all = slots.iter().flat_map(|s| s.reports.iter());
+                    converged(crew.cfg, job.window.1, all)?;
                     *crew.states.write().unwrap_or_else(PoisonError::into_inner) = ends;
                     for r in slots.iter().flat_map(|s| s.reports.iter()) {
                         sink(r);
@@ -1305,6 +1277,37 @@ impl Overlap {
         self.next = std::mem::take(&mut waves[(prev + 2) % 3]);
         (self.saved, self.reports) = (saved, reports);
         result
+    }
+}
+
+/// The start of window `w` of `windows` windows of length `window` (`t_end` from the
+/// last on).
+fn window_start(w: u64, windows: u64, window: f64, t_end: f64) -> f64 {
+    if w >= windows {
+        t_end
+    } else {
+        w as f64 * window
+    }
+}
+
+/// [`OverlapConfig::accept_tol`] over a window's last-sweep `reports` (the window starts
+/// at `t0`): the first report whose sweep changed its waveform by more is the error.
+fn converged<'r>(
+    cfg: &OverlapConfig,
+    t0: f64,
+    mut reports: impl Iterator<Item = &'r IntervalReport>,
+) -> Result<(), OverlapError> {
+    let Some(tol) = cfg.accept_tol else {
+        return Ok(());
+    };
+    match reports.find(|r| r.sweep_change > tol) {
+        Some(r) => Err(OverlapError::NotConverged {
+            segment: r.segment as usize,
+            t: t0,
+            change: r.sweep_change,
+            tol,
+        }),
+        None => Ok(()),
     }
 }
 
