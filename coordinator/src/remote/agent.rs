@@ -89,8 +89,10 @@ pub fn serve(
     let swept = segment::ipc::stale::sweep_host(&name);
     println!("crawler host {name} listening on {listen}");
     if !swept.is_empty() {
+        // On stderr: whoever started the agent may read only its first line of stdout
+        // (the tests do) and close the pipe.
         let ids: Vec<&str> = swept.iter().map(|r| r.as_str()).collect();
-        println!(
+        eprintln!(
             "removed the files of {} dead earlier run(s) of host {name}: {}",
             ids.len(),
             ids.join(", ")
