@@ -2748,8 +2748,8 @@ mod tests {
     fn fixed_sweeps_on_threads_give_the_bits_of_the_members_in_turn() {
         // Even and odd numbers of sweeps (the last sweep's waveforms end in either
         // buffer), more threads than cores, and chains shorter and longer than a
-        // sub-chain's reach.
-        for (n, sweeps) in [(8, 2), (5, 3), (2, 2)] {
+        // sub-chain's reach (24: its ends far apart).
+        for (n, sweeps) in [(8, 2), (5, 3), (2, 2), (24, 2)] {
             let spec = chain(n, 3.0);
             let cfg = config(0.1, sweeps);
             let alone = on(1, &spec, cfg).unwrap();
