@@ -2,54 +2,12 @@
 //! malformed `[dimensional]` tables, and bad command-line values all end with exit code 2
 //! and a message naming the file or flag and what is wrong — never a panic, a hang, or
 //! exit code 0 or 1. Every test spawns the real `crawler` binary in its own temporary
-//! directory; a command that does not finish within [`TIMEOUT`] fails the test.
+//! directory; a command that does not finish within [`common::TIMEOUT`] fails the test.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
 mod common;
-use common::{corpus, repo, Run};
-
-/// How long any one command of these tests may take (each needs well under a second).
-const TIMEOUT: Duration = Duration::from_secs(60);
-
-/// Run `crawler args...` in `dir`, killing it after [`TIMEOUT`]. Output goes to files, so
-/// a chatty command cannot block on a full pipe.
-fn crawler(dir: &Path, args: &[&str]) -> Run {
-    let out_path = dir.join(".stdout");
-    let err_path = dir.join(".stderr");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_crawler"))
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::null())
-        .stdout(std::fs::File::create(&out_path).unwrap())
-        .stderr(std::fs::File::create(&err_path).unwrap())
-        .spawn()
-        .expect("the crawler binary runs");
-    let start = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().expect("wait") {
-            break status;
-        }
-        if start.elapsed() > TIMEOUT {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!(
-                "crawler {} did not finish within {TIMEOUT:?}",
-                args.join(" ")
-            );
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    };
-    let read = |p: &Path| String::from_utf8_lossy(&std::fs::read(p).unwrap()).into_owned();
-    Run {
-        what: format!("crawler {}", args.join(" ")),
-        code: status.code(),
-        stdout: read(&out_path),
-        stderr: read(&err_path),
-    }
-}
+use common::{corpus, crawler, repo};
 
 /// Every file of tests/data/bad_sweeps fails `crawler sweep FILE --out DIR --quiet` with
 /// exit code 2, an error naming the file and containing each `# expect:` line, and no

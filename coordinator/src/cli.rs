@@ -48,6 +48,9 @@ enum Command {
     Prc(command::prc::Args),
     /// Draw SVG figures of an output directory (run or sweep) into DIR/figures.
     Plot(command::plot::Args),
+    /// Write DIR/view.html: one self-contained page that animates the crawler of a run
+    /// (body, traces and kymograph; play, pause, scrub, speed).
+    View(command::view::Args),
     /// Check topology files; print every problem with its location.
     Validate(command::validate::Args),
     /// Convert the [dimensional] table of a file to the eight dimensionless groups.
@@ -89,6 +92,7 @@ pub fn main() -> ExitCode {
         Command::Continue(a) => command::continuation::run(a),
         Command::Prc(a) => command::prc::run(a),
         Command::Plot(a) => command::plot::run(a),
+        Command::View(a) => command::view::run(a),
         Command::Groups(a) => command::groups::run(a),
         Command::Bench(a) => command::bench::run(a),
         #[cfg(feature = "hosts")]

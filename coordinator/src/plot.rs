@@ -41,8 +41,10 @@ mod draw;
 mod paper;
 mod run;
 mod sweep;
+mod view;
 mod work_precision;
 
+pub use view::{view_dir, View, MAX_FRAMES};
 pub use work_precision::{work_precision, Curve, CurvePoint};
 
 /// Why the figures of a directory could not be made.
@@ -57,6 +59,15 @@ pub enum PlotError {
         dir.display()
     )]
     NotAnOutputDir {
+        /// The directory as given.
+        dir: PathBuf,
+    },
+    /// `crawler view` was given a directory without a run's summary.json.
+    #[error(
+        "{} is not a run output directory (no summary.json; crawler view needs a run of simulate or run)",
+        dir.display()
+    )]
+    NotARunDir {
         /// The directory as given.
         dir: PathBuf,
     },

@@ -3,6 +3,8 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 /// The repository root.
 pub fn repo() -> PathBuf {
@@ -12,6 +14,46 @@ pub fn repo() -> PathBuf {
 /// A file's text; a missing file fails the test with its path.
 pub fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// How long any one command of [`crawler`] may take (each needs well under a second).
+pub const TIMEOUT: Duration = Duration::from_secs(60);
+
+/// Run `crawler args...` in `dir`, killing it after [`TIMEOUT`]. Output goes to files, so
+/// a chatty command cannot block on a full pipe.
+pub fn crawler(dir: &Path, args: &[&str]) -> Run {
+    let out_path = dir.join(".stdout");
+    let err_path = dir.join(".stderr");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(args)
+        .current_dir(dir)
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&out_path).unwrap())
+        .stderr(std::fs::File::create(&err_path).unwrap())
+        .spawn()
+        .expect("the crawler binary runs");
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("wait") {
+            break status;
+        }
+        if start.elapsed() > TIMEOUT {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "crawler {} did not finish within {TIMEOUT:?}",
+                args.join(" ")
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let read = |p: &Path| String::from_utf8_lossy(&std::fs::read(p).unwrap()).into_owned();
+    Run {
+        what: format!("crawler {}", args.join(" ")),
+        code: status.code(),
+        stdout: read(&out_path),
+        stderr: read(&err_path),
+    }
 }
 
 /// A finished command with everything needed to explain a failure.

@@ -13,6 +13,7 @@ pub mod sweep;
 pub mod sweep_merge;
 pub mod sweep_outputs;
 pub mod validate;
+pub mod view;
 
 use std::fmt::Write as _;
 use std::path::Path;

@@ -17,7 +17,7 @@ pub struct Args {
 }
 
 /// `T0:T1`, two finite numbers.
-fn window(text: &str) -> Result<(f64, f64), String> {
+pub(super) fn window(text: &str) -> Result<(f64, f64), String> {
     let (a, b) = text
         .split_once(':')
         .ok_or_else(|| format!("expected T0:T1, found {text:?}"))?;

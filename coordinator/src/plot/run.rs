@@ -21,16 +21,16 @@ const CYCLE_POINTS: usize = 5000;
 
 /// What the figures need of `summary.json`.
 #[derive(Clone, Debug, PartialEq)]
-struct Summary {
-    topology: String,
-    segments: usize,
-    method: String,
-    v_fold: Option<f64>,
+pub(super) struct Summary {
+    pub(super) topology: String,
+    pub(super) segments: usize,
+    pub(super) method: String,
+    pub(super) v_fold: Option<f64>,
     v_switch_plus: Option<f64>,
-    s_switch: Option<f64>,
+    pub(super) s_switch: Option<f64>,
     window: Option<(f64, f64)>,
     /// The limit-cycle period, when the run measured one.
-    period: Option<f64>,
+    pub(super) period: Option<f64>,
     /// Segment 1's friction law `(pi_f, pi_eps, nf)`, when summary.json has `params`.
     friction: Option<(f64, f64, f64)>,
 }
@@ -127,14 +127,14 @@ impl Summary {
 
 /// `trajectory.csv`, by column.
 #[derive(Clone, Debug, Default, PartialEq)]
-struct Trajectory {
-    t: Vec<f64>,
+pub(super) struct Trajectory {
+    pub(super) t: Vec<f64>,
     /// `x[j]`: positions of mass j = 0..N.
-    x: Vec<Vec<f64>>,
+    pub(super) x: Vec<Vec<f64>>,
     /// `v[j]`: velocities of mass j = 0..N.
     v: Vec<Vec<f64>>,
     /// `volt[i - 1]`: voltage of segment i = 1..N.
-    volt: Vec<Vec<f64>>,
+    pub(super) volt: Vec<Vec<f64>>,
 }
 
 impl Trajectory {
@@ -252,8 +252,8 @@ fn read_events(path: &Path, n: usize) -> Result<Vec<Event>, PlotError> {
 
 /// The inputs of a run directory, read and checked.
 pub(super) struct RunInput {
-    summary: Summary,
-    traj: Trajectory,
+    pub(super) summary: Summary,
+    pub(super) traj: Trajectory,
     events: Vec<Event>,
 }
 
@@ -600,7 +600,7 @@ impl RunInput {
 
     /// The kymograph's time window and how it was chosen: `given` (checked against the
     /// run's time range), or the last four periods, or the whole run.
-    fn kymograph_window(
+    pub(super) fn kymograph_window(
         &self,
         given: Option<(f64, f64)>,
     ) -> Result<((f64, f64), &'static str), PlotError> {

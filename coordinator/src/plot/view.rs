@@ -1,0 +1,184 @@
+//! `crawler view DIR`: `DIR/view.html`, one self-contained page that animates the crawler
+//! of a run directory (no network, no CDN: the data, the script and the style are inside).
+//!
+//! The page draws the body (masses on the ground, each segment's spring coloured by its
+//! voltage, tail and head marked, an arrow in the direction of travel), and beside it the
+//! traces of the voltages, strains and centre of mass with a cursor at the shown time, and
+//! the strain kymograph over the same time window as `crawler plot` (`--window T0:T1`;
+//! default the last four periods). Play, pause, a time scrubber and a speed control.
+//!
+//! Frames: every `stride`-th sample of trajectory.csv, the least stride that keeps them at
+//! most [`MAX_FRAMES`]; the page says which. Positions and voltages travel as base64
+//! little-endian float32 arrays (frame-major), which the page decodes in one pass.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use base64::Engine as _;
+use serde_json::{json, Value};
+
+use super::run::RunInput;
+use super::{read_text, PlotError};
+
+/// The most frames a page holds: a 64-segment run of t_end 400 sampled every 0.05 (8,001
+/// samples) keeps every second one (4,001 frames, 2 MB of float32 data).
+pub const MAX_FRAMES: usize = 5000;
+
+/// The page: markup, style and script, with `/*DATA*/` where the run's JSON goes.
+const PAGE: &str = include_str!("view.html");
+
+/// What `crawler view` wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct View {
+    /// `DIR/view.html`.
+    pub path: PathBuf,
+    /// Samples in trajectory.csv.
+    pub samples: usize,
+    /// Frames in the page.
+    pub frames: usize,
+    /// A frame every `stride` samples (and the last sample).
+    pub stride: usize,
+}
+
+/// Write `dir/view.html` from the run in `dir`, its kymograph over `window` (default: the
+/// last four periods, or the whole run without a period).
+pub fn view_dir(dir: &Path, window: Option<(f64, f64)>) -> Result<View, PlotError> {
+    let summary_path = dir.join("summary.json");
+    if !summary_path.is_file() {
+        return Err(PlotError::NotARunDir {
+            dir: dir.to_path_buf(),
+        });
+    }
+    let run = RunInput::read(dir)?;
+    let (kymo, chosen) = run.kymograph_window(window)?;
+    // The optional measures shown in the page's header (summary.json was read and checked
+    // above; these keys may be absent or null).
+    let extra: Value = serde_json::from_str(&read_text(&summary_path)?).unwrap_or(Value::Null);
+    let data = page_data(&run, kymo, chosen, &extra);
+    let json = serde_json::to_string(&data.json).map_err(|e| PlotError::Draw {
+        path: dir.join("view.html"),
+        what: e.to_string(),
+    })?;
+    // Inside a <script> element nothing may read as "</script": JSON strings may hold '<'
+    // only as the escape \u003c.
+    let html = PAGE.replace("/*DATA*/", &json.replace('<', "\\u003c"));
+    let path = dir.join("view.html");
+    fs::write(&path, html).map_err(|source| PlotError::Write {
+        path: path.clone(),
+        source,
+    })?;
+    Ok(View {
+        path,
+        samples: data.samples,
+        frames: data.frames,
+        stride: data.stride,
+    })
+}
+
+struct PageData {
+    json: Value,
+    samples: usize,
+    frames: usize,
+    stride: usize,
+}
+
+/// The least stride that keeps `samples` to at most `MAX_FRAMES` frames (the last sample
+/// always among them).
+fn stride_for(samples: usize) -> usize {
+    samples.div_ceil(MAX_FRAMES).max(1)
+}
+
+/// The sample indices of the frames: every `stride`-th, and the last.
+fn frame_indices(samples: usize, stride: usize) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..samples).step_by(stride).collect();
+    if idx.last() != Some(&(samples - 1)) {
+        idx.push(samples - 1);
+    }
+    idx
+}
+
+fn base64_f32(values: impl Iterator<Item = f64>) -> String {
+    let bytes: Vec<u8> = values.flat_map(|v| (v as f32).to_le_bytes()).collect();
+    base64::engine::general_purpose::STANDARD.encode(bytes)
+}
+
+fn page_data(run: &RunInput, kymo: (f64, f64), chosen: &str, extra: &Value) -> PageData {
+    let tr = &run.traj;
+    let s = &run.summary;
+    let n = s.segments;
+    let samples = tr.t.len();
+    let stride = stride_for(samples);
+    let idx = frame_indices(samples, stride);
+    let t: Vec<f64> = idx.iter().map(|&k| tr.t[k]).collect();
+    let x = base64_f32(idx.iter().flat_map(|&k| (0..=n).map(move |j| tr.x[j][k])));
+    let volt = base64_f32(idx.iter().flat_map(|&k| (0..n).map(move |i| tr.volt[i][k])));
+    let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
+    let measure = |key: &str| {
+        extra
+            .get(key)
+            .and_then(Value::as_f64)
+            .filter(|x| x.is_finite())
+    };
+    let json = json!({
+        "topology": s.topology,
+        "segments": n,
+        "method": s.method,
+        "complete": extra.get("complete").and_then(Value::as_bool).unwrap_or(true),
+        "period": finite(s.period),
+        "crawl_speed": measure("crawl_speed"),
+        "wave_speed": measure("wave_speed"),
+        "v_fold": finite(s.v_fold),
+        "s_switch": finite(s.s_switch),
+        "samples": samples,
+        "stride": stride,
+        "frames": idx.len(),
+        "t": base64_f32(t.iter().copied()),
+        "x": x,
+        "V": volt,
+        "window": [kymo.0, kymo.1],
+        "window_chosen": chosen,
+    });
+    PageData {
+        json,
+        samples,
+        frames: idx.len(),
+        stride,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_keep_both_ends_and_stay_within_the_cap() {
+        for samples in [1, 2, 3, 4999, 5000, 5001, 8001, 12345] {
+            let stride = stride_for(samples);
+            let idx = frame_indices(samples, stride);
+            assert_eq!(idx[0], 0);
+            assert_eq!(*idx.last().unwrap(), samples - 1);
+            assert!(
+                idx.len() <= MAX_FRAMES + 1,
+                "{samples}: {} frames",
+                idx.len()
+            );
+            assert!(idx.windows(2).all(|w| w[1] > w[0] && w[1] - w[0] <= stride));
+        }
+        assert_eq!(stride_for(8001), 2);
+        assert_eq!(stride_for(5000), 1);
+        assert_eq!(stride_for(5001), 2);
+    }
+
+    #[test]
+    fn float32_frames_decode_to_the_values() {
+        let text = base64_f32([1.5, -2.25, 0.1].into_iter());
+        let bytes = base64::engine::general_purpose::STANDARD
+            .decode(text)
+            .unwrap();
+        let back: Vec<f32> = bytes
+            .chunks(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        assert_eq!(back, vec![1.5f32, -2.25, 0.1f32]);
+    }
+}

@@ -1,0 +1,274 @@
+//! `crawler view DIR`: the page it writes, driven in a real browser (Debian's chromium,
+//! headless, over the DevTools protocol), and its bad input.
+//!
+//! The browser tests need `/usr/bin/chromium` (or `CHROMIUM=path`): `.ci/run` installs
+//! it. Without one they fail under CI (`CI` set) and say they were skipped elsewhere.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use headless_chrome::browser::tab::Tab;
+use headless_chrome::protocol::cdp::types::Event;
+use headless_chrome::protocol::cdp::Page::CaptureScreenshotFormatOption;
+mod browser;
+mod common;
+use common::{crawler, repo};
+
+/// The browser, or `None` (skipped) outside CI when there is none.
+fn chromium() -> Option<PathBuf> {
+    let path = browser::chromium_path();
+    if path.is_file() {
+        return Some(path);
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "{} is missing: .ci/run installs Debian's chromium",
+        path.display()
+    );
+    eprintln!("skipped: no browser at {}", path.display());
+    None
+}
+
+/// A bundled topology run to `t_end` in `dir`: the run directory.
+fn short_run(dir: &Path, topology: &str, t_end: &str) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("topologies").join(topology)).unwrap();
+    assert!(text.contains("\nt_end = 400.0\n"), "{topology}");
+    let topo = dir.join(topology);
+    std::fs::write(
+        &topo,
+        text.replace("\nt_end = 400.0\n", &format!("\nt_end = {t_end}\n")),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    crawler(
+        dir,
+        &[
+            "simulate",
+            topo.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    )
+    .expect_code(0);
+    out
+}
+
+/// A short run of `topology` with `crawler view` on it: the run directory.
+fn viewed_run(dir: &Path, topology: &str, t_end: &str) -> PathBuf {
+    let out = short_run(dir, topology, t_end);
+    let view = crawler(dir, &["view", out.to_str().unwrap()]);
+    view.expect_code(0);
+    assert!(view.stdout.contains("view.html"), "{}", view.explain());
+    out
+}
+
+/// What the page reports about itself (`window.crawlerView.state()`), as JSON.
+fn state(tab: &Tab) -> serde_json::Value {
+    let v = tab
+        .evaluate("JSON.stringify(window.crawlerView.state())", false)
+        .expect("the page answers");
+    let text = v.value.and_then(|v| v.as_str().map(str::to_owned));
+    serde_json::from_str(&text.expect("a string")).expect("JSON")
+}
+
+fn number(v: &serde_json::Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("state.{key} in {v}"))
+}
+
+/// Wait until `ready(state)`, at most 20 s (a loaded machine).
+fn wait_for(
+    tab: &Tab,
+    what: &str,
+    ready: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
+    let start = Instant::now();
+    loop {
+        let s = state(tab);
+        if ready(&s) {
+            return s;
+        }
+        assert!(start.elapsed() < Duration::from_secs(20), "{what}: {s}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// The page of a 4-segment run loads from disk with no console error or exception, its
+/// animation advances when Play is clicked (frame, time and body positions change; two
+/// screenshots differ), and a click on the scrubber moves the shown time and the traces'
+/// cursor there. The screenshots are left in target/view-test/ to be looked at.
+#[test]
+fn the_view_plays_and_scrubs_in_a_real_browser() {
+    let Some(browser_path) = chromium() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let run = viewed_run(dir.path(), "chain4_direct.toml", "80");
+    let page = run.join("view.html");
+    let html = std::fs::read_to_string(&page).unwrap();
+    // Self-contained: nothing is fetched.
+    for fetch in ["src=\"http", "href=\"http", "src=\"//", "<link", "import("] {
+        assert!(!html.contains(fetch), "view.html has {fetch:?}");
+    }
+
+    let browser = browser::launch(&browser_path, (1200, 900));
+    let tab = browser.new_tab().unwrap();
+    let problems = Arc::new(Mutex::new(Vec::<String>::new()));
+    let seen = problems.clone();
+    tab.add_event_listener(Arc::new(move |event: &Event| {
+        let problem = match event {
+            Event::RuntimeExceptionThrown(e) => Some(format!("exception: {:?}", e.params)),
+            Event::RuntimeConsoleAPICalled(e) => {
+                let kind = format!("{:?}", e.params.Type);
+                (kind.contains("Error") || kind.contains("Warning"))
+                    .then(|| format!("console {kind}: {:?}", e.params.args))
+            }
+            Event::LogEntryAdded(e) => {
+                let level = format!("{:?}", e.params.entry.level);
+                level
+                    .contains("Error")
+                    .then(|| format!("log {level}: {}", e.params.entry.text))
+            }
+            _ => None,
+        };
+        if let Some(p) = problem {
+            seen.lock().unwrap().push(p);
+        }
+    }))
+    .unwrap();
+    tab.enable_runtime().unwrap();
+    tab.enable_log().unwrap();
+    let url = format!("file://{}", page.display());
+    tab.navigate_to(&url)
+        .unwrap()
+        .wait_until_navigated()
+        .unwrap();
+
+    let first = wait_for(&tab, "first frame drawn", |s| number(s, "draws") >= 1.0);
+    assert_eq!(number(&first, "frame"), 0.0, "{first}");
+    assert_eq!(first["playing"], false, "{first}");
+    let frames = number(&first, "frames");
+    assert!(frames > 100.0, "{first}");
+    let body_at_start = tab
+        .evaluate("JSON.stringify(window.crawlerView.bodyX())", false)
+        .unwrap()
+        .value;
+
+    let out = repo().join("target").join("view-test");
+    std::fs::create_dir_all(&out).unwrap();
+    let shot = |name: &str| {
+        let png = tab
+            .capture_screenshot(CaptureScreenshotFormatOption::Png, None, None, true)
+            .unwrap();
+        std::fs::write(out.join(name), &png).unwrap();
+        png
+    };
+    let still = shot("view-start.png");
+
+    // Play.
+    tab.find_element("#play").unwrap().click().unwrap();
+    let playing = wait_for(&tab, "the animation advances", |s| {
+        s["playing"] == true && number(s, "frame") >= 20.0
+    });
+    assert!(
+        number(&playing, "time") > number(&first, "time"),
+        "{playing}"
+    );
+    let body_now = tab
+        .evaluate("JSON.stringify(window.crawlerView.bodyX())", false)
+        .unwrap()
+        .value;
+    assert_ne!(body_now, body_at_start, "the body moved");
+    let moving = shot("view-playing.png");
+    assert_ne!(still, moving, "two screenshots of a playing page differ");
+
+    // Pause, then scrub: a click at three quarters of the scrubber's track.
+    tab.find_element("#play").unwrap().click().unwrap();
+    let paused = wait_for(&tab, "paused", |s| s["playing"] == false);
+    let scrub = tab.find_element("#scrub").unwrap();
+    let bx = scrub.get_box_model().unwrap();
+    let (x, y) = (
+        bx.content.top_left.x + 0.75 * bx.content.width(),
+        bx.content.top_left.y + bx.content.height() / 2.0,
+    );
+    tab.click_point(headless_chrome::browser::tab::point::Point { x, y })
+        .unwrap();
+    let scrubbed = wait_for(&tab, "the scrubber moves the time", |s| {
+        (number(s, "frame") - number(&paused, "frame")).abs() > 0.2 * frames
+    });
+    let fraction = number(&scrubbed, "frame") / (frames - 1.0);
+    assert!(
+        (fraction - 0.75).abs() < 0.05,
+        "a click at 3/4 of the track shows frame {} of {frames}",
+        number(&scrubbed, "frame")
+    );
+    assert!(
+        number(&scrubbed, "cursorX") > number(&paused, "cursorX") + 50.0,
+        "the traces' cursor moved right: {paused} -> {scrubbed}"
+    );
+    shot("view-scrubbed.png");
+
+    let problems = problems.lock().unwrap();
+    assert!(problems.is_empty(), "console: {problems:#?}");
+}
+
+/// Bad input: no run there, no or a broken trajectory.csv, an unreadable one, a bad
+/// window: a located error and exit code 2, and no page written.
+#[test]
+fn bad_view_input_is_a_located_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = short_run(d, "chain4_direct.toml", "5.0");
+    let good = std::fs::read_to_string(run.join("trajectory.csv")).unwrap();
+    let case = |name: &str, trajectory: Option<&str>| -> PathBuf {
+        let c = d.join(name);
+        std::fs::create_dir_all(&c).unwrap();
+        for f in ["summary.json", "events.csv"] {
+            std::fs::copy(run.join(f), c.join(f)).unwrap();
+        }
+        if let Some(t) = trajectory {
+            std::fs::write(c.join("trajectory.csv"), t).unwrap();
+        }
+        c
+    };
+    let mut lines: Vec<&str> = good.lines().collect();
+    let last = lines.pop().unwrap();
+    let truncated = format!("{}\n{}", lines.join("\n"), &last[..last.len() / 2]);
+    // The first data row's second field.
+    let non_numeric = {
+        let mut rows: Vec<String> = good.lines().map(str::to_owned).collect();
+        let mut f: Vec<&str> = rows[1].split(',').collect();
+        f[1] = "abc";
+        rows[1] = f.join(",");
+        rows.join("\n")
+    };
+    let unreadable = case("unreadable", None);
+    std::fs::create_dir(unreadable.join("trajectory.csv")).unwrap();
+    let cases: Vec<(PathBuf, Vec<String>)> = vec![
+        (d.join("nothing"), vec!["not a run output directory".into()]),
+        (
+            case("missing", None),
+            vec!["trajectory.csv".into(), "cannot read".into()],
+        ),
+        (
+            case("truncated", Some(&truncated)),
+            vec!["trajectory.csv, line".into()],
+        ),
+        (
+            case("non_numeric", Some(&non_numeric)),
+            vec!["trajectory.csv, line 2".into(), "abc".into()],
+        ),
+        (unreadable, vec!["cannot read".into()]),
+    ];
+    for (c, wants) in &cases {
+        let wants: Vec<&str> = wants.iter().map(String::as_str).collect();
+        crawler(d, &["view", c.to_str().unwrap()]).expect(2, &wants);
+        assert!(!c.join("view.html").exists(), "{}", c.display());
+    }
+    for window in ["30:40", "3:1", "x:2"] {
+        crawler(d, &["view", run.to_str().unwrap(), "--window", window]).expect(2, &["window"]);
+    }
+    assert!(!run.join("view.html").exists());
+}
