@@ -6,7 +6,6 @@
 //! overlap scheme in one process (`simulate --method lockstep`, a few seconds), writes the
 //! page, opens it in headless chromium five times and prints the medians.
 
-use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -37,15 +36,6 @@ fn topology() -> String {
     t
 }
 
-fn crawler() -> PathBuf {
-    let exe = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/release/crawler");
-    assert!(
-        exe.is_file(),
-        "build the release binary first: cargo build --release"
-    );
-    exe
-}
-
 fn run(cmd: &mut Command) -> String {
     let out = cmd.output().expect("crawler runs");
     assert!(
@@ -56,23 +46,16 @@ fn run(cmd: &mut Command) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 fn main() {
-    let browser_path = browser::chromium_path();
-    if !browser_path.is_file() {
-        eprintln!("no browser at {}: set CHROMIUM", browser_path.display());
+    let Some(browser_path) = browser::for_bench() else {
         return;
-    }
+    };
     let dir = tempfile::tempdir().unwrap();
     let topo = dir.path().join("chain64.toml");
     std::fs::write(&topo, topology()).unwrap();
     let out = dir.path().join("run");
     let start = Instant::now();
-    run(Command::new(crawler())
+    run(Command::new(browser::release_crawler())
         .args(["simulate", "--method", "lockstep", "--out"])
         .arg(&out)
         .arg(&topo));
@@ -80,7 +63,9 @@ fn main() {
         "run of {SEGMENTS} segments, t_end 400: {:.1} s",
         start.elapsed().as_secs_f64()
     );
-    let said = run(Command::new(crawler()).arg("view").arg(&out));
+    let said = run(Command::new(browser::release_crawler())
+        .arg("view")
+        .arg(&out));
     let page = out.join("view.html");
     let bytes = std::fs::metadata(&page).unwrap().len();
     println!("{}page: {:.2} MB", said, bytes as f64 / 1e6);
@@ -121,12 +106,12 @@ fn main() {
     }
     println!(
         "open (navigation start to first frame): median {:.0} ms of {:?}",
-        median(opens.clone()),
+        browser::median(opens.clone()),
         opens.iter().map(|x| x.round()).collect::<Vec<_>>()
     );
     println!(
         "playing: {:.1} frames drawn/s (median), {:.0} animation callbacks/s",
-        median(rates),
-        median(ticks)
+        browser::median(rates),
+        browser::median(ticks)
     );
 }

@@ -272,3 +272,169 @@ fn bad_view_input_is_a_located_error() {
     }
     assert!(!run.join("view.html").exists());
 }
+
+/// `crawler run --live` started in `dir` (stderr to a file): the child and the page's URL
+/// it printed.
+fn live_run(dir: &Path, topology: &Path, out: &Path) -> (std::process::Child, String) {
+    let err = dir.join("live.stderr");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(["run", "--quiet", "--live", "--out"])
+        .arg(out)
+        .arg(topology)
+        .current_dir(dir)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::fs::File::create(dir.join("live.stdout")).unwrap())
+        .stderr(std::fs::File::create(&err).unwrap())
+        .spawn()
+        .expect("crawler runs");
+    let start = Instant::now();
+    let mut child = child;
+    loop {
+        let text = std::fs::read_to_string(&err).unwrap_or_default();
+        if let Some(line) = text.lines().find(|l| l.starts_with("live view: ")) {
+            let url = line["live view: ".len()..].split(' ').next().unwrap();
+            assert!(url.starts_with("http://127.0.0.1:"), "{line}");
+            return (child, url.to_string());
+        }
+        if start.elapsed() > Duration::from_secs(30) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("no address: {text}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The live page of a real `crawler run` (chain4_direct, t_end 300: a few seconds): it receives frames
+/// while the run goes (progress, latency), a second page closed mid-run does not disturb
+/// the run, and when the run ends the page shows its final state: every sample of
+/// trajectory.csv, the last one the run's end, marked complete.
+#[test]
+fn the_live_page_follows_a_real_run_to_its_end() {
+    let Some(browser_path) = chromium() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let text = std::fs::read_to_string(repo().join("topologies/chain4_direct.toml")).unwrap();
+    let topo = d.join("chain4_direct.toml");
+    std::fs::write(
+        &topo,
+        text.replace("\nt_end = 400.0\n", "\nt_end = 300.0\n"),
+    )
+    .unwrap();
+    let out = d.join("run");
+    let browser = browser::launch(&browser_path, (1200, 900));
+    let (tab, other) = (browser.new_tab().unwrap(), browser.new_tab().unwrap());
+    let (mut child, url) = live_run(d, &topo, &out);
+    other.navigate_to(&url).unwrap();
+    tab.navigate_to(&url)
+        .unwrap()
+        .wait_until_navigated()
+        .unwrap();
+    wait_for(&tab, "a frame arrives", |s| number(s, "received") >= 1.0);
+    other.close(false).unwrap();
+    let ended = wait_for(&tab, "the run's end arrives", |s| !s["ended"].is_null());
+    // Frames came while the run went: the first at a step before the last.
+    assert!(number(&ended, "received") >= 2.0, "{ended}");
+    assert!(
+        number(&ended, "firstDone") < number(&ended, "steps"),
+        "{ended}"
+    );
+    let status = child.wait().unwrap();
+    assert!(status.success(), "crawler run --live: {status}");
+    assert_eq!(ended["ended"]["complete"], true, "{ended}");
+    let meta = tab
+        .evaluate("document.getElementById('meta').textContent", false)
+        .unwrap()
+        .value
+        .unwrap();
+    assert!(meta.as_str().unwrap().contains("run complete"), "{meta}");
+
+    // Every sample of trajectory.csv, the last one shown.
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(number(&ended, "frames") as usize, rows.len(), "{ended}");
+    assert_eq!(number(&ended, "frame") as usize, rows.len() - 1, "{ended}");
+    let last = rows.last().unwrap();
+    assert_eq!(number(&ended, "time"), last[0]);
+    let body: Vec<f64> = serde_json::from_str(
+        tab.evaluate("JSON.stringify(window.crawlerView.bodyX())", false)
+            .unwrap()
+            .value
+            .unwrap()
+            .as_str()
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(body.len(), 5);
+    for (j, x) in body.iter().enumerate() {
+        assert!(
+            (x - last[1 + j]).abs() <= 1e-9 * last[1 + j].abs().max(1.0),
+            "x{j}: {x} vs {}",
+            last[1 + j]
+        );
+    }
+    std::fs::create_dir_all(repo().join("target/view-test")).unwrap();
+    let png = tab
+        .capture_screenshot(CaptureScreenshotFormatOption::Png, None, None, true)
+        .unwrap();
+    std::fs::write(repo().join("target/view-test/live-ended.png"), png).unwrap();
+}
+
+/// `--live` that cannot listen (an address in use, a malformed one) is a configuration
+/// error before the run starts: exit 2, the address named, no output written. A run whose
+/// page never connects ends as any run.
+#[test]
+fn live_runs_refuse_bad_addresses_and_need_no_page() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let topo = repo().join("topologies/single.toml");
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port().to_string();
+    let out = d.join("out");
+    for (addr, want) in [
+        (port.as_str(), "cannot listen there"),
+        ("localhost:x", "expected PORT"),
+    ] {
+        let r = crawler(
+            d,
+            &[
+                "run",
+                "--quiet",
+                "--live",
+                addr,
+                "--out",
+                out.to_str().unwrap(),
+                topo.to_str().unwrap(),
+            ],
+        );
+        r.expect(2, &["--live", want]);
+        assert!(!out.exists(), "{}", r.explain());
+    }
+    let text = std::fs::read_to_string(&topo).unwrap();
+    let short = d.join("single.toml");
+    std::fs::write(
+        &short,
+        text.replace("\nt_end = 200.0\n", "\nt_end = 20.0\n"),
+    )
+    .unwrap();
+    assert_ne!(text, std::fs::read_to_string(&short).unwrap());
+    let r = crawler(
+        d,
+        &[
+            "run",
+            "--quiet",
+            "--live",
+            "--out",
+            out.to_str().unwrap(),
+            short.to_str().unwrap(),
+        ],
+    );
+    r.expect(0, &["live view: http://127.0.0.1:"]);
+    assert!(out.join("trajectory.csv").is_file());
+}

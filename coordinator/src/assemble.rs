@@ -62,6 +62,8 @@ pub struct Assembler {
     /// The largest `sweep_change` taken in, with its `(step, segment)` (the earliest
     /// step, then the lowest segment, among equals: independent of arrival order).
     worst_sweep: Option<(f64, u64, u64)>,
+    /// The last communication point formed: its time and every segment's owned state.
+    latest: Option<(f64, Vec<OwnState>)>,
 }
 
 impl Assembler {
@@ -103,6 +105,7 @@ impl Assembler {
             seg1_energy: Vec::new(),
             last: vec![None; n],
             worst_sweep: None,
+            latest: None,
         }
     }
 
@@ -224,7 +227,29 @@ impl Assembler {
                 self.seg1_x[j] = Some(x);
                 self.seg1_energy[j] = Some(self.energy.at(t, x));
             }
+            self.latest = Some((r.t1, states));
         }
+    }
+
+    /// The trajectory rows every segment has filled (those up to the last communication
+    /// point formed; none without `keep_rows`), as `t, x_0..x_N, v_0..v_N, V_1..V_N`.
+    pub fn complete_rows(&self) -> impl Iterator<Item = &[f64]> {
+        let columns = 1 + 2 * (self.layout.segments + 1) + self.layout.segments;
+        let t = self.latest.as_ref().map_or(0.0, |(t, _)| *t);
+        let formed = if self.keep_rows && self.latest.is_some() {
+            ((t / self.sample_every * (1.0 + 1e-12)).floor() as usize + 1)
+                .min(self.rows.len() / columns)
+                .min(self.n_rows)
+        } else {
+            0
+        };
+        self.rows[..formed * columns].chunks_exact(columns)
+    }
+
+    /// The last communication point every segment has reported: its time and the owned
+    /// states in segment order (`None` before the first).
+    pub fn latest(&self) -> Option<(f64, &[OwnState])> {
+        self.latest.as_ref().map(|(t, s)| (*t, &s[..]))
     }
 
     /// `x_com` at `t` inside interval `k` (cubic Hermite on `x_com`, `v_com`); `k + 1` must

@@ -27,6 +27,7 @@ pub mod format;
 pub mod hosts;
 pub mod interrupt;
 pub mod launch;
+pub mod live;
 pub mod output;
 pub mod plot;
 #[cfg(feature = "hosts")]

@@ -44,7 +44,7 @@ mod sweep;
 mod view;
 mod work_precision;
 
-pub use view::{view_dir, View, MAX_FRAMES};
+pub use view::{live_page, view_dir, View, LIVE_WINDOW, MAX_FRAMES};
 pub use work_precision::{work_precision, Curve, CurvePoint};
 
 /// Why the figures of a directory could not be made.

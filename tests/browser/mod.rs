@@ -1,4 +1,5 @@
-//! Debian's chromium, headless, for tests/view.rs and benches/view.rs.
+//! Debian's chromium, headless, for tests/view.rs and the browser benchmarks
+//! (benches/view.rs, benches/live.rs), and what those benchmarks share.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
@@ -37,4 +38,31 @@ pub fn launch(path: &Path, (width, height): (u32, u32)) -> Browser {
         ..LaunchOptions::default()
     })
     .expect("chromium starts")
+}
+
+/// The browser for a benchmark, or `None` with a message (benchmarks then do nothing).
+pub fn for_bench() -> Option<PathBuf> {
+    let path = chromium_path();
+    if path.is_file() {
+        Some(path)
+    } else {
+        eprintln!("no browser at {}: set CHROMIUM", path.display());
+        None
+    }
+}
+
+/// The release `crawler` binary the benchmarks run (built by `cargo build --release`).
+pub fn release_crawler() -> PathBuf {
+    let exe = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/release/crawler");
+    assert!(
+        exe.is_file(),
+        "build the release binary first: cargo build --release"
+    );
+    exe
+}
+
+/// The median (the upper one of an even count).
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }

@@ -33,6 +33,11 @@ pub struct Args {
     /// (cargo feature `hosts`); unplaced segments run on this machine.
     #[arg(long, value_name = "HOSTS.toml")]
     hosts: Option<PathBuf>,
+    /// Serve a live view of the run at ADDR (PORT, HOST:PORT or [IPV6]:PORT; without a
+    /// value 127.0.0.1 on a free port): the page of `crawler view`, fed while the run
+    /// goes. The address is printed on stderr; loopback unless another is given.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    live: Option<String>,
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -60,6 +65,12 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         Some(path) => Some(placement(path, topo.segments())?),
         None => None,
     };
+    // The live server listens before anything starts: an address in use is a
+    // configuration error.
+    let live = match &args.live {
+        Some(addr) => Some(start_live(&topo, addr)?),
+        None => None,
+    };
     let exe = std::env::current_exe()
         .context("cannot find the crawler executable to spawn the segment processes")
         .map_err(failed)?;
@@ -71,6 +82,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         progress: !args.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
         stall_timeout: std::time::Duration::from_secs_f64(args.stall_timeout),
         run_id: args.run_id,
+        live: live.as_ref().map(crate::live::Live::feed),
     };
     let launched = match placement {
         None => run::distributed::run(&topo, &exe, &opts),
@@ -90,9 +102,11 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         Err(e) => {
             let result = run::distributed::not_set_up(&topo, &e);
             let summary = Summary::new(&topo, &result);
+            end_live(live, &topo, &result);
             return simulate::finish(&topo, &dir, &summary, &result);
         }
     };
+    end_live(live, &topo, &result);
     let mut summary = Summary::new(&topo, &result);
     println!(
         "{} segment processes, {} waits, run id {}",
@@ -115,6 +129,47 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     }
     summary.distributed = Some(info);
     simulate::finish(&topo, &dir, &summary, &result)
+}
+
+/// Listen for live pages (`--live`) and say where.
+fn start_live(topo: &topology::Topology, addr: &str) -> Result<crate::live::Live, CommandError> {
+    let addr = crate::live::parse_addr(addr).map_err(config)?;
+    let page = crate::plot::live_page(
+        topo.name(),
+        topo.segments(),
+        topo.time().t_end,
+        topo.params()[0].s_switch(),
+    );
+    let live = crate::live::Live::start(addr, page).map_err(config)?;
+    let reach = if live.loopback() {
+        "this machine only"
+    } else {
+        "reachable from the network: anyone who can connect sees the run"
+    };
+    eprintln!("live view: {} ({reach})", live.url());
+    Ok(live)
+}
+
+/// The run's last state and how it ended, to the live pages; then stop serving.
+fn end_live(live: Option<crate::live::Live>, topo: &topology::Topology, result: &run::RunResult) {
+    let Some(live) = live else {
+        return;
+    };
+    let n = topo.segments();
+    let layout = segment::model::Layout { segments: n };
+    let x: Vec<f64> = (0..=n).map(|j| result.state[layout.x(j)]).collect();
+    let voltages: Vec<f64> = (1..=n).map(|i| result.state[layout.voltage(i)]).collect();
+    // Progress in steps of h, as the run's reports come.
+    let h = topo.time().h;
+    let (done, steps) = (
+        (result.t / h).round() as u64,
+        (topo.time().t_end / h).round() as u64,
+    );
+    let mut end = crate::live::frame(result.t, &x, &voltages, (done, steps), None, &vec![0; n]);
+    end["end"] = true.into();
+    end["complete"] = result.stop.is_none().into();
+    end["reason"] = result.stop.as_ref().map(ToString::to_string).into();
+    live.finish(&end);
 }
 
 /// Load and check `--hosts`, and reach every agent it names: any failure is a

@@ -75,6 +75,27 @@ pub fn view_dir(dir: &Path, window: Option<(f64, f64)>) -> Result<View, PlotErro
     })
 }
 
+/// The page of `crawler run --live`: the same page without frames, which it takes from
+/// the server's WebSocket (`crate::live`); its kymograph shows the last [`LIVE_WINDOW`]
+/// time units received.
+pub fn live_page(topology: &str, segments: usize, t_end: f64, s_switch: Option<f64>) -> String {
+    let data = json!({
+        "live": true,
+        "topology": topology,
+        "segments": segments,
+        "method": "crawler run (live)",
+        "t_end": t_end,
+        "s_switch": s_switch.filter(|s| s.is_finite() && *s > 0.0),
+        "period": null,
+        "window_span": LIVE_WINDOW,
+        "window_chosen": format!("the last {LIVE_WINDOW} time units received"),
+    });
+    PAGE.replace("/*DATA*/", &data.to_string().replace('<', "\\u003c"))
+}
+
+/// The time window of a live page's kymograph.
+pub const LIVE_WINDOW: f64 = 40.0;
+
 struct PageData {
     json: Value,
     samples: usize,

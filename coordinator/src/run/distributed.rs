@@ -71,6 +71,8 @@ pub struct Options {
     /// The run id (default: a fresh [`RunId::unique`]). A given id that a live run uses is
     /// refused; a dead run's files under it are removed first.
     pub run_id: Option<RunId>,
+    /// `crawler run --live`: where the collect loop publishes the run's newest state.
+    pub live: Option<std::sync::Arc<crate::live::Feed>>,
 }
 
 impl Default for Options {
@@ -80,6 +82,7 @@ impl Default for Options {
             progress: false,
             stall_timeout: STALL_TIMEOUT,
             run_id: None,
+            live: None,
         }
     }
 }
@@ -637,6 +640,8 @@ impl<'t, T: Transport> Session<'t, T> {
         // Time without progress, not counting time this process spent stopped (Ctrl-Z).
         let mut silence = WaitClock::new();
         let mut last_start = Instant::now();
+        // Trajectory rows already sent to live pages.
+        let mut live_rows = 0;
         let stop = loop {
             let news = self.hub.drain(&mut |report, stamps| {
                 if refused.is_some_and(|(k, _)| report.step >= k) {
@@ -680,6 +685,9 @@ impl<'t, T: Transport> Session<'t, T> {
                 let done = asm.completed_steps();
                 b.set_position(done);
                 b.set_message(format!("{:.1}", time_of(done)));
+            }
+            if let Some(feed) = opts.live.as_ref().filter(|f| f.due()) {
+                live_frame(feed, asm, latency, &received, steps, &mut live_rows);
             }
             if news > 0 {
                 silence.reset();
@@ -773,6 +781,10 @@ impl<'t, T: Transport> Session<'t, T> {
         if let Some(b) = &bar {
             b.finish_and_clear();
         }
+        if let Some(feed) = &opts.live {
+            // The rows since the last frame, also when the run stopped early.
+            live_frame(feed, asm, latency, &received, steps, &mut live_rows);
+        }
         Ok(stop)
     }
 
@@ -843,4 +855,41 @@ fn remove_dead_run_dirs() {
 /// Cores available to this process.
 pub fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Publish the run's newest state to a live page: the trajectory rows every segment has
+/// filled since the last frame (`sent` of them went before), the last communication point,
+/// the progress, latency and laggards.
+fn live_frame(
+    feed: &crate::live::Feed,
+    asm: &Assembler,
+    latency: &NeighbourLatency,
+    received: &[u64],
+    steps: u64,
+    sent: &mut usize,
+) {
+    let Some((t, states)) = asm.latest() else {
+        return;
+    };
+    let n = states.len();
+    // Rows as `t, x_0..x_N, V_1..V_N` (the page draws no velocities).
+    let rows: Vec<Vec<f64>> = asm
+        .complete_rows()
+        .skip(*sent)
+        .map(|r| {
+            let mut row = r[..n + 2].to_vec();
+            row.extend_from_slice(&r[2 * (n + 1) + 1..]);
+            row
+        })
+        .collect();
+    *sent += rows.len();
+    let x: Vec<f64> = std::iter::once(states[0].x_tail)
+        .chain(states.iter().map(|s| s.x))
+        .collect();
+    let voltages: Vec<f64> = states.iter().map(|s| s.voltage).collect();
+    let latency = latency.summary().map(|l| (l.p50_us, l.p99_us));
+    let done = asm.completed_steps();
+    let mut frame = crate::live::frame(t, &x, &voltages, (done, steps), latency, received);
+    frame["rows"] = rows.into();
+    feed.publish(&frame);
 }
