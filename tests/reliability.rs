@@ -14,35 +14,13 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 mod common;
-use common::{read, repo};
+use common::{children, read, repo};
 
 /// `crawler <cmd> <input> --out <out>`, more arguments to follow.
 fn crawler(cmd: &str, input: &Path, out: &Path) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_crawler"));
     c.arg(cmd).arg(input).arg("--out").arg(out);
     c
-}
-
-/// Children of `pid` (scanning /proc/*/stat for the parent pid).
-fn children(pid: u32) -> Vec<u32> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
-            continue;
-        };
-        // Field 4 (after the parenthesised command name) is the parent pid.
-        if let Some(rest) = stat.rsplit_once(") ") {
-            let fields: Vec<&str> = rest.1.split_whitespace().collect();
-            if fields.get(1).and_then(|f| f.parse::<u32>().ok()) == Some(pid) {
-                out.push(p);
-            }
-        }
-    }
-    out.sort_unstable();
-    out
 }
 
 /// Two tests, `<body>::jacobi` and `<body>::overlap`, each calling the function `body`

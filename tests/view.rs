@@ -13,7 +13,7 @@ use headless_chrome::protocol::cdp::types::Event;
 use headless_chrome::protocol::cdp::Page::CaptureScreenshotFormatOption;
 mod browser;
 mod common;
-use common::{crawler, repo};
+use common::{children, crawler, repo};
 
 /// The browser, or `None` (skipped) outside CI when there is none.
 fn chromium() -> Option<PathBuf> {
@@ -305,10 +305,10 @@ fn live_run(dir: &Path, topology: &Path, out: &Path) -> (std::process::Child, St
     }
 }
 
-/// The live page of a real `crawler run` (chain4_direct, t_end 300: a few seconds): it receives frames
-/// while the run goes (progress, latency), a second page closed mid-run does not disturb
-/// the run, and when the run ends the page shows its final state: every sample of
-/// trajectory.csv, the last one the run's end, marked complete.
+/// The live page of a real `crawler run` (chain4_direct, t_end 300: a few seconds): it
+/// receives frames while the run goes (progress, latency), a second page closed mid-run
+/// does not disturb the run, and when the run ends the page shows its final state: every
+/// sample of trajectory.csv, the last one the run's end, marked complete.
 #[test]
 fn the_live_page_follows_a_real_run_to_its_end() {
     let Some(browser_path) = chromium() else {
@@ -437,4 +437,59 @@ fn live_runs_refuse_bad_addresses_and_need_no_page() {
     );
     r.expect(0, &["live view: http://127.0.0.1:"]);
     assert!(out.join("trajectory.csv").is_file());
+}
+
+/// A live run that stops early (one of its segment processes killed) ends its page with
+/// the reason: not complete, "run stopped: segment process ... died", and the run's
+/// outputs hold what was computed (exit 1).
+#[test]
+fn the_live_page_says_why_a_run_stopped() {
+    let Some(browser_path) = chromium() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let topo = repo().join("topologies/chain4_direct.toml");
+    let out = d.join("run");
+    let browser = browser::launch(&browser_path, (1200, 900));
+    let tab = browser.new_tab().unwrap();
+    let (mut child, url) = live_run(d, &topo, &out);
+    tab.navigate_to(&url)
+        .unwrap()
+        .wait_until_navigated()
+        .unwrap();
+    wait_for(&tab, "a frame arrives", |s| number(s, "received") >= 1.0);
+    let segment = children(child.id())
+        .into_iter()
+        .find(|&p| {
+            std::fs::read(format!("/proc/{p}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains("segment"))
+        })
+        .expect("a segment process of the run");
+    assert!(std::process::Command::new("kill")
+        .args(["-9", &segment.to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let ended = wait_for(&tab, "the run's end arrives", |s| !s["ended"].is_null());
+    assert_eq!(child.wait().unwrap().code(), Some(1));
+    assert_eq!(ended["ended"]["complete"], false, "{ended}");
+    let reason = ended["ended"]["reason"].as_str().unwrap_or_default();
+    assert!(
+        reason.contains("segment process") && reason.contains("died"),
+        "{ended}"
+    );
+    let meta = tab
+        .evaluate("document.getElementById('meta').textContent", false)
+        .unwrap()
+        .value
+        .unwrap();
+    assert!(
+        meta.as_str()
+            .unwrap()
+            .contains("run stopped: segment process"),
+        "{meta}"
+    );
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(summary.contains("\"complete\": false"), "{summary}");
 }

@@ -56,6 +56,28 @@ pub fn crawler(dir: &Path, args: &[&str]) -> Run {
     }
 }
 
+/// Children of `pid` (scanning /proc/*/stat for the parent pid).
+pub fn children(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        // Field 4 (after the parenthesised command name) is the parent pid.
+        if let Some(rest) = stat.rsplit_once(") ") {
+            let fields: Vec<&str> = rest.1.split_whitespace().collect();
+            if fields.get(1).and_then(|f| f.parse::<u32>().ok()) == Some(pid) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort_unstable();
+    out
+}
+
 /// A finished command with everything needed to explain a failure.
 pub struct Run {
     /// The command line.
