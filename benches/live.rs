@@ -9,7 +9,7 @@
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 #[path = "../tests/browser/mod.rs"]
 mod browser;
@@ -86,18 +86,7 @@ fn main() {
             .stderr(std::fs::File::create(&err).unwrap())
             .spawn()
             .unwrap();
-        let url = loop {
-            let text = std::fs::read_to_string(&err).unwrap_or_default();
-            if let Some(l) = text.lines().find(|l| l.starts_with("live view: ")) {
-                break l["live view: ".len()..]
-                    .split(' ')
-                    .next()
-                    .unwrap()
-                    .to_string();
-            }
-            assert!(start.elapsed() < Duration::from_secs(30), "{text}");
-            std::thread::sleep(Duration::from_millis(5));
-        };
+        let url = browser::live_url(&mut child, &err);
         let tab = browser.new_tab().unwrap();
         tab.navigate_to(&url).unwrap();
         assert!(child.wait().unwrap().success());

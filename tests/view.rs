@@ -277,7 +277,7 @@ fn bad_view_input_is_a_located_error() {
 /// it printed.
 fn live_run(dir: &Path, topology: &Path, out: &Path) -> (std::process::Child, String) {
     let err = dir.join("live.stderr");
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_crawler"))
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_crawler"))
         .args(["run", "--quiet", "--live", "--out"])
         .arg(out)
         .arg(topology)
@@ -287,22 +287,9 @@ fn live_run(dir: &Path, topology: &Path, out: &Path) -> (std::process::Child, St
         .stderr(std::fs::File::create(&err).unwrap())
         .spawn()
         .expect("crawler runs");
-    let start = Instant::now();
-    let mut child = child;
-    loop {
-        let text = std::fs::read_to_string(&err).unwrap_or_default();
-        if let Some(line) = text.lines().find(|l| l.starts_with("live view: ")) {
-            let url = line["live view: ".len()..].split(' ').next().unwrap();
-            assert!(url.starts_with("http://127.0.0.1:"), "{line}");
-            return (child, url.to_string());
-        }
-        if start.elapsed() > Duration::from_secs(30) {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("no address: {text}");
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    let url = browser::live_url(&mut child, &err);
+    assert!(url.starts_with("http://127.0.0.1:"), "{url}");
+    (child, url)
 }
 
 /// The live page of a real `crawler run` (chain4_direct, t_end 300: a few seconds): it

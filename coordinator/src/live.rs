@@ -4,12 +4,14 @@
 //! HTTP is tiny_http's, the WebSocket tungstenite's (the upgrade handshake is tiny_http's
 //! `upgrade` with tungstenite's accept key; frames are tungstenite's). `GET /` is the page,
 //! `GET /events` the WebSocket: one JSON text message per frame (at most one per
-//! [`FRAME_EVERY`], the newest state only: a slow page skips frames, it never slows the
-//! run), then one `end` message when the run ends, then a close.
+//! [`FRAME_EVERY`]; the newest [`KEPT`] are kept for pages that fall behind, a page
+//! further behind skips the oldest: it never slows the run), then one `end` message when
+//! the run ends, then a close.
 //!
 //! The run never waits for a page: the collect loop offers a frame when one is due
 //! ([`Feed::due`], a clock read) and goes on; every connection has its own thread that
-//! sends the newest frame when it changes. A page that disconnects ends its thread only.
+//! sends the frames it has not had when there are new ones. A frame is serialised once
+//! and shared by every page's thread. A page that disconnects ends its thread only.
 //! After the run, [`Live::finish`] sends the end to every connected page and waits up to
 //! [`END_GRACE`] for them to have it.
 
@@ -21,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use tungstenite::protocol::Role;
-use tungstenite::{Message, WebSocket};
+use tungstenite::{Message, Utf8Bytes, WebSocket};
 
 /// The most frames a second a page gets: one every 40 ms (25 frames/s).
 pub const FRAME_EVERY: Duration = Duration::from_millis(40);
@@ -67,9 +69,9 @@ const KEPT: usize = 256;
 struct FeedState {
     /// Frames published so far, and the newest [`KEPT`] of them as JSON with their number.
     seq: u64,
-    frames: VecDeque<(u64, Arc<str>)>,
+    frames: VecDeque<(u64, Utf8Bytes)>,
     /// The end message, once the run ended.
-    end: Option<Arc<str>>,
+    end: Option<Utf8Bytes>,
     /// When the newest frame was published.
     last: Option<Instant>,
     /// Pages connected now.
@@ -95,7 +97,7 @@ impl Feed {
 
     /// Publish a frame ([`frame`]'s JSON).
     pub fn publish(&self, frame: &Value) {
-        let text: Arc<str> = frame.to_string().into();
+        let text = Utf8Bytes::from(frame.to_string());
         let mut s = self.lock();
         s.seq += 1;
         let seq = s.seq;
@@ -108,13 +110,8 @@ impl Feed {
         self.changed.notify_all();
     }
 
-    /// Pages connected now.
-    pub fn connected(&self) -> usize {
-        self.lock().connected
-    }
-
     fn end(&self, end: &Value) {
-        self.lock().end = Some(end.to_string().into());
+        self.lock().end = Some(Utf8Bytes::from(end.to_string()));
         self.changed.notify_all();
     }
 
@@ -123,7 +120,7 @@ impl Feed {
     fn serve(&self, mut ws: WebSocket<Box<dyn tiny_http::ReadWrite + Send>>) {
         self.lock().connected += 1;
         let mut seen = 0;
-        let mut pending: Vec<Arc<str>> = Vec::new();
+        let mut pending: Vec<Utf8Bytes> = Vec::new();
         'page: loop {
             let end = {
                 let mut s = self.lock();
@@ -134,7 +131,6 @@ impl Feed {
                         .unwrap_or_else(PoisonError::into_inner)
                         .0;
                 }
-                pending.clear();
                 pending.extend(
                     s.frames
                         .iter()
@@ -144,13 +140,13 @@ impl Feed {
                 seen = s.seq;
                 s.end.clone()
             };
-            for f in &pending {
-                if ws.send(Message::text(f.to_string())).is_err() {
+            for f in pending.drain(..) {
+                if ws.send(Message::Text(f)).is_err() {
                     break 'page;
                 }
             }
-            if let Some(e) = &end {
-                let _ = ws.send(Message::text(e.to_string()));
+            if let Some(e) = end {
+                let _ = ws.send(Message::Text(e));
                 let _ = ws.close(None);
                 let _ = ws.flush();
                 break;

@@ -3,7 +3,8 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::process::Child;
+use std::time::{Duration, Instant};
 
 use headless_chrome::{Browser, LaunchOptions};
 
@@ -65,4 +66,27 @@ pub fn release_crawler() -> PathBuf {
 pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
+}
+
+/// The page address `crawler run --live` (the running `child`, its stderr going to
+/// `stderr`) prints as `live view: URL (...)`; the child is killed and the caller panics
+/// when none comes within 30 s.
+pub fn live_url(child: &mut Child, stderr: &Path) -> String {
+    let start = Instant::now();
+    loop {
+        let text = std::fs::read_to_string(stderr).unwrap_or_default();
+        if let Some(line) = text.lines().find(|l| l.starts_with("live view: ")) {
+            let url = line["live view: ".len()..]
+                .split(' ')
+                .next()
+                .unwrap_or_default();
+            return url.to_string();
+        }
+        if start.elapsed() > Duration::from_secs(30) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("crawler run --live printed no address: {text}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }

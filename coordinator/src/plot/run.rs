@@ -33,6 +33,11 @@ pub(super) struct Summary {
     pub(super) period: Option<f64>,
     /// Segment 1's friction law `(pi_f, pi_eps, nf)`, when summary.json has `params`.
     friction: Option<(f64, f64, f64)>,
+    /// Whether the run completed (`complete`; true when absent), and its crawl and wave
+    /// speeds when finite (`crawl_speed`, `wave_speed`; absent or null: none).
+    pub(super) complete: bool,
+    pub(super) crawl_speed: Option<f64>,
+    pub(super) wave_speed: Option<f64>,
 }
 
 impl Summary {
@@ -104,6 +109,7 @@ impl Summary {
                 }
             },
         };
+        let measure = |k: &str| v.get(k).and_then(Value::as_f64).filter(|x| x.is_finite());
         let group = |k: &str| v.pointer(&format!("/params/0/{k}")).and_then(Value::as_f64);
         let friction = match (group("pi_f"), group("pi_eps"), group("nf")) {
             (Some(f), Some(e), Some(nf)) if f.is_finite() && e > 0.0 && nf.is_finite() => {
@@ -121,6 +127,9 @@ impl Summary {
             window,
             period,
             friction,
+            complete: v.get("complete").and_then(Value::as_bool).unwrap_or(true),
+            crawl_speed: measure("crawl_speed"),
+            wave_speed: measure("wave_speed"),
         })
     }
 }

@@ -18,7 +18,7 @@ use base64::Engine as _;
 use serde_json::{json, Value};
 
 use super::run::RunInput;
-use super::{read_text, PlotError};
+use super::PlotError;
 
 /// The most frames a page holds: a 64-segment run of t_end 400 sampled every 0.05 (8,001
 /// samples) keeps every second one (4,001 frames, 2 MB of float32 data).
@@ -51,17 +51,8 @@ pub fn view_dir(dir: &Path, window: Option<(f64, f64)>) -> Result<View, PlotErro
     }
     let run = RunInput::read(dir)?;
     let (kymo, chosen) = run.kymograph_window(window)?;
-    // The optional measures shown in the page's header (summary.json was read and checked
-    // above; these keys may be absent or null).
-    let extra: Value = serde_json::from_str(&read_text(&summary_path)?).unwrap_or(Value::Null);
-    let data = page_data(&run, kymo, chosen, &extra);
-    let json = serde_json::to_string(&data.json).map_err(|e| PlotError::Draw {
-        path: dir.join("view.html"),
-        what: e.to_string(),
-    })?;
-    // Inside a <script> element nothing may read as "</script": JSON strings may hold '<'
-    // only as the escape \u003c.
-    let html = PAGE.replace("/*DATA*/", &json.replace('<', "\\u003c"));
+    let data = page_data(&run, kymo, chosen);
+    let html = page(&data.json);
     let path = dir.join("view.html");
     fs::write(&path, html).map_err(|source| PlotError::Write {
         path: path.clone(),
@@ -90,6 +81,12 @@ pub fn live_page(topology: &str, segments: usize, t_end: f64, s_switch: Option<f
         "window_span": LIVE_WINDOW,
         "window_chosen": format!("the last {LIVE_WINDOW} time units received"),
     });
+    page(&data)
+}
+
+/// The page with `data` in it. Inside a <script> element nothing may read as "</script":
+/// JSON strings may hold '<' only as the escape \u003c.
+fn page(data: &Value) -> String {
     PAGE.replace("/*DATA*/", &data.to_string().replace('<', "\\u003c"))
 }
 
@@ -123,7 +120,7 @@ fn base64_f32(values: impl Iterator<Item = f64>) -> String {
     base64::engine::general_purpose::STANDARD.encode(bytes)
 }
 
-fn page_data(run: &RunInput, kymo: (f64, f64), chosen: &str, extra: &Value) -> PageData {
+fn page_data(run: &RunInput, kymo: (f64, f64), chosen: &str) -> PageData {
     let tr = &run.traj;
     let s = &run.summary;
     let n = s.segments;
@@ -134,20 +131,14 @@ fn page_data(run: &RunInput, kymo: (f64, f64), chosen: &str, extra: &Value) -> P
     let x = base64_f32(idx.iter().flat_map(|&k| (0..=n).map(move |j| tr.x[j][k])));
     let volt = base64_f32(idx.iter().flat_map(|&k| (0..n).map(move |i| tr.volt[i][k])));
     let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
-    let measure = |key: &str| {
-        extra
-            .get(key)
-            .and_then(Value::as_f64)
-            .filter(|x| x.is_finite())
-    };
     let json = json!({
         "topology": s.topology,
         "segments": n,
         "method": s.method,
-        "complete": extra.get("complete").and_then(Value::as_bool).unwrap_or(true),
+        "complete": s.complete,
         "period": finite(s.period),
-        "crawl_speed": measure("crawl_speed"),
-        "wave_speed": measure("wave_speed"),
+        "crawl_speed": s.crawl_speed,
+        "wave_speed": s.wave_speed,
         "v_fold": finite(s.v_fold),
         "s_switch": finite(s.s_switch),
         "samples": samples,
