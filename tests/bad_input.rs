@@ -608,3 +608,82 @@ fn malformed_hosts_files_exit_2_before_anything_starts() {
         ])
     });
 }
+
+/// A malformed `--inputs` file (`crawler simulate`, `crawler run`) is exit 2 with the file
+/// and line of the first problem, before anything runs; `--open` with `--hosts` is refused
+/// the same way.
+#[test]
+fn malformed_inputs_files_exit_2_at_their_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let topo = short(dir, "short.toml", 1.0);
+    let head = "step,steps,segment,current\n";
+    let cases: [(&str, String, &str); 8] = [
+        (
+            "missing.csv",
+            String::new(),
+            "missing.csv:0: cannot read it",
+        ),
+        ("empty.csv", "\n".into(), "empty.csv:1: the header must be"),
+        (
+            "fields.csv",
+            format!("{head}1,2,1\n"),
+            "fields.csv:2: expected 4 fields",
+        ),
+        (
+            "step.csv",
+            format!("{head}x,2,1,0.5\n"),
+            "step.csv:2: step: \"x\"",
+        ),
+        (
+            "segment.csv",
+            format!("{head}1,2,1,0.5\n2,2,2,0.5\n"),
+            "segment.csv:3: segment 2 does not exist",
+        ),
+        (
+            "nan.csv",
+            format!("{head}1,2,1,nan\n"),
+            "nan.csv:2: the current NaN is not finite",
+        ),
+        (
+            "empty_pulse.csv",
+            format!("{head}1,0,1,0.5\n"),
+            "empty_pulse.csv:2: a pulse must last",
+        ),
+        (
+            "late.csv",
+            format!("{head}100,2,1,0.5\n"),
+            "late.csv:2: step 100 is not before the run's end",
+        ),
+    ];
+    for (name, text, want) in &cases {
+        let path = dir.join(name);
+        if *name != "missing.csv" {
+            std::fs::write(&path, text).unwrap();
+        }
+        let path = path.to_str().unwrap();
+        for cmd in ["simulate", "run"] {
+            let out = dir.join(format!("out-{cmd}"));
+            crawler(
+                dir,
+                &[
+                    cmd,
+                    topo.as_str(),
+                    "--inputs",
+                    path,
+                    "--out",
+                    out.to_str().unwrap(),
+                ],
+            )
+            .expect(2, &["--inputs", want]);
+            assert!(!out.exists(), "{cmd} --inputs {name} wrote outputs");
+        }
+    }
+    std::fs::write(
+        dir.join("h.toml"),
+        "[[host]]\nname = \"a\"\nconnect = \"tcp/127.0.0.1:7447\"\nsegments = [1]\n",
+    )
+    .unwrap();
+    crawler(dir, &["run", topo.as_str(), "--open", "--hosts", "h.toml"])
+        .expect(2, &["--open with --hosts"]);
+}

@@ -646,7 +646,17 @@ fn an_agent_refuses_configs_of_another_run_and_stops_of_unknown_runs() {
     let spec = coordinator::run::lockstep::specs(&topo)[1].clone();
     let other = RunId::new("someone-else").unwrap();
     let text = segment::ipc::Shm
-        .segment_config(&other, &spec, None, vec![1, 3], 5, Duration::from_secs(10))
+        .segment_config(
+            &other,
+            &spec,
+            None,
+            vec![1, 3],
+            segment::exchange::Setup {
+                processes: 5,
+                step_timeout: Duration::from_secs(10),
+                open: false,
+            },
+        )
         .unwrap();
     let config: segment::ipc::process::ProcessConfig = serde_json::from_str(&text).unwrap();
     let plan = |run: &str| segment::ipc::relay::RelayPlan {

@@ -8,6 +8,7 @@
 //! - [`assemble`]: segment interval reports -> the same record as a coupled run.
 //! - [`energy`]: actuator work, dissipation, stored energy, cost of transport (docs/model.md
 //!   section 5).
+//! - [`inputs`]: `inputs.csv`, the external inputs a run applied (`--inputs` replays them).
 //! - [`output`]: `summary.json`, `trajectory.csv`, `events.csv`.
 //! - [`sweep`]: parallel parameter sweeps and the onset refinement.
 //! - [`plot`]: SVG figures of a run or sweep output directory (`crawler plot`).
@@ -25,6 +26,7 @@ pub mod dynamics;
 pub mod energy;
 pub mod format;
 pub mod hosts;
+pub mod inputs;
 pub mod interrupt;
 pub mod launch;
 pub mod live;

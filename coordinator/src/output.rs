@@ -170,6 +170,23 @@ pub struct Summary {
     /// Run id, wait strategy, processes and leftovers of a distributed run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub distributed: Option<crate::run::distributed::DistributedInfo>,
+    /// External inputs (`--inputs`, `crawler run --open`): what was replayed and what
+    /// other programs sent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inputs: Option<InputsOut>,
+}
+
+/// summary.json `inputs`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct InputsOut {
+    /// `--inputs FILE`: the file replayed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replayed_from: Option<String>,
+    /// How many inputs it held.
+    pub replayed: usize,
+    /// `crawler run --open`: what the run did with other programs' inputs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub open: Option<crate::run::open::OpenRecord>,
 }
 
 impl Summary {
@@ -207,6 +224,7 @@ impl Summary {
             failure: run.stop.as_ref().map(ToString::to_string),
             coupling: run.coupling.clone(),
             distributed: None,
+            inputs: None,
         }
     }
 }

@@ -11,6 +11,8 @@
 //!
 //! - [`energy`]: mechanical power terms, stored energy, and their quadrature on the dense
 //!   output (docs/model.md section 5).
+//! - [`inputs`]: external current pulses stamped with their communication step, the
+//!   clearance that keeps a run with them deterministic.
 //! - [`local`]: one segment's own subsystem over one communication interval of the
 //!   co-simulation (no IPC).
 //! - [`exchange`]: the seam between a segment and a transport: the port a segment loop
@@ -26,6 +28,7 @@
 
 pub mod energy;
 pub mod exchange;
+pub mod inputs;
 #[cfg(feature = "ipc")]
 pub mod ipc;
 pub mod local;

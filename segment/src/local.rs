@@ -595,6 +595,15 @@ impl LocalSegment {
         &self.sources
     }
 
+    /// An external pulse that arrived during the run (`crate::inputs`): kept if it drives
+    /// this segment (the others' currents do not enter its subsystem). It must start at or
+    /// after the end of every interval integrated so far, which the clearance guarantees.
+    pub fn add_stimulus(&mut self, pulse: Stimulus) {
+        if pulse.segment == self.spec.id {
+            self.spec.stimuli.push(pulse);
+        }
+    }
+
     /// The next communication step to run (all steps done when it equals `spec.steps()`).
     pub fn next_step(&self) -> u64 {
         self.k

@@ -1797,16 +1797,30 @@ impl OverlapSegment {
         self.window
     }
 
+    /// The end of the current window (where its sweeps integrate to).
+    pub fn window_end(&self) -> f64 {
+        window_start(
+            self.window + 1,
+            self.windows,
+            self.cfg.window,
+            self.spec.t_end,
+        )
+    }
+
+    /// An external pulse that arrived during the run (`crate::inputs`): every segment
+    /// keeps every pulse, as it knows the chain's stimuli (its ghosts' pulses too). It must
+    /// start at or after the end of every window accepted or begun, which the clearance
+    /// guarantees.
+    pub fn add_stimulus(&mut self, pulse: Stimulus) {
+        self.spec.stimuli.push(pulse);
+    }
+
     /// The next sweep of the current window: integrate the sub-chain from the window's
     /// start with the inputs held and return this segment's waveform to publish.
     pub fn sweep(&mut self) -> Result<&Wave, OverlapError> {
         let w = self.window;
         let t0 = w as f64 * self.cfg.window;
-        let t1 = if w + 1 >= self.windows {
-            self.spec.t_end
-        } else {
-            (w + 1) as f64 * self.cfg.window
-        };
+        let t1 = self.window_end();
         let m = &mut self.member;
         if self.sweep == 0 {
             // The window's first sweep: save where every sweep of it starts.

@@ -18,6 +18,8 @@ pub mod view;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use anyhow::Context as _;
+
 /// A failed command, classified by exit code.
 #[derive(Debug, thiserror::Error)]
 pub enum CommandError {
@@ -90,4 +92,61 @@ pub fn config(e: impl Into<anyhow::Error>) -> CommandError {
 /// Wrap a run failure.
 pub fn failed(e: impl Into<anyhow::Error>) -> CommandError {
     CommandError::Failed(e.into())
+}
+
+/// `--inputs FILE` (`crawler simulate`, `crawler run`): `topo` with the file's pulses
+/// added, and the inputs read (none without a file). A bad file is a configuration error
+/// located at its line.
+pub fn replay(
+    topo: crate::topology::Topology,
+    file: Option<&Path>,
+) -> Result<(crate::topology::Topology, Replay), CommandError> {
+    let Some(path) = file else {
+        return Ok((topo, Replay::default()));
+    };
+    let inputs = crate::inputs::read(path, &topo)
+        .map_err(|e| config(anyhow::Error::new(e).context("--inputs")))?;
+    let replay = Replay {
+        from: Some(path.display().to_string()),
+        inputs,
+    };
+    Ok((topo.with_inputs(&replay.inputs), replay))
+}
+
+/// The inputs a run replays from a file (`--inputs`).
+#[derive(Clone, Debug, Default)]
+pub struct Replay {
+    /// The file.
+    pub from: Option<String>,
+    /// Its inputs, in order.
+    pub inputs: Vec<segment::inputs::ExternalInput>,
+}
+
+impl Replay {
+    /// Write `DIR/inputs.csv` (the replayed inputs, then those `applied` during the run)
+    /// when there is any input or the run was `open`, and say so; summary.json's `inputs`.
+    pub fn write(
+        &self,
+        dir: &Path,
+        open: Option<crate::run::open::OpenRecord>,
+    ) -> Result<Option<crate::output::InputsOut>, CommandError> {
+        if self.from.is_none() && open.is_none() {
+            return Ok(None);
+        }
+        let mut all = self.inputs.clone();
+        if let Some(o) = &open {
+            all.extend_from_slice(&o.applied);
+        }
+        let path = dir.join(crate::inputs::FILE);
+        std::fs::create_dir_all(dir)
+            .and_then(|()| crate::inputs::write(&path, &all))
+            .with_context(|| format!("cannot write {}", path.display()))
+            .map_err(failed)?;
+        println!("wrote {} ({} inputs)", path.display(), all.len());
+        Ok(Some(crate::output::InputsOut {
+            replayed_from: self.from.clone(),
+            replayed: self.inputs.len(),
+            open,
+        }))
+    }
 }

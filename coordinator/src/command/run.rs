@@ -38,6 +38,15 @@ pub struct Args {
     /// goes. The address is printed on stderr; loopback unless another is given.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
     live: Option<String>,
+    /// Open the run to other programs on this machine (docs/interface.md, "The open
+    /// interface"): the state stream, and the input service through which they inject
+    /// current pulses stamped with a step. Accepted inputs go to DIR/inputs.csv, which
+    /// `--inputs` replays byte for byte; malformed or late ones are refused and logged.
+    #[arg(long)]
+    open: bool,
+    /// External inputs to apply from the start (an `inputs.csv`).
+    #[arg(long, value_name = "inputs.csv")]
+    inputs: Option<PathBuf>,
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -55,7 +64,14 @@ fn run_id(s: &str) -> Result<segment::exchange::RunId, String> {
 /// Validate, spawn the segments, gather their telemetry, write, report.
 pub fn run(args: Args) -> Result<(), CommandError> {
     let topo = topology::load(&args.topology).map_err(config)?;
+    let (topo, replay) = super::replay(topo, args.inputs.as_deref())?;
     run::distributed::check(&topo).map_err(config)?;
+    if args.open && args.hosts.is_some() {
+        return Err(config(anyhow::anyhow!(
+            "--open with --hosts: a run open to other programs runs on one host (its input \
+             service and state stream live on the coordinator's host)"
+        )));
+    }
     if let Some(id) = &args.run_id {
         run::distributed::check_run_id(id).map_err(config)?;
     }
@@ -83,6 +99,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         stall_timeout: std::time::Duration::from_secs_f64(args.stall_timeout),
         run_id: args.run_id,
         live: live.as_ref().map(crate::live::Live::feed),
+        open: args.open,
     };
     let launched = match placement {
         None => run::distributed::run(&topo, &exe, &opts),
@@ -93,7 +110,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             placed
         }
     };
-    let (result, info) = match launched {
+    let (result, mut info) = match launched {
         Ok(run) => run,
         // An agent that refuses the run refuses before anything was computed.
         Err(e) if refused(&e) => return Err(config(e)),
@@ -101,7 +118,8 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         // outputs say so (nothing computed, complete: false), as for a stop later.
         Err(e) => {
             let result = run::distributed::not_set_up(&topo, &e);
-            let summary = Summary::new(&topo, &result);
+            let mut summary = Summary::new(&topo, &result);
+            summary.inputs = replay.write(&dir, None)?;
             end_live(live, &topo, &result);
             return simulate::finish(&topo, &dir, &summary, &result);
         }
@@ -127,6 +145,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             info.stale_runs_removed.join(", ")
         );
     }
+    summary.inputs = replay.write(&dir, info.open.take())?;
     summary.distributed = Some(info);
     simulate::finish(&topo, &dir, &summary, &result)
 }

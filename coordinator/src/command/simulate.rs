@@ -25,12 +25,17 @@ pub struct Args {
     /// do not depend on it.
     #[arg(long, value_parser = clap::value_parser!(u16).range(0..=1024))]
     jobs: Option<u16>,
+    /// External inputs to apply (`inputs.csv` of a `crawler run --open`, docs/interface.md):
+    /// with `--method lockstep`, the run that recorded them, byte for byte.
+    #[arg(long, value_name = "inputs.csv")]
+    inputs: Option<PathBuf>,
 }
 
 /// Load, integrate, write, report. A run that fails part-way still writes what it
 /// computed (marked `complete: false`) and exits with code 1.
 pub fn run(args: Args) -> Result<(), CommandError> {
     let topo = topology::load(&args.topology).map_err(config)?;
+    let (topo, replay) = super::replay(topo, args.inputs.as_deref())?;
     if args.method == Scheme::Lockstep {
         run::lockstep::check(&topo).map_err(config)?;
     }
@@ -45,7 +50,8 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         .context("cannot start the worker threads")
         .map_err(failed)?;
     let result = pool.install(|| args.method.simulate(&topo, true));
-    let summary = Summary::new(&topo, &result);
+    let mut summary = Summary::new(&topo, &result);
+    summary.inputs = replay.write(&dir, None)?;
     finish(&topo, &dir, &summary, &result)
 }
 

@@ -25,12 +25,13 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use segment::exchange::{Hub, OverlapJob, RunId, RunIdInUse, Transport, WaitClock};
+use segment::exchange::{Hub, OverlapJob, RunId, RunIdInUse, Setup, Transport, WaitClock};
 use segment::ipc::Shm;
 use segment::local::SegmentSpec;
 
 use super::lockstep::{self, LockstepCheckError};
 use super::neighbour_latency::{LatencySummary, NeighbourLatency};
+use super::open::{OpenRecord, Opening};
 use super::{Laggard, Reached, RunResult, Runner, Stop};
 use crate::assemble::Assembler;
 use crate::interrupt;
@@ -73,6 +74,9 @@ pub struct Options {
     pub run_id: Option<RunId>,
     /// `crawler run --live`: where the collect loop publishes the run's newest state.
     pub live: Option<std::sync::Arc<crate::live::Feed>>,
+    /// `crawler run --open`: open the run to other programs (the state stream and the
+    /// input service, [`super::open`]).
+    pub open: bool,
 }
 
 impl Default for Options {
@@ -83,6 +87,7 @@ impl Default for Options {
             stall_timeout: STALL_TIMEOUT,
             run_id: None,
             live: None,
+            open: false,
         }
     }
 }
@@ -169,6 +174,9 @@ pub struct DistributedInfo {
     /// The other hosts of a multi-host run (`crawler run --hosts`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub hosts: Vec<HostInfo>,
+    /// A run open to other programs (`crawler run --open`): what it did with their inputs.
+    #[serde(skip)]
+    pub open: Option<OpenRecord>,
 }
 
 /// Where the segments of a run go when some run on other hosts (`crawler run --hosts`;
@@ -329,6 +337,8 @@ struct Session<'t, T: Transport> {
     /// What stopped the run before its segments started (an interrupt, a segment that
     /// died, a host lost): the outputs say so, with nothing computed.
     stopped_at_start: Option<Stop>,
+    /// A run open to other programs.
+    opening: Option<Opening>,
 }
 
 impl<'t, T: Transport> Session<'t, T> {
@@ -374,13 +384,28 @@ impl<'t, T: Transport> Session<'t, T> {
                 spec,
                 job.as_ref(),
                 receivers.clone(),
-                n + 1,
-                step_timeout,
+                Setup {
+                    processes: n + 1,
+                    step_timeout,
+                    open: opts.open,
+                },
             )?);
         }
         // The coordinator's ports first: whatever fails from here on drops them, and with
         // them the run's files on this host.
         let mut hub = transport.hub(&run, n)?;
+        let opening = if opts.open {
+            let mut o = Opening::new(topo, steps);
+            hub.open_services(o.first())?;
+            eprintln!(
+                "open to other programs: run id {run}; {} (docs/interface.md, \"The open interface\"); inputs from step {} on",
+                transport.describe_open(&run),
+                o.lead()
+            );
+            Some(o)
+        } else {
+            None
+        };
         // The segments this host runs, and the other hosts' parts.
         let (elsewhere, local) = match placement {
             None => (
@@ -440,6 +465,7 @@ impl<'t, T: Transport> Session<'t, T> {
             pids,
             started,
             stopped_at_start: None,
+            opening,
         };
         // On an error the session drops: nothing was computed, and nothing is left behind.
         session.stopped_at_start = session.start_barrier()?;
@@ -583,6 +609,7 @@ impl<'t, T: Transport> Session<'t, T> {
             run,
             pids,
             started,
+            opening,
             ..
         } = self;
         drop(children);
@@ -611,6 +638,7 @@ impl<'t, T: Transport> Session<'t, T> {
             stale_runs_removed: Vec::new(),
             neighbour_latency: latency.summary(),
             hosts,
+            open: opening.map(Opening::finish),
         };
         Ok((result, info))
     }
@@ -688,6 +716,10 @@ impl<'t, T: Transport> Session<'t, T> {
             }
             if let Some(feed) = opts.live.as_ref().filter(|f| f.due()) {
                 live_frame(feed, asm, latency, &received, steps, &mut live_rows);
+            }
+            if let Some(o) = &mut self.opening {
+                let done = received.iter().copied().min().unwrap_or(0);
+                o.pass(&mut self.hub, done, asm)?;
             }
             if news > 0 {
                 silence.reset();
@@ -784,6 +816,9 @@ impl<'t, T: Transport> Session<'t, T> {
         if let Some(feed) = &opts.live {
             // The rows since the last frame, also when the run stopped early.
             live_frame(feed, asm, latency, &received, steps, &mut live_rows);
+        }
+        if let Some(o) = &mut self.opening {
+            o.publish_rows(&mut self.hub, asm)?;
         }
         Ok(stop)
     }

@@ -15,6 +15,7 @@ pub mod coupled;
 pub mod distributed;
 pub mod lockstep;
 pub mod neighbour_latency;
+pub mod open;
 
 use segment::local::StepError;
 use segment::solver::{OdeSystem, SolveError, Stats};

@@ -80,6 +80,19 @@ impl Topology {
         self.0
     }
 
+    /// This topology with external inputs (`--inputs inputs.csv`, checked by the caller
+    /// with [`ExternalInput::check`](segment::inputs::ExternalInput::check)): their pulses
+    /// follow the topology's stimuli, in the order given. Unlike `[[stimulus]]` pulses
+    /// they may overlap (their currents sum), as the inputs of a run open to other
+    /// programs may.
+    pub fn with_inputs(&self, inputs: &[segment::inputs::ExternalInput]) -> Topology {
+        let mut t = self.clone();
+        let (h, t_end) = (t.0.time.h, t.0.time.t_end);
+        t.0.stimuli
+            .extend(inputs.iter().map(|i| i.stimulus(h, t_end)));
+        t
+    }
+
     /// This topology changed by `change`, checked again: `Err(Invalid)` names the item of
     /// every rule the change breaks (`edge 2: gain: must be a finite number, found inf`).
     /// A change that sets the scheme fixes it (`scheme_auto` off).

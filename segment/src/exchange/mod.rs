@@ -24,16 +24,20 @@
 
 pub mod in_process;
 pub mod matcher;
+pub mod open;
 pub mod run_id;
 pub mod wave;
 
 pub use matcher::{
     ExchangeError, Feed, StepMatcher, Stepped, WaitClock, LIVENESS_PERIOD, MAX_TICK, WAIT_SLICE,
 };
+pub use open::{StateHeader, Steer, STEER_PULSES};
 pub use run_id::{RunId, RunIdError};
 pub use wave::{WaveMessage, WaveTooLong, WAVE_NODES};
 
+use crate::inputs::ExternalInput;
 use crate::local::{Boundary, IntervalReport, LocalSegment, StepError};
+use crate::model::Stimulus;
 use crate::overlap::{OverlapConfig, OverlapError, OverlapSegment, Wave};
 
 /// What a segment process of the overlap scheme runs beyond its own spec: the scheme's
@@ -70,6 +74,14 @@ pub trait SegmentPort<M = Boundary> {
     fn check(&mut self, _k: u64) -> Result<(), Self::Error> {
         Ok(())
     }
+
+    /// Called before integrating up to `t1`: hand every external pulse that has arrived to
+    /// `take`, and return only once every pulse starting before `t1` has
+    /// ([`crate::inputs::Clearance`]); waits, bounded, for the clearance. The default (a
+    /// run closed to other programs) has none.
+    fn steer(&mut self, _t1: f64, _take: &mut dyn FnMut(Stimulus)) -> Result<(), Self::Error> {
+        Ok(())
+    }
 }
 
 /// Why a segment's loop stopped.
@@ -97,6 +109,9 @@ pub fn advance<P: SegmentPort>(
     report: &mut IntervalReport,
 ) -> Result<(), SegmentLoopError<P::Error>> {
     let k = seg.next_step();
+    let t1 = seg.spec().time_of(k + 1);
+    port.steer(t1, &mut |pulse| seg.add_stimulus(pulse))
+        .map_err(SegmentLoopError::Port)?;
     let inputs = port.inputs(k).map_err(SegmentLoopError::Port)?;
     let result = seg.step(inputs, report);
     port.report(report).map_err(SegmentLoopError::Port)?;
@@ -151,6 +166,9 @@ pub fn run_overlap_segment<P: SegmentPort<WaveMessage>>(
     let mut wave = Wave::with_capacity(WAVE_NODES);
     let mut step = 0u64;
     for _ in seg.windows_done()..seg.windows() {
+        let t1 = seg.window_end();
+        port.steer(t1, &mut |pulse| seg.add_stimulus(pulse))
+            .map_err(OverlapLoopError::Port)?;
         for _ in 0..sweeps {
             port.check(step).map_err(OverlapLoopError::Port)?;
             let message = WaveMessage::pack(step, id, seg.sweep()?).map_err(|source| {
@@ -209,6 +227,25 @@ pub trait Hub {
         &mut self,
         sink: &mut dyn FnMut(&IntervalReport, Stamps),
     ) -> Result<usize, Self::Error>;
+
+    /// A run open to other programs (`crawler run --open`): create its open services (the
+    /// state stream, the input service, the segments' steer service), to which `first` is
+    /// sent with the start. Segments configured as open wait for it.
+    fn open_services(&mut self, first: Steer) -> Result<(), Self::Error>;
+
+    /// Hand every external input that has arrived to `sink`; returns how many. Never
+    /// blocks.
+    fn external_inputs(
+        &mut self,
+        sink: &mut dyn FnMut(ExternalInput),
+    ) -> Result<usize, Self::Error>;
+
+    /// Send `message` to every segment (lossless, in order).
+    fn steer(&mut self, message: &Steer) -> Result<(), Self::Error>;
+
+    /// Publish one row of the state stream (never blocks: a reader that falls behind loses
+    /// its oldest rows, not the run its pace).
+    fn publish_state(&mut self, header: &StateHeader, row: &[f64]) -> Result<(), Self::Error>;
 }
 
 /// A run id that a live run uses cannot be given to a new one.
@@ -219,6 +256,18 @@ pub struct RunIdInUse {
     pub run: RunId,
     /// Its live participants (or why their state could not be read).
     pub nodes: Vec<String>,
+}
+
+/// What every segment process of a run is told alike ([`Transport::segment_config`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Setup {
+    /// Processes of the run, the coordinator included (the wait strategy depends on it).
+    pub processes: usize,
+    /// How long one step may wait for its inputs.
+    pub step_timeout: std::time::Duration,
+    /// The run is open to other programs: the segment takes external pulses and waits for
+    /// their clearance ([`Hub::open_services`]).
+    pub open: bool,
 }
 
 /// What the coordinator needs of a transport to run a chain with one process per segment.
@@ -251,8 +300,7 @@ pub trait Transport {
         spec: &crate::local::SegmentSpec,
         overlap: Option<&OverlapJob>,
         receivers: Vec<u32>,
-        processes: usize,
-        step_timeout: std::time::Duration,
+        setup: Setup,
     ) -> Result<String, Self::Error>;
 
     /// Open the coordinator's end of `run` with `segments` segments. Dropping it closes
@@ -261,4 +309,8 @@ pub trait Transport {
 
     /// What of `run` is still on disk (after its hub was dropped: should be nothing).
     fn leftovers(&self, run: &RunId) -> Vec<String>;
+
+    /// Where other programs find a run open to them: its services and what a program needs
+    /// to join the transport's domain (one line, for the terminal).
+    fn describe_open(&self, run: &RunId) -> String;
 }

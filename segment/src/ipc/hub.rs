@@ -1,5 +1,6 @@
 //! The coordinator's side of the shared-memory transport: [`Shm`] (the [`Transport`]) and
-//! [`ShmHub`] (its [`Hub`]: the telemetry inboxes and the start signal of one run).
+//! [`ShmHub`] (its [`Hub`]: the telemetry inboxes and the start signal of one run, and
+//! the open services of a run open to other programs, [`super::open`]).
 
 use std::time::Duration;
 
@@ -7,12 +8,13 @@ use iceoryx2::prelude::{ipc, Node};
 
 use super::error::{LinkCreateError, LinkError};
 use super::housekeeping::{self, CleanupError};
-use super::names::{Kind, RunId};
+use super::names::{self, Kind, RunId};
+use super::open::OpenPorts;
 use super::ports::{Inbox, Outbox, WaitStrategy, MAX_RUN_SEGMENTS};
 use super::process::{ProcessConfig, Strategy};
 use super::stale::{self, RunState};
-use super::wire::{Start, Telemetry, COORDINATOR};
-use crate::exchange::{Hub, OverlapJob, RunIdInUse, Stamps, Transport};
+use super::wire::{ExternalInput, Start, StateHeader, Steer, Telemetry, COORDINATOR};
+use crate::exchange::{Hub, OverlapJob, RunIdInUse, Setup, Stamps, Transport};
 use crate::local::{IntervalReport, SegmentSpec};
 
 /// How long the segments may take to connect.
@@ -93,8 +95,7 @@ impl Transport for Shm {
         spec: &SegmentSpec,
         overlap: Option<&OverlapJob>,
         receivers: Vec<u32>,
-        processes: usize,
-        step_timeout: Duration,
+        setup: Setup,
     ) -> Result<String, ShmError> {
         let cfg = ProcessConfig {
             run: run.as_str().to_string(),
@@ -103,10 +104,11 @@ impl Transport for Shm {
             receivers,
             host: None,
             subscribers: None,
-            strategy: Strategy::from(Self::strategy(processes)),
+            strategy: Strategy::from(Self::strategy(setup.processes)),
             connect_timeout_ms: CONNECT_TIMEOUT.as_millis() as u64,
-            step_timeout_ms: step_timeout.as_millis() as u64,
+            step_timeout_ms: setup.step_timeout.as_millis() as u64,
             coordinator_pid: std::process::id(),
+            open: setup.open,
         };
         Ok(serde_json::to_string(&cfg)?)
     }
@@ -120,6 +122,16 @@ impl Transport for Shm {
             .into_iter()
             .map(|p| p.display().to_string())
             .collect()
+    }
+
+    fn describe_open(&self, run: &RunId) -> String {
+        format!(
+            "state stream {}, input service {}, iceoryx2 0.10 domain of file prefix {} \
+             (the default config otherwise)",
+            names::service(run, Kind::State, COORDINATOR),
+            names::service(run, Kind::Input, COORDINATOR),
+            names::file_prefix(run)
+        )
     }
 }
 
@@ -137,6 +149,9 @@ struct HubPorts {
     /// Whether the start was published once.
     started: bool,
     connected: Vec<bool>,
+    /// A run open to other programs: its services, the steer outbox, and the first
+    /// steer message (sent with the start).
+    open: Option<(OpenPorts, Outbox<ipc::Service, Steer>, Option<Steer>)>,
     // Last: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
 }
@@ -161,6 +176,7 @@ impl ShmHub {
             start_subscribers: n,
             started: false,
             connected: vec![false; n],
+            open: None,
             _node: node,
         });
         Ok(hub)
@@ -208,6 +224,14 @@ impl Hub for ShmHub {
                 .wait_for_subscribers(p.start_subscribers, CONNECT_TIMEOUT)?;
             p.started = true;
         }
+        if let Some((_, steer, first @ Some(_))) = &mut p.open {
+            // Every segment takes it before its first step (lossless, from its history
+            // if it subscribed late): the first clearance.
+            steer.wait_for_subscribers(p.inboxes.len(), CONNECT_TIMEOUT)?;
+            if let Some(m) = first.take() {
+                steer.publish(&m)?;
+            }
+        }
         p.starter.publish(&Start { step: 0 })?;
         Ok(())
     }
@@ -226,6 +250,38 @@ impl Hub for ShmHub {
             }
         }
         Ok(n)
+    }
+
+    fn open_services(&mut self, first: Steer) -> Result<(), ShmError> {
+        let run = self.run.clone();
+        let p = self.ports();
+        let n = p.inboxes.len();
+        let ports = OpenPorts::create(&p._node, &run, 3 + 3 * n)?;
+        let ids: Vec<u32> = (1..=n as u32).collect();
+        let steer = Outbox::create(&p._node, &run, Kind::Steer, COORDINATOR, &ids)?;
+        p.open = Some((ports, steer, Some(first)));
+        Ok(())
+    }
+
+    fn external_inputs(&mut self, sink: &mut dyn FnMut(ExternalInput)) -> Result<usize, ShmError> {
+        match &self.ports().open {
+            Some((ports, _, _)) => Ok(ports.inputs(sink)?),
+            None => Ok(0),
+        }
+    }
+
+    fn steer(&mut self, message: &Steer) -> Result<(), ShmError> {
+        if let Some((_, steer, _)) = &self.ports().open {
+            steer.publish(message)?;
+        }
+        Ok(())
+    }
+
+    fn publish_state(&mut self, header: &StateHeader, row: &[f64]) -> Result<(), ShmError> {
+        if let Some((ports, _, _)) = &self.ports().open {
+            ports.publish(header, row)?;
+        }
+        Ok(())
     }
 }
 

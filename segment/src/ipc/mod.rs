@@ -50,7 +50,8 @@
 //!   of crashed earlier runs (liveness of a run, sweeping the dead).
 //! - [`wire`]: the segment-to-segment, telemetry and control messages.
 //! - [`process`]: the segment process (config, connection barrier, the segment loop).
-//! - [`hub`]: the coordinator's end (telemetry, start signal, clean-up).
+//! - [`hub`]: the coordinator's end (telemetry, start signal, clean-up); [`open`]: the
+//!   services of a run open to other programs (the state stream, the input service).
 //! - [`baseline`], [`latency`]: the bare transport baselines the benchmarks compare against
 //!   (a neighbour lockstep without physics; round trips over this transport, Unix datagrams
 //!   and TCP).
@@ -61,6 +62,7 @@ pub mod housekeeping;
 pub mod hub;
 pub mod latency;
 pub mod names;
+pub mod open;
 pub mod ports;
 pub mod process;
 #[cfg(feature = "hosts")]

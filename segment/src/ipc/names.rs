@@ -26,6 +26,14 @@ pub enum Kind {
     Wake,
     /// Commands from the coordinator to a segment.
     Control,
+    /// A run open to other programs: accepted external pulses and their clearance, from
+    /// the coordinator to every segment (lossless).
+    Steer,
+    /// A run open to other programs: the state stream the coordinator publishes.
+    State,
+    /// A run open to other programs: the input service other programs publish on and the
+    /// coordinator reads.
+    Input,
 }
 
 impl Kind {
@@ -37,6 +45,9 @@ impl Kind {
             Kind::Telemetry => "telemetry",
             Kind::Wake => "wake",
             Kind::Control => "control",
+            Kind::Steer => "steer",
+            Kind::State => "state",
+            Kind::Input => "input",
         }
     }
 
@@ -94,6 +105,8 @@ mod tests {
             "crawler/r1/boundary/3"
         );
         assert_eq!(service(&run, Kind::Wake, 0).as_str(), "crawler/r1/wake/0");
+        assert_eq!(service(&run, Kind::State, 0).as_str(), "crawler/r1/state/0");
+        assert_eq!(service(&run, Kind::Input, 0).as_str(), "crawler/r1/input/0");
         let long = RunId::new(&"z".repeat(32)).unwrap();
         let _ = service(&long, Kind::Telemetry, u32::MAX);
         assert_eq!(file_prefix(&run), "crawler.r1.");

@@ -40,6 +40,25 @@ pub const BUFFER: usize = 8;
 /// Receive buffer of a telemetry subscriber (the coordinator), per segment.
 pub const TELEMETRY_BUFFER: usize = 256;
 
+/// Receive buffer of a segment's steer subscriber (a run open to other programs): the
+/// coordinator sends a clearance about every half lead, so a few are ever unread.
+pub const STEER_BUFFER: usize = 64;
+
+/// Whether a data service of `kind` is lossless (a full receiver buffer makes the sender
+/// wait) rather than keeping the newest messages.
+fn lossless(kind: Kind) -> bool {
+    matches!(kind, Kind::Telemetry | Kind::Steer)
+}
+
+/// The receive buffer of a subscriber of `kind`.
+fn buffer_of(kind: Kind) -> usize {
+    match kind {
+        Kind::Telemetry => TELEMETRY_BUFFER,
+        Kind::Steer => STEER_BUFFER,
+        _ => BUFFER,
+    }
+}
+
 /// How long a telemetry send waits for room in the coordinator's buffer before failing.
 pub const TELEMETRY_PATIENCE: Duration = Duration::from_secs(30);
 /// The most receivers (subscribers) one data service supports.
@@ -137,8 +156,9 @@ where
         return Err(LinkCreateError::NotADataKind { segment: me, kind });
     }
     let name = names::service(run, kind, owner);
-    // The control service reaches every segment of the run; the others a few neighbours.
-    let receivers = if kind == Kind::Control {
+    // The control and steer services reach every segment of the run; the others a few
+    // neighbours.
+    let receivers = if matches!(kind, Kind::Control | Kind::Steer) {
         MAX_RUN_SEGMENTS
     } else {
         MAX_RECEIVERS
@@ -153,16 +173,12 @@ where
                 .max_publishers(2)
                 .max_subscribers(receivers)
                 .max_nodes(receivers + 4)
-                .subscriber_max_buffer_size(if kind == Kind::Telemetry {
-                    TELEMETRY_BUFFER
-                } else {
-                    BUFFER
-                })
+                .subscriber_max_buffer_size(buffer_of(kind))
                 .history_size(BUFFER)
                 .subscriber_max_borrowed_samples(2)
-                // Telemetry is lossless (backpressure); boundary messages of a lockstep never
-                // pile up beyond two per source.
-                .enable_safe_overflow(kind != Kind::Telemetry)
+                // Telemetry and steering are lossless (backpressure); boundary messages of a
+                // lockstep never pile up beyond two per source.
+                .enable_safe_overflow(!lossless(kind))
                 .open_or_create()
         },
         |e| {
@@ -292,6 +308,19 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T
                     if info.elapsed_time > TELEMETRY_PATIENCE
                         || std::os::unix::process::parent_id() != parent
                     {
+                        BackpressureAction::DiscardDataAndFail
+                    } else {
+                        std::thread::sleep(Duration::from_micros(50));
+                        BackpressureAction::Retry
+                    }
+                });
+        } else if kind == Kind::Steer {
+            // The coordinator's steering of the segments must not be lost either: a segment
+            // that does not read (it stalled) fails the send after the patience.
+            builder = builder
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .set_backpressure_handler(move |info: &BackpressureInfo| {
+                    if info.elapsed_time > TELEMETRY_PATIENCE {
                         BackpressureAction::DiscardDataAndFail
                     } else {
                         std::thread::sleep(Duration::from_micros(50));
@@ -432,11 +461,7 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + 'static> Inbox<S, T> {
         let subscriber = factory
             .subscriber_builder()
             .set_degradation_handler(fail_on_degradation)
-            .buffer_size(if kind == Kind::Telemetry {
-                TELEMETRY_BUFFER
-            } else {
-                BUFFER
-            })
+            .buffer_size(buffer_of(kind))
             .create()
             .map_err(|e| LinkCreateError::Subscriber {
                 segment,

@@ -21,9 +21,11 @@ use super::error::{LinkCreateError, LinkError};
 use super::housekeeping;
 use super::names::{Kind, RunId, RunIdError};
 use super::ports::{Inbox, Outbox, Peers, WaitStrategy};
-use super::wire::{Boundary, IntervalReport, Start, Telemetry, WaveMessage, COORDINATOR};
+use super::wire::{Boundary, IntervalReport, Start, Steer, Telemetry, WaveMessage, COORDINATOR};
 use crate::exchange::{self, OverlapJob, OverlapLoopError, SegmentLoopError, SegmentPort, Stepped};
+use crate::inputs::Clearance;
 use crate::local::{LocalSegment, SegmentSpec, StepError};
+use crate::model::Stimulus;
 use crate::overlap::{ChainSpec, OverlapError, OverlapSegment};
 
 /// How often a segment checks that its coordinator is alive.
@@ -59,6 +61,10 @@ pub struct ProcessConfig {
     /// The coordinator's process id: a segment whose parent is no longer this process
     /// (the coordinator died and the segment was re-parented) stops.
     pub coordinator_pid: u32,
+    /// A run open to other programs: take external pulses from the coordinator's steer
+    /// service and integrate only as far as their clearance (`crate::inputs`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub open: bool,
 }
 
 /// The wait strategy, as written in the config.
@@ -156,6 +162,17 @@ pub enum ProcessError {
         /// Steps done.
         step: u64,
     },
+    /// A run open to other programs: the coordinator did not clear the next interval in
+    /// time.
+    #[error("segment {segment}: no clearance to integrate up to t = {t1} from the coordinator within {waited:?}")]
+    NoClearance {
+        /// Segment id.
+        segment: usize,
+        /// Where it needed to integrate to.
+        t1: f64,
+        /// How long it waited.
+        waited: Duration,
+    },
     /// The coordinator did not say start in time.
     #[error("segment {segment}: no start from the coordinator within {waited:?}")]
     NoStart {
@@ -210,6 +227,8 @@ pub struct ShmPort<M: Message = Boundary> {
     coordinator_pid: u32,
     last_check: std::time::Instant,
     stamps: Telemetry,
+    /// A run open to other programs: the steer inbox and the clearance so far.
+    steer: Option<(Inbox<ipc::Service, Steer>, Clearance)>,
     _start: Inbox<ipc::Service, Start>,
     // Ports before the node: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
@@ -247,6 +266,49 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
         self.telemetry
             .publish(&self.stamps)
             .map_err(|e| self.comm(e))
+    }
+
+    /// Take the pulses that arrived; wait (polling, bounded by the step deadline) for a
+    /// clearance up to `t1`. The coordinator grants a lead of time units ahead of the
+    /// slowest segment, so the fast path, no receive at all, is the common one.
+    fn steer(&mut self, t1: f64, take: &mut dyn FnMut(Stimulus)) -> Result<(), ProcessError> {
+        let Some((inbox, clear)) = &mut self.steer else {
+            return Ok(());
+        };
+        if clear.covers(t1) {
+            return Ok(());
+        }
+        let segment = self.segment;
+        let began = std::time::Instant::now();
+        loop {
+            while let Some(m) = inbox
+                .try_recv()
+                .map_err(|source| ProcessError::Link { segment, source })?
+            {
+                for &pulse in m.pulses() {
+                    take(pulse);
+                }
+                clear.until = m.until;
+            }
+            if clear.covers(t1) {
+                return Ok(());
+            }
+            if began.elapsed() > self.deadline {
+                return Err(ProcessError::NoClearance {
+                    segment,
+                    t1,
+                    waited: began.elapsed(),
+                });
+            }
+            if std::os::unix::process::parent_id() != self.coordinator_pid {
+                return Err(ProcessError::CoordinatorGone {
+                    segment,
+                    pid: self.coordinator_pid,
+                    step: 0,
+                });
+            }
+            std::thread::sleep(Duration::from_micros(100));
+        }
     }
 
     /// Every [`COORDINATOR_CHECK`]: is the coordinator still this process's parent?
@@ -337,6 +399,13 @@ fn connect<M: Message>(
             .map_err(create)?;
     let start = Inbox::<ipc::Service, Start>::create(&node, &run, Kind::Control, me, COORDINATOR)
         .map_err(create)?;
+    let steer = if cfg.open {
+        let inbox = Inbox::<ipc::Service, Steer>::create(&node, &run, Kind::Steer, me, COORDINATOR)
+            .map_err(create)?;
+        Some((inbox, Clearance::none()))
+    } else {
+        None
+    };
     let connect = Duration::from_millis(cfg.connect_timeout_ms);
     outbox
         .wait_for_subscribers(cfg.subscribers.unwrap_or(cfg.receivers.len()), connect)
@@ -365,6 +434,7 @@ fn connect<M: Message>(
         coordinator_pid: cfg.coordinator_pid,
         last_check: std::time::Instant::now(),
         stamps: Telemetry::default(),
+        steer,
         _start: start,
         _node: node,
     })

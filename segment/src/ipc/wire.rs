@@ -86,3 +86,38 @@ impl Stepped for Start {
 
 // SAFETY: #[repr(C)], u64 and f64 fields and arrays of them only; no pointers, no Drop.
 unsafe impl ZeroCopySend for WaveMessage {}
+
+pub use crate::exchange::{StateHeader, Steer};
+pub use crate::inputs::ExternalInput;
+
+// SAFETY: #[repr(C)], u64 and f64 fields and an array of #[repr(C)] structs of u64 (usize)
+// and f64 fields; no pointers, no Drop.
+unsafe impl ZeroCopySend for Steer {}
+
+impl Stepped for Steer {
+    fn step(&self) -> u64 {
+        self.seq
+    }
+}
+
+/// The type name other programs give the state stream's header (iceoryx2 compares type
+/// names when a program opens a service; the default would be this crate's module path).
+pub const STATE_HEADER_TYPE: &str = "crawler::StateHeader";
+/// The type name other programs give an external input.
+pub const EXTERNAL_INPUT_TYPE: &str = "crawler::ExternalInput";
+
+// SAFETY: #[repr(C)], u64 and f64 fields only; no pointers, no Drop.
+unsafe impl ZeroCopySend for StateHeader {
+    unsafe fn type_name() -> &'static str {
+        STATE_HEADER_TYPE
+    }
+}
+
+// SAFETY: #[repr(C)], u64 and f64 fields only; no pointers, no Drop. Written by other
+// programs: every bit pattern is a valid value, and the coordinator checks each one
+// (`ExternalInput::check`) before it acts on it.
+unsafe impl ZeroCopySend for ExternalInput {
+    unsafe fn type_name() -> &'static str {
+        EXTERNAL_INPUT_TYPE
+    }
+}

@@ -79,8 +79,15 @@ impl Edge {
     }
 }
 
+/// How close (relative to the times) a pulse edge may lie to an interval's end and still
+/// count as on it ([`Stimulus::pieces`]).
+pub const EDGE_SLACK: f64 = 1e-12;
+
 /// A pulse of external current `current` into segment `segment` on `[start, end)`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// (`#[repr(C)]`: the coordinator hands accepted external inputs to the segment processes
+/// as these.)
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 pub struct Stimulus {
     /// Target segment id (1-based).
     pub segment: usize,
@@ -93,8 +100,12 @@ pub struct Stimulus {
 }
 
 impl Stimulus {
-    /// The piece ends of `[t0, t1]` for `pulses`: their edges strictly inside, then `t1`,
+    /// The piece ends of `[t0, t1]` for `pulses`: their edges inside, then `t1`,
     /// ascending and distinct, into `out` (cleared first; no allocation once it has room).
+    ///
+    /// An edge within [`EDGE_SLACK`] (relative) of `t0` or `t1` counts as on it, not
+    /// inside: times built on two grids (a pulse at `k h`, a window ending at `w H`) can
+    /// differ by a rounding, and a piece of `1e-14` would stop any solver.
     pub fn pieces<'a>(
         pulses: impl Iterator<Item = &'a Stimulus>,
         t0: f64,
@@ -102,9 +113,10 @@ impl Stimulus {
         out: &mut Vec<f64>,
     ) {
         out.clear();
+        let slack = EDGE_SLACK * t0.abs().max(t1.abs()).max(1.0);
         for s in pulses {
             for e in [s.start, s.end] {
-                if e > t0 && e < t1 {
+                if e > t0 + slack && e < t1 - slack {
                     out.push(e);
                 }
             }
