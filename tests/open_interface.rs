@@ -195,6 +195,22 @@ fn steered_run(dir: &Path, topo: &Path, tag: &str, raw: &[(&str, &str)]) -> Path
     let expected: Vec<usize> = (first..rows.len()).step_by(400).collect();
     assert_eq!(printed, expected, "{watched}");
     assert!(printed.len() >= 10, "{watched}");
+    // The clients left the run's domain with the run: no file of it remains.
+    let prefix = format!("crawler.{id}.");
+    let mut left = Vec::new();
+    for root in [
+        "/dev/shm",
+        "/tmp/iceoryx2",
+        "/tmp/iceoryx2/services",
+        "/tmp/iceoryx2/nodes",
+    ] {
+        for e in std::fs::read_dir(root).into_iter().flatten().flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                left.push(e.path().display().to_string());
+            }
+        }
+    }
+    assert!(left.is_empty(), "files of the run left: {left:?}");
     out
 }
 
