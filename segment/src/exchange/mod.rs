@@ -66,8 +66,16 @@ pub trait SegmentPort<M = Boundary> {
     /// missing ones; an error says who is missing, died or left.
     fn inputs(&mut self, k: u64) -> Result<&[M], Self::Error>;
 
-    /// Hand over the report of the interval just integrated (telemetry).
+    /// Hand over the report of the interval just integrated (telemetry). A port may hold
+    /// reports back to send several at once, until [`flush`](Self::flush).
     fn report(&mut self, report: &IntervalReport) -> Result<(), Self::Error>;
+
+    /// Send the reports held back. The segment loops call it after every window of the
+    /// overlap scheme and when they end (also on an error); a port also flushes on its
+    /// own before it waits for anything but its neighbours. The default holds nothing.
+    fn flush(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
 
     /// Called before every step: an error when whoever runs the chain is gone. The default
     /// has nothing to check.
@@ -118,18 +126,24 @@ pub fn advance<P: SegmentPort>(
     result.map_err(SegmentLoopError::Step)
 }
 
-/// One segment's whole run: for every remaining step, check, publish, advance.
+/// One segment's whole run: for every remaining step, check, publish, advance; then
+/// flush the telemetry (also when a step failed: its report goes out).
 pub fn run_segment<P: SegmentPort>(
     seg: &mut LocalSegment,
     port: &mut P,
 ) -> Result<(), SegmentLoopError<P::Error>> {
     let mut report = IntervalReport::default();
-    for k in seg.next_step()..seg.spec().steps() {
-        port.check(k).map_err(SegmentLoopError::Port)?;
-        publish(seg, port).map_err(SegmentLoopError::Port)?;
-        advance(seg, port, &mut report)?;
-    }
-    Ok(())
+    let mut steps = || {
+        for k in seg.next_step()..seg.spec().steps() {
+            port.check(k).map_err(SegmentLoopError::Port)?;
+            publish(seg, port).map_err(SegmentLoopError::Port)?;
+            advance(seg, port, &mut report)?;
+        }
+        Ok(())
+    };
+    let result = steps();
+    let flushed = port.flush().map_err(SegmentLoopError::Port);
+    result.and(flushed)
 }
 
 /// Why an overlap segment's loop stopped.
@@ -188,6 +202,7 @@ pub fn run_overlap_segment<P: SegmentPort<WaveMessage>>(
         for report in seg.accept() {
             port.report(report).map_err(OverlapLoopError::Port)?;
         }
+        port.flush().map_err(OverlapLoopError::Port)?;
     }
     Ok(())
 }

@@ -13,7 +13,7 @@ use super::open::OpenPorts;
 use super::ports::{Inbox, Outbox, WaitStrategy, MAX_RUN_SEGMENTS};
 use super::process::{ProcessConfig, Strategy};
 use super::stale::{self, RunState};
-use super::wire::{ExternalInput, Start, StateHeader, Steer, Telemetry, COORDINATOR};
+use super::wire::{ExternalInput, Start, StateHeader, Steer, TelemetryBatch, COORDINATOR};
 use crate::exchange::{Hub, OverlapJob, RunIdInUse, Setup, Stamps, Transport};
 use crate::local::{IntervalReport, SegmentSpec};
 
@@ -143,7 +143,7 @@ pub struct ShmHub {
 }
 
 struct HubPorts {
-    inboxes: Vec<Inbox<ipc::Service, Telemetry>>,
+    inboxes: Vec<Inbox<ipc::Service, TelemetryBatch>>,
     starter: Outbox<ipc::Service, Start>,
     start_subscribers: usize,
     /// Whether the start was published once.
@@ -244,9 +244,11 @@ impl Hub for ShmHub {
         let p = self.ports();
         let mut n = 0;
         for inbox in &p.inboxes {
-            while let Some(t) = inbox.try_recv()? {
-                sink(&t.report, t.stamps());
-                n += 1;
+            while let Some(batch) = inbox.try_recv()? {
+                for t in batch.reports() {
+                    sink(&t.report, t.stamps());
+                    n += 1;
+                }
             }
         }
         Ok(n)

@@ -37,8 +37,10 @@ use crate::exchange::{ExchangeError, Feed, StepMatcher, Stepped};
 /// messages are ever unread; 8 leaves room for telemetry readers that lag a little.
 pub const BUFFER: usize = 8;
 
-/// Receive buffer of a telemetry subscriber (the coordinator), per segment.
-pub const TELEMETRY_BUFFER: usize = 256;
+/// Receive buffer of a telemetry subscriber (the coordinator), per segment, in batches
+/// (`wire::TelemetryBatch`: up to 16 reports each, an overlap window's 10 at the default
+/// settings).
+pub const TELEMETRY_BUFFER: usize = 32;
 
 /// Receive buffer of a segment's steer subscriber (a run open to other programs): the
 /// coordinator sends a clearance about every half lead, so a few are ever unread.

@@ -21,7 +21,9 @@ use super::error::{LinkCreateError, LinkError};
 use super::housekeeping;
 use super::names::{Kind, RunId, RunIdError};
 use super::ports::{Inbox, Outbox, Peers, WaitStrategy};
-use super::wire::{Boundary, IntervalReport, Start, Steer, Telemetry, WaveMessage, COORDINATOR};
+use super::wire::{
+    Boundary, IntervalReport, Start, Steer, Telemetry, TelemetryBatch, WaveMessage, COORDINATOR,
+};
 use crate::exchange::{self, OverlapJob, OverlapLoopError, SegmentLoopError, SegmentPort, Stepped};
 use crate::inputs::Clearance;
 use crate::local::{LocalSegment, SegmentSpec, StepError};
@@ -30,6 +32,9 @@ use crate::overlap::{ChainSpec, OverlapError, OverlapSegment};
 
 /// How often a segment checks that its coordinator is alive.
 pub const COORDINATOR_CHECK: Duration = Duration::from_millis(100);
+
+/// The longest a segment holds a report back to send it with later ones.
+pub const TELEMETRY_HOLD: Duration = Duration::from_millis(50);
 
 /// Everything a segment process needs, handed over as a JSON file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -221,7 +226,10 @@ pub struct ShmPort<M: Message = Boundary> {
     segment: usize,
     outbox: Outbox<ipc::Service, M>,
     peers: Peers<ipc::Service, M>,
-    telemetry: Outbox<ipc::Service, Telemetry>,
+    telemetry: Outbox<ipc::Service, TelemetryBatch>,
+    /// Reports not sent yet, and when the first of them was held back.
+    batch: Box<TelemetryBatch>,
+    batch_since: std::time::Instant,
     strategy: WaitStrategy,
     deadline: Duration,
     coordinator_pid: u32,
@@ -261,23 +269,43 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
         Ok(inputs)
     }
 
+    /// Held back until [`TELEMETRY_BATCH`](super::wire::TELEMETRY_BATCH) reports or
+    /// [`TELEMETRY_HOLD`] have gathered (or the loop flushes).
     fn report(&mut self, report: &IntervalReport) -> Result<(), ProcessError> {
         self.stamps.report = *report;
-        self.telemetry
-            .publish(&self.stamps)
-            .map_err(|e| self.comm(e))
+        if self.batch.n == 0 {
+            self.batch_since = std::time::Instant::now();
+        }
+        self.batch.push(self.stamps);
+        if self.batch.is_full() || self.batch_since.elapsed() > TELEMETRY_HOLD {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), ProcessError> {
+        if self.batch.n == 0 {
+            return Ok(());
+        }
+        let sent = self.telemetry.publish(&self.batch);
+        self.batch.n = 0;
+        sent.map_err(|e| self.comm(e))
     }
 
     /// Take the pulses that arrived; wait (polling, bounded by the step deadline) for a
     /// clearance up to `t1`. The coordinator grants a lead of time units ahead of the
     /// slowest segment, so the fast path, no receive at all, is the common one.
     fn steer(&mut self, t1: f64, take: &mut dyn FnMut(Stimulus)) -> Result<(), ProcessError> {
+        match &self.steer {
+            None => return Ok(()),
+            Some((_, clear)) if clear.covers(t1) => return Ok(()),
+            Some(_) => {}
+        }
+        // The coordinator clears as far as the reports it has: send them first.
+        self.flush()?;
         let Some((inbox, clear)) = &mut self.steer else {
             return Ok(());
         };
-        if clear.covers(t1) {
-            return Ok(());
-        }
         let segment = self.segment;
         let began = std::time::Instant::now();
         loop {
@@ -395,7 +423,7 @@ fn connect<M: Message>(
     // no extra wake-up of a third process (waking it every step made a 4-chain much
     // slower than the bare transport: BENCHMARKS.md).
     let telemetry =
-        Outbox::<ipc::Service, Telemetry>::create(&node, &run, Kind::Telemetry, me, &[])
+        Outbox::<ipc::Service, TelemetryBatch>::create(&node, &run, Kind::Telemetry, me, &[])
             .map_err(create)?;
     let start = Inbox::<ipc::Service, Start>::create(&node, &run, Kind::Control, me, COORDINATOR)
         .map_err(create)?;
@@ -434,6 +462,8 @@ fn connect<M: Message>(
         coordinator_pid: cfg.coordinator_pid,
         last_check: std::time::Instant::now(),
         stamps: Telemetry::default(),
+        batch: Box::default(),
+        batch_since: std::time::Instant::now(),
         steer,
         _start: start,
         _node: node,

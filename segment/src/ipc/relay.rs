@@ -52,7 +52,7 @@ use super::error::LinkCreateError;
 use super::housekeeping;
 use super::names::{self, Kind, RunId};
 use super::ports::{open_data, open_wake, PubSub};
-use super::wire::{Boundary, Start, Telemetry, WaveMessage};
+use super::wire::{Boundary, Start, TelemetryBatch, WaveMessage};
 
 /// The longest the relay sleeps: telemetry and the start signal wake nobody, so they go
 /// out at most this late.
@@ -223,7 +223,7 @@ impl Drop for Relay {
 enum Held {
     Boundary(PubSub<ipc::Service, Boundary>),
     Wave(PubSub<ipc::Service, WaveMessage>),
-    Telemetry(PubSub<ipc::Service, Telemetry>),
+    Telemetry(PubSub<ipc::Service, TelemetryBatch>),
     Control(PubSub<ipc::Service, Start>),
 }
 

@@ -2,8 +2,11 @@
 //! safe here (the only place that knows iceoryx2), and the transport's own messages.
 //!
 //! - [`Boundary`] (segment -> its receivers, every communication point): the owned state.
-//! - [`Telemetry`] (segment -> coordinator, every interval): the core's [`IntervalReport`]
-//!   with the transport's timestamps beside it.
+//! - [`Telemetry`]: the core's [`IntervalReport`] with the transport's timestamps beside
+//!   it, sent (segment -> coordinator) in a [`TelemetryBatch`] of up to
+//!   [`TELEMETRY_BATCH`] consecutive reports (an overlap window's, or a Jacobi segment's
+//!   last steps): one message instead of one per report, which matters most where
+//!   telemetry crosses hosts (every message is a frame of the link).
 //! - [`Start`] (coordinator -> segments, once).
 //! - [`WaveMessage`] (segment -> the segments taking its waveform, every sweep of the
 //!   overlap scheme, docs/overlap.md), the seam's type (`crate::exchange::wave`).
@@ -59,6 +62,50 @@ unsafe impl ZeroCopySend for Telemetry {}
 impl Stepped for Telemetry {
     fn step(&self) -> u64 {
         self.report.step
+    }
+}
+
+/// The most reports one [`TelemetryBatch`] carries (an overlap window has 10 at the
+/// default settings).
+pub const TELEMETRY_BATCH: usize = 16;
+
+/// Segment -> coordinator: consecutive reports of one segment, in step order.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct TelemetryBatch {
+    /// Valid entries of `items`, `1..=TELEMETRY_BATCH` when sent.
+    pub n: u64,
+    /// The reports.
+    pub items: [Telemetry; TELEMETRY_BATCH],
+}
+
+impl TelemetryBatch {
+    /// The valid reports.
+    pub fn reports(&self) -> &[Telemetry] {
+        &self.items[..(self.n as usize).min(TELEMETRY_BATCH)]
+    }
+
+    /// Whether it holds [`TELEMETRY_BATCH`] reports.
+    pub fn is_full(&self) -> bool {
+        self.n as usize >= TELEMETRY_BATCH
+    }
+
+    /// Append `t` (the caller sends a full batch first).
+    pub fn push(&mut self, t: Telemetry) {
+        debug_assert!(!self.is_full());
+        self.items[self.n as usize] = t;
+        self.n += 1;
+    }
+}
+
+// SAFETY: #[repr(C)], a u64 and an array of `Telemetry` (itself ZeroCopySend); no
+// pointers, no Drop.
+unsafe impl ZeroCopySend for TelemetryBatch {}
+
+impl Stepped for TelemetryBatch {
+    /// The step of its first report.
+    fn step(&self) -> u64 {
+        self.items[0].report.step
     }
 }
 
