@@ -1157,3 +1157,105 @@ fn overlap_runs_equal_their_in_process_scheme() {
         );
     }
 }
+
+/// A fault as an experiment (docs/model.md section 6): chain8_fault's middle segment loses
+/// its controller. Its voltage decays as `exp(-(t - at))`; the other segments keep
+/// crawling at another period; the coupled solver and the overlap scheme (in this process
+/// and one process per segment, byte for byte) tell the same story to the scheme's
+/// accuracy; and the Jacobi scheme refuses faults with exit 2.
+#[test]
+fn a_lost_controller_changes_the_wave_alike_in_every_runner() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let text = read(&repo().join("topologies/chain8_fault.toml"))
+        .replace("t_end = 400.0", "t_end = 200.0")
+        .replace("at = 150.0", "at = 80.0")
+        .replace("until = 250.0", "until = 130.0");
+    assert!(text.contains("at = 80.0") && text.contains("until = 130.0"));
+    let topo = dir.join("fault.toml");
+    std::fs::write(&topo, &text).unwrap();
+    let topo = topo.to_str().unwrap();
+    let summary = |out: &str| -> serde_json::Value {
+        serde_json::from_str(&read(&dir.join(out).join("summary.json"))).unwrap()
+    };
+    crawler(dir, &["simulate", topo, "--out", "coupled"]).expect_code(0);
+    crawler(
+        dir,
+        &[
+            "simulate", topo, "--method", "lockstep", "--out", "lockstep",
+        ],
+    )
+    .expect_code(0);
+    crawler(dir, &["run", topo, "--quiet", "--out", "run"]).expect_code(0);
+    for f in ["trajectory.csv", "events.csv"] {
+        assert!(
+            std::fs::read(dir.join("run").join(f)).unwrap()
+                == std::fs::read(dir.join("lockstep").join(f)).unwrap(),
+            "run and lockstep differ in {f}"
+        );
+    }
+    let (c, l) = (summary("coupled"), summary("lockstep"));
+    let phases = |s: &serde_json::Value| s["fault_analysis"]["phases"].as_array().unwrap().clone();
+    let (pc, pl) = (phases(&c), phases(&l));
+    assert_eq!(pc.len(), 3, "{pc:?}");
+    let spans: Vec<&serde_json::Value> = pc.iter().map(|p| &p["span"]).collect();
+    assert_eq!(
+        spans,
+        [
+            &serde_json::json!([0.0, 80.0]),
+            &serde_json::json!([80.0, 130.0]),
+            &serde_json::json!([130.0, 200.0])
+        ]
+    );
+    assert_eq!(pc[1]["faults"], serde_json::json!([1]));
+    for (a, b) in pc.iter().zip(&pl) {
+        for key in ["period", "crawl_speed"] {
+            let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-3 * x.abs(),
+                "{key}: coupled {x}, lockstep {y}"
+            );
+        }
+    }
+    // The dead controller's segment stops switching; the others slow down.
+    assert!(pc[1]["periods"][3].is_null(), "{:?}", pc[1]);
+    let (before, during) = (
+        pc[0]["period"].as_f64().unwrap(),
+        pc[1]["period"].as_f64().unwrap(),
+    );
+    assert!(during > 1.02 * before, "before {before}, during {during}");
+    // V_4 decays like exp(-(t - 80)) during the fault: gone at its end.
+    let rows = read(&dir.join("coupled/trajectory.csv"));
+    let header: Vec<&str> = rows.lines().next().unwrap().split(',').collect();
+    let v4 = header.iter().position(|&h| h == "V4").unwrap();
+    let row = rows
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect::<Vec<f64>>()
+        })
+        .find(|r| (r[0] - 129.0).abs() < 1e-9)
+        .unwrap();
+    assert!(row[v4].abs() < 1e-15 * 1e3, "V4 at t = 129: {}", row[v4]);
+    // The Jacobi scheme does not take faults.
+    let jacobi = dir.join("jacobi.toml");
+    std::fs::write(
+        &jacobi,
+        text.replace("h = 0.01", "h = 0.01\nscheme = \"jacobi\""),
+    )
+    .unwrap();
+    crawler(
+        dir,
+        &[
+            "simulate",
+            jacobi.to_str().unwrap(),
+            "--method",
+            "lockstep",
+            "--out",
+            "j",
+        ],
+    )
+    .expect(2, &["does not take faults"]);
+}

@@ -16,6 +16,8 @@
 
 use serde::Serialize;
 
+pub mod faults;
+
 use segment::model::{Chain, Layout};
 use segment::solver::{DenseStep, SignTracker};
 
@@ -563,6 +565,23 @@ fn wrap_half(x: f64) -> f64 {
     }
 }
 
+/// The circular mean of the offset of the nearest switch of `next` to each of `mine`, in
+/// periods `p`, in `[-0.5, 0.5)`; `None` without switches.
+pub(crate) fn circular_lag(mine: impl Iterator<Item = f64>, next: &[f64], p: f64) -> Option<f64> {
+    let (mut sin, mut cos, mut count) = (0.0, 0.0, 0usize);
+    for t in mine {
+        let nearest = next
+            .iter()
+            .copied()
+            .min_by(|a, b| (a - t).abs().total_cmp(&(b - t).abs()))?;
+        let phase = 2.0 * std::f64::consts::PI * (nearest - t) / p;
+        sin += phase.sin();
+        cos += phase.cos();
+        count += 1;
+    }
+    (count > 0).then(|| wrap_half(sin.atan2(cos) / (2.0 * std::f64::consts::PI)))
+}
+
 fn metrics(r: &Record) -> Metrics {
     let n = r.layout.segments;
     let ups_of = |i: usize| -> Vec<f64> {
@@ -621,18 +640,11 @@ fn metrics(r: &Record) -> Metrics {
             if next.is_empty() {
                 return None;
             }
-            let (mut sin, mut cos, mut count) = (0.0, 0.0, 0usize);
-            for &t in ups[i - 1].iter().filter(|&&t| in_window(t, w)) {
-                let nearest = next
-                    .iter()
-                    .copied()
-                    .min_by(|a, b| (a - t).abs().total_cmp(&(b - t).abs()))?;
-                let phase = 2.0 * std::f64::consts::PI * (nearest - t) / p;
-                sin += phase.sin();
-                cos += phase.cos();
-                count += 1;
-            }
-            (count > 0).then(|| wrap_half(sin.atan2(cos) / (2.0 * std::f64::consts::PI)))
+            circular_lag(
+                ups[i - 1].iter().copied().filter(|&t| in_window(t, w)),
+                next,
+                p,
+            )
         })
         .collect();
     let wave_speed = {

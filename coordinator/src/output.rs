@@ -174,6 +174,13 @@ pub struct Summary {
     /// other programs sent.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub inputs: Option<InputsOut>,
+    /// A topology with `[[fault]]`: the faults and the wave before, during and after them
+    /// (`crate::analysis::faults`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub faults: Option<Vec<segment::model::Fault>>,
+    /// See `faults`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fault_analysis: Option<crate::analysis::faults::FaultAnalysis>,
 }
 
 /// summary.json `inputs`.
@@ -225,6 +232,8 @@ impl Summary {
             coupling: run.coupling.clone(),
             distributed: None,
             inputs: None,
+            faults: (!topo.faults().is_empty()).then(|| topo.faults().clone()),
+            fault_analysis: crate::analysis::faults::analyse(&run.record, topo.faults(), run.t),
         }
     }
 }

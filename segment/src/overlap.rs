@@ -53,7 +53,7 @@ use crossbeam_utils::Backoff;
 
 use crate::energy::{self, Power};
 use crate::local::{IntervalReport, OwnSample, OwnState, SwitchEvent, WaveCounters, MAX_SAMPLES};
-use crate::model::{Chain, Edge, Layout, Params, Signal, Stimulus};
+use crate::model::{Chain, Edge, Fault, Health, Layout, Params, Signal, Stimulus};
 use crate::solver::{
     DenseLu, DenseStep, Flow, JacobianWriter, Method, OdeSystem, Options, Rodas, SignTracker,
     SolveError, Stats,
@@ -195,6 +195,9 @@ pub struct ChainSpec {
     pub edges: Vec<Edge>,
     /// Stimuli.
     pub stimuli: Vec<Stimulus>,
+    /// Injected faults (`crate::model::fault`).
+    #[serde(default)]
+    pub faults: Vec<Fault>,
     /// Initial voltages.
     pub v0: Vec<f64>,
     /// End time.
@@ -479,6 +482,11 @@ struct OuterEdge {
     row: usize,
     signal: Signal,
     gain: f64,
+    /// The gain as given (`gain` is it with the current piece's faults applied), and the
+    /// edge's global source and target.
+    base_gain: f64,
+    from: usize,
+    to: usize,
     /// Strain: head and tail positions of the source.
     head: Pos,
     tail: Pos,
@@ -513,8 +521,11 @@ struct ExtSystem {
     off: usize,
     /// Tracks of `x_(a-1)`, `v_(a-1)` when `off == 2`.
     tail: Option<[usize; 2]>,
-    /// Parameters of segment `b+1` and the tracks of its `x, v, V`.
+    /// Parameters of segment `b+1` (its force gain with the current piece's faults) and
+    /// the tracks of its `x, v, V`.
     ahead: Option<(Params, [usize; 3])>,
+    /// `pi_v` of segment `b+1` as given.
+    ahead_pi_v: f64,
     outer: Vec<OuterEdge>,
     channels: Vec<Channel>,
     tracks: Vec<Track>,
@@ -524,6 +535,25 @@ struct ExtSystem {
 }
 
 impl ExtSystem {
+    /// Every segment's health in the next piece (global, index `i - 1`): the sub-chain's
+    /// segments in its chain, the force gain of segment `b+1`, and the edges from outside
+    /// (a failed sensor sends nothing, a failed controller takes nothing).
+    fn set_health(&mut self, health: &[Health]) {
+        let b = self.a + self.nl - 1;
+        self.chain.set_health(&health[self.a - 1..b]);
+        if let Some((q, _)) = &mut self.ahead {
+            q.pi_v = self.ahead_pi_v * health[b].actuator;
+        }
+        for e in &mut self.outer {
+            let into = if health[e.to - 1].controller {
+                1.0
+            } else {
+                0.0
+            };
+            e.gain = e.base_gain * health[e.from - 1].sensing() * into;
+        }
+    }
+
     /// The segments whose waveforms this subsystem reads, sorted.
     fn sources(&self) -> Vec<usize> {
         let mut s: Vec<usize> = self.channels.iter().map(|&(j, _)| j).collect();
@@ -608,6 +638,9 @@ impl ExtSystem {
                 row,
                 signal: e.signal,
                 gain: e.gain,
+                base_gain: e.gain,
+                from: e.from,
+                to: e.to,
                 head,
                 tail,
                 volt,
@@ -629,6 +662,7 @@ impl ExtSystem {
             nl,
             off,
             tail,
+            ahead_pi_v: ahead.map_or(0.0, |(q, _)| q.pi_v),
             ahead,
             outer,
             channels,
@@ -840,6 +874,8 @@ struct Member {
     cuts: Vec<f64>,
     /// External currents of the sub-chain's segments in the current piece.
     currents: Vec<f64>,
+    /// Every segment's health in the current piece (`crate::model::fault`).
+    health: Vec<Health>,
     /// Storage of the telemetry intervals' ends and of the thinning's kept nodes.
     report_ends: Vec<f64>,
     keep: Vec<usize>,
@@ -869,6 +905,7 @@ impl Member {
             waves: WaveCounters::default(),
             cuts: Vec::with_capacity(8),
             currents: vec![0.0; sys.nl],
+            health: vec![Health::OK; spec.params.len()],
             report_ends: Vec::with_capacity(cfg.reports),
             keep: Vec::with_capacity(WAVE_ROOM),
             sys,
@@ -2143,6 +2180,8 @@ fn run_member<I: WaveSource + ?Sized>(
     // is smooth within each piece, as in the coupled solver and the lockstep.
     let inside = spec.stimuli.iter().filter(|s| (a..=b).contains(&s.segment));
     Stimulus::pieces(inside, t0, t1, &mut m.cuts);
+    // Faults anywhere change the sub-chain's inputs (edges, the force of segment b+1).
+    Fault::cut(spec.faults.iter(), t0, t1, &mut m.cuts);
     let mut t = t0;
     for piece in 0..m.cuts.len() {
         let end = m.cuts[piece];
@@ -2151,6 +2190,10 @@ fn run_member<I: WaveSource + ?Sized>(
             *c = Stimulus::current_at(spec.stimuli.iter(), a + k, mid);
         }
         m.sys.chain.set_currents(&m.currents);
+        if !spec.faults.is_empty() {
+            Fault::fill(spec.faults.iter(), mid, &mut m.health);
+            m.sys.set_health(&m.health);
+        }
         let sys = &m.sys;
         let checks = &mut m.checks;
         let scratch = &mut m.scratch;
@@ -2479,6 +2522,52 @@ mod tests {
         }
     }
 
+    /// With faults (a dead controller, a failed sensor, a weak actuator, inside and outside
+    /// the sub-chain) the analytic Jacobian still matches: it covers the chain's
+    /// (`Chain::set_health`) and the extended system's own terms.
+    #[test]
+    fn faulty_extended_jacobian_matches_finite_differences() {
+        let edges = [
+            edge(1, 2, Signal::Strain, 2e4),
+            edge(3, 2, Signal::Strain, -2e4),
+            edge(2, 3, Signal::Strain, 1e3),
+            edge(5, 3, Signal::Strain, 700.0),
+            edge(5, 2, Signal::Voltage, 300.0),
+            edge(1, 4, Signal::Diffusive, 200.0),
+            edge(4, 2, Signal::Diffusive, 40.0),
+        ];
+        let sick = |k: usize| -> Health {
+            match k % 4 {
+                0 => Health {
+                    controller: false,
+                    ..Health::OK
+                },
+                1 => Health {
+                    sensor: false,
+                    ..Health::OK
+                },
+                2 => Health {
+                    actuator: 0.3,
+                    ..Health::OK
+                },
+                _ => Health::OK,
+            }
+        };
+        for (n, i) in [(2, 1), (4, 2), (6, 3), (6, 5)] {
+            let e: Vec<Edge> = edges
+                .iter()
+                .filter(|e| e.from <= n && e.to <= n)
+                .copied()
+                .collect();
+            for shift in 0..4 {
+                let health: Vec<Health> = (0..n).map(|k| sick(k + shift)).collect();
+                let mut sys = ExtSystem::new(i, 1, &params(n), &e);
+                sys.set_health(&health);
+                check_jacobian(sys);
+            }
+        }
+    }
+
     #[test]
     fn extrapolations_reproduce_polynomials_they_are_exact_for() {
         // A cubic in t: the window cubic and the last piece continue it exactly.
@@ -2511,6 +2600,7 @@ mod tests {
             params: vec![Params::PAPER_FIG2; 4],
             edges: crate::model::Edge::direct_wave(4, 2e4),
             stimuli: vec![],
+            faults: vec![],
             v0: vec![0.3, -1.2, -0.8, 1.5],
             t_end,
             sample_every: 0.05,
@@ -2547,6 +2637,7 @@ mod tests {
             params: vec![Params::PAPER_FIG2],
             edges: vec![],
             stimuli: vec![],
+            faults: vec![],
             v0: vec![2.0],
             t_end: 80.0,
             sample_every: 0.05,

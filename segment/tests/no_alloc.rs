@@ -36,10 +36,10 @@ fn integration_allocates_nothing() {
 
 /// The overlap scheme's segment (what a segment process runs, `exchange::run_overlap_segment`)
 /// allocates nothing per window once under way: sweeps, waveforms taken in, windows
-/// accepted, over a chain of 4 with neighbour strain edges and a stimulus pulse.
+/// accepted, over a chain of 4 with neighbour strain edges, a stimulus pulse and a fault.
 #[test]
 fn an_overlap_segment_allocates_nothing_per_window() {
-    use segment::model::{Edge, Stimulus};
+    use segment::model::{Edge, Fault, FaultKind, Stimulus};
     use segment::overlap::{ChainSpec, OverlapConfig, OverlapSegment, Wave};
     use segment::solver::Method;
     let edges = Edge::direct_wave(4, 2e4);
@@ -51,6 +51,12 @@ fn an_overlap_segment_allocates_nothing_per_window() {
             start: 5.03,
             end: 5.57,
             current: 3.0e4,
+        }],
+        faults: vec![Fault {
+            segment: 3,
+            kind: FaultKind::Controller,
+            at: 5.21,
+            until: 6.44,
         }],
         v0: vec![2.0, 0.0, 0.0, 0.0],
         t_end: 8.0,
@@ -91,6 +97,6 @@ fn an_overlap_segment_allocates_nothing_per_window() {
     assert_eq!(
         after - before,
         0,
-        "allocations in 60 windows (the pulse is in them)"
+        "allocations in 60 windows (the pulse and the fault are in them)"
     );
 }

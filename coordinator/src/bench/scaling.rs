@@ -99,6 +99,7 @@ pub fn chain(n: usize, gain: Option<f64>, t_end: f64) -> Draft {
                 .collect()
         }),
         stimuli: Vec::new(),
+        faults: Vec::new(),
         solver: SolverSpec::default(),
         dimensional: None,
     }

@@ -207,6 +207,41 @@ pub fn report(topo: &Topology, s: &Summary, run: &RunResult) -> String {
             c.bytes as f64 / 1e6
         );
     }
+    if let Some(fa) = &s.fault_analysis {
+        let _ = writeln!(
+            o,
+            "  faults: the wave in each phase (periods of segment 1, lags in periods)"
+        );
+        let _ = writeln!(
+            o,
+            "       t0       t1  faults     period  crawl speed  locked  lags"
+        );
+        for ph in &fa.phases {
+            let faults: Vec<String> = ph.faults.iter().map(ToString::to_string).collect();
+            let lags: Vec<String> = ph.phase_lags.iter().map(|l| opt(*l, 3)).collect();
+            let _ = writeln!(
+                o,
+                "  {:>7.1}  {:>7.1}  {:>6}  {:>9}  {:>11}  {:>6}  {}",
+                ph.span[0],
+                ph.span[1],
+                if faults.is_empty() {
+                    "-".to_string()
+                } else {
+                    faults.join(",")
+                },
+                opt(ph.period, 5),
+                opt(ph.crawl_speed, 5),
+                ph.locked.map_or("-", |l| if l { "yes" } else { "no" }),
+                lags.join(" ")
+            );
+        }
+        let _ = writeln!(
+            o,
+            "  re-locked after the last fault edge: {}",
+            fa.relocked_at
+                .map_or_else(|| "no".to_string(), |t| format!("at t = {t:.1}"))
+        );
+    }
     if !run.complete() {
         let _ = writeln!(
             o,

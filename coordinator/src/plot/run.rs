@@ -31,6 +31,8 @@ pub(super) struct Summary {
     window: Option<(f64, f64)>,
     /// The limit-cycle period, when the run measured one.
     pub(super) period: Option<f64>,
+    /// The `[at, until)` of every injected fault (`until` infinite when it never ends).
+    pub(super) faults: Vec<(f64, f64)>,
     /// Segment 1's friction law `(pi_f, pi_eps, nf)`, when summary.json has `params`.
     friction: Option<(f64, f64, f64)>,
     /// Whether the run completed (`complete`; true when absent), and its crawl and wave
@@ -109,6 +111,22 @@ impl Summary {
                 }
             },
         };
+        let faults = v
+            .get("faults")
+            .and_then(Value::as_array)
+            .map(|a| {
+                a.iter()
+                    .filter_map(|f| {
+                        let at = f.get("at")?.as_f64()?;
+                        let until = f
+                            .get("until")
+                            .and_then(Value::as_f64)
+                            .unwrap_or(f64::INFINITY);
+                        Some((at, until))
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
         let measure = |k: &str| v.get(k).and_then(Value::as_f64).filter(|x| x.is_finite());
         let group = |k: &str| v.pointer(&format!("/params/0/{k}")).and_then(Value::as_f64);
         let friction = match (group("pi_f"), group("pi_eps"), group("nf")) {
@@ -126,6 +144,7 @@ impl Summary {
             s_switch: level("s_switch")?,
             window,
             period,
+            faults,
             friction,
             complete: v.get("complete").and_then(Value::as_bool).unwrap_or(true),
             crawl_speed: measure("crawl_speed"),
@@ -608,7 +627,9 @@ impl RunInput {
     }
 
     /// The kymograph's time window and how it was chosen: `given` (checked against the
-    /// run's time range), or the last four periods, or the whole run.
+    /// run's time range), or around the faults of a run with faults (three periods before
+    /// the first starts to five after the last ends), or the last four periods, or the
+    /// whole run.
     pub(super) fn kymograph_window(
         &self,
         given: Option<(f64, f64)>,
@@ -627,6 +648,27 @@ impl RunInput {
                     )));
                 }
                 Ok(((a.max(first), b.min(last)), "--window"))
+            }
+            None if !self.summary.faults.is_empty() => {
+                let p = self.summary.period.unwrap_or(10.0);
+                let start = self
+                    .summary
+                    .faults
+                    .iter()
+                    .map(|f| f.0)
+                    .fold(f64::INFINITY, f64::min);
+                let end = self
+                    .summary
+                    .faults
+                    .iter()
+                    .map(|f| f.1.min(last))
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let (a, b) = ((start - 3.0 * p).max(first), (end + 5.0 * p).min(last));
+                Ok(if a < b {
+                    ((a, b), "around the faults")
+                } else {
+                    ((first, last), "the whole run")
+                })
             }
             None => Ok(match self.summary.period {
                 Some(p) if last - 4.0 * p > first => {

@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use segment::model::{Chain, Stimulus};
+use segment::model::{Chain, Fault, Health, Stimulus};
 use segment::solver::{BandedLu, DenseLu, FixedLu, Flow, LinearSolver, OdeSystem, Options, Rodas};
 
 use super::{Reached, RunResult, Runner, Stop};
@@ -124,17 +124,20 @@ fn simulate_with<L: LinearSolver>(
     let mut recorder = Recorder::new(&chain, &y, t_end, sample);
     let mut solver = Rodas::new(chain.dim(), options_of(topo), lin);
     let mut currents = vec![0.0; topo.segments()];
+    let mut health = vec![Health::OK; topo.segments()];
     let mut t = 0.0;
     let mut stop = None;
     let start = Instant::now();
-    for end in piece_ends(topo.stimuli(), t_end) {
-        currents_at(
-            topo.stimuli(),
-            topo.segments(),
-            0.5 * (t + end),
-            &mut currents,
-        );
+    let mut ends = piece_ends(topo.stimuli(), t_end);
+    Fault::cut(topo.faults().iter(), 0.0, t_end, &mut ends);
+    for end in ends {
+        let mid = 0.5 * (t + end);
+        currents_at(topo.stimuli(), topo.segments(), mid, &mut currents);
         chain.set_currents(&currents);
+        if !topo.faults().is_empty() {
+            Fault::fill(topo.faults().iter(), mid, &mut health);
+            chain.set_health(&health);
+        }
         let res = solver.integrate(&chain, &mut t, &mut y, end, |step| {
             recorder.on_step(step);
             match interrupt::requested() {

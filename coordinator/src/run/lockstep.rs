@@ -36,6 +36,14 @@ pub enum LockstepCheckError {
         /// Its sampling interval.
         sample_every: f64,
     },
+    /// Faults need the overlap scheme (or the coupled solver).
+    #[error(
+        "{file}: [[fault]] runs with the coupled solver and the overlap scheme; [time] scheme = \"jacobi\" does not take faults (use scheme = \"overlap\", or crawler simulate)"
+    )]
+    FaultsNeedOverlap {
+        /// The topology's file.
+        file: String,
+    },
 }
 
 /// Whether a topology can run in the lockstep scheme.
@@ -47,6 +55,11 @@ pub fn check(topo: &Topology) -> Result<(), LockstepCheckError> {
             file: topo.source().clone(),
             h: t.h,
             sample_every: t.sample_every,
+        });
+    }
+    if !topo.faults().is_empty() && t.scheme == CosimScheme::Jacobi {
+        return Err(LockstepCheckError::FaultsNeedOverlap {
+            file: topo.source().clone(),
         });
     }
     Ok(())
@@ -274,6 +287,7 @@ pub fn chain_spec(topo: &Topology) -> ChainSpec {
         params: topo.params().clone(),
         edges: topo.edges().clone(),
         stimuli: topo.stimuli().clone(),
+        faults: topo.faults().clone(),
         v0: topo.v0().clone(),
         t_end: t.t_end,
         sample_every: t.sample_every,

@@ -367,6 +367,28 @@ impl<'a> Checker<'a> {
             })
             .collect();
 
+        // [[fault]]
+        let items: Vec<rules::FaultItem> = raw
+            .fault
+            .iter()
+            .map(|f| {
+                let f = f.get_ref();
+                rules::FaultItem {
+                    segment: *f.segment.get_ref(),
+                    kind: f.kind.get_ref().clone(),
+                    at: *f.at.get_ref(),
+                    until: f.until.as_ref().map(|u| *u.get_ref()),
+                    factor: f.factor.as_ref().map(|x| *x.get_ref()),
+                }
+            })
+            .collect();
+        for (i, v) in rules::faults(&items, n) {
+            let item = &raw.fault[i];
+            let label = format!("fault {}: ", i + 1);
+            self.violation(&label, v, |k| item.get_ref().span_of(k), Some(item.span()));
+        }
+        let faults = items.iter().filter_map(rules::FaultItem::fault).collect();
+
         Topology(Draft {
             name,
             source: source.to_string(),
@@ -376,6 +398,7 @@ impl<'a> Checker<'a> {
             v0,
             edges,
             stimuli,
+            faults,
             solver,
             dimensional,
         })

@@ -3,7 +3,7 @@
 //! checked again ([`Draft::check`], [`Topology::modify`]) by the same rules as a file.
 
 use segment::local::Hold;
-use segment::model::{Dimensional, Edge, Params, Scales, Stimulus};
+use segment::model::{Dimensional, Edge, Fault, Params, Scales, Stimulus};
 use serde::Serialize;
 
 use super::error::{Problem, TopologyError};
@@ -58,6 +58,12 @@ impl Topology {
     /// overlap.
     pub fn stimuli(&self) -> &Vec<Stimulus> {
         &self.0.stimuli
+    }
+
+    /// `[[fault]]`, in file order (1-based segment ids; `until` infinite when not given):
+    /// injected faults (docs/model.md section 6).
+    pub fn faults(&self) -> &Vec<Fault> {
+        &self.0.faults
     }
 
     /// `[solver]`.
@@ -128,6 +134,8 @@ pub struct Draft {
     pub edges: Vec<Edge>,
     /// See [`Topology::stimuli`].
     pub stimuli: Vec<Stimulus>,
+    /// See [`Topology::faults`].
+    pub faults: Vec<Fault>,
     /// See [`Topology::solver`].
     pub solver: SolverSpec,
     /// See [`Topology::dimensional`]; only a record of where the groups came from, not
@@ -195,6 +203,11 @@ impl Draft {
         let pulses: Vec<rules::Pulse> = self.stimuli.iter().map(rules::Pulse::from).collect();
         for (i, v) in rules::stimuli(&pulses, n) {
             out.push(format!("stimulus {}: {}", i + 1, v.message));
+        }
+        let faults: Vec<rules::FaultItem> =
+            self.faults.iter().map(rules::FaultItem::from).collect();
+        for (i, v) in rules::faults(&faults, n) {
+            out.push(format!("fault {}: {}", i + 1, v.message));
         }
         out
     }

@@ -115,6 +115,8 @@ pub(super) struct RawTopology {
     pub(super) edge: Tables<Spanned<Table<RawEdge>>>,
     #[serde(default)]
     pub(super) stimulus: Tables<Spanned<Table<RawStimulus>>>,
+    #[serde(default)]
+    pub(super) fault: Tables<Spanned<Table<RawFault>>>,
     pub(super) solver: Option<Table<RawSolver>>,
 }
 
@@ -340,6 +342,30 @@ impl RawStimulus {
             "start" => Some(self.start.span()),
             "end" => Some(self.end.span()),
             "current" => Some(self.current.span()),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFault {
+    pub(super) segment: Spanned<i64>,
+    pub(super) kind: Spanned<String>,
+    pub(super) at: Spanned<f64>,
+    pub(super) until: Option<Spanned<f64>>,
+    pub(super) factor: Option<Spanned<f64>>,
+}
+
+impl RawFault {
+    /// The span of key `key` of the fault.
+    pub(super) fn span_of(&self, key: &str) -> Option<Range<usize>> {
+        match key {
+            "segment" => Some(self.segment.span()),
+            "kind" => Some(self.kind.span()),
+            "at" => Some(self.at.span()),
+            "until" => self.until.as_ref().map(Spanned::span),
+            "factor" => self.factor.as_ref().map(Spanned::span),
             _ => None,
         }
     }

@@ -8,7 +8,7 @@
 
 use std::fmt;
 
-use segment::model::{Dimensional, Group, Params, Stimulus};
+use segment::model::{Dimensional, Fault, FaultKind, Group, Params, Stimulus};
 
 use super::checked::{DimensionalSpec, SolverSpec, TimeSpec};
 use super::MAX_SEGMENTS;
@@ -285,6 +285,111 @@ pub(super) fn edge(from: i64, to: i64, gain: f64, n: Option<usize>) -> Vec<Viola
                  different segments)"
             ),
         ));
+    }
+    out
+}
+
+/// The values of a fault as the rules see them (a file's segment id may be negative, its
+/// kind any string).
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct FaultItem {
+    pub(super) segment: i64,
+    pub(super) kind: String,
+    pub(super) at: f64,
+    pub(super) until: Option<f64>,
+    pub(super) factor: Option<f64>,
+}
+
+impl From<&Fault> for FaultItem {
+    fn from(f: &Fault) -> Self {
+        let (kind, factor) = match f.kind {
+            FaultKind::Controller => ("controller", None),
+            FaultKind::Sensor => ("sensor", None),
+            FaultKind::Actuator { factor } => ("actuator", Some(factor)),
+        };
+        FaultItem {
+            segment: id(f.segment),
+            kind: kind.to_string(),
+            at: f.at,
+            until: f.until.is_finite().then_some(f.until),
+            factor,
+        }
+    }
+}
+
+impl FaultItem {
+    /// The fault, when the item is valid.
+    pub(super) fn fault(&self) -> Option<Fault> {
+        let kind = match self.kind.as_str() {
+            "controller" => FaultKind::Controller,
+            "sensor" => FaultKind::Sensor,
+            "actuator" => FaultKind::Actuator {
+                factor: self.factor.unwrap_or(0.0),
+            },
+            _ => return None,
+        };
+        Some(Fault {
+            segment: usize::try_from(self.segment).ok()?,
+            kind,
+            at: self.at,
+            until: self.until.unwrap_or(f64::INFINITY),
+        })
+    }
+}
+
+/// Every fault, in file order (item `fault k`): its segment exists, its kind is
+/// `controller`, `sensor` or `actuator`, `at` is finite and `>= 0`, `until` (if given) is
+/// finite and after `at`, and only an actuator fault has a `factor`, finite and `>= 0`
+/// (default 0).
+pub(super) fn faults(items: &[FaultItem], n: Option<usize>) -> Vec<(usize, Violation)> {
+    let mut out = Vec::new();
+    for (i, f) in items.iter().enumerate() {
+        let mut report =
+            |keys: &[&'static str], message| out.push((i, Violation::new(keys, message)));
+        if let Some(m) = segment_id("segment", f.segment, n) {
+            report(&["segment"], m);
+        }
+        if !matches!(f.kind.as_str(), "controller" | "sensor" | "actuator") {
+            report(
+                &["kind"],
+                format!(
+                    "kind: must be \"controller\", \"sensor\" or \"actuator\", found {:?}",
+                    f.kind
+                ),
+            );
+        }
+        if let Some(m) = number("at", f.at, Domain::NonNegative) {
+            report(&["at"], m);
+        }
+        if let Some(until) = f.until {
+            if let Some(m) = number("until", until, Domain::Finite) {
+                report(&["until"], m);
+            } else if f.at.is_finite() && until <= f.at {
+                report(
+                    &["until"],
+                    format!(
+                        "until: must be after at = {}, found {}",
+                        Num(f.at),
+                        Num(until)
+                    ),
+                );
+            }
+        }
+        match (f.kind.as_str(), f.factor) {
+            ("actuator", Some(x)) => {
+                if let Some(m) = number("factor", x, Domain::NonNegative) {
+                    report(&["factor"], m);
+                }
+            }
+            ("controller" | "sensor", Some(_)) => report(
+                &["factor"],
+                format!(
+                    "factor: only an actuator fault has a factor (this is a {} fault)",
+                    f.kind
+                ),
+            ),
+            _ => {}
+        }
     }
     out
 }

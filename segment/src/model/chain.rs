@@ -21,6 +21,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::fault::Health;
 use super::fhn;
 use super::friction::Friction;
 use super::params::Params;
@@ -201,6 +202,11 @@ pub struct Chain {
     edges: Vec<Edge>,
     /// External current per segment for the current piece, index `i - 1`.
     currents: Vec<f64>,
+    /// The parameters and edges as given: `params` and `edges` are these with the faults
+    /// of the current piece applied ([`Chain::set_health`]).
+    base: (Vec<Params>, Vec<Edge>),
+    /// Whether segment `i`'s FHN circuit works in the current piece, index `i - 1`.
+    controller: Vec<bool>,
 }
 
 impl Chain {
@@ -220,10 +226,28 @@ impl Chain {
             .collect();
         Chain {
             layout: Layout { segments: n },
+            base: (params.clone(), edges.clone()),
             params,
             friction,
             edges,
             currents: vec![0.0; n],
+            controller: vec![true; n],
+        }
+    }
+
+    /// Set every segment's health for the next piece of time (index `i - 1`;
+    /// `crate::model::fault`): a failed actuator scales `pi_v`, a failed sensor zeroes the
+    /// own strain feedback `pi_s` and the edges the segment is the source of, a failed
+    /// controller turns its voltage equation into `V' = -V`.
+    pub fn set_health(&mut self, health: &[Health]) {
+        for (i, (p, h)) in self.params.iter_mut().zip(health).enumerate() {
+            *p = self.base.0[i];
+            p.pi_v *= h.actuator;
+            p.pi_s *= h.sensing();
+            self.controller[i] = h.controller;
+        }
+        for (e, b) in self.edges.iter_mut().zip(&self.base.1) {
+            e.gain = b.gain * health[b.from - 1].sensing();
         }
     }
 
@@ -334,6 +358,11 @@ impl OdeSystem for Chain {
         for e in &self.edges {
             dy[l.voltage(e.to)] += self.edge_input(y, e);
         }
+        for i in 1..=n {
+            if !self.controller[i - 1] {
+                dy[l.voltage(i)] = -y[l.voltage(i)];
+            }
+        }
     }
 
     fn jacobian<J: JacobianWriter>(&self, y: &[f64], jac: &mut J) {
@@ -360,12 +389,20 @@ impl OdeSystem for Chain {
                 jac.add(l.v(head), col, d);
                 jac.add(l.v(tail), col, -d);
             }
+            if !self.controller[i - 1] {
+                jac.add(vi, vi, -1.0);
+                continue;
+            }
             jac.add(vi, vi, fhn::d_current_dv(p, y[vi]));
             jac.add(vi, l.x(head), -p.pi_s);
             jac.add(vi, l.x(tail), p.pi_s);
         }
         // Zero-gain edges are structural zeros (outside the band they do not widen).
-        for e in self.edges.iter().filter(|e| e.gain != 0.0) {
+        for e in self
+            .edges
+            .iter()
+            .filter(|e| e.gain != 0.0 && self.controller[e.to - 1])
+        {
             let row = l.voltage(e.to);
             match e.signal {
                 Signal::Strain => {
