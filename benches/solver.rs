@@ -78,5 +78,48 @@ fn segment_step(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, paper_case, chain_terms, segment_step);
+/// Fail-over's cost per window: segment 2 of a 4-chain (overlap scheme at the default
+/// settings) writing its checkpoint, against one window of the whole chain in one process
+/// (2 sweeps of 4 segments, divided by 4 below: a segment's window).
+fn checkpoint(c: &mut Criterion) {
+    use coordinator::run::lockstep;
+    use segment::overlap::{window_in_turn, OverlapSegment, Wave};
+    let topo = coordinator::bench::scaling::chain(4, Some(20000.0), 100.0)
+        .check()
+        .expect("a valid chain");
+    let spec = lockstep::chain_spec(&topo);
+    let cfg = lockstep::overlap_config(&topo);
+    let mut segs: Vec<OverlapSegment> = (1..=4)
+        .map(|i| OverlapSegment::new(spec.clone(), cfg, i).unwrap())
+        .collect();
+    let mut waves: Vec<Wave> = (0..4).map(|_| Wave::default()).collect();
+    let mut window = |segs: &mut Vec<OverlapSegment>| {
+        window_in_turn(segs, &mut waves, |r| {
+            black_box(r);
+        })
+        .unwrap();
+    };
+    // Into the travelling wave (t = 50).
+    for _ in 0..500 {
+        window(&mut segs);
+    }
+    let mut bytes = Vec::new();
+    segs[1].checkpoint_into(&mut bytes);
+    println!(
+        "checkpoint of segment 2 of chain4 at t = 50: {} bytes",
+        bytes.len()
+    );
+    c.bench_function("checkpoint/chain4_segment2", |b| {
+        b.iter(|| segs[1].checkpoint_into(black_box(&mut bytes)))
+    });
+    c.bench_function("checkpoint/chain4_window_of_4_segments", |b| {
+        b.iter_batched(
+            || segs.clone(),
+            |mut s| window(&mut s),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+}
+
+criterion_group!(benches, paper_case, chain_terms, segment_step, checkpoint);
 criterion_main!(benches);

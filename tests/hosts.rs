@@ -655,6 +655,7 @@ fn an_agent_refuses_configs_of_another_run_and_stops_of_unknown_runs() {
                 processes: 5,
                 step_timeout: Duration::from_secs(10),
                 open: false,
+                failover: false,
             },
         )
         .unwrap();

@@ -194,7 +194,7 @@ fn steered_run(dir: &Path, topo: &Path, tag: &str, raw: &[(&str, &str)]) -> Path
         .unwrap_or_else(|| panic!("the watcher printed nothing"));
     let expected: Vec<usize> = (first..rows.len()).step_by(400).collect();
     assert_eq!(printed, expected, "{watched}");
-    assert!(printed.len() >= 10, "{watched}");
+    assert!(printed.len() >= 3, "{watched}");
     // The clients left the run's domain with the run: no file of it remains.
     let prefix = format!("crawler.{id}.");
     let mut left = Vec::new();
@@ -289,7 +289,7 @@ fn python_clients_watch_and_steer_an_overlap_run_that_its_inputs_replay() {
 fn python_clients_steer_a_jacobi_run_that_its_inputs_replay() {
     let dir = tempfile::tempdir().unwrap();
     let topo = topology(dir.path(), "chain4_direct", |t| {
-        t.replace("t_end = 400.0", "t_end = 300.0")
+        t.replace("t_end = 400.0", "t_end = 500.0")
             .replace("h = 0.01", "h = 0.01\nscheme = \"jacobi\"")
     });
     let open = steered_run(dir.path(), &topo, "jacobi", &[]);

@@ -136,10 +136,13 @@ fn start_long_run_with(
     (crawler, kids)
 }
 
+/// Without fail-over (`--max-restarts 0`; the Jacobi scheme never has it) a killed segment
+/// ends the run.
 fn a_killed_segment_stops_the_run_with_what_was_computed(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
-    let (mut crawler, kids) = start_long_run(tmp.path(), scheme, Stdio::piped);
+    let (mut crawler, kids) =
+        start_long_run_with(tmp.path(), scheme, Stdio::piped, &["--max-restarts", "0"]);
     // Let the segments step a little.
     std::thread::sleep(Duration::from_millis(700));
     let victim = kids[2];
@@ -760,4 +763,247 @@ fn segments_stop_when_the_coordinator_is_killed(scheme: &str) {
         );
     }
     let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("crawler-run-{run}")));
+}
+
+/// A small deterministic generator (xorshift64*): the seeded kills of the fail-over tests.
+struct Seeded(u64);
+
+impl Seeded {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+
+    /// Uniform in `lo..hi`.
+    fn below(&mut self, lo: u64, hi: u64) -> u64 {
+        lo + self.next() % (hi - lo)
+    }
+}
+
+/// The segment processes of the coordinator `pid`, by segment id (from their configs'
+/// names), as `(id, pid)`.
+fn segments_by_id(pid: u32) -> Vec<(usize, u32)> {
+    let mut out: Vec<(usize, u32)> = children(pid)
+        .into_iter()
+        .filter_map(|k| {
+            let cmd = std::fs::read_to_string(format!("/proc/{k}/cmdline")).ok()?;
+            let id = cmd
+                .split('\0')
+                .find_map(|a| {
+                    a.rsplit('/')
+                        .next()?
+                        .strip_prefix("segment-")?
+                        .strip_suffix(".json")
+                })?
+                .parse()
+                .ok()?;
+            alive(k).then_some((id, k))
+        })
+        .collect();
+    out.sort_unstable();
+    out
+}
+
+/// A fail-over run of `topo` (overlap scheme) into `out`, killing (SIGKILL) the segments
+/// `kill(seed)` picks once the run has stepped for the delay it gives: the run's exit
+/// status, its stderr, and the pids killed.
+fn killed_run(
+    topo: &Path,
+    out: &Path,
+    run_id: &str,
+    extra: &[&str],
+    mut kill: impl FnMut(u32, &mut Vec<u32>),
+) -> (std::process::ExitStatus, String, Vec<u32>) {
+    let err = out.with_extension("stderr");
+    let mut crawler = crawler("run", topo, out)
+        .args(["--quiet", "--run-id", run_id])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&err).unwrap())
+        .spawn()
+        .unwrap();
+    let mut killed = Vec::new();
+    kill(crawler.id(), &mut killed);
+    wait_exit(
+        &mut crawler,
+        Duration::from_secs(60),
+        "a run with fail-over",
+    );
+    let status = crawler.wait().unwrap();
+    (status, read(&err), killed)
+}
+
+/// Wait (at most 20 s) until the coordinator `pid` has `n` live segment processes.
+fn wait_segments(pid: u32, n: usize) -> Vec<(usize, u32)> {
+    let start = Instant::now();
+    loop {
+        let s = segments_by_id(pid);
+        if s.len() == n || start.elapsed() > Duration::from_secs(20) {
+            return s;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// chain4_direct (overlap scheme, t_end 150) in `tmp`, and its undisturbed run's output
+/// directory.
+fn undisturbed(tmp: &Path) -> (PathBuf, PathBuf) {
+    let topo = with_t_end(tmp, "chain4_direct", "overlap", 150.0, "c4.toml");
+    let reference = tmp.join("reference");
+    assert!(crawler("run", &topo, &reference)
+        .arg("--quiet")
+        .stdout(Stdio::null())
+        .status()
+        .unwrap()
+        .success());
+    (topo, reference)
+}
+
+/// Fail-over that changes nothing: chain4_direct (overlap scheme, t_end 150), one
+/// segment process killed with SIGKILL at a seeded random moment, 20 times: every run
+/// completes with trajectory.csv and events.csv byte-identical to the undisturbed run,
+/// its summary lists the restart (segment, pid, signal 9, step, time, wall seconds lost),
+/// and nothing of it is left (processes, shared-memory files).
+#[test]
+fn killed_segments_are_respawned_and_the_run_is_byte_identical() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (topo, reference) = undisturbed(tmp.path());
+    let files = ["trajectory.csv", "events.csv"];
+    let want: Vec<Vec<u8>> = files
+        .iter()
+        .map(|f| std::fs::read(reference.join(f)).unwrap())
+        .collect();
+    let mut rng = Seeded(0x5eed_f00d);
+    let mut restarted = 0;
+    for i in 0..20 {
+        let out = tmp.path().join(format!("killed{i}"));
+        let run_id = format!("fo-{}-{i}", std::process::id());
+        let (victim, delay) = (rng.below(1, 5) as usize, rng.below(30, 400));
+        let (status, stderr, killed) = killed_run(&topo, &out, &run_id, &[], |pid, killed| {
+            let segs = wait_segments(pid, 4);
+            std::thread::sleep(Duration::from_millis(delay));
+            if let Some(&(_, k)) = segs.iter().find(|(id, _)| *id == victim) {
+                signal(k, "KILL");
+                killed.push(k);
+            }
+        });
+        assert!(
+            status.success(),
+            "run {i} (segment {victim} after {delay} ms): {stderr}"
+        );
+        for (f, want) in files.iter().zip(&want) {
+            assert!(
+                &std::fs::read(out.join(f)).unwrap() == want,
+                "run {i} (segment {victim} killed after {delay} ms): {f} differs\n{stderr}"
+            );
+        }
+        let s = summary_of(&out, "overlap");
+        let restarts = s["distributed"]["restarts"].as_array().unwrap();
+        if !restarts.is_empty() {
+            restarted += 1;
+            let r = &restarts[0];
+            assert_eq!(r["segment"], victim);
+            assert_eq!(r["pid"], killed[0]);
+            assert_eq!(r["signal"], 9);
+            assert!(
+                r["step"].as_u64().is_some() && r["t"].as_f64().is_some(),
+                "{r}"
+            );
+            assert!(
+                r["wall_seconds_lost"].as_f64().is_some_and(|w| w > 0.0),
+                "{r}"
+            );
+            assert!(stderr.contains("respawned from its checkpoint"), "{stderr}");
+        }
+        nothing_left_of(&run_id, &killed);
+    }
+    // A kill that comes after the run has ended restarts nothing; most must not.
+    assert!(
+        restarted >= 15,
+        "only {restarted} of 20 kills hit a running segment"
+    );
+}
+
+/// Two segment processes killed at once, then a respawned one killed again at once (during
+/// its own respawn): the run still completes with the undisturbed run's bytes; with
+/// `--max-restarts 1`, a segment that dies twice at the same checkpoint ends the run as a
+/// dead segment does, naming the restarts.
+#[test]
+fn two_kills_at_once_and_a_kill_during_respawn_change_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (topo, reference) = undisturbed(tmp.path());
+    // The run completed with the undisturbed run's bytes after `restarts` restarts, and
+    // nothing of it is left.
+    let survived = |out: &Path,
+                    id: &str,
+                    status: std::process::ExitStatus,
+                    stderr: &str,
+                    killed: &[u32],
+                    restarts: usize| {
+        assert!(status.success(), "{stderr}");
+        for f in ["trajectory.csv", "events.csv"] {
+            assert!(
+                std::fs::read(out.join(f)).unwrap() == std::fs::read(reference.join(f)).unwrap(),
+                "{f} differs from the undisturbed run's"
+            );
+        }
+        let s = summary_of(out, "overlap");
+        assert_eq!(
+            s["distributed"]["restarts"].as_array().unwrap().len(),
+            restarts
+        );
+        nothing_left_of(id, killed);
+    };
+    // Segments 2 and 3 at once.
+    let out = tmp.path().join("two");
+    let id = format!("fo2-{}", std::process::id());
+    let (status, stderr, killed) = killed_run(&topo, &out, &id, &[], |pid, killed| {
+        let segs = wait_segments(pid, 4);
+        std::thread::sleep(Duration::from_millis(150));
+        for &(_, k) in &segs[1..3] {
+            signal(k, "KILL");
+            killed.push(k);
+        }
+    });
+    survived(&out, &id, status, &stderr, &killed, 2);
+    // Segment 2, then its respawned process as soon as it appears.
+    let kill_twice = |pid: u32, killed: &mut Vec<u32>| {
+        let segs = wait_segments(pid, 4);
+        std::thread::sleep(Duration::from_millis(150));
+        let first = segs[1].1;
+        signal(first, "KILL");
+        killed.push(first);
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(10) {
+            if let Some(&(_, k)) = segments_by_id(pid)
+                .iter()
+                .find(|(i, k)| *i == 2 && *k != first)
+            {
+                signal(k, "KILL");
+                killed.push(k);
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        panic!("segment 2 was not respawned");
+    };
+    let out = tmp.path().join("respawn");
+    let id = format!("fo3-{}", std::process::id());
+    let (status, stderr, killed) = killed_run(&topo, &out, &id, &[], kill_twice);
+    survived(&out, &id, status, &stderr, &killed, 2);
+    // The same with at most one restart at one checkpoint: the second death ends the run.
+    let out = tmp.path().join("limit");
+    let id = format!("fo4-{}", std::process::id());
+    let (status, stderr, killed) =
+        killed_run(&topo, &out, &id, &["--max-restarts", "1"], kill_twice);
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("segment process 2")
+            && stderr.contains("after 1 restarts from the same checkpoint"),
+        "{stderr}"
+    );
+    assert_eq!(summary_of(&out, "overlap")["complete"], false);
+    nothing_left_of(&id, &killed);
 }

@@ -273,12 +273,12 @@ fn bad_view_input_is_a_located_error() {
     assert!(!run.join("view.html").exists());
 }
 
-/// `crawler run --live` started in `dir` (stderr to a file): the child and the page's URL
-/// it printed.
+/// `crawler run --live` started in `dir` (stderr to a file), without fail-over (a killed
+/// segment stops the run): the child and the page's URL it printed.
 fn live_run(dir: &Path, topology: &Path, out: &Path) -> (std::process::Child, String) {
     let err = dir.join("live.stderr");
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_crawler"))
-        .args(["run", "--quiet", "--live", "--out"])
+        .args(["run", "--quiet", "--live", "--max-restarts", "0", "--out"])
         .arg(out)
         .arg(topology)
         .current_dir(dir)

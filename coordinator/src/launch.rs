@@ -112,6 +112,38 @@ impl Children {
         Ok(c)
     }
 
+    /// Spawn `exe args` again for child `id`, which has exited (fail-over): into the same
+    /// process group, its stderr appended to its file. Returns the new pid.
+    pub fn respawn(&mut self, id: usize, exe: &Path, args: Vec<OsString>) -> io::Result<u32> {
+        let r = self
+            .running
+            .iter_mut()
+            .find(|r| r.id == id)
+            .ok_or_else(|| io::Error::other(format!("no child {id}")))?;
+        let stderr = std::fs::OpenOptions::new().append(true).open(&r.stderr)?;
+        let group = CHILD_GROUP.load(Ordering::SeqCst);
+        let child = Command::new(exe)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(stderr)
+            .process_group(group)
+            .spawn()?;
+        r.child = child;
+        r.status = None;
+        Ok(r.child.id())
+    }
+
+    /// Kill and reap child `id` (fail-over restarts it).
+    pub fn kill_one(&mut self, id: usize) {
+        if let Some(r) = self.running.iter_mut().find(|r| r.id == id) {
+            if r.status.is_none() {
+                let _ = r.child.kill();
+                r.status = r.child.wait().ok();
+            }
+        }
+    }
+
     /// Process ids of the children (for tests that check nothing is left behind).
     pub fn pids(&self) -> Vec<u32> {
         self.running.iter().map(|r| r.child.id()).collect()

@@ -270,7 +270,7 @@ impl IntervalReport {
 /// off its last report by whoever assembles the run, in one process or many, so both
 /// count alike.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct WaveCounters {
     /// Waveforms published (one per sweep: the segment's rounds).
     pub published: u64,

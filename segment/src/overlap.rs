@@ -258,7 +258,7 @@ pub enum OverlapError {
 
 /// One segment's published waveform for one window (and sweep). `clone_from` reuses the
 /// target's storage.
-#[derive(Debug, Default, PartialEq)]
+#[derive(Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Wave {
     /// Node times (ascending; the first is the window start).
     pub times: Vec<f64>,
@@ -1925,6 +1925,174 @@ impl OverlapSegment {
     }
 }
 
+/// Everything that determines an [`OverlapSegment`]'s future between two windows (after
+/// [`OverlapSegment::accept`]): the windows done, its solver's counters and step-size
+/// controller, its switch tracker and sample counter, its cost counters, the accepted
+/// states of the chain, the last window's waveforms of its sources (the next window's
+/// first guess) and its stimuli (with the pulses that arrived during the run). A segment
+/// restored from it ([`OverlapSegment::restore`]) computes the same bits as the one that
+/// wrote it (tested); fail-over respawns a dead segment process from it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Checkpoint {
+    /// The segment (1-based).
+    pub segment: u64,
+    /// Windows accepted.
+    pub window: u64,
+    solver: crate::solver::Controller,
+    tracker: SignTracker,
+    next_sample: u64,
+    stats: Stats,
+    waves: WaveCounters,
+    states: Vec<[f64; COMPONENTS]>,
+    previous: Vec<(usize, Wave)>,
+    stimuli: Vec<Stimulus>,
+}
+
+impl Checkpoint {
+    /// The checkpoint as bytes (postcard: lossless, every `f64` its 8 bytes).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        postcard::to_allocvec(self).expect("a checkpoint always serialises")
+    }
+
+    /// A checkpoint from [`to_bytes`](Self::to_bytes).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, postcard::Error> {
+        postcard::from_bytes(bytes)
+    }
+
+    /// The windows done of the checkpoint `bytes`, read from its first two fields alone.
+    pub fn window_of(bytes: &[u8]) -> Option<u64> {
+        postcard::take_from_bytes::<(u64, u64)>(bytes)
+            .ok()
+            .map(|((_, w), _)| w)
+    }
+}
+
+/// One window of `segs` (every segment of a chain, in id order) in this process, as their
+/// segment processes would run it: `sweeps` times every segment sweeps, then takes its
+/// sources' waveforms (through `waves`, one per segment, reused); then every segment
+/// accepts the window and hands its reports to `sink`. For tests and benchmarks of the
+/// segment loop without a transport.
+pub fn window_in_turn(
+    segs: &mut [OverlapSegment],
+    waves: &mut [Wave],
+    mut sink: impl FnMut(&[IntervalReport]),
+) -> Result<(), OverlapError> {
+    let sweeps = segs.first().map_or(0, OverlapSegment::sweeps);
+    for _ in 0..sweeps {
+        for (s, w) in segs.iter_mut().zip(waves.iter_mut()) {
+            w.clone_from(s.sweep()?);
+        }
+        for s in segs.iter_mut() {
+            for k in 0..s.sources().len() {
+                let j = s.sources()[k];
+                s.take(j, &waves[j - 1]);
+            }
+        }
+    }
+    for s in segs.iter_mut() {
+        sink(s.accept());
+    }
+    Ok(())
+}
+
+/// A [`Checkpoint`] borrowed from its segment, serialised as one (no allocation).
+#[derive(serde::Serialize)]
+struct CheckpointRef<'a> {
+    segment: u64,
+    window: u64,
+    solver: crate::solver::Controller,
+    tracker: SignTracker,
+    next_sample: u64,
+    stats: Stats,
+    waves: WaveCounters,
+    states: &'a [[f64; COMPONENTS]],
+    previous: PreviousRef<'a>,
+    stimuli: &'a [Stimulus],
+}
+
+/// The sources' waveforms of a checkpoint, as `(source, waveform)` pairs.
+struct PreviousRef<'a>(&'a [usize], &'a [Wave]);
+
+impl serde::Serialize for PreviousRef<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.0.iter().map(|&j| (j, &self.1[j - 1])))
+    }
+}
+
+impl OverlapSegment {
+    /// Its checkpoint as bytes into `out` (cleared first), as
+    /// [`Checkpoint::to_bytes`] writes it; allocates nothing once `out` has room.
+    pub fn checkpoint_into(&self, out: &mut Vec<u8>) {
+        debug_assert_eq!(self.sweep, 0, "a checkpoint is taken between windows");
+        let m = &self.member;
+        out.clear();
+        let c = CheckpointRef {
+            segment: m.id as u64,
+            window: self.window,
+            solver: m.solver.controller(),
+            tracker: m.tracker,
+            next_sample: m.next_sample,
+            stats: m.stats,
+            waves: m.waves,
+            states: &self.states,
+            previous: PreviousRef(&self.sources, &self.previous),
+            stimuli: &self.spec.stimuli,
+        };
+        let bytes = std::mem::take(out);
+        *out = postcard::to_extend(&c, bytes).expect("a checkpoint always serialises");
+    }
+
+    /// Its [`Checkpoint`]; valid between windows (after `accept`, before the next sweep).
+    pub fn checkpoint(&self) -> Checkpoint {
+        debug_assert_eq!(self.sweep, 0, "a checkpoint is taken between windows");
+        let m = &self.member;
+        Checkpoint {
+            segment: m.id as u64,
+            window: self.window,
+            solver: m.solver.controller(),
+            tracker: m.tracker,
+            next_sample: m.next_sample,
+            stats: m.stats,
+            waves: m.waves,
+            states: self.states.clone(),
+            previous: self
+                .sources
+                .iter()
+                .map(|&j| (j, self.previous[j - 1].clone()))
+                .collect(),
+            stimuli: self.spec.stimuli.clone(),
+        }
+    }
+
+    /// Continue from `c` (a checkpoint of this segment of the same chain and settings).
+    pub fn restore(&mut self, c: &Checkpoint) -> Result<(), OverlapError> {
+        let n = self.spec.params.len();
+        if c.segment != self.member.id as u64
+            || c.window > self.windows
+            || c.states.len() != n
+            || c.previous.iter().any(|(j, _)| !(1..=n).contains(j))
+        {
+            return Err(OverlapError::Config(
+                "the checkpoint is not one of this segment of this chain",
+            ));
+        }
+        let m = &mut self.member;
+        m.solver.set_controller(c.solver);
+        m.tracker = c.tracker;
+        m.next_sample = c.next_sample;
+        m.stats = c.stats;
+        m.waves = c.waves;
+        self.states.clone_from(&c.states);
+        for (j, w) in &c.previous {
+            self.previous[j - 1].clone_from(w);
+        }
+        self.spec.stimuli.clone_from(&c.stimuli);
+        self.window = c.window;
+        self.sweep = 0;
+        Ok(())
+    }
+}
+
 /// The segments whose waveforms segment `i` (1-based) of `spec` needs after every sweep,
 /// sorted: the sources of its inputs and the other segments of its sub-chain (whose final
 /// waveform's last node is their accepted state, where its ghosts restart). What a
@@ -2608,6 +2776,64 @@ mod tests {
             atol: 1e-9,
             method: Method::Rodas4,
         }
+    }
+
+    /// Windows of the four segments of `segs` in turn (as a segment process runs them):
+    /// their reports, window by window, from window `from` to `to`.
+    fn windows_in_turn(segs: &mut [OverlapSegment], from: u64, to: u64) -> Vec<IntervalReport> {
+        let mut waves: Vec<Wave> = (0..segs.len()).map(|_| Wave::default()).collect();
+        let mut reports = Vec::new();
+        for _ in from..to {
+            window_in_turn(segs, &mut waves, |r| reports.extend_from_slice(r)).unwrap();
+        }
+        reports
+    }
+
+    /// A segment replaced, between two windows, by a fresh one restored from its
+    /// checkpoint (through bytes) computes the very bits of the one it replaces: the
+    /// checkpoint holds everything its future depends on (fail-over).
+    #[test]
+    fn a_segment_restored_from_its_checkpoint_computes_the_same_bits() {
+        let mut spec = chain4(12.0);
+        spec.stimuli.push(Stimulus {
+            segment: 3,
+            start: 6.03,
+            end: 6.6,
+            current: 2e4,
+        });
+        let cfg = config(0.1, 2);
+        let fresh = |spec: &ChainSpec| -> Vec<OverlapSegment> {
+            (1..=4)
+                .map(|i| OverlapSegment::new(spec.clone(), cfg, i).unwrap())
+                .collect()
+        };
+        let mut a = fresh(&spec);
+        let whole = windows_in_turn(&mut a, 0, 120);
+        for (replaced, at) in [(1usize, 37u64), (2, 61), (4, 5)] {
+            let mut b = fresh(&spec);
+            let mut reports = windows_in_turn(&mut b, 0, at);
+            let bytes = b[replaced - 1].checkpoint().to_bytes();
+            let mut borrowed = Vec::new();
+            b[replaced - 1].checkpoint_into(&mut borrowed);
+            assert_eq!(
+                borrowed, bytes,
+                "the borrowed and the owned checkpoint differ"
+            );
+            let c = Checkpoint::from_bytes(&bytes).unwrap();
+            assert_eq!(c.window, at);
+            assert_eq!(Checkpoint::window_of(&bytes), Some(at));
+            let mut restored = OverlapSegment::new(spec.clone(), cfg, replaced).unwrap();
+            restored.restore(&c).unwrap();
+            b[replaced - 1] = restored;
+            reports.extend(windows_in_turn(&mut b, at, 120));
+            assert!(
+                reports == whole,
+                "segment {replaced} restored at window {at} computed other bits"
+            );
+        }
+        // A checkpoint of another segment is refused.
+        let c = a[1].checkpoint();
+        assert!(a[2].restore(&c).is_err());
     }
 
     fn config(window: f64, sweeps: usize) -> OverlapConfig {

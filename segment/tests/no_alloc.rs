@@ -40,7 +40,7 @@ fn integration_allocates_nothing() {
 #[test]
 fn an_overlap_segment_allocates_nothing_per_window() {
     use segment::model::{Edge, Fault, FaultKind, Stimulus};
-    use segment::overlap::{ChainSpec, OverlapConfig, OverlapSegment, Wave};
+    use segment::overlap::{window_in_turn, ChainSpec, OverlapConfig, OverlapSegment, Wave};
     use segment::solver::Method;
     let edges = Edge::direct_wave(4, 2e4);
     let spec = ChainSpec {
@@ -71,18 +71,9 @@ fn an_overlap_segment_allocates_nothing_per_window() {
         .collect();
     let mut waves: Vec<Wave> = (0..4).map(|_| Wave::with_capacity(256)).collect();
     let mut window = |segs: &mut Vec<OverlapSegment>| {
-        for _ in 0..cfg.sweeps {
-            for (s, w) in segs.iter_mut().zip(waves.iter_mut()) {
-                w.clone_from(s.sweep().unwrap());
-            }
-            for s in segs.iter_mut() {
-                for k in 0..s.sources().len() {
-                    let j = s.sources()[k];
-                    s.take(j, &waves[j - 1]);
-                }
-            }
-        }
-        segs.iter_mut().map(|s| s.accept().len()).sum::<usize>()
+        let mut reports = 0;
+        window_in_turn(segs, &mut waves, |r| reports += r.len()).unwrap();
+        reports
     };
     for _ in 0..20 {
         window(&mut segs);

@@ -47,6 +47,12 @@ pub struct Args {
     /// External inputs to apply from the start (an `inputs.csv`).
     #[arg(long, value_name = "inputs.csv")]
     inputs: Option<PathBuf>,
+    /// Fail-over: a segment process that dies is respawned from its last checkpoint and the
+    /// run goes on with the same results, unless it dies more than N times at the same
+    /// checkpoint (0: a dead segment ends the run). The overlap scheme on one host, not
+    /// with --open.
+    #[arg(long, value_name = "N", default_value_t = run::distributed::DEFAULT_MAX_RESTARTS, value_parser = clap::value_parser!(u32).range(0..=1000))]
+    max_restarts: u32,
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -100,6 +106,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         run_id: args.run_id,
         live: live.as_ref().map(crate::live::Live::feed),
         open: args.open,
+        max_restarts: args.max_restarts,
     };
     let launched = match placement {
         None => run::distributed::run(&topo, &exe, &opts),

@@ -29,6 +29,7 @@ use segment::exchange::{Hub, OverlapJob, RunId, RunIdInUse, Setup, Transport, Wa
 use segment::ipc::Shm;
 use segment::local::SegmentSpec;
 
+use super::failover::{Failover, Restart};
 use super::lockstep::{self, LockstepCheckError};
 use super::neighbour_latency::{LatencySummary, NeighbourLatency};
 use super::open::{OpenRecord, Opening};
@@ -60,6 +61,9 @@ pub fn default_transport() -> Shm {
     Shm
 }
 
+/// `--max-restarts` by default.
+pub const DEFAULT_MAX_RESTARTS: u32 = 3;
+
 /// How a distributed run is carried out.
 #[derive(Clone, Debug)]
 pub struct Options {
@@ -77,6 +81,11 @@ pub struct Options {
     /// `crawler run --open`: open the run to other programs (the state stream and the
     /// input service, [`super::open`]).
     pub open: bool,
+    /// `crawler run --max-restarts N`: fail-over ([`super::failover`]): a dead segment
+    /// process is respawned from its checkpoint, at most this many times at one
+    /// checkpoint (0: a dead segment ends the run). Overlap scheme on one host only, not
+    /// with `open`.
+    pub max_restarts: u32,
 }
 
 impl Default for Options {
@@ -88,6 +97,7 @@ impl Default for Options {
             run_id: None,
             live: None,
             open: false,
+            max_restarts: DEFAULT_MAX_RESTARTS,
         }
     }
 }
@@ -177,6 +187,11 @@ pub struct DistributedInfo {
     /// A run open to other programs (`crawler run --open`): what it did with their inputs.
     #[serde(skip)]
     pub open: Option<OpenRecord>,
+    /// Whether fail-over was on (`--max-restarts` > 0, the overlap scheme, one host, not
+    /// open), and every restart ([`super::failover`]).
+    pub failover: bool,
+    /// See `failover`.
+    pub restarts: Vec<Restart>,
 }
 
 /// Where the segments of a run go when some run on other hosts (`crawler run --hosts`;
@@ -339,6 +354,12 @@ struct Session<'t, T: Transport> {
     stopped_at_start: Option<Stop>,
     /// A run open to other programs.
     opening: Option<Opening>,
+    /// A run with fail-over.
+    failover: Option<Failover>,
+    /// Every segment's config text (index `i - 1`), for respawns.
+    configs: Vec<String>,
+    /// The executable the segments run.
+    exe: PathBuf,
 }
 
 impl<'t, T: Transport> Session<'t, T> {
@@ -357,6 +378,10 @@ impl<'t, T: Transport> Session<'t, T> {
         let steps = specs[0].steps();
         let dir = RunDir::create(&run)?;
         let step_timeout = segment_step_timeout(opts.stall_timeout);
+        let failover = opts.max_restarts > 0
+            && topo.time().scheme == CosimScheme::Overlap
+            && placement.is_none()
+            && !opts.open;
         // The overlap scheme: the whole chain's spec once, for every segment to read.
         let (job, receivers, chain_text) = match topo.time().scheme {
             CosimScheme::Jacobi => (
@@ -388,12 +413,16 @@ impl<'t, T: Transport> Session<'t, T> {
                     processes: n + 1,
                     step_timeout,
                     open: opts.open,
+                    failover,
                 },
             )?);
         }
         // The coordinator's ports first: whatever fails from here on drops them, and with
         // them the run's files on this host.
         let mut hub = transport.hub(&run, n)?;
+        if failover {
+            hub.enable_checkpoints()?;
+        }
         let opening = if opts.open {
             let mut o = Opening::new(topo, steps);
             hub.open_services(o.first())?;
@@ -407,6 +436,7 @@ impl<'t, T: Transport> Session<'t, T> {
             None
         };
         // The segments this host runs, and the other hosts' parts.
+        let all_configs = configs.clone();
         let (elsewhere, local) = match placement {
             None => (
                 None,
@@ -466,6 +496,9 @@ impl<'t, T: Transport> Session<'t, T> {
             started,
             stopped_at_start: None,
             opening,
+            failover: failover.then(|| Failover::new(n, opts.max_restarts)),
+            configs: all_configs,
+            exe: exe.to_path_buf(),
         };
         // On an error the session drops: nothing was computed, and nothing is left behind.
         session.stopped_at_start = session.start_barrier()?;
@@ -505,6 +538,9 @@ impl<'t, T: Transport> Session<'t, T> {
                 break;
             }
             if let Some((id, status, stderr)) = self.children.failed() {
+                if self.fail_over(id, status, 0, 0.0)? {
+                    continue;
+                }
                 return Ok(died(id, self.pids[id - 1], status.to_string(), stderr));
             }
             if let Some(e) = &self.elsewhere {
@@ -610,6 +646,7 @@ impl<'t, T: Transport> Session<'t, T> {
             pids,
             started,
             opening,
+            failover,
             ..
         } = self;
         drop(children);
@@ -639,6 +676,8 @@ impl<'t, T: Transport> Session<'t, T> {
             neighbour_latency: latency.summary(),
             hosts,
             open: opening.map(Opening::finish),
+            failover: failover.is_some(),
+            restarts: failover.map(Failover::finish).unwrap_or_default(),
         };
         Ok((result, info))
     }
@@ -664,13 +703,15 @@ impl<'t, T: Transport> Session<'t, T> {
         // has delivered every window before it.
         let mut refused: Option<(u64, u64)> = None;
         let mut refusal: Option<Stop> = None;
-        let time_of = |k: u64| self.specs[0].time_of(k);
+        let spec0 = self.specs[0].clone();
+        let time_of = |k: u64| spec0.time_of(k);
         // Time without progress, not counting time this process spent stopped (Ctrl-Z).
         let mut silence = WaitClock::new();
         let mut last_start = Instant::now();
         // Trajectory rows already sent to live pages.
         let mut live_rows = 0;
         let stop = loop {
+            let failover = &self.failover;
             let news = self.hub.drain(&mut |report, stamps| {
                 if refused.is_some_and(|(k, _)| report.step >= k) {
                     return;
@@ -678,6 +719,13 @@ impl<'t, T: Transport> Session<'t, T> {
                 // A segment's reports arrive in step order (one publisher, an in-order
                 // transport): a report beyond the next one due means some were lost.
                 let due = received[report.segment as usize - 1];
+                if failover
+                    .as_ref()
+                    .is_some_and(|f| f.repeat(report.segment as usize, report.step, due))
+                {
+                    // A respawned segment repeats the windows after its checkpoint.
+                    return;
+                }
                 if report.step != due {
                     if failed.is_none() {
                         failed = Some(Stop::TelemetryLost {
@@ -721,6 +769,9 @@ impl<'t, T: Transport> Session<'t, T> {
                 let done = received.iter().copied().min().unwrap_or(0);
                 o.pass(&mut self.hub, done, asm)?;
             }
+            if let Some(f) = &mut self.failover {
+                f.pass(&mut self.hub, &received)?;
+            }
             if news > 0 {
                 silence.reset();
             }
@@ -736,17 +787,38 @@ impl<'t, T: Transport> Session<'t, T> {
                 break None;
             }
             if let Some((id, status, stderr)) = self.children.failed() {
-                // Take in what it sent before it died, then stop.
+                // Take in what it sent before it died, then respawn it or stop.
+                let failover = &self.failover;
                 self.hub.drain(&mut |report, stamps| {
+                    let due = received[report.segment as usize - 1];
+                    if failover
+                        .as_ref()
+                        .is_some_and(|f| f.repeat(report.segment as usize, report.step, due))
+                    {
+                        return;
+                    }
                     asm.push(report);
                     latency.push(report, stamps);
                     received[report.segment as usize - 1] = report.step + 1;
                 })?;
                 let step = received[id - 1];
+                if let Some(f) = &mut self.failover {
+                    f.pass(&mut self.hub, &received)?;
+                }
+                if self.fail_over(id, status, step, time_of(step))? {
+                    silence.reset();
+                    continue;
+                }
+                let restarts = self.failover.as_ref().map_or(0, |f| f.attempts(id));
+                let status = if restarts > 0 {
+                    format!("{status} (after {restarts} restarts from the same checkpoint)")
+                } else {
+                    status.to_string()
+                };
                 break Some(Stop::SegmentDied {
                     segment: id,
                     pid: self.pids[id - 1],
-                    status: status.to_string(),
+                    status,
                     step,
                     steps,
                     t: time_of(step),
@@ -796,7 +868,8 @@ impl<'t, T: Transport> Session<'t, T> {
             if silence.waited() > opts.stall_timeout {
                 break Some(self.stalled(&received, opts.stall_timeout));
             }
-            if received.contains(&0) && last_start.elapsed() > START_REPEAT {
+            let respawning = self.failover.as_ref().is_some_and(Failover::awaiting);
+            if (received.contains(&0) || respawning) && last_start.elapsed() > START_REPEAT {
                 // A segment that missed the start would stall the chain: say it again. A
                 // repeat that fails (a subscriber that just died) is not the run's error:
                 // the checks above name what went wrong on the next pass.
@@ -821,6 +894,86 @@ impl<'t, T: Transport> Session<'t, T> {
             o.publish_rows(&mut self.hub, asm)?;
         }
         Ok(stop)
+    }
+
+    /// Fail-over of segment `id`, which died with `status` after reporting `step` steps
+    /// (time `t`): respawn it from its newest checkpoint and record the restart (`true`),
+    /// or `false` without fail-over or when it died too often at that checkpoint.
+    fn fail_over(
+        &mut self,
+        id: usize,
+        status: std::process::ExitStatus,
+        step: u64,
+        t: f64,
+    ) -> anyhow::Result<bool> {
+        let seen = Instant::now();
+        let Some((from_window, plan)) = self.failover.as_mut().and_then(|f| f.plan(id)) else {
+            return Ok(false);
+        };
+        let old = self.pids[id - 1];
+        let mut new_pid = old;
+        for (j, checkpoint) in plan {
+            if j != id {
+                // Respawned from a later window than the dead one's: it would wait for
+                // round messages the dead one will not send again.
+                self.children.kill_one(j);
+            }
+            let pid = self.respawn(j, checkpoint)?;
+            if j == id {
+                new_pid = pid;
+            } else {
+                eprintln!(
+                    "crawler: segment process {j} restarted from window {from_window} too (pid {pid}), with segment {id}"
+                );
+            }
+        }
+        eprintln!(
+            "crawler: segment process {id} (pid {old}) {status} at step {step} of {}; respawned from its checkpoint after window {from_window} (pid {new_pid})",
+            self.steps
+        );
+        if let Some(f) = &mut self.failover {
+            f.record(
+                Restart {
+                    segment: id,
+                    pid: old,
+                    signal: std::os::unix::process::ExitStatusExt::signal(&status),
+                    status: status.to_string(),
+                    step,
+                    t,
+                    from_window,
+                    new_pid,
+                    wall_seconds_lost: None,
+                },
+                seen,
+            );
+        }
+        Ok(true)
+    }
+
+    /// Respawn segment `id` from `checkpoint` (its bytes; `None`: from the start): its
+    /// config file rewritten to resume from it. Returns the new pid.
+    fn respawn(&mut self, id: usize, checkpoint: Option<Vec<u8>>) -> anyhow::Result<u32> {
+        let text = match checkpoint {
+            Some(bytes) => {
+                let path = self.dir.0.join(format!("segment-{id}.checkpoint"));
+                std::fs::write(&path, bytes)?;
+                self.transport.resumed(&self.configs[id - 1], &path)?
+            }
+            None => self.configs[id - 1].clone(),
+        };
+        let config = self.dir.0.join(format!("segment-{id}.json"));
+        std::fs::write(&config, text)?;
+        let pid = self.children.respawn(
+            id,
+            &self.exe,
+            vec![
+                OsString::from("segment"),
+                OsString::from("--config"),
+                config.into_os_string(),
+            ],
+        )?;
+        self.pids[id - 1] = pid;
+        Ok(pid)
     }
 
     /// The stopped segments (SIGSTOP), or else the ones that completed the fewest steps,

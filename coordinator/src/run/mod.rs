@@ -13,6 +13,7 @@
 
 pub mod coupled;
 pub mod distributed;
+pub mod failover;
 pub mod lockstep;
 pub mod neighbour_latency;
 pub mod open;

@@ -90,6 +90,17 @@ pub trait SegmentPort<M = Boundary> {
     fn steer(&mut self, _t1: f64, _take: &mut dyn FnMut(Stimulus)) -> Result<(), Self::Error> {
         Ok(())
     }
+
+    /// A run with fail-over: whether the segment loop should hand over a checkpoint after
+    /// every window ([`checkpoint`](Self::checkpoint)). The default: no.
+    fn wants_checkpoints(&self) -> bool {
+        false
+    }
+
+    /// Take the segment's checkpoint (`overlap::Checkpoint` bytes) after `window` windows.
+    fn checkpoint(&mut self, _bytes: &[u8], _window: u64) -> Result<(), Self::Error> {
+        Ok(())
+    }
 }
 
 /// Why a segment's loop stopped.
@@ -178,7 +189,10 @@ pub fn run_overlap_segment<P: SegmentPort<WaveMessage>>(
     let sources = seg.sources().to_vec();
     let sweeps = seg.sweeps() as u64;
     let mut wave = Wave::with_capacity(WAVE_NODES);
-    let mut step = 0u64;
+    // Round numbers go on from the windows already done (a segment restored from a
+    // checkpoint).
+    let mut step = seg.windows_done() * sweeps;
+    let mut checkpoint = Vec::new();
     for _ in seg.windows_done()..seg.windows() {
         let t1 = seg.window_end();
         port.steer(t1, &mut |pulse| seg.add_stimulus(pulse))
@@ -203,6 +217,12 @@ pub fn run_overlap_segment<P: SegmentPort<WaveMessage>>(
             port.report(report).map_err(OverlapLoopError::Port)?;
         }
         port.flush().map_err(OverlapLoopError::Port)?;
+        // After the telemetry: a checkpoint never runs ahead of the reports it implies.
+        if port.wants_checkpoints() {
+            seg.checkpoint_into(&mut checkpoint);
+            port.checkpoint(&checkpoint, seg.windows_done())
+                .map_err(OverlapLoopError::Port)?;
+        }
     }
     Ok(())
 }
@@ -261,6 +281,14 @@ pub trait Hub {
     /// Publish one row of the state stream (never blocks: a reader that falls behind loses
     /// its oldest rows, not the run its pace).
     fn publish_state(&mut self, header: &StateHeader, row: &[f64]) -> Result<(), Self::Error>;
+
+    /// A run with fail-over: listen for the segments' checkpoints (before they start, so
+    /// none is missed).
+    fn enable_checkpoints(&mut self) -> Result<(), Self::Error>;
+
+    /// A run with fail-over: every checkpoint that arrived since the last call, as
+    /// `(segment, bytes)`, each segment's oldest first.
+    fn checkpoints(&mut self, sink: &mut dyn FnMut(usize, &[u8])) -> Result<(), Self::Error>;
 }
 
 /// A run id that a live run uses cannot be given to a new one.
@@ -283,6 +311,9 @@ pub struct Setup {
     /// The run is open to other programs: the segment takes external pulses and waits for
     /// their clearance ([`Hub::open_services`]).
     pub open: bool,
+    /// The run has fail-over (overlap scheme only): the segment checkpoints every window
+    /// and waits for sources that died ([`Hub::checkpoints`], [`Transport::resumed`]).
+    pub failover: bool,
 }
 
 /// What the coordinator needs of a transport to run a chain with one process per segment.
@@ -328,4 +359,8 @@ pub trait Transport {
     /// Where other programs find a run open to them: its services and what a program needs
     /// to join the transport's domain (one line, for the terminal).
     fn describe_open(&self, run: &RunId) -> String;
+
+    /// The config text of a segment respawned from `checkpoint` (a file), from the text
+    /// [`segment_config`](Self::segment_config) gave it.
+    fn resumed(&self, config: &str, checkpoint: &std::path::Path) -> Result<String, Self::Error>;
 }

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::{ipc, Node};
 
+use super::checkpoint::CheckpointInbox;
 use super::error::{LinkCreateError, LinkError};
 use super::housekeeping::{self, CleanupError};
 use super::names::{self, Kind, RunId};
@@ -109,6 +110,8 @@ impl Transport for Shm {
             step_timeout_ms: setup.step_timeout.as_millis() as u64,
             coordinator_pid: std::process::id(),
             open: setup.open,
+            failover: setup.failover && overlap.is_some(),
+            resume: None,
         };
         Ok(serde_json::to_string(&cfg)?)
     }
@@ -122,6 +125,12 @@ impl Transport for Shm {
             .into_iter()
             .map(|p| p.display().to_string())
             .collect()
+    }
+
+    fn resumed(&self, config: &str, checkpoint: &std::path::Path) -> Result<String, ShmError> {
+        let mut cfg: ProcessConfig = serde_json::from_str(config)?;
+        cfg.resume = Some(checkpoint.display().to_string());
+        Ok(serde_json::to_string(&cfg)?)
     }
 
     fn describe_open(&self, run: &RunId) -> String {
@@ -152,6 +161,8 @@ struct HubPorts {
     /// A run open to other programs: its services, the steer outbox, and the first
     /// steer message (sent with the start).
     open: Option<(OpenPorts, Outbox<ipc::Service, Steer>, Option<Steer>)>,
+    /// A run with fail-over: every segment's checkpoint inbox.
+    checkpoints: Option<Vec<CheckpointInbox>>,
     // Last: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
 }
@@ -177,6 +188,7 @@ impl ShmHub {
             started: false,
             connected: vec![false; n],
             open: None,
+            checkpoints: None,
             _node: node,
         });
         Ok(hub)
@@ -275,6 +287,28 @@ impl Hub for ShmHub {
     fn steer(&mut self, message: &Steer) -> Result<(), ShmError> {
         if let Some((_, steer, _)) = &self.ports().open {
             steer.publish(message)?;
+        }
+        Ok(())
+    }
+
+    fn enable_checkpoints(&mut self) -> Result<(), ShmError> {
+        let run = self.run.clone();
+        let p = self.ports();
+        if p.checkpoints.is_none() {
+            let inboxes = (1..=p.inboxes.len() as u32)
+                .map(|i| CheckpointInbox::create(&p._node, &run, i))
+                .collect::<Result<Vec<_>, _>>()?;
+            p.checkpoints = Some(inboxes);
+        }
+        Ok(())
+    }
+
+    fn checkpoints(&mut self, sink: &mut dyn FnMut(usize, &[u8])) -> Result<(), ShmError> {
+        self.enable_checkpoints()?;
+        let p = self.ports();
+        let inboxes = p.checkpoints.as_ref().expect("created above");
+        for (i, inbox) in inboxes.iter().enumerate() {
+            inbox.drain(&mut |bytes| sink(i + 1, bytes))?;
         }
         Ok(())
     }

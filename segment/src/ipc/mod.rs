@@ -50,6 +50,7 @@
 //!   of crashed earlier runs (liveness of a run, sweeping the dead).
 //! - [`wire`]: the segment-to-segment, telemetry and control messages.
 //! - [`process`]: the segment process (config, connection barrier, the segment loop).
+//! - [`checkpoint`]: a run with fail-over: segments' checkpoints to the coordinator.
 //! - [`hub`]: the coordinator's end (telemetry, start signal, clean-up); [`open`]: the
 //!   services of a run open to other programs (the state stream, the input service).
 //! - [`baseline`], [`latency`]: the bare transport baselines the benchmarks compare against
@@ -57,6 +58,7 @@
 //!   and TCP).
 
 pub mod baseline;
+pub mod checkpoint;
 pub mod error;
 pub mod housekeeping;
 pub mod hub;

@@ -34,6 +34,9 @@ pub enum Kind {
     /// A run open to other programs: the input service other programs publish on and the
     /// coordinator reads.
     Input,
+    /// A run with fail-over: a segment's checkpoint after every window, for the
+    /// coordinator (the newest is all it keeps).
+    Checkpoint,
 }
 
 impl Kind {
@@ -48,6 +51,7 @@ impl Kind {
             Kind::Steer => "steer",
             Kind::State => "state",
             Kind::Input => "input",
+            Kind::Checkpoint => "checkpoint",
         }
     }
 

@@ -385,6 +385,20 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T
         Ok(())
     }
 
+    /// Connect to the subscribers that came since the last publish, handing each its
+    /// history (iceoryx2 delivers a new subscriber's history only when the publisher
+    /// updates its connections: on a publish, or here).
+    pub fn update_connections(&self) -> Result<(), LinkError> {
+        use iceoryx2::port::update_connections::UpdateConnections as _;
+        self.publisher
+            .update_connections()
+            .map_err(|e| LinkError::Receive {
+                segment: self.segment,
+                service: self.name.to_string(),
+                source: ReceiveError::ConnectionFailure(e),
+            })
+    }
+
     /// The number of subscribers connected to this outbox's service.
     pub fn subscribers(&self) -> usize {
         self.factory.dynamic_config().number_of_subscribers()
@@ -419,7 +433,7 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T
     }
 }
 
-fn wait_for_count(
+pub(super) fn wait_for_count(
     deadline: Duration,
     count: impl Fn() -> usize,
     expected: usize,
@@ -596,6 +610,10 @@ struct PeersFeed<S: Service, T: Copy + ZeroCopySend + Debug + 'static> {
     config: Config,
     /// The pid this process's parent must have (see [`Peers::watch_parent`]).
     parent: Option<u32>,
+    /// A run with fail-over: a dead or vanished source is being respawned by the
+    /// coordinator, so the liveness check only cleans up after it and hands a respawned
+    /// source the history of this segment's own messages (see [`Peers::survive_peers`]).
+    survive: Option<std::rc::Rc<Outbox<S, T>>>,
 }
 
 impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T> {
@@ -623,8 +641,18 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T>
                 strategy: WaitStrategy::Blocking,
                 config: node.config().clone(),
                 parent: None,
+                survive: None,
             },
         })
+    }
+
+    /// A run with fail-over (the coordinator respawns a segment process that dies): a wait
+    /// whose source died or left goes on, until its deadline, for the respawned source,
+    /// instead of failing with `PeerDied` / `PeerGone`; and every liveness check of a wait
+    /// updates the connections of `own` (this segment's outbox of the same messages), so
+    /// a respawned receiver gets the history of what this segment sent while it waits.
+    pub fn survive_peers(&mut self, own: std::rc::Rc<Outbox<S, T>>) {
+        self.feed.survive = Some(own);
     }
 
     /// From now on a wait that lasts fails once this process's parent is no longer
@@ -731,6 +759,9 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Feed<T> for
             step: k,
             source,
         })?;
+        if let Some(own) = &self.survive {
+            return own.update_connections();
+        }
         if !dead.is_empty() {
             return Err(ExchangeError::PeerDied {
                 segment: self.segment,

@@ -17,6 +17,7 @@ use iceoryx2::prelude::{ipc, Node};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use super::checkpoint::CheckpointOutbox;
 use super::error::{LinkCreateError, LinkError};
 use super::housekeeping;
 use super::names::{Kind, RunId, RunIdError};
@@ -28,7 +29,7 @@ use crate::exchange::{self, OverlapJob, OverlapLoopError, SegmentLoopError, Segm
 use crate::inputs::Clearance;
 use crate::local::{LocalSegment, SegmentSpec, StepError};
 use crate::model::Stimulus;
-use crate::overlap::{ChainSpec, OverlapError, OverlapSegment};
+use crate::overlap::{ChainSpec, Checkpoint, OverlapError, OverlapSegment};
 
 /// How often a segment checks that its coordinator is alive.
 pub const COORDINATOR_CHECK: Duration = Duration::from_millis(100);
@@ -70,6 +71,14 @@ pub struct ProcessConfig {
     /// service and integrate only as far as their clearance (`crate::inputs`).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub open: bool,
+    /// A run with fail-over (overlap scheme): publish a checkpoint after every window, and
+    /// wait for a source that died (the coordinator respawns it) instead of failing.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub failover: bool,
+    /// A respawned segment: the checkpoint file (`overlap::Checkpoint` bytes) to continue
+    /// from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resume: Option<String>,
 }
 
 /// The wait strategy, as written in the config.
@@ -178,6 +187,16 @@ pub enum ProcessError {
         /// How long it waited.
         waited: Duration,
     },
+    /// The checkpoint to resume from cannot be read or is not this segment's.
+    #[error("segment {segment}: cannot resume from {path}: {why}")]
+    Resume {
+        /// Segment id.
+        segment: usize,
+        /// The checkpoint file.
+        path: String,
+        /// What is wrong.
+        why: String,
+    },
     /// The coordinator did not say start in time.
     #[error("segment {segment}: no start from the coordinator within {waited:?}")]
     NoStart {
@@ -224,7 +243,7 @@ pub fn run(cfg: &ProcessConfig) -> Result<(), ProcessError> {
 /// the coordinator liveness check.
 pub struct ShmPort<M: Message = Boundary> {
     segment: usize,
-    outbox: Outbox<ipc::Service, M>,
+    outbox: std::rc::Rc<Outbox<ipc::Service, M>>,
     peers: Peers<ipc::Service, M>,
     telemetry: Outbox<ipc::Service, TelemetryBatch>,
     /// Reports not sent yet, and when the first of them was held back.
@@ -237,6 +256,8 @@ pub struct ShmPort<M: Message = Boundary> {
     stamps: Telemetry,
     /// A run open to other programs: the steer inbox and the clearance so far.
     steer: Option<(Inbox<ipc::Service, Steer>, Clearance)>,
+    /// A run with fail-over: where the checkpoints go.
+    checkpoints: Option<CheckpointOutbox>,
     _start: Inbox<ipc::Service, Start>,
     // Ports before the node: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
@@ -339,6 +360,17 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
         }
     }
 
+    fn wants_checkpoints(&self) -> bool {
+        self.checkpoints.is_some()
+    }
+
+    fn checkpoint(&mut self, bytes: &[u8], window: u64) -> Result<(), ProcessError> {
+        match &self.checkpoints {
+            Some(out) => out.publish(bytes, window).map_err(|e| self.comm(e)),
+            None => Ok(()),
+        }
+    }
+
     /// Every [`COORDINATOR_CHECK`]: is the coordinator still this process's parent?
     fn check(&mut self, k: u64) -> Result<(), ProcessError> {
         if self.last_check.elapsed() > COORDINATOR_CHECK {
@@ -380,6 +412,16 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
         Some(job) => {
             let chain: ChainSpec = read_json(Path::new(&job.chain_file))?;
             let mut seg = OverlapSegment::new(chain, job.config, id)?;
+            if let Some(path) = &cfg.resume {
+                let why = |why: String| ProcessError::Resume {
+                    segment: id,
+                    path: path.clone(),
+                    why,
+                };
+                let bytes = std::fs::read(path).map_err(|e| why(e.to_string()))?;
+                let c = Checkpoint::from_bytes(&bytes).map_err(|e| why(e.to_string()))?;
+                seg.restore(&c).map_err(|e| why(e.to_string()))?;
+            }
             let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
             let mut port = connect::<WaveMessage>(cfg, Kind::Wave, &sources)?;
             exchange::run_overlap_segment(&mut seg, &mut port).map_err(|e| match e {
@@ -417,8 +459,12 @@ fn connect<M: Message>(
     let mut peers =
         Peers::<ipc::Service, M>::create(&node, &run, kind, me, sources).map_err(create)?;
     peers.watch_parent(cfg.coordinator_pid);
-    let outbox =
-        Outbox::<ipc::Service, M>::create(&node, &run, kind, me, &cfg.receivers).map_err(create)?;
+    let outbox = std::rc::Rc::new(
+        Outbox::<ipc::Service, M>::create(&node, &run, kind, me, &cfg.receivers).map_err(create)?,
+    );
+    if cfg.failover {
+        peers.survive_peers(outbox.clone());
+    }
     // Telemetry wakes nobody: the coordinator drains it in short sleeps, so a step costs
     // no extra wake-up of a third process (waking it every step made a 4-chain much
     // slower than the bare transport: BENCHMARKS.md).
@@ -427,6 +473,11 @@ fn connect<M: Message>(
             .map_err(create)?;
     let start = Inbox::<ipc::Service, Start>::create(&node, &run, Kind::Control, me, COORDINATOR)
         .map_err(create)?;
+    let checkpoints = if cfg.failover {
+        Some(CheckpointOutbox::create(&node, &run, me).map_err(create)?)
+    } else {
+        None
+    };
     let steer = if cfg.open {
         let inbox = Inbox::<ipc::Service, Steer>::create(&node, &run, Kind::Steer, me, COORDINATOR)
             .map_err(create)?;
@@ -439,6 +490,9 @@ fn connect<M: Message>(
         .wait_for_subscribers(cfg.subscribers.unwrap_or(cfg.receivers.len()), connect)
         .map_err(comm)?;
     telemetry.wait_for_subscribers(1, connect).map_err(comm)?;
+    if let Some(c) = &checkpoints {
+        c.wait_for_coordinator(connect).map_err(comm)?;
+    }
     peers.wait_for_publishers(connect).map_err(comm)?;
     // The start signal (replayed from the service's history if it came first).
     let began = std::time::Instant::now();
@@ -465,6 +519,7 @@ fn connect<M: Message>(
         batch: Box::default(),
         batch_since: std::time::Instant::now(),
         steer,
+        checkpoints,
         _start: start,
         _node: node,
     })

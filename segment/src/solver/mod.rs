@@ -14,7 +14,9 @@ pub mod rodas;
 pub mod roots;
 
 pub use linalg::{BandMatrix, BandedLu, DenseLu, FixedLu, LinearSolver};
-pub use rodas::{DenseStep, Flow, Options, Rodas, SolveError, Stats, Tableau, RODAS4, RODAS5P};
+pub use rodas::{
+    Controller, DenseStep, Flow, Options, Rodas, SolveError, Stats, Tableau, RODAS4, RODAS5P,
+};
 pub use roots::{find_root, SignTracker};
 
 /// A stiff Rosenbrock method, named in topology files and segment configs as `"rodas4"` or

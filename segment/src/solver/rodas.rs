@@ -270,7 +270,7 @@ impl Default for Options {
 }
 
 /// Deterministic cost counters.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Stats {
     /// Accepted steps.
     pub steps: u64,
@@ -389,6 +389,41 @@ pub struct Rodas<L> {
     ynew: Vec<f64>,
     yold: Vec<f64>,
     rows: Vec<Vec<f64>>,
+}
+
+/// What a [`Rodas`] carries from one `integrate` call to the next: its counters and its
+/// step-size controller (everything else is recomputed at the start of a call), so a
+/// solver restored from it continues with the very same steps (fail-over checkpoints).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Controller {
+    /// The counters.
+    pub stats: Stats,
+    /// The next step size.
+    pub h: f64,
+    /// The last accepted step and its error (Gustafsson's controller).
+    pub h_acc: f64,
+    /// See `h_acc`.
+    pub err_acc: f64,
+}
+
+impl<L> Rodas<L> {
+    /// The state carried between `integrate` calls ([`Controller`]).
+    pub fn controller(&self) -> Controller {
+        Controller {
+            stats: self.stats,
+            h: self.h,
+            h_acc: self.h_acc,
+            err_acc: self.err_acc,
+        }
+    }
+
+    /// Continue from `c` (as [`controller`](Self::controller) gave it).
+    pub fn set_controller(&mut self, c: Controller) {
+        self.stats = c.stats;
+        self.h = c.h;
+        self.h_acc = c.h_acc;
+        self.err_acc = c.err_acc;
+    }
 }
 
 impl<L: Clone> Clone for Rodas<L> {

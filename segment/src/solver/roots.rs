@@ -86,7 +86,7 @@ mod tests {
 /// Tracks the sign of one component across accepted steps and reports its crossings.
 ///
 /// A component that starts at exactly 0 has no sign yet: leaving 0 is not a crossing.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SignTracker {
     sign: f64,
 }
