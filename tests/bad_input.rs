@@ -396,6 +396,14 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
             cont("params.pi_s", "1", "2", &["--out", "regular_file"]),
             vec!["--out regular_file: exists and is not a directory"],
         ),
+        (
+            v(&["bench", "soak", "--kill-every", "0"]),
+            vec!["--kill-every: must be a positive number of seconds, found 0"],
+        ),
+        (
+            v(&["run", topo.as_str(), "--max-restarts", "1001"]),
+            vec!["--max-restarts"],
+        ),
     ];
     for (args, wants) in &cases {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
@@ -527,7 +535,10 @@ const BENCH_FLAGS: [(&str, &[&str]); 7] = [
         ],
     ),
     ("latency", &["--json", "--round-trips", "--payloads"]),
-    ("soak", &["--json", "--steps", "--sample-ms"]),
+    (
+        "soak",
+        &["--json", "--steps", "--sample-ms", "--kill-every"],
+    ),
     ("all", &["--json", "--out", "--smoke", "--topologies"]),
 ];
 

@@ -684,3 +684,45 @@ fn bench_hosts_json_has_both_placements_and_the_same_gait() {
         assert_eq!(remote, (n / 2 + 1..=n).collect::<Vec<_>>());
     }
 }
+
+/// `crawler bench soak --kill-every`: segment processes killed while the soak runs are
+/// respawned (fail-over), the run completes, and every kill but one that comes after its
+/// segment's last step is a restart.
+#[test]
+fn bench_soak_with_kills_completes_with_a_restart_per_kill() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let v = bench_json(&[
+        "soak",
+        "--steps",
+        "60000",
+        "--sample-ms",
+        "100",
+        "--kill-every",
+        "0.5",
+    ]);
+    assert_eq!(v["complete"], true);
+    assert_eq!(v["kill_every_seconds"], 0.5);
+    let kills = v["kills"].as_u64().unwrap();
+    assert!(kills >= 1, "{v}");
+    // A kill after a segment's last step restarts nothing (its work is done).
+    let restarts = v["restarts"].as_u64().unwrap();
+    assert!(kills - 1 <= restarts && restarts <= kills, "{v}");
+    assert_eq!(v["shm"]["files_after_exit"], 0, "{v}");
+}
+
+/// `crawler bench ARGS --json`, which must succeed: its JSON object.
+fn bench_json(args: &[&str]) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .arg("bench")
+        .args(args)
+        .arg("--json")
+        .output()
+        .expect("crawler runs");
+    assert!(
+        out.status.success(),
+        "crawler bench {} failed: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}

@@ -244,6 +244,12 @@ pub struct Report {
     /// The run's /dev/shm files neither more nor larger at the end than at the start, and
     /// none left after exit.
     pub shm_flat: bool,
+    /// `--kill-every SECONDS`: a segment process killed this often (none: no kills).
+    pub kill_every_seconds: Option<f64>,
+    /// Segment processes killed.
+    pub kills: u64,
+    /// Restarts summary.json lists (fail-over).
+    pub restarts: usize,
 }
 
 /// The soak topology: chain8_direct with `t_end = steps * h` and `sample_every` giving at
@@ -281,6 +287,7 @@ pub fn topology(steps: u64) -> anyhow::Result<(String, Topology)> {
 /// One process at one sample.
 #[derive(Debug, Clone, Copy)]
 struct Proc {
+    pid: u32,
     rss_kib: u64,
     hwm_kib: u64,
     /// `RssAnon`, `RssFile`, `RssShmem`.
@@ -380,6 +387,7 @@ fn sample(pid: u32, parent: Option<u32>) -> Option<Proc> {
     };
     let fds = std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count() as u64;
     Some(Proc {
+        pid,
         rss_kib: kib("VmRSS:")?,
         hwm_kib: kib("VmHWM:")?,
         split: [
@@ -450,8 +458,16 @@ impl Drop for Scratch {
     }
 }
 
-/// Run the soak: `exe run` of the chain over `steps` steps, sampled every `sample_ms`.
-pub fn run(exe: &Path, steps: u64, sample_ms: u64) -> anyhow::Result<Report> {
+/// Run the soak: `exe run` of the chain over `steps` steps, sampled every `sample_ms`;
+/// with `kill_every`, a segment process is killed (SIGKILL) every that many seconds of
+/// the run (segments 1, 6, 3, 8, 5, 2, 7, 4 in turn) and fail-over respawns it: the
+/// samples follow each segment's current process.
+pub fn run(
+    exe: &Path,
+    steps: u64,
+    sample_ms: u64,
+    kill_every: Option<f64>,
+) -> anyhow::Result<Report> {
     anyhow::ensure!(sample_ms >= 1, "--sample-ms must be at least 1");
     let (text, topo) = topology(steps)?;
     let nanos = std::time::SystemTime::now()
@@ -528,8 +544,34 @@ pub fn run(exe: &Path, steps: u64, sample_ms: u64) -> anyhow::Result<Report> {
     let period = Duration::from_millis(sample_ms);
     let mut ticks: Vec<Tick> = Vec::new();
     let mut peak = [0u64; SEGMENTS + 1];
+    let mut pids = pids;
+    let (mut kills, mut next_kill) = (0u64, kill_every.map(|k| up + k));
     let status = loop {
         let t = spawned.elapsed().as_secs_f64();
+        if kill_every.is_some() {
+            // Follow every segment to its current process (respawned ones change pid).
+            for p in children(coordinator) {
+                if let Some((id, run)) = segment_of(p) {
+                    if run == run_id
+                        && (1..=SEGMENTS).contains(&id)
+                        && sample(p, Some(coordinator)).is_some()
+                    {
+                        pids[id - 1] = p;
+                    }
+                }
+            }
+        }
+        if let (Some(every), Some(at)) = (kill_every, next_kill) {
+            if t >= at {
+                let victim = (kills as usize * 5) % SEGMENTS;
+                // SAFETY: kill(2) with a pid of this run's segment process.
+                unsafe {
+                    libc::kill(pids[victim] as i32, libc::SIGKILL);
+                }
+                kills += 1;
+                next_kill = Some(at + every);
+            }
+        }
         let mut procs = vec![sample(coordinator, None)];
         procs.extend(pids.iter().map(|&p| sample(p, Some(coordinator))));
         for (pk, p) in peak.iter_mut().zip(&procs) {
@@ -580,6 +622,9 @@ pub fn run(exe: &Path, steps: u64, sample_ms: u64) -> anyhow::Result<Report> {
         "summary.json names another run than the segments' config path ({run_id})"
     );
     let complete = summary["complete"].as_bool().unwrap_or(false);
+    let restarts = summary["distributed"]["restarts"]
+        .as_array()
+        .map_or(0, Vec::len);
     let recording = recording(&out, &topo, steps)?;
     let rate = steps as f64 / stepping_seconds;
 
@@ -609,7 +654,16 @@ pub fn run(exe: &Path, steps: u64, sample_ms: u64) -> anyhow::Result<Report> {
 
     let processes: Vec<ProcessReport> = (0..=SEGMENTS)
         .map(|k| {
-            let p: Vec<Proc> = window.iter().map(|t| t.procs[k].expect("all up")).collect();
+            let all: Vec<(f64, Proc)> = window
+                .iter()
+                .zip(&progress)
+                .map(|(t, &x)| (x, t.procs[k].expect("all up")))
+                .collect();
+            // With kills, a segment's samples come from several processes: judge the last
+            // one over its own life.
+            let last = all[all.len() - 1].1.pid;
+            let (progress, p): (Vec<f64>, Vec<Proc>) =
+                all.into_iter().filter(|(_, q)| q.pid == last).unzip();
             let (a, b) = (p[0], p[p.len() - 1]);
             let rss: Vec<f64> = p.iter().map(|p| p.rss_kib as f64).collect();
             let expected = if k == 0 { coordinator_expected } else { 0.0 };
@@ -622,7 +676,7 @@ pub fn run(exe: &Path, steps: u64, sample_ms: u64) -> anyhow::Result<Report> {
                 } else {
                     format!("segment {k}")
                 },
-                pid: if k == 0 { coordinator } else { pids[k - 1] },
+                pid: last,
                 samples: p.len(),
                 rss_start_kib: a.rss_kib,
                 rss_end_kib: b.rss_kib,
@@ -642,7 +696,20 @@ pub fn run(exe: &Path, steps: u64, sample_ms: u64) -> anyhow::Result<Report> {
                 fds_start: a.fds,
                 fds_end: b.fds,
                 fds_max: p.iter().map(|p| p.fds).max().unwrap_or(0),
-                fds_flat: b.fds <= a.fds,
+                fds_flat: if kill_every.is_some() {
+                    // Respawns open and close files now and then (configs, checkpoints,
+                    // stderr): no growth means the second half of the life holds no more
+                    // open files, by median, than the first.
+                    let median = |v: &[Proc]| {
+                        let mut f: Vec<u64> = v.iter().map(|q| q.fds).collect();
+                        f.sort_unstable();
+                        f.get(f.len() / 2).copied().unwrap_or(0)
+                    };
+                    let (first, second) = p.split_at(p.len() / 2);
+                    first.is_empty() || median(second) <= median(first)
+                } else {
+                    b.fds <= a.fds
+                },
             }
         })
         .collect();
@@ -657,9 +724,21 @@ pub fn run(exe: &Path, steps: u64, sample_ms: u64) -> anyhow::Result<Report> {
         bytes_max: window.iter().map(|t| t.shm_bytes).max().unwrap_or(0),
         files_after_exit,
     };
-    let shm_flat = shm.files_end <= shm.files_start
-        && shm.bytes_end <= shm.bytes_start
-        && shm.files_after_exit == 0;
+    let shm_flat = if kill_every.is_some() {
+        // A killed process's files stay until its respawn cleans them up, so the count
+        // goes up and down with the kills: no growth means the second half of the window
+        // never holds more than the first.
+        let half = window.len() / 2;
+        let most = |ts: &[&Tick], f: fn(&Tick) -> u64| ts.iter().map(|t| f(t)).max().unwrap_or(0);
+        let (first, second) = window.split_at(half.max(1));
+        most(second, |t| t.shm_files) <= most(first, |t| t.shm_files)
+            && most(second, |t| t.shm_bytes) <= most(first, |t| t.shm_bytes)
+            && shm.files_after_exit == 0
+    } else {
+        shm.files_end <= shm.files_start
+            && shm.bytes_end <= shm.bytes_start
+            && shm.files_after_exit == 0
+    };
     Ok(Report {
         bench: "soak",
         machine: Machine::here(),
@@ -688,6 +767,9 @@ pub fn run(exe: &Path, steps: u64, sample_ms: u64) -> anyhow::Result<Report> {
         shm,
         shm_flat,
         recording,
+        kill_every_seconds: kill_every,
+        kills,
+        restarts,
     })
 }
 
@@ -763,6 +845,13 @@ pub fn table(r: &Report) -> String {
         r.run_id,
         if r.complete { "" } else { " (INCOMPLETE)" }
     );
+    if let Some(every) = r.kill_every_seconds {
+        let _ = writeln!(
+            s,
+            "a segment process killed every {every} s: {} kills, {} restarts (fail-over)",
+            r.kills, r.restarts
+        );
+    }
     let _ = writeln!(
         s,
         "sampled every {} ms: {} samples, {} in the window {:.1}-{:.1} s after the spawn (stepping phase after a {:.1} s warm-up)\n",

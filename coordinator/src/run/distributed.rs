@@ -606,11 +606,19 @@ impl<'t, T: Transport> Session<'t, T> {
         }
         if stop.is_none() && !self.children.all_succeeded() {
             if let Some((id, status, stderr)) = self.children.failed() {
-                stop = Some(Stop::SegmentExited {
-                    segment: id,
-                    status: status.to_string(),
-                    stderr,
-                });
+                if self.failover.is_some() {
+                    // Every report is in: a segment that died on its way out (killed after
+                    // its last step) leaves nothing to compute again.
+                    eprintln!(
+                        "crawler: segment process {id} {status} after its last step; the run is complete"
+                    );
+                } else {
+                    stop = Some(Stop::SegmentExited {
+                        segment: id,
+                        status: status.to_string(),
+                        stderr,
+                    });
+                }
             }
         }
         if let (None, Some(e)) = (&stop, &self.elsewhere) {
