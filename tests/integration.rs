@@ -1259,3 +1259,88 @@ fn a_lost_controller_changes_the_wave_alike_in_every_runner() {
     )
     .expect(2, &["does not take faults"]);
 }
+
+/// Edge delays (docs/model.md section 7): chain4_direct with every edge delayed by 0.5.
+/// The Jacobi scheme delivers the published past (in this process and one process per
+/// segment, byte for byte) and agrees with the coupled solver's delay equation to the
+/// scheme's accuracy; the overlap scheme and delays below h are refused with exit 2.
+#[test]
+fn delayed_edges_agree_in_every_runner_that_takes_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let text = read(&repo().join("topologies/chain4_direct.toml"))
+        .replace("t_end = 400.0", "t_end = 150.0")
+        .replace("gain = 20000.0", "gain = 20000.0\ndelay = 0.5")
+        .replace("gain = -20000.0", "gain = -20000.0\ndelay = 0.5");
+    assert_eq!(text.matches("delay = 0.5").count(), 6);
+    let jacobi = text.replace("h = 0.01", "h = 0.01\nscheme = \"jacobi\"");
+    for (name, body) in [("overlap.toml", &text), ("jacobi.toml", &jacobi)] {
+        std::fs::write(dir.join(name), body).unwrap();
+    }
+    let summary = |out: &str| -> serde_json::Value {
+        serde_json::from_str(&read(&dir.join(out).join("summary.json"))).unwrap()
+    };
+    crawler(dir, &["simulate", "jacobi.toml", "--out", "coupled"]).expect_code(0);
+    crawler(
+        dir,
+        &[
+            "simulate",
+            "jacobi.toml",
+            "--method",
+            "lockstep",
+            "--out",
+            "lockstep",
+        ],
+    )
+    .expect_code(0);
+    crawler(dir, &["run", "jacobi.toml", "--quiet", "--out", "run"]).expect_code(0);
+    for f in ["trajectory.csv", "events.csv"] {
+        assert!(
+            std::fs::read(dir.join("run").join(f)).unwrap()
+                == std::fs::read(dir.join("lockstep").join(f)).unwrap(),
+            "run and lockstep differ in {f}"
+        );
+    }
+    let (c, l) = (summary("coupled"), summary("lockstep"));
+    let delayed = c["delayed_edges"]
+        .as_array()
+        .expect("the summary lists the delayed edges");
+    assert_eq!(delayed.len(), 6);
+    assert_eq!(
+        (&delayed[0]["edge"], &delayed[0]["delay"]),
+        (&1.into(), &0.5.into())
+    );
+    let (tc, tl) = (c["period"].as_f64().unwrap(), l["period"].as_f64().unwrap());
+    assert!(
+        (tl - tc).abs() < 1e-3 * tc,
+        "periods {tc} (coupled), {tl} (jacobi)"
+    );
+    // The delay changes the wave: the undelayed chain's period is 13.30.
+    assert!(tc > 14.5, "period {tc}");
+    crawler(dir, &["run", "overlap.toml", "--out", "o"])
+        .expect(2, &["edge 1: delay = 0.5", "does not take edge delays"]);
+    std::fs::write(
+        dir.join("short.toml"),
+        jacobi.replace("delay = 0.5", "delay = 0.004"),
+    )
+    .unwrap();
+    crawler(
+        dir,
+        &[
+            "simulate",
+            "short.toml",
+            "--method",
+            "lockstep",
+            "--out",
+            "s",
+        ],
+    )
+    .expect(
+        2,
+        &["delay = 0.004 is below the communication step h = 0.01"],
+    );
+    assert!(
+        !dir.join("o").exists() && !dir.join("s").exists(),
+        "nothing written"
+    );
+}

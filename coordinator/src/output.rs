@@ -181,6 +181,36 @@ pub struct Summary {
     /// See `faults`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fault_analysis: Option<crate::analysis::faults::FaultAnalysis>,
+    /// A topology with delayed edges: those edges (docs/model.md section 7).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delayed_edges: Option<Vec<DelayedEdge>>,
+}
+
+/// summary.json `delayed_edges`: an edge with a transmission delay.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DelayedEdge {
+    /// The edge's number in the topology (1-based, file order).
+    pub edge: usize,
+    /// The edge, its delay included.
+    #[serde(flatten)]
+    pub of: segment::model::Edge,
+}
+
+impl DelayedEdge {
+    /// The delayed edges of `topo` (`None` without any).
+    pub fn of(topo: &Topology) -> Option<Vec<DelayedEdge>> {
+        let out: Vec<DelayedEdge> = topo
+            .edges()
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.delay > 0.0)
+            .map(|(k, e)| DelayedEdge {
+                edge: k + 1,
+                of: *e,
+            })
+            .collect();
+        (!out.is_empty()).then_some(out)
+    }
 }
 
 /// summary.json `inputs`.
@@ -234,6 +264,7 @@ impl Summary {
             inputs: None,
             faults: (!topo.faults().is_empty()).then(|| topo.faults().clone()),
             fault_analysis: crate::analysis::faults::analyse(&run.record, topo.faults(), run.t),
+            delayed_edges: DelayedEdge::of(topo),
         }
     }
 }

@@ -10,6 +10,7 @@
 //! [[key]]
 //! name = "params.pi_s"      # params.<group> | segment.<id>.<group> | segment.<id>.v0 |
 //!                           # edge.<n>.gain | edges.scale (a factor on every edge gain) |
+//!                           # edge.<n>.delay | edges.delay (every edge's delay) |
 //!                           # stimulus.<n>.current | time.h | time.t_end
 //! values = [1e3, 5e3]       # or: from = 1e3, to = 4e4, steps = 12, scale = "log" | "linear"
 //! [refine]                  # optional (one key): bisect the onset of oscillation
@@ -136,6 +137,19 @@ struct RawKey {
 #[serde(deny_unknown_fields)]
 struct RawRefine {
     tolerance: f64,
+    #[serde(default)]
+    on: RefineOn,
+}
+
+/// What `[refine]` bisects.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RefineOn {
+    /// The onset of the relaxation oscillation ([`refine_onset`]).
+    #[default]
+    Onset,
+    /// The first change of the wave's pattern ([`pattern`], [`refine_pattern`]).
+    Pattern,
 }
 
 /// How keys combine.
@@ -170,6 +184,10 @@ pub enum Target {
     EdgeGain(usize),
     /// A factor on every edge gain.
     EdgeScale,
+    /// The delay of edge n (1-based, file order).
+    EdgeDelay(usize),
+    /// The delay of every edge.
+    EdgesDelay,
     /// The current of stimulus n (1-based, file order).
     StimulusCurrent(usize),
     /// The communication step.
@@ -191,6 +209,18 @@ pub struct Key {
     pub log: bool,
 }
 
+impl Key {
+    /// The midpoint of `a` and `b` a bisection along this key takes: geometric for a
+    /// log-spaced key with positive ends, else arithmetic.
+    pub fn midpoint(&self, a: f64, b: f64) -> f64 {
+        if self.log && a > 0.0 && b > 0.0 {
+            (a * b).sqrt()
+        } else {
+            0.5 * (a + b)
+        }
+    }
+}
+
 /// A checked sweep.
 #[derive(Debug, Clone, Serialize)]
 pub struct Sweep {
@@ -208,6 +238,8 @@ pub struct Sweep {
     pub keys: Vec<Key>,
     /// Relative bracket width of the onset refinement, when asked for.
     pub refine: Option<f64>,
+    /// What the refinement bisects (`[refine] on`).
+    pub refine_on: RefineOn,
 }
 
 /// The most machines a sweep may be split over ([`Shard::count`]).
@@ -345,10 +377,15 @@ pub fn target(name: &str, base: &Topology) -> Result<Target, String> {
         ["segment", id, g] => Ok(Target::SegmentParam(index(id, "segment", base.segments())?, group(g)?)),
         ["edge", n, "gain"] => Ok(Target::EdgeGain(index(n, "edge", base.edges().len())?)),
         ["edges", "scale"] => Ok(Target::EdgeScale),
+        ["edge", n, "delay"] => Ok(Target::EdgeDelay(index(n, "edge", base.edges().len())?)),
+        ["edges", "delay"] if base.edges().is_empty() => {
+            Err("edges.delay: the base topology has no edges".into())
+        }
+        ["edges", "delay"] => Ok(Target::EdgesDelay),
         ["stimulus", n, "current"] => Ok(Target::StimulusCurrent(index(n, "stimulus", base.stimuli().len())?)),
         ["time", "h"] => Ok(Target::H),
         ["time", "t_end"] => Ok(Target::TEnd),
-        _ => Err("expected params.<group>, segment.<id>.<group>, segment.<id>.v0, edge.<n>.gain, edges.scale, stimulus.<n>.current, time.h or time.t_end".into()),
+        _ => Err("expected params.<group>, segment.<id>.<group>, segment.<id>.v0, edge.<n>.gain, edges.scale, edge.<n>.delay, edges.delay, stimulus.<n>.current, time.h or time.t_end".into()),
     }
 }
 
@@ -542,6 +579,10 @@ pub fn load(path: &Path) -> Result<Sweep, SweepError> {
         Some(r) => Some(r.get_ref().tolerance),
         None => None,
     };
+    let refine_on = raw
+        .refine
+        .as_ref()
+        .map_or(RefineOn::Onset, |r| r.get_ref().on);
     let sweep = Sweep {
         source,
         base_path: base_path.display().to_string(),
@@ -550,6 +591,7 @@ pub fn load(path: &Path) -> Result<Sweep, SweepError> {
         method: raw.method,
         keys,
         refine,
+        refine_on,
     };
     sweep.check_points()?;
     Ok(sweep)
@@ -770,6 +812,12 @@ pub fn apply(t: &mut Draft, target: &Target, v: f64) {
                 e.gain *= v;
             }
         }
+        Target::EdgeDelay(n) => t.edges[n - 1].delay = v,
+        Target::EdgesDelay => {
+            for e in &mut t.edges {
+                e.delay = v;
+            }
+        }
         Target::StimulusCurrent(n) => t.stimuli[n - 1].current = v,
         Target::H => t.time.h = v,
         Target::TEnd => t.time.t_end = v,
@@ -869,13 +917,7 @@ pub fn refine_onset_of(s: &Sweep, regimes: &[Option<Regime>], tol: f64) -> Optio
         p[ki] = v;
         p
     };
-    let mid = |a: f64, b: f64| {
-        if key.log && a > 0.0 && b > 0.0 {
-            (a * b).sqrt()
-        } else {
-            0.5 * (a + b)
-        }
-    };
+    let mid = |a: f64, b: f64| key.midpoint(a, b);
     let mut bisections = 0;
     while (on - off).abs() > tol * on.abs().max(off.abs()) && bisections < 60 {
         let m = mid(off, on);
@@ -895,6 +937,118 @@ pub fn refine_onset_of(s: &Sweep, regimes: &[Option<Regime>], tol: f64) -> Optio
         coarse_bracket: coarse,
         extended_runs: extended,
         unresolved,
+    })
+}
+
+/// How far (in periods) from 0 and from 1/2 a phase lag must be to count as a lead or a
+/// lag rather than in phase or in anti-phase ([`pattern`]).
+pub const PATTERN_LAG_MARGIN: f64 = 0.02;
+
+/// The wave's pattern at a point, a word: the regime when it is not a relaxation
+/// oscillation (`rest`, `small_oscillation`, `transient`, `failed`), `oscillating` for one
+/// segment, `unlocked` when the segments' periods differ; for a locked chain `direct`
+/// (every lag in `(m, 1/2 - m)`: the wave runs tail to head), `retrograde` (every lag in
+/// `(-1/2 + m, -m)`), `synchronous` (every `|lag| <= m`), `antiphase` (every
+/// `|lag| >= 1/2 - m`), else `mixed:` and one sign per lag (`+`, `-`, `0`, `a`), with
+/// `m` = [`PATTERN_LAG_MARGIN`].
+pub fn pattern(m: &Metrics) -> String {
+    match m.regime {
+        Some(Regime::Relaxation) => {}
+        Some(r) => return r.name().to_string(),
+        None => return "failed".to_string(),
+    }
+    if m.phase_lags.is_empty() {
+        return "oscillating".to_string();
+    }
+    if m.locked != Some(true) {
+        return "unlocked".to_string();
+    }
+    let mark = |lag: Option<f64>| match lag {
+        None => '?',
+        Some(l) if l.abs() <= PATTERN_LAG_MARGIN => '0',
+        Some(l) if l.abs() >= 0.5 - PATTERN_LAG_MARGIN => 'a',
+        Some(l) if l > 0.0 => '+',
+        Some(_) => '-',
+    };
+    let marks: String = m.phase_lags.iter().map(|&l| mark(l)).collect();
+    let all = |c: char| marks.chars().all(|x| x == c);
+    if all('+') {
+        "direct".into()
+    } else if all('-') {
+        "retrograde".into()
+    } else if all('0') {
+        "synchronous".into()
+    } else if all('a') {
+        "antiphase".into()
+    } else {
+        format!("mixed:{marks}")
+    }
+}
+
+/// The result of the pattern refinement: where the wave's [`pattern`] first changes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PatternChange {
+    /// The key refined.
+    pub key: String,
+    /// The bracket end on the side of the sweep's earlier values, and its pattern.
+    pub before: f64,
+    /// See `before`.
+    pub pattern_before: String,
+    /// The other end, and its pattern.
+    pub after: f64,
+    /// See `after`.
+    pub pattern_after: String,
+    /// The midpoint of the final bracket (geometric for log keys).
+    pub critical: f64,
+    /// Bisection runs made.
+    pub runs: usize,
+    /// The key values of the coarse pair whose patterns differ.
+    pub coarse_bracket: [f64; 2],
+}
+
+/// Bisect the first change of the wave's [`pattern`] between adjacent points along the
+/// one key with several values, to a relative bracket width `tol`. A midpoint whose
+/// pattern is neither end's narrows the bracket towards the first end (the first change
+/// is the one found).
+pub fn refine_pattern(s: &Sweep, rows: &[Row], tol: f64) -> Option<PatternChange> {
+    let ki = s.varied_key()?;
+    let key = &s.keys[ki];
+    let points = s.points();
+    let patterns: Vec<String> = rows.iter().map(|r| pattern(&r.metrics)).collect();
+    let i = (1..rows.len().min(points.len())).find(|&i| {
+        rows[i - 1].status == Status::Ok
+            && rows[i].status == Status::Ok
+            && patterns[i - 1] != patterns[i]
+    })?;
+    let (mut a, mut b) = (points[i - 1][ki], points[i][ki]);
+    let (first, mut last) = (patterns[i - 1].clone(), patterns[i].clone());
+    let at = |v: f64| {
+        let mut p = points[i - 1].clone();
+        p[ki] = v;
+        p
+    };
+    let mid = |a: f64, b: f64| key.midpoint(a, b);
+    let mut runs = 0;
+    while (b - a).abs() > tol * a.abs().max(b.abs()) && runs < 60 {
+        let m = mid(a, b);
+        runs += 1;
+        let got = pattern(&s.run_point_longer(&at(m), 1.0).metrics);
+        if got == first {
+            a = m;
+        } else {
+            b = m;
+            last = got;
+        }
+    }
+    Some(PatternChange {
+        key: key.name.clone(),
+        before: a,
+        pattern_before: first,
+        after: b,
+        pattern_after: last,
+        critical: mid(a, b),
+        runs,
+        coarse_bracket: [points[i - 1][ki], points[i][ki]],
     })
 }
 

@@ -78,12 +78,14 @@ fn zero_gain_edges_change_nothing() {
             to: i,
             signal,
             gain: 0.0,
+            delay: 0.0,
         });
         all_kinds.edges.push(Edge {
             from: 1,
             to: 4,
             signal,
             gain: 0.0,
+            delay: 0.0,
         });
     }
     let all_kinds = all_kinds.check().unwrap();

@@ -267,3 +267,44 @@ fn shards_parse_strictly_and_partition_the_points() {
         }
     }
 }
+
+/// `edges.delay` and `[refine] on = "pattern"` (docs/sweeps.md (e)): the delay at which
+/// chain4_direct's direct wave breaks lies between two coarse points, is bracketed to the
+/// tolerance, and the runs at the bracket's ends show the two patterns.
+#[test]
+fn pattern_refinement_brackets_where_a_delay_breaks_the_wave() {
+    let tmp = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../topologies/chain4_direct.toml"),
+    )
+    .unwrap();
+    write(tmp.path(), "chain4_direct.toml", &base);
+    let file = write(
+        tmp.path(),
+        "delay.toml",
+        "base = \"chain4_direct.toml\"\n[[key]]\nname = \"edges.delay\"\nvalues = [0.0, 16.0, 24.0]\n\
+         [[key]]\nname = \"time.t_end\"\nvalues = [1200.0]\n[refine]\ntolerance = 1e-2\non = \"pattern\"\n",
+    );
+    let s = sweep::load(&file).unwrap();
+    assert_eq!(s.refine_on, sweep::RefineOn::Pattern);
+    let rows = s.run(|| {});
+    let patterns: Vec<String> = rows.iter().map(|r| sweep::pattern(&r.metrics)).collect();
+    assert_eq!(patterns[..2], ["direct", "direct"], "{patterns:?}");
+    assert_ne!(patterns[2], "direct", "{patterns:?}");
+    // The delay reaches every edge: the period grows by about four delays.
+    let period = |i: usize| rows[i].metrics.period.unwrap();
+    assert!((period(1) - period(0) - 4.0 * 16.0).abs() < 0.1 * 64.0);
+    let c = sweep::refine_pattern(&s, &rows, 1e-2).expect("a change between 16 and 24");
+    println!("{c:?}");
+    assert_eq!(c.coarse_bracket, [16.0, 24.0]);
+    assert!(
+        16.0 < c.before && c.before < c.after && c.after < 24.0,
+        "{c:?}"
+    );
+    assert!(c.after - c.before <= 1e-2 * c.after, "{c:?}");
+    assert_eq!(c.pattern_before, "direct");
+    assert_ne!(c.pattern_after, "direct");
+    let at = |v: f64| sweep::pattern(&s.run_point_longer(&[v, 1200.0], 1.0).metrics);
+    assert_eq!(at(c.before), "direct");
+    assert_eq!(at(c.after), c.pattern_after);
+}

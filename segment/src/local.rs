@@ -330,6 +330,52 @@ pub enum StepError {
     },
 }
 
+/// A delayed in-edge's past (docs/model.md section 7): the signal its source published at
+/// communication points `m`, in a ring of the last `len` of them; before `t = 0` the
+/// signal is the one published at step 0. Over interval `k` the edge delivers the
+/// published signal at `t - delay`, linearly interpolated between communication points,
+/// held (zero-order hold: its value at `t_k - delay`) or as the line from its value at
+/// `t_k - delay` to its value at `t_(k+1) - delay` (the linear and continuous holds; it
+/// is then continuous across intervals). This needs `delay >= h`: only published values.
+#[derive(Clone, Debug)]
+struct DelayLine {
+    /// Index into `edges_in`.
+    edge: usize,
+    samples: Vec<f64>,
+}
+
+impl DelayLine {
+    fn new(edge: usize, delay: f64, h: f64) -> Self {
+        let len = (delay / h).ceil() as usize + 3;
+        DelayLine {
+            edge,
+            samples: vec![0.0; len],
+        }
+    }
+
+    fn record(&mut self, k: u64, value: f64) {
+        let len = self.samples.len() as u64;
+        self.samples[(k % len) as usize] = value;
+    }
+
+    /// The signal at time `t` (at most the newest point `k`, at most `len - 2` points
+    /// back), interpolated between the points at `m h`.
+    fn at(&self, t: f64, h: f64, k: u64) -> f64 {
+        let len = self.samples.len() as u64;
+        let sample = |m: u64| self.samples[(m % len) as usize];
+        if t <= 0.0 {
+            return sample(0);
+        }
+        let x = t / h;
+        let m = (x.floor() as u64).min(k);
+        if m == k {
+            return sample(k);
+        }
+        let frac = x - m as f64;
+        sample(m) + frac * (sample(m + 1) - sample(m))
+    }
+}
+
 /// A held input: `value + slope * tau`, `tau = t - t_k`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Held {
@@ -518,6 +564,12 @@ pub struct LocalSegment {
     previous: Vec<Boundary>,
     /// This segment's own boundary of the previous step.
     previous_own: Boundary,
+    /// One per delayed in-edge: the signal its source published at every communication
+    /// point a delay can reach.
+    delay_lines: Vec<DelayLine>,
+    /// The held coupling of the instantaneous edges alone (the continuous hold continues
+    /// from it; `sys.coupling` adds the delayed edges).
+    instant: Held,
     probe: Probe,
     pieces: Vec<f64>,
 }
@@ -569,9 +621,18 @@ impl LocalSegment {
             t_end: spec.t_end,
             overflow: None,
         };
+        let delay_lines = spec
+            .edges_in
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.delay > 0.0)
+            .map(|(k, e)| DelayLine::new(k, e.delay, spec.h))
+            .collect();
         LocalSegment {
             previous: vec![Boundary::default(); sources.len()],
             previous_own: Boundary::default(),
+            delay_lines,
+            instant: Held::default(),
             sources,
             sys,
             solver,
@@ -787,6 +848,7 @@ impl LocalSegment {
         // continuous hold holds the weighted sum itself).
         let mut c = Held::default();
         let (mut c_now, mut c_before) = (0.0, 0.0);
+        let mut lines = self.delay_lines.iter_mut();
         for e in &self.spec.edges_in {
             let (now, before) = match e.signal {
                 Signal::Strain => {
@@ -799,6 +861,13 @@ impl LocalSegment {
                     (b.voltage, bb.voltage)
                 }
             };
+            if e.delay > 0.0 {
+                lines
+                    .next()
+                    .expect("a delay line per delayed edge")
+                    .record(self.k, now);
+                continue;
+            }
             if hold == Hold::Continuous {
                 c_now += e.gain * now;
                 c_before += e.gain * before;
@@ -808,11 +877,25 @@ impl LocalSegment {
                 c.slope += e.gain * hv.slope;
             }
         }
-        self.sys.coupling = if hold == Hold::Continuous {
-            held(c_now, c_before, self.sys.coupling)
+        self.instant = if hold == Hold::Continuous {
+            held(c_now, c_before, self.instant)
         } else {
             c
         };
+        self.sys.coupling = self.instant;
+        let (t0, t1) = (self.spec.time_of(self.k), self.spec.time_of(self.k + 1));
+        for line in &self.delay_lines {
+            let e = &self.spec.edges_in[line.edge];
+            let from = line.at(t0 - e.delay, h, self.k);
+            let slope = match hold {
+                Hold::Zoh => 0.0,
+                Hold::Linear | Hold::Continuous => {
+                    (line.at(t1 - e.delay, h, self.k) - from) / (t1 - t0)
+                }
+            };
+            self.sys.coupling.value += e.gain * from;
+            self.sys.coupling.slope += e.gain * slope;
+        }
         self.previous_own = own_now;
     }
 }

@@ -2653,6 +2653,7 @@ mod tests {
             to,
             signal,
             gain,
+            delay: 0.0,
         }
     }
 

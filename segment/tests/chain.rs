@@ -4,9 +4,13 @@
 
 #![allow(clippy::needless_range_loop)]
 
+use std::cell::RefCell;
+
 use proptest::prelude::*;
-use segment::model::{paper_rhs, Chain, Edge, Layout, Params, Signal};
-use segment::solver::{DenseMatrix, FixedLu, Flow, JacobianWriter, OdeSystem, Options, Rodas};
+use segment::model::{paper_rhs, Chain, Delayed, Edge, Layout, Params, Signal};
+use segment::solver::{
+    DenseMatrix, FixedLu, Flow, History, JacobianWriter, OdeSystem, Options, Rodas,
+};
 
 /// The paper's 4-state system as an ODE (Jacobian by central differences: only used at
 /// tight tolerance for comparison).
@@ -142,16 +146,19 @@ fn one_segment_chain_follows_the_papers_trajectory() {
 }
 
 fn fd_check(chain: &Chain, y: &[f64]) {
-    let n = chain.dim();
-    let (an, fd) = segment::solver::jacobian_and_fd(chain, y);
+    fd_check_at(chain, 0.0, y, chain.segments());
+}
+
+fn fd_check_at<S: OdeSystem>(sys: &S, t: f64, y: &[f64], segments: usize) {
+    let n = sys.dim();
+    let (an, fd) = segment::solver::jacobian_and_fd_at(sys, t, y);
     for r in 0..n {
         let row_scale = (0..n).map(|c| an.get(r, c).abs()).fold(1.0, f64::max);
         for c in 0..n {
             let (a, f) = (an.get(r, c), fd.get(r, c));
             assert!(
                 (a - f).abs() <= 1e-6 * row_scale,
-                "N = {}: d f_{r} / d y_{c}: analytic {a} vs finite difference {f}",
-                chain.segments()
+                "N = {segments}: d f_{r} / d y_{c}: analytic {a} vs finite difference {f}"
             );
         }
     }
@@ -174,12 +181,14 @@ fn random_chain(n: usize, gains: &[f64]) -> Chain {
             to: i + 1,
             signal: signals[i % 3],
             gain: g,
+            delay: 0.0,
         });
         edges.push(Edge {
             from: i + 1,
             to: i,
             signal: signals[(i + 1) % 3],
             gain: -g,
+            delay: 0.0,
         });
     }
     Chain::new(params, edges)
@@ -216,6 +225,75 @@ proptest! {
         for i in 1..=8 { y[l.voltage(i)] = volt[i - 1]; }
         fd_check(&chain, &y);
     }
+}
+
+#[test]
+fn delayed_chain_jacobian_and_time_derivative_match_finite_differences() {
+    // Every edge delayed (0.3 or 0.7), integrated for 6 time units to fill the history.
+    let base = random_chain(6, &[2e3, -1.5e3, 800.0]);
+    let edges: Vec<Edge> = base
+        .edges()
+        .iter()
+        .enumerate()
+        .map(|(k, e)| Edge {
+            delay: if k % 2 == 0 { 0.3 } else { 0.7 },
+            ..*e
+        })
+        .collect();
+    let params: Vec<Params> = (1..=6).map(|i| *base.params(i)).collect();
+    let chain = Chain::new(params, edges);
+    assert!(chain.has_delays());
+    assert_eq!(chain.delay_range(), Some((0.3, 0.7)));
+    let l = chain.layout();
+    let mut v0 = vec![0.0; 6];
+    v0[0] = 2.0;
+    let mut y = l.initial_state(&v0);
+    let history = RefCell::new(History::new(0.0, &y, 0.7));
+    let sys = Delayed {
+        chain: &chain,
+        history: &history,
+    };
+    let opts = Options {
+        rtol: 1e-8,
+        atol: 1e-11,
+        h_max: 0.29,
+        ..Options::default()
+    };
+    let mut solver = Rodas::new(
+        chain.dim(),
+        opts,
+        segment::solver::DenseLu::new(chain.dim()),
+    );
+    let mut t = 0.0;
+    solver
+        .integrate(&sys, &mut t, &mut y, 6.0, |s| {
+            history.borrow_mut().push(s);
+            Flow::Continue
+        })
+        .unwrap();
+    fd_check_at(&sys, t, &y, 6);
+    // df/dt against central differences in t (the state held fixed).
+    let n = chain.dim();
+    let mut ft = vec![0.0; n];
+    sys.dfdt(t, &y, &mut ft);
+    let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+    let dt = 1e-6;
+    sys.rhs_at(t + dt, &y, &mut fp);
+    sys.rhs_at(t - dt, &y, &mut fm);
+    let mut nonzero = 0;
+    for r in 0..n {
+        let fd = (fp[r] - fm[r]) / (2.0 * dt);
+        assert!(
+            (ft[r] - fd).abs() <= 1e-4 * fd.abs().max(1.0),
+            "d f_{r} / dt: analytic {} vs finite difference {fd}",
+            ft[r]
+        );
+        nonzero += usize::from(ft[r] != 0.0);
+    }
+    assert!(
+        nonzero >= 5,
+        "df/dt is nonzero in the voltage rows with delayed inputs"
+    );
 }
 
 #[test]

@@ -91,3 +91,74 @@ fn an_overlap_segment_allocates_nothing_per_window() {
         "allocations in 60 windows (the pulse and the fault are in them)"
     );
 }
+
+/// Delayed edges allocate nothing once under way: the coupled solver's history recycles
+/// the steps no delay reaches any more, and a Jacobi segment's delay lines are rings made
+/// at construction.
+#[test]
+fn delays_allocate_nothing_once_under_way() {
+    use std::cell::RefCell;
+
+    use segment::exchange::in_process::InProcess;
+    use segment::local::{Hold, SegmentSpec};
+    use segment::model::{Delayed, Edge};
+    use segment::solver::{BandedLu, History, Method};
+    let edges: Vec<Edge> = Edge::direct_wave(4, 2e4)
+        .into_iter()
+        .map(|e| Edge { delay: 0.5, ..e })
+        .collect();
+    let chain = Chain::new(vec![Params::PAPER_FIG2; 4], edges.clone());
+    let v0 = [0.3, -1.2, -0.8, 1.5];
+    let mut y = chain.layout().initial_state(&v0);
+    let history = RefCell::new(History::new(0.0, &y, 0.5));
+    let sys = Delayed {
+        chain: &chain,
+        history: &history,
+    };
+    let opts = Options {
+        h_max: 0.49,
+        ..Options::default()
+    };
+    let (kl, ku) = chain.bandwidth();
+    let mut s = Rodas::new(chain.dim(), opts, BandedLu::new(chain.dim(), kl, ku));
+    let mut t = 0.0;
+    let mut go = |t: &mut f64, y: &mut Vec<f64>, end: f64| {
+        s.integrate(&sys, t, y, end, |step| {
+            history.borrow_mut().push(step);
+            Flow::Continue
+        })
+        .unwrap();
+    };
+    go(&mut t, &mut y, 30.0);
+    let before = common::allocations();
+    go(&mut t, &mut y, 90.0);
+    assert_eq!(common::allocations() - before, 0, "coupled, 60 time units");
+
+    let specs: Vec<SegmentSpec> = (1..=4)
+        .map(|i| SegmentSpec {
+            id: i,
+            segments: 4,
+            params: Params::PAPER_FIG2,
+            ahead_params: (i < 4).then_some(Params::PAPER_FIG2),
+            edges_in: edges.iter().filter(|e| e.to == i).copied().collect(),
+            stimuli: vec![],
+            v0: v0[i - 1],
+            t_end: 40.0,
+            h: 0.01,
+            sample_every: 0.05,
+            rtol: 1e-6,
+            atol: 1e-9,
+            method: Method::Rodas4,
+            hold: Hold::Linear,
+        })
+        .collect();
+    let mut chain = InProcess::new(specs);
+    for _ in 0..1000 {
+        chain.round(|_| {}).unwrap();
+    }
+    let before = common::allocations();
+    for _ in 1000..3000 {
+        chain.round(|_| {}).unwrap();
+    }
+    assert_eq!(common::allocations() - before, 0, "jacobi, 2000 rounds");
+}

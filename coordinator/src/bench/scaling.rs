@@ -80,6 +80,7 @@ pub fn chain(n: usize, gain: Option<f64>, t_end: f64) -> Draft {
         to,
         signal: Signal::Strain,
         gain,
+        delay: 0.0,
     };
     Draft {
         name: format!("chain{n}"),

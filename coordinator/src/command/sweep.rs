@@ -7,7 +7,9 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 
-use super::sweep_outputs::{definition, outputs_json, print_onset, write_outputs, Outcome};
+use super::sweep_outputs::{
+    definition, outputs_json, print_onset, print_pattern_change, write_outputs, Outcome,
+};
 use super::{config, failed, CommandError};
 use crate::sweep;
 
@@ -110,8 +112,14 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     // An interrupted sweep keeps its rows but does not refine; a shard does not refine
     // (the merge does).
     let interrupted = crate::interrupt::requested();
-    let onset = match (interrupted, args.shard) {
-        (None, None) => tol.and_then(|t| pool.install(|| sweep::refine_onset(&s, &rows, t))),
+    let whole = interrupted.is_none() && args.shard.is_none();
+    let by_pattern = s.refine_on == sweep::RefineOn::Pattern;
+    let onset = match (whole, by_pattern) {
+        (true, false) => tol.and_then(|t| pool.install(|| sweep::refine_onset(&s, &rows, t))),
+        _ => None,
+    };
+    let change = match (whole, by_pattern) {
+        (true, true) => tol.and_then(|t| pool.install(|| sweep::refine_pattern(&s, &rows, t))),
         _ => None,
     };
     let status_count = |st: sweep::Status| rows.iter().filter(|r| r.status == st).count();
@@ -135,6 +143,10 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             point_wall_seconds: rows.iter().map(|r| r.wall_seconds).collect(),
         },
     );
+    if by_pattern {
+        json["patterns"] = rows.iter().map(|r| sweep::pattern(&r.metrics)).collect();
+        json["pattern_change"] = serde_json::json!(change);
+    }
     if let Some(shard) = args.shard {
         json["shard"] = serde_json::json!({
             "index": shard.index,
@@ -156,7 +168,11 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         wall,
         pool.current_num_threads()
     );
-    print_onset(onset.as_ref(), tol.is_some() && args.shard.is_none());
+    if by_pattern {
+        print_pattern_change(change.as_ref(), tol.is_some() && args.shard.is_none());
+    } else {
+        print_onset(onset.as_ref(), tol.is_some() && args.shard.is_none());
+    }
     if args.shard.is_some() && tol.is_some() {
         println!("the file's [refine] runs on the merged sweep (crawler sweep merge)");
     }

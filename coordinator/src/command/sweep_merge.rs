@@ -290,6 +290,12 @@ pub fn run(args: Args) -> Result<(), CommandError> {
                  recorded it, relative to this directory)"
             )))
         })?;
+        if s.refine_on == sweep::RefineOn::Pattern {
+            return Err(config(anyhow!(
+                "{source}: [refine] on = \"pattern\" runs in crawler sweep (the pattern needs \
+                 each row's phase lags); merge the shards without it and refine the whole sweep"
+            )));
+        }
         if definition(&s) != def {
             return Err(config(anyhow!(
                 "{source} is no longer the sweep the shards ran (its definition or base topology \

@@ -20,6 +20,18 @@ pub fn print_onset(onset: Option<&sweep::Onset>, refined: bool) {
     }
 }
 
+/// Where the wave's pattern changed, or that it did not (`refined`: refinement was asked).
+pub fn print_pattern_change(change: Option<&sweep::PatternChange>, refined: bool) {
+    if let Some(c) = change {
+        println!(
+            "pattern change in {}: {} at {}, {} at {}, critical ~ {} ({} bisection runs; coarse bracket {:?})",
+            c.key, c.pattern_before, c.before, c.pattern_after, c.after, c.critical, c.runs, c.coarse_bracket
+        );
+    } else if refined {
+        println!("no change of the wave's pattern between adjacent points to refine");
+    }
+}
+
 /// The part of sweep.json that depends only on the sweep file (and the path it was given
 /// by): equal in every shard of one sweep. `refine_tolerance` is the file's.
 pub fn definition(s: &sweep::Sweep) -> serde_json::Value {

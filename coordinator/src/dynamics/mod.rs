@@ -41,6 +41,13 @@ impl Family {
     /// `edges.scale`): `Err` says why the key names nothing continuable.
     pub fn new(base: Topology, key: &str) -> Result<Family, String> {
         let target = sweep::target(key, &base)?;
+        let delayed = base.edges().iter().position(|e| e.delay > 0.0);
+        if matches!(target, Target::EdgeDelay(_) | Target::EdgesDelay) || delayed.is_some() {
+            let which = delayed.map_or_else(|| key.to_string(), |k| format!("edge {}", k + 1));
+            return Err(format!(
+                "{which}: continuation and phase responses work on the chain ODE, and an edge                  delay makes it a delay equation (sweep the delay with crawler sweep instead)"
+            ));
+        }
         match target {
             Target::Param(_)
             | Target::SegmentParam(..)

@@ -275,12 +275,14 @@ mod tests {
                 to: 2,
                 signal: Signal::Strain,
                 gain: 5e3,
+                delay: 0.0,
             },
             Edge {
                 from: 3,
                 to: 2,
                 signal: Signal::Diffusive,
                 gain: 40.0,
+                delay: 0.0,
             },
         ];
         Reduced::new(Chain::new(

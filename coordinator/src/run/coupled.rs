@@ -1,11 +1,19 @@
 //! The fully coupled chain ODE of docs/model.md section 2, integrated by one adaptive
 //! Rosenbrock solver with the analytic Jacobian. External stimuli are piecewise constant:
 //! the integration is split at every pulse edge, so no step straddles one.
+//!
+//! Delayed edges (docs/model.md section 7) make it a delay equation: the delayed inputs
+//! are read from the continuous output of the steps taken ([`History`]), the steps are
+//! kept at most the smallest delay so that only finished steps are read, and the pieces
+//! also end at the first multiples of every delay, where the history's derivatives jump.
 
+use std::cell::RefCell;
 use std::time::Instant;
 
-use segment::model::{Chain, Fault, Health, Stimulus};
-use segment::solver::{BandedLu, DenseLu, FixedLu, Flow, LinearSolver, OdeSystem, Options, Rodas};
+use segment::model::{Chain, Delayed, Fault, Health, Stimulus};
+use segment::solver::{
+    BandedLu, DenseLu, DenseStep, FixedLu, Flow, History, LinearSolver, OdeSystem, Options, Rodas,
+};
 
 use super::{Reached, RunResult, Runner, Stop};
 use crate::analysis::Recorder;
@@ -17,14 +25,48 @@ pub fn chain_of(topo: &Topology) -> Chain {
     Chain::new(topo.params().clone(), topo.edges().clone())
 }
 
-/// The solver options of a topology.
+/// The solver options of a topology (with delays: steps at most the smallest delay).
 pub fn options_of(topo: &Topology) -> Options {
-    Options {
+    let mut opts = Options {
         rtol: topo.solver().rtol,
         atol: topo.solver().atol,
         method: topo.solver().method.tableau(),
         ..Options::default()
+    };
+    if let Some(smallest) = smallest_delay(topo) {
+        // A step clipped to a piece's end may exceed h_max by 0.01 %.
+        opts.h_max = opts.h_max.min(smallest / 1.0001);
     }
+    opts
+}
+
+/// The smallest positive edge delay of a topology.
+pub fn smallest_delay(topo: &Topology) -> Option<f64> {
+    topo.edges()
+        .iter()
+        .map(|e| e.delay)
+        .filter(|&d| d > 0.0)
+        .min_by(f64::total_cmp)
+}
+
+/// How many multiples of each delay end a piece: the history is constant before 0, so its
+/// derivatives jump at 0 and the solution's at `delay`, `2 delay`, ..., each one order
+/// smoother than the last.
+const DELAY_MULTIPLES: u32 = 3;
+
+/// Add the first [`DELAY_MULTIPLES`] multiples of every edge delay inside `(0, t_end)` to
+/// the sorted piece ends `ends`.
+fn cut_at_delays(topo: &Topology, t_end: f64, ends: &mut Vec<f64>) {
+    for e in topo.edges().iter().filter(|e| e.delay > 0.0) {
+        for m in 1..=DELAY_MULTIPLES {
+            let at = f64::from(m) * e.delay;
+            if at < t_end {
+                ends.push(at);
+            }
+        }
+    }
+    ends.sort_by(f64::total_cmp);
+    ends.dedup();
 }
 
 /// The times in `(0, t_end)` at which some stimulus switches on or off, sorted, unique,
@@ -130,6 +172,10 @@ fn simulate_with<L: LinearSolver>(
     let start = Instant::now();
     let mut ends = piece_ends(topo.stimuli(), t_end);
     Fault::cut(topo.faults().iter(), 0.0, t_end, &mut ends);
+    cut_at_delays(topo, t_end, &mut ends);
+    let history = chain
+        .delay_range()
+        .map(|(_, longest)| RefCell::new(History::new(0.0, &y, longest)));
     for end in ends {
         let mid = 0.5 * (t + end);
         currents_at(topo.stimuli(), topo.segments(), mid, &mut currents);
@@ -138,13 +184,26 @@ fn simulate_with<L: LinearSolver>(
             Fault::fill(topo.faults().iter(), mid, &mut health);
             chain.set_health(&health);
         }
-        let res = solver.integrate(&chain, &mut t, &mut y, end, |step| {
+        let mut observe = |step: &DenseStep<'_>| {
             recorder.on_step(step);
             match interrupt::requested() {
                 None => Flow::Continue,
                 Some(_) => Flow::Stop,
             }
-        });
+        };
+        let res = match &history {
+            None => solver.integrate(&chain, &mut t, &mut y, end, observe),
+            Some(history) => {
+                let sys = Delayed {
+                    chain: &chain,
+                    history,
+                };
+                solver.integrate(&sys, &mut t, &mut y, end, |step| {
+                    history.borrow_mut().push(step);
+                    observe(step)
+                })
+            }
+        };
         match res {
             Err(source) => {
                 stop = Some(Stop::Solver { t, source });

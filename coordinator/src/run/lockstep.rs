@@ -44,6 +44,32 @@ pub enum LockstepCheckError {
         /// The topology's file.
         file: String,
     },
+    /// The overlap scheme does not represent edge delays.
+    #[error(
+        "{file}: edge {edge}: delay = {delay}: the overlap scheme does not take edge delays; set [time] scheme = \"jacobi\" (delays of at least h) or use crawler simulate (the coupled solver takes any delay)"
+    )]
+    DelayNeedsJacobi {
+        /// The topology's file.
+        file: String,
+        /// The edge (1-based, in file order).
+        edge: usize,
+        /// Its delay.
+        delay: f64,
+    },
+    /// The Jacobi scheme reads a delayed signal from published values only.
+    #[error(
+        "{file}: edge {edge}: delay = {delay} is below the communication step h = {h}: the Jacobi scheme delivers a neighbour's signal at t - delay from what it published, which needs delay >= h (use a smaller h, or crawler simulate)"
+    )]
+    DelayBelowStep {
+        /// The topology's file.
+        file: String,
+        /// The edge (1-based, in file order).
+        edge: usize,
+        /// Its delay.
+        delay: f64,
+        /// The communication step.
+        h: f64,
+    },
 }
 
 /// Whether a topology can run in the lockstep scheme.
@@ -61,6 +87,27 @@ pub fn check(topo: &Topology) -> Result<(), LockstepCheckError> {
         return Err(LockstepCheckError::FaultsNeedOverlap {
             file: topo.source().clone(),
         });
+    }
+    let delayed = topo
+        .edges()
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| e.delay > 0.0);
+    for (k, e) in delayed {
+        let file = topo.source().clone();
+        let (edge, delay) = (k + 1, e.delay);
+        if t.scheme == CosimScheme::Overlap {
+            return Err(LockstepCheckError::DelayNeedsJacobi { file, edge, delay });
+        }
+        // A delay a rounding below h reads the newest point: fine.
+        if delay < t.h * (1.0 - 1e-12) {
+            return Err(LockstepCheckError::DelayBelowStep {
+                file,
+                edge,
+                delay,
+                h: t.h,
+            });
+        }
     }
     Ok(())
 }

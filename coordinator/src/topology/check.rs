@@ -320,8 +320,9 @@ impl<'a> Checker<'a> {
         for (k, edge) in raw.edge.iter().enumerate() {
             let e = edge.get_ref();
             let (from, to, gain) = (*e.from.get_ref(), *e.to.get_ref(), *e.gain.get_ref());
+            let delay = e.delay.as_ref().map_or(0.0, |d| *d.get_ref());
             let label = format!("edge {}: ", k + 1);
-            let violations = rules::edge(from, to, gain, n);
+            let violations = rules::edge(from, to, gain, delay, n);
             for v in violations {
                 self.violation(&label, v, |key| e.span_of(key), Some(edge.span()));
             }
@@ -332,6 +333,7 @@ impl<'a> Checker<'a> {
                     to,
                     signal: e.signal,
                     gain,
+                    delay,
                 });
             }
         }

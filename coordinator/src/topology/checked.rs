@@ -196,7 +196,7 @@ impl Draft {
             }
         }
         for (k, e) in self.edges.iter().enumerate() {
-            for v in rules::edge(rules::id(e.from), rules::id(e.to), e.gain, n) {
+            for v in rules::edge(rules::id(e.from), rules::id(e.to), e.gain, e.delay, n) {
                 out.push(format!("edge {}: {}", k + 1, v.message));
             }
         }

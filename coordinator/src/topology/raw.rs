@@ -311,6 +311,7 @@ pub(super) struct RawEdge {
     pub(super) to: Spanned<i64>,
     pub(super) signal: Signal,
     pub(super) gain: Spanned<f64>,
+    pub(super) delay: Option<Spanned<f64>>,
 }
 
 impl RawEdge {
@@ -320,6 +321,7 @@ impl RawEdge {
             "from" => Some(self.from.span()),
             "to" => Some(self.to.span()),
             "gain" => Some(self.gain.span()),
+            "delay" => self.delay.as_ref().map(|d| d.span()),
             _ => None,
         }
     }

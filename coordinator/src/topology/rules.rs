@@ -264,8 +264,9 @@ pub(super) fn v0(x: f64) -> Option<String> {
     number("v0", x, Domain::Finite)
 }
 
-/// An edge (item `edge k`): its ends exist and differ, its gain is finite.
-pub(super) fn edge(from: i64, to: i64, gain: f64, n: Option<usize>) -> Vec<Violation> {
+/// An edge (item `edge k`): its ends exist and differ, its gain is finite, its delay
+/// finite and non-negative.
+pub(super) fn edge(from: i64, to: i64, gain: f64, delay: f64, n: Option<usize>) -> Vec<Violation> {
     let mut out = Vec::new();
     let mut ends_exist = true;
     for (key, label, id) in [("from", "`from`", from), ("to", "`to`", to)] {
@@ -276,6 +277,9 @@ pub(super) fn edge(from: i64, to: i64, gain: f64, n: Option<usize>) -> Vec<Viola
     }
     if let Some(m) = number("gain", gain, Domain::Finite) {
         out.push(Violation::new(&["gain"], m));
+    }
+    if let Some(m) = number("delay", delay, Domain::NonNegative) {
+        out.push(Violation::new(&["delay"], m));
     }
     if ends_exist && from == to {
         out.push(Violation::new(

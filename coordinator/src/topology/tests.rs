@@ -117,7 +117,8 @@ fn interface_example_parses_to_the_expected_values() {
             from: 1,
             to: 2,
             signal: Signal::Strain,
-            gain: -1000.0
+            gain: -1000.0,
+            delay: 0.0,
         }]
     );
     assert_eq!(

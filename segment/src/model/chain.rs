@@ -19,13 +19,15 @@
 //! The state is stored interleaved so that the Jacobian is banded: `[x_0, v_0]` then
 //! `[x_i, v_i, V_i]` for `i = 1..=N` (dimension `3N + 2`; see [`Layout`]).
 
+use std::cell::RefCell;
+
 use serde::{Deserialize, Serialize};
 
 use super::fault::Health;
 use super::fhn;
 use super::friction::Friction;
 use super::params::Params;
-use crate::solver::{JacobianWriter, OdeSystem};
+use crate::solver::{History, JacobianWriter, OdeSystem};
 
 /// The signal an edge carries into its target segment.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -61,6 +63,14 @@ pub struct Edge {
     pub signal: Signal,
     /// The gain `kappa`.
     pub gain: f64,
+    /// The transmission delay `tau >= 0` (time units): the edge carries its source's
+    /// signal at `t - tau` (docs/model.md section 7). Zero: instantaneous.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub delay: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Edge {
@@ -73,6 +83,7 @@ impl Edge {
             to,
             signal: Signal::Strain,
             gain,
+            delay: 0.0,
         };
         (1..n)
             .flat_map(|i| [strain(i + 1, i, -gain), strain(i, i + 1, gain)])
@@ -293,7 +304,11 @@ impl Chain {
         let l = self.layout;
         // Local physics: v_j' reaches x_(j-1) .. V_(j+1); V_i' reaches x_(i-1).
         let (mut lo, mut hi) = (5usize, 4usize);
-        for e in self.edges.iter().filter(|e| e.gain != 0.0) {
+        for e in self
+            .edges
+            .iter()
+            .filter(|e| e.gain != 0.0 && e.delay == 0.0)
+        {
             let row = l.voltage(e.to);
             let cols = match e.signal {
                 Signal::Strain => [l.x(e.from), l.x(e.from - 1)],
@@ -311,10 +326,17 @@ impl Chain {
         (lo.min(d), hi.min(d))
     }
 
-    /// What edge `e` adds to `C_to` in state `y`.
+    /// What edge `e` adds to `C_to` in state `y` (of a delayed edge: its part in the
+    /// present state, `-gain V_to` of a diffusive one; the rest is [`Chain::add_delayed`]'s).
     #[inline]
     fn edge_input(&self, y: &[f64], e: &Edge) -> f64 {
         let l = self.layout;
+        if e.delay > 0.0 {
+            return match e.signal {
+                Signal::Diffusive => -e.gain * y[l.voltage(e.to)],
+                Signal::Strain | Signal::Voltage => 0.0,
+            };
+        }
         match e.signal {
             Signal::Strain => e.gain * l.strain(y, e.from),
             Signal::Voltage => e.gain * y[l.voltage(e.from)],
@@ -322,7 +344,53 @@ impl Chain {
         }
     }
 
-    /// The coupling input `C_i` of segment `i` (1-based) in state `y`.
+    /// The signal edge `e` carries from its source in state `y` (`S_from` or `V_from`).
+    #[inline]
+    fn source_signal(&self, e: &Edge, value: impl Fn(usize) -> f64) -> f64 {
+        let l = self.layout;
+        match e.signal {
+            Signal::Strain => value(l.x(e.from)) - value(l.x(e.from - 1)),
+            Signal::Voltage | Signal::Diffusive => value(l.voltage(e.from)),
+        }
+    }
+
+    /// Whether some edge has a transmission delay.
+    pub fn has_delays(&self) -> bool {
+        self.base.1.iter().any(|e| e.delay > 0.0)
+    }
+
+    /// The smallest and largest positive edge delay (`None` without delays).
+    pub fn delay_range(&self) -> Option<(f64, f64)> {
+        let mut d = self.base.1.iter().map(|e| e.delay).filter(|&d| d > 0.0);
+        let first = d.next()?;
+        Some(d.fold((first, first), |(lo, hi), x| (lo.min(x), hi.max(x))))
+    }
+
+    /// Add the delayed edges' inputs at time `t`, `gain * signal_from(t - delay)` read from
+    /// `history`, into `dy` (`slope`: their time derivatives instead). A failed controller
+    /// takes no input.
+    pub fn add_delayed(&self, t: f64, history: &History, dy: &mut [f64], slope: bool) {
+        let l = self.layout;
+        for e in self
+            .edges
+            .iter()
+            .filter(|e| e.delay > 0.0 && self.controller[e.to - 1])
+        {
+            let at = t - e.delay;
+            let signal = self.source_signal(e, |i| {
+                let (v, d) = history.at(i, at);
+                if slope {
+                    d
+                } else {
+                    v
+                }
+            });
+            dy[l.voltage(e.to)] += e.gain * signal;
+        }
+    }
+
+    /// The coupling input `C_i` of segment `i` (1-based) in state `y` (instantaneous
+    /// edges only: a delayed edge's input needs the history).
     pub fn coupling(&self, y: &[f64], i: usize) -> f64 {
         self.edges
             .iter()
@@ -404,6 +472,13 @@ impl OdeSystem for Chain {
             .filter(|e| e.gain != 0.0 && self.controller[e.to - 1])
         {
             let row = l.voltage(e.to);
+            if e.delay > 0.0 {
+                // The past does not depend on the present state; -gain V_to does.
+                if e.signal == Signal::Diffusive {
+                    jac.add(row, row, -e.gain);
+                }
+                continue;
+            }
             match e.signal {
                 Signal::Strain => {
                     jac.add(row, l.x(e.from), e.gain);
@@ -416,6 +491,45 @@ impl OdeSystem for Chain {
                 }
             }
         }
+    }
+}
+
+/// A chain with delayed edges as the solver sees it: the chain's right-hand side plus the
+/// delayed inputs read from the history of the integration (docs/model.md section 7).
+/// The caller pushes every accepted step into `history` and keeps the solver's steps at
+/// most the smallest delay, so that only finished steps are read.
+pub struct Delayed<'a> {
+    /// The chain.
+    pub chain: &'a Chain,
+    /// The integration's past.
+    pub history: &'a RefCell<History>,
+}
+
+impl OdeSystem for Delayed<'_> {
+    fn dim(&self) -> usize {
+        self.chain.dim()
+    }
+
+    fn rhs(&self, _y: &[f64], _dy: &mut [f64]) {
+        unreachable!("a delayed chain is time-dependent: the solver calls rhs_at")
+    }
+
+    fn rhs_at(&self, t: f64, y: &[f64], dy: &mut [f64]) {
+        self.chain.rhs(y, dy);
+        self.chain.add_delayed(t, &self.history.borrow(), dy, false);
+    }
+
+    fn jacobian<J: JacobianWriter>(&self, y: &[f64], jac: &mut J) {
+        self.chain.jacobian(y, jac);
+    }
+
+    fn time_dependent(&self) -> bool {
+        true
+    }
+
+    fn dfdt(&self, t: f64, _y: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        self.chain.add_delayed(t, &self.history.borrow(), out, true);
     }
 }
 

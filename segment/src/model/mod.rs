@@ -7,7 +7,7 @@ pub mod fhn;
 pub mod friction;
 pub mod params;
 
-pub use chain::{paper_rhs, Chain, Edge, Layout, Signal, Stimulus};
+pub use chain::{paper_rhs, Chain, Delayed, Edge, Layout, Signal, Stimulus};
 pub use fault::{Fault, FaultKind, Health};
 pub use friction::Friction;
 pub use params::{ConvertError, Dimensional, Group, Params, Scales};

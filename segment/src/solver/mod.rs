@@ -6,16 +6,23 @@
 //! - [`linalg`]: the in-place factorisations of `I/(h gamma) - J` it needs.
 //! - [`roots`]: locating sign changes of a component on the dense output.
 //!
-//! Systems are autonomous: time-dependent inputs are piecewise constant and the driver
-//! integrates piece by piece, stopping exactly at every piece edge.
+//! - [`history`]: the continuous output of the steps taken so far, for delay equations.
+//!
+//! Inputs that switch (stimuli, faults) are piecewise constant and the driver integrates
+//! piece by piece, stopping exactly at every piece edge. A system may still depend on
+//! time smoothly ([`OdeSystem::time_dependent`]: the delayed terms of a delay equation,
+//! read from a [`History`]); the solver then uses the non-autonomous form of its method.
 
+pub mod history;
 pub mod linalg;
 pub mod rodas;
 pub mod roots;
 
+pub use history::History;
 pub use linalg::{BandMatrix, BandedLu, DenseLu, FixedLu, LinearSolver};
 pub use rodas::{
-    Controller, DenseStep, Flow, Options, Rodas, SolveError, Stats, Tableau, RODAS4, RODAS5P,
+    Controller, DenseStep, Flow, NonAutonomous, Options, Rodas, SolveError, Stats, Tableau, RODAS4,
+    RODAS5P,
 };
 pub use roots::{find_root, SignTracker};
 
@@ -66,6 +73,20 @@ pub trait OdeSystem {
     fn rhs(&self, y: &[f64], dy: &mut [f64]);
     /// Add the nonzero entries of `df/dy` at `y` into `jac`.
     fn jacobian<J: JacobianWriter>(&self, y: &[f64], jac: &mut J);
+    /// Whether `f` depends on time explicitly (a delay equation's history terms): then
+    /// the solver evaluates [`rhs_at`](Self::rhs_at) at its stage times and adds the
+    /// `df/dt` term of a non-autonomous Rosenbrock method ([`dfdt`](Self::dfdt)).
+    fn time_dependent(&self) -> bool {
+        false
+    }
+    /// `f(t, y)` into `dy`; an autonomous system ignores `t`.
+    fn rhs_at(&self, _t: f64, y: &[f64], dy: &mut [f64]) {
+        self.rhs(y, dy);
+    }
+    /// `df/dt` at `(t, y)` into `out` (called only when [`time_dependent`](Self::time_dependent)).
+    fn dfdt(&self, _t: f64, _y: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+    }
 }
 
 /// A dense row-major matrix used as a [`JacobianWriter`] (tests, finite-difference checks).
@@ -109,6 +130,11 @@ impl DenseMatrix {
 /// `sys`'s analytic Jacobian at `y` and its central finite-difference estimate (step
 /// `1e-7 max(|y_c|, 1e-2)` in component `c`), for checking one against the other.
 pub fn jacobian_and_fd<S: OdeSystem>(sys: &S, y: &[f64]) -> (DenseMatrix, DenseMatrix) {
+    jacobian_and_fd_at(sys, 0.0, y)
+}
+
+/// [`jacobian_and_fd`] of a time-dependent system at time `t`.
+pub fn jacobian_and_fd_at<S: OdeSystem>(sys: &S, t: f64, y: &[f64]) -> (DenseMatrix, DenseMatrix) {
     let n = sys.dim();
     let mut an = DenseMatrix::zeros(n);
     sys.jacobian(y, &mut an);
@@ -119,8 +145,8 @@ pub fn jacobian_and_fd<S: OdeSystem>(sys: &S, y: &[f64]) -> (DenseMatrix, DenseM
         let (mut yp, mut ym) = (y.to_vec(), y.to_vec());
         yp[c] += h;
         ym[c] -= h;
-        sys.rhs(&yp, &mut fp);
-        sys.rhs(&ym, &mut fm);
+        sys.rhs_at(t, &yp, &mut fp);
+        sys.rhs_at(t, &ym, &mut fm);
         for r in 0..n {
             fd.add(r, c, (fp[r] - fm[r]) / (2.0 * h));
         }

@@ -350,7 +350,7 @@ pub struct DenseStep<'a> {
     pub y0: &'a [f64],
     /// State at `t1`.
     pub y1: &'a [f64],
-    rows: &'a [Vec<f64>],
+    pub(super) rows: &'a [Vec<f64>],
 }
 
 impl DenseStep<'_> {
@@ -389,6 +389,41 @@ pub struct Rodas<L> {
     ynew: Vec<f64>,
     yold: Vec<f64>,
     rows: Vec<Vec<f64>>,
+    /// `df/dt` at the step's start (time-dependent systems only).
+    ft: Vec<f64>,
+    /// Per stage: its time `t + stage_time[i] h` and the factor `h theta[i]` of `df/dt`
+    /// in its right-hand side ([`NonAutonomous`]).
+    stage_time: Vec<f64>,
+    theta: Vec<f64>,
+}
+
+/// The non-autonomous form of a tableau, derived from the transformed coefficients
+/// themselves: a Rosenbrock method applied to the system extended by `t' = 1` is the
+/// method for `y' = f(t, y)`. The time component's Jacobian row is zero, so its stage
+/// increments are `k_i = h theta_i` with `theta_i = gamma (1 + sum_j c_ij theta_j)`; the
+/// stage's time is `t + h sum_j a_ij theta_j`, and the time column of the Jacobian
+/// (`df/dt`) adds `df/dt h theta_i` to stage `i`'s right-hand side.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NonAutonomous {
+    /// Each stage's time as a fraction of the step.
+    pub stage_time: Vec<f64>,
+    /// Each stage's factor on `h df/dt`.
+    pub theta: Vec<f64>,
+}
+
+impl NonAutonomous {
+    /// The non-autonomous form of `tab`.
+    pub fn of(tab: &Tableau) -> Self {
+        let stages = tab.a.len();
+        let mut theta = vec![0.0; stages];
+        let mut stage_time = vec![0.0; stages];
+        for i in 0..stages {
+            let coupled: f64 = tab.c[i].iter().zip(&theta).map(|(c, th)| c * th).sum();
+            stage_time[i] = tab.a[i].iter().zip(&theta).map(|(a, th)| a * th).sum();
+            theta[i] = tab.gamma * (1.0 + coupled);
+        }
+        NonAutonomous { stage_time, theta }
+    }
 }
 
 /// What a [`Rodas`] carries from one `integrate` call to the next: its counters and its
@@ -441,6 +476,9 @@ impl<L: Clone> Clone for Rodas<L> {
             ynew: self.ynew.clone(),
             yold: self.yold.clone(),
             rows: self.rows.clone(),
+            ft: self.ft.clone(),
+            stage_time: self.stage_time.clone(),
+            theta: self.theta.clone(),
         }
     }
 
@@ -457,6 +495,9 @@ impl<L: Clone> Clone for Rodas<L> {
         self.ynew.clone_from(&src.ynew);
         self.yold.clone_from(&src.yold);
         self.rows.clone_from(&src.rows);
+        self.ft.clone_from(&src.ft);
+        self.stage_time.clone_from(&src.stage_time);
+        self.theta.clone_from(&src.theta);
     }
 }
 
@@ -464,6 +505,7 @@ impl<L: LinearSolver> Rodas<L> {
     /// An integrator for systems of dimension `n` using the linear solver `lin`.
     pub fn new(n: usize, opts: Options, lin: L) -> Self {
         let tab = opts.method;
+        let NonAutonomous { stage_time, theta } = NonAutonomous::of(tab);
         Rodas {
             opts,
             stats: Stats::default(),
@@ -477,6 +519,9 @@ impl<L: LinearSolver> Rodas<L> {
             ynew: vec![0.0; n],
             yold: vec![0.0; n],
             rows: vec![vec![0.0; n]; tab.dense.len()],
+            ft: vec![0.0; n],
+            stage_time,
+            theta,
         }
     }
 
@@ -540,7 +585,10 @@ impl<L: LinearSolver> Rodas<L> {
                 return Err(SolveError::StepTooSmall { t: *t, h });
             }
             if fresh {
-                sys.rhs(y, &mut self.dy1);
+                sys.rhs_at(*t, y, &mut self.dy1);
+                if sys.time_dependent() {
+                    sys.dfdt(*t, y, &mut self.ft);
+                }
                 sys.jacobian(y, self.lin.jacobian_mut());
                 self.stats.rhs_evals += 1;
                 self.stats.jacobian_evals += 1;
@@ -556,7 +604,7 @@ impl<L: LinearSolver> Rodas<L> {
                 rejected_last = true;
                 continue;
             }
-            let err = self.stages(sys, y, h);
+            let err = self.stages(sys, *t, y, h);
             if !err.is_finite() {
                 // A stage left the finite range: retry with a much smaller step.
                 self.stats.rejected += 1;
@@ -624,7 +672,10 @@ impl<L: LinearSolver> Rodas<L> {
         h: f64,
     ) -> Result<f64, SolveError> {
         let tab = self.opts.method;
-        sys.rhs(y, &mut self.dy1);
+        sys.rhs_at(t, y, &mut self.dy1);
+        if sys.time_dependent() {
+            sys.dfdt(t, y, &mut self.ft);
+        }
         sys.jacobian(y, self.lin.jacobian_mut());
         self.stats.rhs_evals += 1;
         self.stats.jacobian_evals += 1;
@@ -632,7 +683,7 @@ impl<L: LinearSolver> Rodas<L> {
         if self.lin.factor(1.0 / (h * tab.gamma)).is_err() {
             return Err(SolveError::Singular { t });
         }
-        let err = self.stages(sys, y, h);
+        let err = self.stages(sys, t, y, h);
         self.stats.steps += 1;
         y.copy_from_slice(&self.ynew);
         if y.iter().any(|v| !v.is_finite()) {
@@ -641,13 +692,15 @@ impl<L: LinearSolver> Rodas<L> {
         Ok(err)
     }
 
-    /// Compute the stages for step `h` from `y` (with `dy1 = f(y)` and the factored
-    /// iteration matrix); leave the new solution in `ynew` and return the scaled RMS error.
-    fn stages<S: OdeSystem>(&mut self, sys: &S, y: &[f64], h: f64) -> f64 {
+    /// Compute the stages for step `h` from `y` at `t` (with `dy1 = f(t, y)`, `ft =
+    /// df/dt` for a time-dependent system, and the factored iteration matrix); leave the
+    /// new solution in `ynew` and return the scaled RMS error.
+    fn stages<S: OdeSystem>(&mut self, sys: &S, t: f64, y: &[f64], h: f64) -> f64 {
         let tab = self.opts.method;
         let n = y.len();
         let hinv = 1.0 / h;
         let stages = tab.a.len();
+        let timed = sys.time_dependent();
         for s in 0..stages {
             let (done, rest) = self.k.split_at_mut(s);
             let ks = &mut rest[0];
@@ -662,13 +715,19 @@ impl<L: LinearSolver> Rodas<L> {
                     }
                     self.ynew[i] = u;
                 }
-                sys.rhs(&self.ynew, &mut self.dy);
+                sys.rhs_at(t + self.stage_time[s] * h, &self.ynew, &mut self.dy);
                 for i in 0..n {
                     let mut acc = 0.0;
                     for (cj, kj) in c.iter().zip(done.iter()) {
                         acc += cj * kj[i];
                     }
                     ks[i] = self.dy[i] + hinv * acc;
+                }
+            }
+            if timed {
+                let f = h * self.theta[s];
+                for (k, ft) in ks.iter_mut().zip(&self.ft) {
+                    *k += f * ft;
                 }
             }
             self.lin.solve(ks);
