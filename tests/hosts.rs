@@ -656,6 +656,7 @@ fn an_agent_refuses_configs_of_another_run_and_stops_of_unknown_runs() {
                 step_timeout: Duration::from_secs(10),
                 open: false,
                 failover: false,
+                wall_rate: None,
             },
         )
         .unwrap();

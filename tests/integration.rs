@@ -1344,3 +1344,98 @@ fn delayed_edges_agree_in_every_runner_that_takes_them() {
         "nothing written"
     );
 }
+
+/// `crawler run --clock wall --rate R` (docs/transport.md, "Free running"): the Jacobi
+/// scheme run free, paced to the wall clock, each segment using the newest neighbour data.
+/// Not deterministic, so only what must hold whatever the scheduler did is asserted: it
+/// completes, every interval is counted, the delay statistics are ordered, the drift from
+/// the lockstep run is reported, nothing is left, and it says it is not deterministic.
+#[test]
+fn a_free_run_paced_by_the_wall_clock_reports_its_delays_and_drift() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let text = read(&repo().join("topologies/chain4_direct.toml"))
+        .replace("t_end = 400.0", "t_end = 100.0")
+        .replace("h = 0.01", "h = 0.01\nscheme = \"jacobi\"");
+    std::fs::write(dir.join("free.toml"), &text).unwrap();
+    std::fs::write(
+        dir.join("overlap.toml"),
+        text.replace("scheme = \"jacobi\"", ""),
+    )
+    .unwrap();
+    let run = crawler(
+        dir,
+        &[
+            "run",
+            "free.toml",
+            "--clock",
+            "wall",
+            "--rate",
+            "200",
+            "--quiet",
+            "--out",
+            "w",
+        ],
+    );
+    run.expect_code(0);
+    for want in ["NOT deterministic", "drift from the lockstep run"] {
+        assert!(
+            run.stdout.contains(want),
+            "stdout lacks {want:?}\n{}",
+            run.explain()
+        );
+    }
+    let s: serde_json::Value = serde_json::from_str(&read(&dir.join("w/summary.json"))).unwrap();
+    assert_eq!(s["complete"], true);
+    let c = &s["distributed"]["clock"];
+    assert_eq!(c["mode"], "wall");
+    assert_eq!(c["rate"], 200.0);
+    assert_eq!(c["deterministic"], false);
+    assert_eq!(c["hold"], "zoh");
+    let d = &c["delay"];
+    assert_eq!(
+        d["intervals"],
+        4 * 10_000,
+        "every interval of every segment"
+    );
+    let f = |k: &str| d[k].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&f("fresh_fraction")));
+    assert!(
+        0.0 <= f("p50") && f("p50") <= f("p99") && f("p99") <= f("max"),
+        "{d}"
+    );
+    assert!(f("mean") <= f("max"));
+    assert!(c["achieved_rate"].as_f64().unwrap() > 0.0);
+    let drift = &c["drift"];
+    assert!(drift["period"].as_f64().unwrap().is_finite(), "{c}");
+    assert!(drift["lockstep_period"].as_f64().unwrap() > 10.0);
+    assert!(
+        s["distributed"]["leftovers"].as_array().unwrap().is_empty(),
+        "nothing left in shared memory"
+    );
+    let rows = read(&dir.join("w/trajectory.csv")).lines().count();
+    assert_eq!(rows, 1 + 2001, "every sample of t = 0 .. 100 every 0.05");
+    // What a free run refuses, before anything starts.
+    for (args, expect) in [
+        (vec!["free.toml", "--clock", "wall"], "needs --rate"),
+        (vec!["free.toml", "--rate", "10"], "needs --clock wall"),
+        (
+            vec!["overlap.toml", "--clock", "wall", "--rate", "10"],
+            "runs the Jacobi scheme",
+        ),
+        (
+            vec!["free.toml", "--clock", "wall", "--rate", "10", "--open"],
+            "not open",
+        ),
+        (
+            vec!["free.toml", "--clock", "wall", "--rate", "0"],
+            "not a rate",
+        ),
+    ] {
+        let mut a = vec!["run"];
+        a.extend(args);
+        a.extend(["--out", "x"]);
+        crawler(dir, &a).expect(2, &[expect]);
+        assert!(!dir.join("x").exists());
+    }
+}

@@ -211,16 +211,21 @@ impl Assembler {
                 sv += s.v;
             }
             let m = (n + 1) as f64;
-            // Steps complete in order: a segment reports step k only after its
-            // neighbours' step-k messages, so step k completes before step k + 1.
+            // Steps complete in order: every segment reports its steps in order, so when
+            // all have reported step k + 1 they have all reported step k.
             debug_assert_eq!(self.com_len, r.step + 1);
             self.com = [self.com[1], (r.t1, sx / m, sv / m)];
             self.com_len += 1;
             self.energy.complete(r.t1, &energies, &states, sx / m);
-            // Segment 1's switches in interval `step` waited for this point.
+            // Segment 1's switches in interval `step` waited for this point. Segment 1 may
+            // have reported later intervals already (a free run lets it run ahead): skip
+            // their switches.
             for j in (0..self.seg1_up.len()).rev() {
                 let (t, k) = self.seg1_up[j];
-                if k != r.step || self.seg1_x[j].is_some() {
+                if k > r.step {
+                    continue;
+                }
+                if k < r.step || self.seg1_x[j].is_some() {
                     break;
                 }
                 let x = self.x_com_at(t, k);
@@ -487,7 +492,39 @@ fn hermite(t: f64, t0: f64, x0: f64, v0: f64, t1: f64, x1: f64, v1: f64) -> f64 
 
 #[cfg(test)]
 mod tests {
-    use super::hermite;
+    use super::{hermite, Assembler};
+    use segment::local::{IntervalReport, SwitchEvent};
+
+    /// A free run (`crawler run --clock wall`) lets segment 1 report intervals far ahead
+    /// of the others: its upward switches in later intervals must not keep an earlier
+    /// one from getting its `x_com` when that interval completes.
+    #[test]
+    fn switches_of_a_segment_running_ahead_all_get_their_point() {
+        let mut asm = Assembler::new(&[1.0, -1.0], 1.0, 0.05, false);
+        let report = |segment: u64, step: u64, up_at: Option<f64>| {
+            let mut r = IntervalReport {
+                step,
+                segment,
+                t0: 0.1 * step as f64,
+                t1: 0.1 * (step + 1) as f64,
+                ..IntervalReport::default()
+            };
+            if let Some(t) = up_at {
+                r.events[0] = SwitchEvent { t, up: true };
+                r.n_events = 1;
+            }
+            r
+        };
+        for (step, up) in [(0, Some(0.05)), (1, None), (2, Some(0.25))] {
+            asm.push(&report(1, step, up));
+        }
+        for step in 0..4 {
+            asm.push(&report(2, step, None));
+        }
+        asm.push(&report(1, 3, None));
+        let record = asm.finish(0.4);
+        assert_eq!(record.events().len(), 2);
+    }
 
     #[test]
     fn hermite_is_exact_on_cubics() {

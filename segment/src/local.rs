@@ -250,6 +250,9 @@ pub struct IntervalReport {
     /// integrates: the held tail velocity for `i > 1` in the Jacobi scheme) and the friction
     /// of the masses it owns.
     pub energy: IntervalEnergy,
+    /// A free-running segment (`crawler run --clock wall`): how many steps the oldest
+    /// input it used was behind the interval's step (0 in lockstep).
+    pub stale_steps: u64,
 }
 
 impl IntervalReport {
@@ -570,6 +573,8 @@ pub struct LocalSegment {
     /// The held coupling of the instantaneous edges alone (the continuous hold continues
     /// from it; `sys.coupling` adds the delayed edges).
     instant: Held,
+    /// Free-running ([`LocalSegment::run_free`]): inputs of any step, held constant.
+    free: bool,
     probe: Probe,
     pieces: Vec<f64>,
 }
@@ -633,6 +638,7 @@ impl LocalSegment {
             previous_own: Boundary::default(),
             delay_lines,
             instant: Held::default(),
+            free: false,
             sources,
             sys,
             solver,
@@ -663,6 +669,15 @@ impl LocalSegment {
         if pulse.segment == self.spec.id {
             self.spec.stimuli.push(pulse);
         }
+    }
+
+    /// Run free, as a controller paced by a wall clock does (`crawler run --clock wall`):
+    /// [`step`](Self::step) then takes its sources' newest boundaries whatever their step
+    /// and holds them constant over the interval (a zero-order hold of the newest data),
+    /// reporting how stale the oldest one was. Not deterministic across runs: what is
+    /// newest depends on the scheduler.
+    pub fn run_free(&mut self) {
+        self.free = true;
     }
 
     /// The next communication step to run (all steps done when it equals `spec.steps()`).
@@ -697,8 +712,11 @@ impl LocalSegment {
         if k >= self.spec.steps() {
             return Err(StepError::Finished { segment: id });
         }
+        let mut stale = 0;
         for (src, b) in self.sources.iter().zip(inputs) {
-            if b.step != k || b.segment != *src as u64 {
+            stale = stale.max(k.saturating_sub(b.step));
+            let step_ok = b.step == k || self.free;
+            if !step_ok || b.segment != *src as u64 {
                 return Err(StepError::WrongStep {
                     segment: id,
                     step: k,
@@ -714,6 +732,7 @@ impl LocalSegment {
             segment: id as u64,
             t0,
             t1,
+            stale_steps: stale,
             ..IntervalReport::default()
         };
         // Pieces: own stimulus edges inside the interval.
@@ -786,7 +805,7 @@ impl LocalSegment {
     /// Set the held inputs of interval `k` from the step-`k` boundaries (and, for
     /// [`Hold::Linear`], the step-`k-1` ones).
     fn set_inputs(&mut self, inputs: &[Boundary]) {
-        let hold = if self.k == 0 {
+        let hold = if self.k == 0 || self.free {
             Hold::Zoh
         } else {
             self.spec.hold

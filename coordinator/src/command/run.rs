@@ -53,6 +53,35 @@ pub struct Args {
     /// with --open.
     #[arg(long, value_name = "N", default_value_t = run::distributed::DEFAULT_MAX_RESTARTS, value_parser = clap::value_parser!(u32).range(0..=1000))]
     max_restarts: u32,
+    /// `step` (default): every segment waits for its neighbours' boundaries of each step,
+    /// deterministic. `wall`: the Jacobi scheme run free, paced to the wall clock at --rate
+    /// time units per second, each segment using the newest neighbour data that has
+    /// arrived (held constant) instead of waiting: NOT deterministic; summary.json
+    /// distributed.clock reports the delays seen and the drift from the lockstep run.
+    #[arg(long, value_enum, default_value = "step")]
+    clock: Clock,
+    /// With --clock wall: simulated time units per wall-clock second.
+    #[arg(long, value_name = "R", value_parser = positive_rate)]
+    rate: Option<f64>,
+}
+
+/// `crawler run --clock`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Clock {
+    /// Lockstep: each step waits for its inputs.
+    Step,
+    /// Free running, paced by the wall clock.
+    Wall,
+}
+
+fn positive_rate(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1e9 => Ok(v),
+        Ok(v) => Err(format!(
+            "{v} is not a rate in (0, 1e9] time units per second"
+        )),
+        Err(e) => Err(format!("{s:?} is not a number: {e}")),
+    }
 }
 
 fn positive_seconds(s: &str) -> Result<f64, String> {
@@ -72,6 +101,30 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     let topo = topology::load(&args.topology).map_err(config)?;
     let (topo, replay) = super::replay(topo, args.inputs.as_deref())?;
     run::distributed::check(&topo).map_err(config)?;
+    let wall_rate = match (args.clock, args.rate) {
+        (Clock::Step, None) => None,
+        (Clock::Step, Some(_)) => {
+            return Err(config(anyhow::anyhow!(
+                "--rate paces a free run: it needs --clock wall"
+            )))
+        }
+        (Clock::Wall, None) => {
+            return Err(config(anyhow::anyhow!(
+                "--clock wall needs --rate R (time units per wall-clock second)"
+            )))
+        }
+        (Clock::Wall, Some(r)) => Some(r),
+    };
+    let topo = match wall_rate {
+        None => topo,
+        Some(_) if args.open || args.hosts.is_some() => {
+            return Err(config(anyhow::anyhow!(
+                "--clock wall runs on one host and is not open to other programs (no --open, \
+                 no --hosts)"
+            )))
+        }
+        Some(_) => run::clock::free_topology(&topo).map_err(config)?,
+    };
     if args.open && args.hosts.is_some() {
         return Err(config(anyhow::anyhow!(
             "--open with --hosts: a run open to other programs runs on one host (its input \
@@ -107,6 +160,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         live: live.as_ref().map(crate::live::Live::feed),
         open: args.open,
         max_restarts: args.max_restarts,
+        wall_rate,
     };
     let launched = match placement {
         None => run::distributed::run(&topo, &exe, &opts),
@@ -151,6 +205,35 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             info.stale_runs_removed.len(),
             info.stale_runs_removed.join(", ")
         );
+    }
+    if let Some(clock) = &mut info.clock {
+        if result.stop.is_none() {
+            clock.drift = run::clock::drift(&topo, &result.metrics(&topo));
+        }
+        let d = &clock.delay;
+        println!(
+            "free run at {} time units/s (achieved {:.1}), NOT deterministic: inputs of their own step in {:.1} % of intervals; delay seen mean {:.4}, p99 {:.4}, max {:.4} time units",
+            clock.rate,
+            clock.achieved_rate,
+            100.0 * d.fresh_fraction,
+            d.mean,
+            d.p99,
+            d.max
+        );
+        if clock.achieved_rate < 0.95 * clock.rate {
+            println!(
+                "the segments could not keep this pace (achieved {:.1} of {} time units/s): each ran as fast as it could, and their delays grew",
+                clock.achieved_rate, clock.rate
+            );
+        }
+        if let Some(dr) = &clock.drift {
+            println!(
+                "drift from the lockstep run (zero-order hold): period {:+.2e}, crawl speed {}, phase lags up to {}",
+                dr.period,
+                dr.crawl_speed.map_or("-".into(), |c| format!("{c:+.2e}")),
+                dr.phase_lag.map_or("-".into(), |l| format!("{l:.2e} periods"))
+            );
+        }
     }
     summary.inputs = replay.write(&dir, info.open.take())?;
     summary.distributed = Some(info);

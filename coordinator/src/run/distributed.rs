@@ -86,6 +86,9 @@ pub struct Options {
     /// checkpoint (0: a dead segment ends the run). Overlap scheme on one host only, not
     /// with `open`.
     pub max_restarts: u32,
+    /// `crawler run --clock wall --rate R`: the segments run free at `R` time units per
+    /// wall second ([`super::clock`]; the Jacobi scheme on one host).
+    pub wall_rate: Option<f64>,
 }
 
 impl Default for Options {
@@ -98,6 +101,7 @@ impl Default for Options {
             live: None,
             open: false,
             max_restarts: DEFAULT_MAX_RESTARTS,
+            wall_rate: None,
         }
     }
 }
@@ -192,6 +196,10 @@ pub struct DistributedInfo {
     pub failover: bool,
     /// See `failover`.
     pub restarts: Vec<Restart>,
+    /// A free run (`--clock wall`): its rate, the delays the segments saw, the drift from
+    /// the lockstep run ([`super::clock`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock: Option<super::clock::ClockInfo>,
 }
 
 /// Where the segments of a run go when some run on other hosts (`crawler run --hosts`;
@@ -358,6 +366,8 @@ struct Session<'t, T: Transport> {
     failover: Option<Failover>,
     /// Every segment's config text (index `i - 1`), for respawns.
     configs: Vec<String>,
+    /// A free run: the staleness of every report.
+    staleness: Option<super::clock::Staleness>,
     /// The executable the segments run.
     exe: PathBuf,
 }
@@ -414,6 +424,7 @@ impl<'t, T: Transport> Session<'t, T> {
                     step_timeout,
                     open: opts.open,
                     failover,
+                    wall_rate: opts.wall_rate,
                 },
             )?);
         }
@@ -499,6 +510,7 @@ impl<'t, T: Transport> Session<'t, T> {
             failover: failover.then(|| Failover::new(n, opts.max_restarts)),
             configs: all_configs,
             exe: exe.to_path_buf(),
+            staleness: opts.wall_rate.map(|_| super::clock::Staleness::default()),
         };
         // On an error the session drops: nothing was computed, and nothing is left behind.
         session.stopped_at_start = session.start_barrier()?;
@@ -655,6 +667,7 @@ impl<'t, T: Transport> Session<'t, T> {
             started,
             opening,
             failover,
+            staleness,
             ..
         } = self;
         drop(children);
@@ -686,6 +699,15 @@ impl<'t, T: Transport> Session<'t, T> {
             open: opening.map(Opening::finish),
             failover: failover.is_some(),
             restarts: failover.map(Failover::finish).unwrap_or_default(),
+            clock: staleness.map(|s| super::clock::ClockInfo {
+                mode: "wall",
+                rate: opts.wall_rate.unwrap_or_default(),
+                deterministic: false,
+                hold: "zoh",
+                achieved_rate: topo.time().t_end / stepping_seconds,
+                delay: s.stats(topo.time().h),
+                drift: None,
+            }),
         };
         Ok((result, info))
     }
@@ -720,6 +742,7 @@ impl<'t, T: Transport> Session<'t, T> {
         let mut live_rows = 0;
         let stop = loop {
             let failover = &self.failover;
+            let staleness = &mut self.staleness;
             let news = self.hub.drain(&mut |report, stamps| {
                 if refused.is_some_and(|(k, _)| report.step >= k) {
                     return;
@@ -756,6 +779,9 @@ impl<'t, T: Transport> Session<'t, T> {
                 }
                 asm.push(report);
                 latency.push(report, stamps);
+                if let Some(s) = staleness.as_mut() {
+                    s.push(report);
+                }
                 received[report.segment as usize - 1] = report.step + 1;
                 if report.failed && failed.is_none() {
                     failed = Some(Stop::SegmentSolver {

@@ -11,6 +11,7 @@
 //! Every runner ends with a [`RunResult`]; one that stopped before `t_end` says why in a
 //! typed [`Stop`].
 
+pub mod clock;
 pub mod coupled;
 pub mod distributed;
 pub mod failover;

@@ -212,6 +212,47 @@ impl<T: Copy + Stepped> StepMatcher<T> {
         Ok(&self.out)
     }
 
+    /// The newest message of every source that has arrived, whatever its step: what a
+    /// free-running segment uses (`crawler run --clock wall`). Every queued message is
+    /// taken and the last one kept; a source keeps the message it had when nothing newer
+    /// came. Waits (bounded by `deadline`, counted as in [`recv_step`](Self::recv_step))
+    /// only until every source has sent something at all.
+    pub fn newest<F: Feed<T>>(
+        &mut self,
+        feed: &mut F,
+        k: u64,
+        deadline: Duration,
+    ) -> Result<&[T], F::Error> {
+        let mut clock = WaitClock::new();
+        loop {
+            for i in 0..self.sources.len() {
+                if let Some(message) = self.pending[i].take() {
+                    self.slots[i] = Some(message);
+                }
+                while let Some(message) = feed.try_recv(i)? {
+                    self.slots[i] = Some(message);
+                }
+            }
+            if self.slots.iter().all(Option::is_some) {
+                break;
+            }
+            let waited = clock.waited();
+            if waited >= deadline {
+                return Err(ExchangeError::Timeout {
+                    segment: self.segment,
+                    step: k,
+                    waited_for: self.missing_sources(),
+                    waited,
+                }
+                .into());
+            }
+            feed.wait(WAIT_SLICE.min(deadline - waited))?;
+        }
+        self.out.clear();
+        self.out.extend(self.slots.iter().flatten());
+        Ok(&self.out)
+    }
+
     /// Receives from every source still missing its step-`k` message; returns how many are
     /// still missing.
     fn poll<F: Feed<T>>(&mut self, feed: &mut F, k: u64) -> Result<usize, F::Error> {
@@ -368,6 +409,36 @@ mod tests {
             Ok(&[M(2), M(2)][..])
         );
         assert_eq!(f.waits, 0);
+    }
+
+    #[test]
+    fn newest_takes_the_last_arrived_of_any_step_and_keeps_it_when_nothing_comes() {
+        let mut m = StepMatcher::new(9, &[1, 2]);
+        // Source 2 is ahead: its step 5 is taken at step 3 too.
+        let mut f = queues(vec![vec![0, 1, 2], vec![4, 5]]);
+        assert_eq!(
+            m.newest(&mut f, 3, Duration::from_secs(1)),
+            Ok(&[M(2), M(5)][..])
+        );
+        // Nothing new: the same messages again, without waiting.
+        assert_eq!(
+            m.newest(&mut f, 4, Duration::from_secs(1)),
+            Ok(&[M(2), M(5)][..])
+        );
+        assert_eq!(f.waits, 0);
+        f.q[0].push_back(M(3));
+        assert_eq!(
+            m.newest(&mut f, 5, Duration::from_secs(1)),
+            Ok(&[M(3), M(5)][..])
+        );
+        // A source that never sent anything is waited for, then a timeout names it.
+        let mut m = StepMatcher::new(9, &[1, 7]);
+        let mut f = queues(vec![vec![0], vec![]]);
+        match m.newest(&mut f, 0, Duration::from_millis(20)) {
+            Err(ExchangeError::Timeout { waited_for, .. }) => assert_eq!(waited_for, vec![7]),
+            other => panic!("{other:?}"),
+        }
+        assert!(f.waits > 0);
     }
 
     #[test]

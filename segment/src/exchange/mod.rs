@@ -66,6 +66,14 @@ pub trait SegmentPort<M = Boundary> {
     /// missing ones; an error says who is missing, died or left.
     fn inputs(&mut self, k: u64) -> Result<&[M], Self::Error>;
 
+    /// The newest messages of my sources that have arrived, whatever their step (a
+    /// free-running segment at step `k`, [`run_segment_paced`]), waiting only for a
+    /// source that has sent nothing yet. The default, for a port whose messages are always
+    /// all there (in process), is [`inputs`](Self::inputs).
+    fn newest(&mut self, k: u64) -> Result<&[M], Self::Error> {
+        self.inputs(k)
+    }
+
     /// Hand over the report of the interval just integrated (telemetry). A port may hold
     /// reports back to send several at once, until [`flush`](Self::flush).
     fn report(&mut self, report: &IntervalReport) -> Result<(), Self::Error>;
@@ -155,6 +163,46 @@ pub fn run_segment<P: SegmentPort>(
     let result = steps();
     let flushed = port.flush().map_err(SegmentLoopError::Port);
     result.and(flushed)
+}
+
+/// One segment's whole run free, paced by the wall clock (`crawler run --clock wall
+/// --rate R`): step `k` starts at `start + t_k / rate` (at once when it is late), takes the
+/// newest inputs that have arrived ([`SegmentPort::newest`]: of any step; the first step
+/// waits for every source's first message) and holds them ([`LocalSegment::run_free`]). Returns how many
+/// steps started late (more than a millisecond after their tick).
+pub fn run_segment_paced<P: SegmentPort>(
+    seg: &mut LocalSegment,
+    port: &mut P,
+    rate: f64,
+    start: std::time::Instant,
+) -> Result<u64, SegmentLoopError<P::Error>> {
+    seg.run_free();
+    let mut report = IntervalReport::default();
+    let mut late = 0;
+    let mut steps = || {
+        for k in seg.next_step()..seg.spec().steps() {
+            let tick = start + std::time::Duration::from_secs_f64(seg.spec().time_of(k) / rate);
+            let now = std::time::Instant::now();
+            if tick > now {
+                std::thread::sleep(tick - now);
+            } else if now - tick > std::time::Duration::from_millis(1) {
+                late += 1;
+            }
+            port.check(k).map_err(SegmentLoopError::Port)?;
+            publish(seg, port).map_err(SegmentLoopError::Port)?;
+            let t1 = seg.spec().time_of(k + 1);
+            port.steer(t1, &mut |pulse| seg.add_stimulus(pulse))
+                .map_err(SegmentLoopError::Port)?;
+            let inputs = port.newest(k).map_err(SegmentLoopError::Port)?;
+            let result = seg.step(inputs, &mut report);
+            port.report(&report).map_err(SegmentLoopError::Port)?;
+            result.map_err(SegmentLoopError::Step)?;
+        }
+        Ok(())
+    };
+    let result = steps();
+    let flushed = port.flush().map_err(SegmentLoopError::Port);
+    result.and(flushed).map(|()| late)
 }
 
 /// Why an overlap segment's loop stopped.
@@ -314,6 +362,9 @@ pub struct Setup {
     /// The run has fail-over (overlap scheme only): the segment checkpoints every window
     /// and waits for sources that died ([`Hub::checkpoints`], [`Transport::resumed`]).
     pub failover: bool,
+    /// Run free, paced by the wall clock at this many time units per second (the Jacobi
+    /// scheme: [`run_segment_paced`]).
+    pub wall_rate: Option<f64>,
 }
 
 /// What the coordinator needs of a transport to run a chain with one process per segment.

@@ -18,6 +18,10 @@ use super::wire::{ExternalInput, Start, StateHeader, Steer, TelemetryBatch, COOR
 use crate::exchange::{Hub, OverlapJob, RunIdInUse, Setup, Stamps, Transport};
 use crate::local::{IntervalReport, SegmentSpec};
 
+/// How long after the start signal free-running segments take their step 0 (their common
+/// epoch, [`Start::epoch_ns`]): enough for every segment to have received the signal.
+const FREE_START_LEAD: std::time::Duration = std::time::Duration::from_millis(50);
+
 /// How long the segments may take to connect.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -112,6 +116,7 @@ impl Transport for Shm {
             open: setup.open,
             failover: setup.failover && overlap.is_some(),
             resume: None,
+            wall_rate: setup.wall_rate.filter(|_| overlap.is_none()),
         };
         Ok(serde_json::to_string(&cfg)?)
     }
@@ -244,7 +249,11 @@ impl Hub for ShmHub {
                 steer.publish(&m)?;
             }
         }
-        p.starter.publish(&Start { step: 0 })?;
+        let epoch = std::time::SystemTime::now() + FREE_START_LEAD;
+        let epoch_ns = epoch
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        p.starter.publish(&Start { step: 0, epoch_ns })?;
         Ok(())
     }
 

@@ -706,9 +706,33 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T>
         deadline: Duration,
         strategy: WaitStrategy,
     ) -> Result<&[T], LinkError> {
-        self.feed.strategy = strategy;
-        self.matcher.recv_step(&mut self.feed, k, deadline)
+        self.receive(k, deadline, strategy, Receive::Step)
     }
+
+    /// The step-`k` messages ([`recv_step`](Self::recv_step)) or, for a free-running
+    /// segment, the newest that have arrived ([`StepMatcher::newest`]).
+    pub fn receive(
+        &mut self,
+        k: u64,
+        deadline: Duration,
+        strategy: WaitStrategy,
+        how: Receive,
+    ) -> Result<&[T], LinkError> {
+        self.feed.strategy = strategy;
+        match how {
+            Receive::Step => self.matcher.recv_step(&mut self.feed, k, deadline),
+            Receive::Newest => self.matcher.newest(&mut self.feed, k, deadline),
+        }
+    }
+}
+
+/// Which messages [`Peers::receive`] takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Receive {
+    /// Every source's message of the step asked for (lockstep).
+    Step,
+    /// Every source's newest, whatever its step (`crawler run --clock wall`).
+    Newest,
 }
 
 impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Feed<T> for PeersFeed<S, T> {

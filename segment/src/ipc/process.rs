@@ -21,7 +21,7 @@ use super::checkpoint::CheckpointOutbox;
 use super::error::{LinkCreateError, LinkError};
 use super::housekeeping;
 use super::names::{Kind, RunId, RunIdError};
-use super::ports::{Inbox, Outbox, Peers, WaitStrategy};
+use super::ports::{Inbox, Outbox, Peers, Receive, WaitStrategy};
 use super::wire::{
     Boundary, IntervalReport, Start, Steer, Telemetry, TelemetryBatch, WaveMessage, COORDINATOR,
 };
@@ -79,6 +79,10 @@ pub struct ProcessConfig {
     /// from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resume: Option<String>,
+    /// Run free, paced by the wall clock at this many time units per second
+    /// (`crawler run --clock wall --rate R`; the Jacobi scheme only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_rate: Option<f64>,
 }
 
 /// The wait strategy, as written in the config.
@@ -259,6 +263,8 @@ pub struct ShmPort<M: Message = Boundary> {
     /// A run with fail-over: where the checkpoints go.
     checkpoints: Option<CheckpointOutbox>,
     _start: Inbox<ipc::Service, Start>,
+    /// The free runs' common epoch (Unix ns, [`Start::epoch_ns`]).
+    epoch_ns: u64,
     // Ports before the node: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
 }
@@ -281,13 +287,11 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
     }
 
     fn inputs(&mut self, k: u64) -> Result<&[M], ProcessError> {
-        let segment = self.segment;
-        let inputs = self
-            .peers
-            .recv_step(k, self.deadline, self.strategy)
-            .map_err(|source| ProcessError::Link { segment, source })?;
-        self.stamps.inputs_ns = wall_ns();
-        Ok(inputs)
+        self.receive(k, Receive::Step)
+    }
+
+    fn newest(&mut self, k: u64) -> Result<&[M], ProcessError> {
+        self.receive(k, Receive::Newest)
     }
 
     /// Held back until [`TELEMETRY_BATCH`](super::wire::TELEMETRY_BATCH) reports or
@@ -388,6 +392,16 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
 }
 
 impl<M: Message> ShmPort<M> {
+    fn receive(&mut self, k: u64, how: Receive) -> Result<&[M], ProcessError> {
+        let segment = self.segment;
+        let inputs = self
+            .peers
+            .receive(k, self.deadline, self.strategy, how)
+            .map_err(|source| ProcessError::Link { segment, source })?;
+        self.stamps.inputs_ns = wall_ns();
+        Ok(inputs)
+    }
+
     fn comm(&self, source: LinkError) -> ProcessError {
         ProcessError::Link {
             segment: self.segment,
@@ -404,7 +418,16 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
             let mut seg = LocalSegment::new(cfg.spec.clone());
             let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
             let mut port = connect::<Boundary>(cfg, Kind::Boundary, &sources)?;
-            exchange::run_segment(&mut seg, &mut port).map_err(|e| match e {
+            let result = match cfg.wall_rate {
+                None => exchange::run_segment(&mut seg, &mut port),
+                Some(rate) => {
+                    // The common epoch as this process's instant.
+                    let ahead = Duration::from_nanos(port.epoch_ns.saturating_sub(wall_ns()));
+                    let start = std::time::Instant::now() + ahead;
+                    exchange::run_segment_paced(&mut seg, &mut port, rate, start).map(|_| ())
+                }
+            };
+            result.map_err(|e| match e {
                 SegmentLoopError::Port(e) => e,
                 SegmentLoopError::Step(e) => ProcessError::Step(e),
             })
@@ -496,7 +519,10 @@ fn connect<M: Message>(
     peers.wait_for_publishers(connect).map_err(comm)?;
     // The start signal (replayed from the service's history if it came first).
     let began = std::time::Instant::now();
-    while start.try_recv().map_err(comm)?.is_none() {
+    let signal = loop {
+        if let Some(signal) = start.try_recv().map_err(comm)? {
+            break signal;
+        }
         if began.elapsed() > connect {
             return Err(ProcessError::NoStart {
                 segment: id,
@@ -504,7 +530,7 @@ fn connect<M: Message>(
             });
         }
         std::thread::sleep(Duration::from_micros(200));
-    }
+    };
     // `start` stays subscribed until the run ends (in the port), as the coordinator expects.
     Ok(ShmPort {
         segment: id,
@@ -521,6 +547,7 @@ fn connect<M: Message>(
         steer,
         checkpoints,
         _start: start,
+        epoch_ns: signal.epoch_ns,
         _node: node,
     })
 }

@@ -120,6 +120,9 @@ pub const COORDINATOR: u32 = 0;
 pub struct Start {
     /// Always 0.
     pub step: u64,
+    /// When segments that run free (`crawler run --clock wall`) take their step 0: Unix
+    /// time in ns, shortly after the signal, one epoch for all.
+    pub epoch_ns: u64,
 }
 
 // SAFETY: #[repr(C)], one u64 field.
