@@ -942,7 +942,7 @@ pub fn refine_onset_of(s: &Sweep, regimes: &[Option<Regime>], tol: f64) -> Optio
 
 /// How far (in periods) from 0 and from 1/2 a phase lag must be to count as a lead or a
 /// lag rather than in phase or in anti-phase ([`pattern`]).
-pub const PATTERN_LAG_MARGIN: f64 = 0.02;
+pub const PATTERN_LAG_MARGIN: f64 = 0.1;
 
 /// The wave's pattern at a point, a word: the regime when it is not a relaxation
 /// oscillation (`rest`, `small_oscillation`, `transient`, `failed`), `oscillating` for one
