@@ -680,6 +680,11 @@ impl LocalSegment {
         self.free = true;
     }
 
+    /// Whether the segment runs free ([`run_free`](Self::run_free)).
+    pub fn is_free(&self) -> bool {
+        self.free
+    }
+
     /// The next communication step to run (all steps done when it equals `spec.steps()`).
     pub fn next_step(&self) -> u64 {
         self.k

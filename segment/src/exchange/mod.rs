@@ -128,7 +128,8 @@ pub fn publish<P: SegmentPort>(seg: &LocalSegment, port: &mut P) -> Result<(), P
     port.publish(&seg.boundary())
 }
 
-/// The second half: take the step-`k` inputs, integrate the interval, hand over its report
+/// The second half: take the step-`k` inputs (a free-running segment: the newest that
+/// have arrived, [`SegmentPort::newest`]), integrate the interval, hand over its report
 /// (also when the integration failed: it holds what was reached).
 pub fn advance<P: SegmentPort>(
     seg: &mut LocalSegment,
@@ -139,7 +140,12 @@ pub fn advance<P: SegmentPort>(
     let t1 = seg.spec().time_of(k + 1);
     port.steer(t1, &mut |pulse| seg.add_stimulus(pulse))
         .map_err(SegmentLoopError::Port)?;
-    let inputs = port.inputs(k).map_err(SegmentLoopError::Port)?;
+    let inputs = if seg.is_free() {
+        port.newest(k)
+    } else {
+        port.inputs(k)
+    };
+    let inputs = inputs.map_err(SegmentLoopError::Port)?;
     let result = seg.step(inputs, report);
     port.report(report).map_err(SegmentLoopError::Port)?;
     result.map_err(SegmentLoopError::Step)
@@ -168,41 +174,30 @@ pub fn run_segment<P: SegmentPort>(
 /// One segment's whole run free, paced by the wall clock (`crawler run --clock wall
 /// --rate R`): step `k` starts at `start + t_k / rate` (at once when it is late), takes the
 /// newest inputs that have arrived ([`SegmentPort::newest`]: of any step; the first step
-/// waits for every source's first message) and holds them ([`LocalSegment::run_free`]). Returns how many
-/// steps started late (more than a millisecond after their tick).
+/// waits for every source's first message) and holds them ([`LocalSegment::run_free`]).
 pub fn run_segment_paced<P: SegmentPort>(
     seg: &mut LocalSegment,
     port: &mut P,
     rate: f64,
     start: std::time::Instant,
-) -> Result<u64, SegmentLoopError<P::Error>> {
+) -> Result<(), SegmentLoopError<P::Error>> {
     seg.run_free();
     let mut report = IntervalReport::default();
-    let mut late = 0;
     let mut steps = || {
         for k in seg.next_step()..seg.spec().steps() {
             let tick = start + std::time::Duration::from_secs_f64(seg.spec().time_of(k) / rate);
-            let now = std::time::Instant::now();
-            if tick > now {
-                std::thread::sleep(tick - now);
-            } else if now - tick > std::time::Duration::from_millis(1) {
-                late += 1;
+            if let Some(ahead) = tick.checked_duration_since(std::time::Instant::now()) {
+                std::thread::sleep(ahead);
             }
             port.check(k).map_err(SegmentLoopError::Port)?;
             publish(seg, port).map_err(SegmentLoopError::Port)?;
-            let t1 = seg.spec().time_of(k + 1);
-            port.steer(t1, &mut |pulse| seg.add_stimulus(pulse))
-                .map_err(SegmentLoopError::Port)?;
-            let inputs = port.newest(k).map_err(SegmentLoopError::Port)?;
-            let result = seg.step(inputs, &mut report);
-            port.report(&report).map_err(SegmentLoopError::Port)?;
-            result.map_err(SegmentLoopError::Step)?;
+            advance(seg, port, &mut report)?;
         }
         Ok(())
     };
     let result = steps();
     let flushed = port.flush().map_err(SegmentLoopError::Port);
-    result.and(flushed).map(|()| late)
+    result.and(flushed)
 }
 
 /// Why an overlap segment's loop stopped.

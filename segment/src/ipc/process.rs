@@ -424,7 +424,7 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
                     // The common epoch as this process's instant.
                     let ahead = Duration::from_nanos(port.epoch_ns.saturating_sub(wall_ns()));
                     let start = std::time::Instant::now() + ahead;
-                    exchange::run_segment_paced(&mut seg, &mut port, rate, start).map(|_| ())
+                    exchange::run_segment_paced(&mut seg, &mut port, rate, start)
                 }
             };
             result.map_err(|e| match e {

@@ -376,9 +376,9 @@ impl Chain {
             .iter()
             .filter(|e| e.delay > 0.0 && self.controller[e.to - 1])
         {
-            let at = t - e.delay;
+            let past = history.locate(t - e.delay);
             let signal = self.source_signal(e, |i| {
-                let (v, d) = history.at(i, at);
+                let (v, d) = past.at(i);
                 if slope {
                     d
                 } else {

@@ -14,7 +14,7 @@ use super::DenseStep;
 
 /// One accepted step's continuous output.
 #[derive(Clone, Debug, Default)]
-struct Piece {
+pub struct Piece {
     t0: f64,
     t1: f64,
     y0: Vec<f64>,
@@ -101,16 +101,40 @@ impl History {
     /// `t` must lie within `keep` of the last step and at most at its end (beyond it the
     /// last step's polynomial is extrapolated: a caller's step larger than its delay).
     pub fn at(&self, i: usize, t: f64) -> (f64, f64) {
+        self.locate(t).at(i)
+    }
+
+    /// The state at `t`, found once for reading several components ([`History::at`]).
+    pub fn locate(&self, t: f64) -> Past<'_> {
         if t <= self.t_start {
-            return (self.initial[i], 0.0);
+            return Past::Initial(&self.initial);
         }
         let k = self.pieces.partition_point(|p| p.t1 < t);
         match self.pieces.get(k).or(self.pieces.back()) {
             Some(p) => {
                 debug_assert!(t >= p.t0 - 1e-9 * p.t0.abs().max(1.0), "history pruned");
-                p.eval(i, t)
+                Past::Step(p, t)
             }
-            None => (self.initial[i], 0.0),
+            None => Past::Initial(&self.initial),
+        }
+    }
+}
+
+/// The history at one time ([`History::locate`]).
+#[derive(Clone, Copy, Debug)]
+pub enum Past<'a> {
+    /// Before the start: the initial state, constant.
+    Initial(&'a [f64]),
+    /// Inside (or, extrapolated, after) a recorded step, at a time.
+    Step(&'a Piece, f64),
+}
+
+impl Past<'_> {
+    /// Component `i` and its time derivative.
+    pub fn at(self, i: usize) -> (f64, f64) {
+        match self {
+            Past::Initial(y) => (y[i], 0.0),
+            Past::Step(p, t) => p.eval(i, t),
         }
     }
 }
