@@ -122,6 +122,30 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
         a.extend(extra.iter().map(|s| s.to_string()));
         a
     };
+    let pair = repo()
+        .join("tests/data/phase/pair_asymmetric.toml")
+        .display()
+        .to_string();
+    let variant = |name: &str, from: &str, to: &str| -> String {
+        let text = common::read(std::path::Path::new(&pair)).replace(from, to);
+        assert!(text.contains(to), "{name}: {to:?} not written");
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let unequal = variant("unequal.toml", "id = 2\n", "id = 2\npi_s = 15000.0\n");
+    let delayed = variant(
+        "delayed.toml",
+        "gain = -10000.0\n",
+        "gain = -10000.0\ndelay = 0.5\n",
+    );
+    let edgeless = {
+        let text = common::read(std::path::Path::new(&pair));
+        let cut = text.find("[[edge]]").unwrap();
+        let p = dir.join("edgeless.toml");
+        std::fs::write(&p, &text[..cut]).unwrap();
+        p.display().to_string()
+    };
     let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
         // clap: types, values, flags, subcommands, missing arguments.
         (
@@ -395,6 +419,43 @@ fn bad_command_line_values_exit_2_with_a_helpful_message() {
         (
             cont("params.pi_s", "1", "2", &["--out", "regular_file"]),
             vec!["--out regular_file: exists and is not a directory"],
+        ),
+        // crawler phase-model: what the model applies to, and its ranges.
+        (
+            v(&["phase-model", topo.as_str()]),
+            vec!["the phase model needs at least two segments"],
+        ),
+        (
+            v(&["phase-model", &format!("{topologies}/chain8_fault.toml")]),
+            vec!["[[fault]] 1: the phase model is of the healthy chain"],
+        ),
+        (
+            v(&["phase-model", pair.as_str(), "--scales", "0.01,0"]),
+            vec!["--scales: must be positive finite numbers, found 0"],
+        ),
+        (
+            v(&["phase-model", pair.as_str(), "--scales", "nan"]),
+            vec!["--scales: must be positive finite numbers, found NaN"],
+        ),
+        (
+            v(&["phase-model", pair.as_str(), "--t-end=-1"]),
+            vec!["--t-end: must be a positive finite number, found -1"],
+        ),
+        (
+            v(&["phase-model", pair.as_str(), "--systems", "both"]),
+            vec!["--systems", "both"],
+        ),
+        (
+            v(&["phase-model", unequal.as_str()]),
+            vec!["segment 2: the phase model needs identical segments"],
+        ),
+        (
+            v(&["phase-model", delayed.as_str()]),
+            vec!["edge 1: the phase model takes undelayed edges"],
+        ),
+        (
+            v(&["phase-model", edgeless.as_str()]),
+            vec!["the phase model is of the edges, and there are none"],
         ),
         (
             v(&["bench", "soak", "--kill-every", "0"]),

@@ -1439,3 +1439,110 @@ fn a_free_run_paced_by_the_wall_clock_reports_its_delays_and_drift() {
         assert!(!dir.join("x").exists());
     }
 }
+
+/// The phase model where it must hold: two segments with their own masses, coupled by
+/// two strain edges of unequal gains. As the edges' scale s halves, the simulated lag
+/// approaches the model's locked lag linearly (its error halves: first order in s) and
+/// the period its prediction `T / (1 + s delta)` quadratically (the error quarters); the
+/// linear extrapolation of the lags to s = 0 lands on the prediction.
+#[test]
+fn the_phase_model_predicts_the_lags_of_weakly_coupled_segments() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("pm");
+    let file = repo().join("tests/data/phase/pair_asymmetric.toml");
+    let run = crawler(
+        tmp.path(),
+        &[
+            "phase-model",
+            file.to_str().unwrap(),
+            "--scales",
+            "0.0025,0.005,0.01",
+            "--t-end",
+            "12000",
+            "--systems",
+            "isolated",
+            "--starts",
+            "8",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    run.expect_code(0);
+    let json: Value = serde_json::from_str(&read(&out.join("phase_model.json"))).unwrap();
+    assert_eq!(json["complete"], true);
+    let states = json["locked_states"].as_array().unwrap();
+    let stable: Vec<&Value> = states.iter().filter(|s| s["stable"] == true).collect();
+    assert_eq!(stable.len(), 1, "{states:?}");
+    let predicted = stable[0]["lags"][0].as_f64().unwrap();
+    let rows = json["comparison"].as_array().unwrap();
+    let field = |r: &Value, k: &str| r["isolated"][k].as_f64().unwrap_or_else(|| panic!("{r}"));
+    let lag_err: Vec<f64> = rows.iter().map(|r| field(r, "lag_error")).collect();
+    let period_err: Vec<f64> = rows.iter().map(|r| field(r, "period_error")).collect();
+    for r in rows {
+        assert_eq!(r["isolated"]["locked"], true, "{r}");
+        assert_eq!(r["isolated"]["nearest_state"], 0, "{r}");
+        assert_eq!(r["chain"]["simulated"], false, "{r}");
+    }
+    for k in 0..2 {
+        let lag_ratio = lag_err[k + 1] / lag_err[k];
+        let period_ratio = period_err[k + 1] / period_err[k];
+        assert!((1.6..2.4).contains(&lag_ratio), "lag errors {lag_err:?}");
+        assert!(
+            (3.0..5.5).contains(&period_ratio),
+            "period errors {period_err:?}"
+        );
+    }
+    let lag = |r: &Value| r["isolated"]["lags"][0].as_f64().unwrap();
+    let extrapolated = 2.0 * lag(&rows[0]) - lag(&rows[1]);
+    assert!(
+        (extrapolated - predicted).abs() < 5e-4,
+        "extrapolated {extrapolated}, predicted {predicted}"
+    );
+    let csv = read(&out.join("phase_model.csv"));
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    assert!(read(&out.join("interaction.csv")).starts_with("psi_over_period,H_strain\n"));
+    assert!(read(&out.join("figures/phase_model.svg")).contains("<svg"));
+}
+
+/// Where the model breaks, the command still measures both systems the same way: on
+/// chain4_direct at full scale the chain's period over the last quarter of the run is
+/// the one `crawler simulate` reports over its own window, and the chain makes the
+/// direct (tail-to-head) wave the file is built for.
+#[test]
+fn the_phase_model_measures_the_chain_as_simulate_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("pm");
+    let sim = tmp.path().join("sim");
+    let file = topology("chain4_direct.toml");
+    crawler(
+        tmp.path(),
+        &[
+            "phase-model",
+            &file,
+            "--scales",
+            "1",
+            "--t-end",
+            "400",
+            "--starts",
+            "8",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    )
+    .expect_code(0);
+    crawler(
+        tmp.path(),
+        &["simulate", &file, "--out", sim.to_str().unwrap()],
+    )
+    .expect_code(0);
+    let json: Value = serde_json::from_str(&read(&out.join("phase_model.json"))).unwrap();
+    let summary: Value = serde_json::from_str(&read(&sim.join("summary.json"))).unwrap();
+    let chain = &json["comparison"][0]["chain"];
+    assert_eq!(chain["pattern"], "direct", "{chain}");
+    let (p, q) = (
+        chain["period"].as_f64().unwrap(),
+        summary["period"].as_f64().unwrap(),
+    );
+    assert!((p - q).abs() < 1e-3 * q, "phase-model {p}, simulate {q}");
+    assert_eq!(json["comparison"][0]["isolated"]["simulated"], true);
+}

@@ -554,7 +554,8 @@ pub struct Metrics {
     pub per_segment: Vec<SegmentMetrics>,
 }
 
-fn wrap_half(x: f64) -> f64 {
+/// `x` wrapped into `[-0.5, 0.5)`.
+pub(crate) fn wrap_half(x: f64) -> f64 {
     let w = x - x.round();
     if w >= 0.5 {
         w - 1.0

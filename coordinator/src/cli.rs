@@ -46,6 +46,10 @@ enum Command {
     /// The phase response curve of the topology's periodic orbit (adjoint and direct);
     /// write prc.json, prc.csv and a figure.
     Prc(command::prc::Args),
+    /// The weak-coupling phase model of a chain's edges: the locked lags it predicts
+    /// against the lags simulated at each edge scale; write phase_model.json, .csv and a
+    /// figure.
+    PhaseModel(command::phase_model::Args),
     /// Draw SVG figures of an output directory (run or sweep) into DIR/figures.
     Plot(command::plot::Args),
     /// Write DIR/view.html: one self-contained page that animates the crawler of a run
@@ -91,6 +95,7 @@ pub fn main() -> ExitCode {
         Command::Sweep(a) => command::sweep::run(a),
         Command::Continue(a) => command::continuation::run(a),
         Command::Prc(a) => command::prc::run(a),
+        Command::PhaseModel(a) => command::phase_model::run(a),
         Command::Plot(a) => command::plot::run(a),
         Command::View(a) => command::view::run(a),
         Command::Groups(a) => command::groups::run(a),

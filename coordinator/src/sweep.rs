@@ -963,6 +963,12 @@ pub fn pattern(m: &Metrics) -> String {
     if m.locked != Some(true) {
         return "unlocked".to_string();
     }
+    lag_pattern(m.phase_lags.iter().copied())
+}
+
+/// The pattern word of a locked chain's lags (see [`pattern`]; `?` marks a lag not
+/// measured).
+pub fn lag_pattern(lags: impl IntoIterator<Item = Option<f64>>) -> String {
     let mark = |lag: Option<f64>| match lag {
         None => '?',
         Some(l) if l.abs() <= PATTERN_LAG_MARGIN => '0',
@@ -970,7 +976,7 @@ pub fn pattern(m: &Metrics) -> String {
         Some(l) if l > 0.0 => '+',
         Some(_) => '-',
     };
-    let marks: String = m.phase_lags.iter().map(|&l| mark(l)).collect();
+    let marks: String = lags.into_iter().map(mark).collect();
     let all = |c: char| marks.chars().all(|x| x == c);
     if all('+') {
         "direct".into()

@@ -2648,13 +2648,7 @@ mod tests {
     }
 
     fn edge(from: usize, to: usize, signal: Signal, gain: f64) -> Edge {
-        Edge {
-            from,
-            to,
-            signal,
-            gain,
-            delay: 0.0,
-        }
+        Edge::new(from, to, signal, gain)
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! orbits of a topology followed in one parameter (docs/dynamics.md), written as
 //! `continuation.json`, `continuation.csv` and `figures/continuation.svg`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context as _};
 
@@ -91,9 +91,6 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     let start = std::time::Instant::now();
     let c = driver::run(&family, &settings);
     let wall = start.elapsed().as_secs_f64();
-    std::fs::create_dir_all(dir.join("figures"))
-        .with_context(|| format!("cannot create {}", dir.display()))
-        .map_err(failed)?;
     let closed =
         (family.base().segments() == 1).then(|| ClosedForm::of(&family.base().params()[0]));
     let json = serde_json::json!({
@@ -110,14 +107,13 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         "closed_form": closed,
         "wall_seconds": wall,
     });
-    let text = serde_json::to_string_pretty(&json).expect("plain data serialises") + "\n";
-    let write = |file: &str, bytes: &[u8]| {
-        std::fs::write(dir.join(file), bytes)
-            .with_context(|| format!("cannot write {}", dir.join(file).display()))
-            .map_err(failed)
-    };
-    write("continuation.json", text.as_bytes())?;
-    write("continuation.csv", csv(&c).as_bytes())?;
+    write_files(
+        &dir,
+        &[
+            ("continuation.json", json_text(&json).as_bytes()),
+            ("continuation.csv", csv(&c).as_bytes()),
+        ],
+    )?;
     crate::plot::continuation::figure(&dir.join("figures/continuation.svg"), &c, family.key())
         .map_err(failed)?;
     print!("{}", report(&c, wall));
@@ -155,6 +151,25 @@ pub(super) fn out_dir(
         .unwrap_or_else(|| PathBuf::from("out").join(format!("{name}-{suffix}")));
     check_out_dir("--out", &dir)?;
     Ok(dir)
+}
+
+/// Write the files of a dynamics command into `dir` (made with its `figures/`): each
+/// `(name, bytes)`; a failure names the file (exit 1).
+pub(super) fn write_files(dir: &Path, files: &[(&str, &[u8])]) -> Result<(), CommandError> {
+    std::fs::create_dir_all(dir.join("figures"))
+        .with_context(|| format!("cannot create {}", dir.display()))
+        .map_err(failed)?;
+    for (file, bytes) in files {
+        std::fs::write(dir.join(file), bytes)
+            .with_context(|| format!("cannot write {}", dir.join(file).display()))
+            .map_err(failed)?;
+    }
+    Ok(())
+}
+
+/// `value` as pretty JSON with a final newline.
+pub(super) fn json_text(value: &serde_json::Value) -> String {
+    serde_json::to_string_pretty(value).expect("plain data serialises") + "\n"
 }
 
 /// The onset of oscillation the continuation shows, next to the closed forms: the Hopf

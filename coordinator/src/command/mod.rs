@@ -5,6 +5,7 @@ pub mod continuation;
 pub mod groups;
 #[cfg(feature = "hosts")]
 pub mod host;
+pub mod phase_model;
 pub mod plot;
 pub mod prc;
 pub mod run;

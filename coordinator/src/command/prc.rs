@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{anyhow, Context as _};
+use anyhow::anyhow;
 
 use super::{check_open, config, failed, CommandError};
 use crate::dynamics::orbits;
@@ -61,9 +61,6 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     )
     .map_err(|e| failed(anyhow!("{}: {e}", args.file.display())))?;
     let wall = start.elapsed().as_secs_f64();
-    std::fs::create_dir_all(dir.join("figures"))
-        .with_context(|| format!("cannot create {}", dir.display()))
-        .map_err(failed)?;
     let agreement = agreement(&prc);
     let json = serde_json::json!({
         "topology": name,
@@ -73,16 +70,13 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         "direct_vs_adjoint": agreement,
         "wall_seconds": wall,
     });
-    let write = |file: &str, bytes: &[u8]| {
-        std::fs::write(dir.join(file), bytes)
-            .with_context(|| format!("cannot write {}", dir.join(file).display()))
-            .map_err(failed)
-    };
-    write(
-        "prc.json",
-        (serde_json::to_string_pretty(&json).expect("plain data serialises") + "\n").as_bytes(),
+    super::continuation::write_files(
+        &dir,
+        &[
+            ("prc.json", super::continuation::json_text(&json).as_bytes()),
+            ("prc.csv", csv(&prc).as_bytes()),
+        ],
     )?;
-    write("prc.csv", csv(&prc).as_bytes())?;
     crate::plot::continuation::prc_figure(&dir.join("figures/prc.svg"), &name, &prc)
         .map_err(failed)?;
     println!(

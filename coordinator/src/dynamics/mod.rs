@@ -19,6 +19,7 @@ pub mod driver;
 pub mod equilibria;
 pub mod orbits;
 pub mod phase;
+pub mod phase_model;
 mod reduced;
 
 pub use reduced::Reduced;
@@ -45,7 +46,8 @@ impl Family {
         if matches!(target, Target::EdgeDelay(_) | Target::EdgesDelay) || delayed.is_some() {
             let which = delayed.map_or_else(|| key.to_string(), |k| format!("edge {}", k + 1));
             return Err(format!(
-                "{which}: continuation and phase responses work on the chain ODE, and an edge                  delay makes it a delay equation (sweep the delay with crawler sweep instead)"
+                "{which}: continuation and phase responses work on the chain ODE, and an edge \
+                 delay makes it a delay equation (sweep the delay with crawler sweep instead)"
             ));
         }
         match target {

@@ -54,17 +54,27 @@ pub struct Prc {
     pub kick: f64,
 }
 
-/// The phase response of the orbit `(z0, period)` of `sys`: the adjoint at `samples`
-/// phases, the direct method at every `direct_every`-th of them with kick `kick`.
-pub fn prc(
+/// The orbit `(z0, period)` on the step grid of its shooting integration, with the
+/// adjoint at every grid point.
+#[derive(Clone, Debug)]
+pub struct AdjointOrbit {
+    /// The grid times, `0 = t_0 < ... < t_K = T`.
+    pub times: Vec<f64>,
+    /// The state at every grid time.
+    pub states: Vec<DVector<f64>>,
+    /// `Z(t_k)`, normalised to `Z . f = 1`.
+    pub adjoint: Vec<DVector<f64>>,
+    /// The largest `|Z . f - 1|` before renormalisation.
+    pub drift: f64,
+}
+
+/// The adjoint of the orbit `(z0, period)` of `sys` (see the module's text).
+pub fn adjoint_orbit(
     sys: &Reduced,
     z0: &[f64],
     period: f64,
     tol: Tolerance,
-    samples: usize,
-    direct_every: usize,
-    kick: f64,
-) -> Result<Prc, String> {
+) -> Result<AdjointOrbit, String> {
     let n = z0.len();
     let f = flow(sys, z0, period, tol)?;
     // Forward: states and step tangents.
@@ -111,6 +121,32 @@ pub fn prc(
             Some(*t)
         }))
         .collect();
+    Ok(AdjointOrbit {
+        times,
+        states,
+        adjoint,
+        drift,
+    })
+}
+
+/// The phase response of the orbit `(z0, period)` of `sys`: the adjoint at `samples`
+/// phases, the direct method at every `direct_every`-th of them with kick `kick`.
+pub fn prc(
+    sys: &Reduced,
+    z0: &[f64],
+    period: f64,
+    tol: Tolerance,
+    samples: usize,
+    direct_every: usize,
+    kick: f64,
+) -> Result<Prc, String> {
+    let AdjointOrbit {
+        times,
+        states,
+        adjoint,
+        drift,
+    } = adjoint_orbit(sys, z0, period, tol)?;
+    let kk = times.len() - 1;
     let section = sys.strain(1);
     let voltage = sys.voltage(1);
     let mut points = Vec::with_capacity(samples);

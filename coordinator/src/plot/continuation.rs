@@ -196,3 +196,89 @@ pub fn prc_figure(
         s.draw(&panels[1])
     })
 }
+
+/// The figure of `crawler phase-model`: the simulated lags against the edges' scale
+/// (dots: segments coupled by the edges alone; triangles: the chain), the model's stable
+/// locked lags as dashed lines (top); the interaction functions (bottom).
+pub fn phase_model_figure(
+    path: &Path,
+    topology: &str,
+    model: &crate::dynamics::phase_model::PhaseModel,
+    states: &[crate::dynamics::phase_model::LockedState],
+    rows: &[crate::command::phase_model::Comparison],
+) -> Result<PathBuf, PlotError> {
+    let n = model.segments;
+    let lags = n.saturating_sub(1);
+    let mut top = LineChart {
+        title: format!("{topology}: phase lags, simulated and predicted by the phase model"),
+        x_label: "edges' common scale s".into(),
+        y_label: "lag of segment i+1 behind i (periods)".into(),
+        log_x: true,
+        y_range: Some((-0.5, 0.5)),
+        notes: vec![
+            "dots: edges alone (isolated segments)".into(),
+            "triangles: the chain (shared masses and edges)".into(),
+            "dashed: the model's stable locked states".into(),
+        ],
+        ..LineChart::default()
+    };
+    let scales: Vec<f64> = rows.iter().map(|r| r.scale).collect();
+    let x = (
+        scales.iter().copied().fold(f64::INFINITY, f64::min),
+        scales.iter().copied().fold(0.0, f64::max),
+    );
+    for k in 0..lags {
+        let colour = palette(k, lags.max(1));
+        let pick = |m: &crate::command::phase_model::Measured| m.lags.get(k).copied().flatten();
+        let dots: Vec<(f64, f64)> = rows
+            .iter()
+            .filter_map(|r| pick(&r.isolated).map(|l| (r.scale, l)))
+            .collect();
+        let tris: Vec<(f64, f64)> = rows
+            .iter()
+            .filter_map(|r| pick(&r.chain).map(|l| (r.scale, l)))
+            .collect();
+        top.series.push(Series::markers(
+            Some(format!("lag {}", k + 1)),
+            colour.to_rgba(),
+            Marker::Dot,
+            4,
+            dots,
+        ));
+        top.series
+            .push(Series::markers(None, colour.to_rgba(), Marker::Up, 5, tris));
+        for s in states.iter().filter(|s| s.stable) {
+            top.series
+                .push(Series::hline(None, colour, 6, s.lags[k], x));
+        }
+    }
+    let mut bottom = LineChart {
+        title: format!(
+            "interaction functions H(psi) of the single segment (period {:.4})",
+            model.period
+        ),
+        x_label: "psi / T".into(),
+        y_label: "H (per unit gain)".into(),
+        ..LineChart::default()
+    };
+    let m = model.interactions.len();
+    for (k, h) in model.interactions.iter().enumerate() {
+        let line: Vec<(f64, f64)> = h
+            .samples
+            .iter()
+            .enumerate()
+            .map(|(j, v)| (j as f64 / h.samples.len() as f64, *v))
+            .collect();
+        bottom.series.push(Series::line(
+            Some(h.signal.to_string()),
+            palette(k, m.max(1)).to_rgba(),
+            2,
+            line,
+        ));
+    }
+    render_sized(path, (SIZE.0, 2 * SIZE.1), |root| {
+        let panels = root.split_evenly((2, 1));
+        top.draw(&panels[0])?;
+        bottom.draw(&panels[1])
+    })
+}

@@ -74,17 +74,22 @@ fn is_zero(x: &f64) -> bool {
 }
 
 impl Edge {
+    /// An undelayed edge `from -> to` carrying `signal` with gain `gain`.
+    pub fn new(from: usize, to: usize, signal: Signal, gain: f64) -> Edge {
+        Edge {
+            from,
+            to,
+            signal,
+            gain,
+            delay: 0.0,
+        }
+    }
+
     /// The neighbour strain coupling of the bundled `chain*_direct` topologies over `n`
     /// segments: segment i feels its head neighbour's strain with gain `-gain` and its
     /// tail neighbour's with `+gain` (edges i+1 -> i and i -> i+1, in that order).
     pub fn direct_wave(n: usize, gain: f64) -> Vec<Edge> {
-        let strain = |from, to, gain| Edge {
-            from,
-            to,
-            signal: Signal::Strain,
-            gain,
-            delay: 0.0,
-        };
+        let strain = |from, to, gain| Edge::new(from, to, Signal::Strain, gain);
         (1..n)
             .flat_map(|i| [strain(i + 1, i, -gain), strain(i, i + 1, gain)])
             .collect()
