@@ -1160,9 +1160,9 @@ fn overlap_runs_equal_their_in_process_scheme() {
 
 /// A fault as an experiment (docs/model.md section 6): chain8_fault's middle segment loses
 /// its controller. Its voltage decays as `exp(-(t - at))`; the other segments keep
-/// crawling at another period; the coupled solver and the overlap scheme (in this process
-/// and one process per segment, byte for byte) tell the same story to the scheme's
-/// accuracy; and the Jacobi scheme refuses faults with exit 2.
+/// crawling at another period; the coupled solver, the overlap scheme and the Jacobi
+/// scheme (each in this process and one process per segment, byte for byte) tell the same
+/// story to the schemes' accuracy.
 #[test]
 fn a_lost_controller_changes_the_wave_alike_in_every_runner() {
     let tmp = tempfile::tempdir().unwrap();
@@ -1239,25 +1239,39 @@ fn a_lost_controller_changes_the_wave_alike_in_every_runner() {
         .find(|r| (r[0] - 129.0).abs() < 1e-9)
         .unwrap();
     assert!(row[v4].abs() < 1e-15 * 1e3, "V4 at t = 129: {}", row[v4]);
-    // The Jacobi scheme does not take faults.
+    // The Jacobi scheme takes them too: byte for byte in this process and one process per
+    // segment, and the same phases as the coupled solver to the scheme's accuracy.
     let jacobi = dir.join("jacobi.toml");
     std::fs::write(
         &jacobi,
         text.replace("h = 0.01", "h = 0.01\nscheme = \"jacobi\""),
     )
     .unwrap();
+    let jacobi = jacobi.to_str().unwrap();
     crawler(
         dir,
-        &[
-            "simulate",
-            jacobi.to_str().unwrap(),
-            "--method",
-            "lockstep",
-            "--out",
-            "j",
-        ],
+        &["simulate", jacobi, "--method", "lockstep", "--out", "jl"],
     )
-    .expect(2, &["does not take faults"]);
+    .expect_code(0);
+    crawler(dir, &["run", jacobi, "--quiet", "--out", "jr"]).expect_code(0);
+    for f in ["trajectory.csv", "events.csv"] {
+        assert!(
+            std::fs::read(dir.join("jr").join(f)).unwrap()
+                == std::fs::read(dir.join("jl").join(f)).unwrap(),
+            "Jacobi run and lockstep differ in {f}"
+        );
+    }
+    let j = summary("jl");
+    assert_eq!(j["coupling"]["scheme"], "jacobi", "{}", j["coupling"]);
+    for (a, b) in pc.iter().zip(&phases(&j)) {
+        for key in ["period", "crawl_speed"] {
+            let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-3 * x.abs(),
+                "{key}: coupled {x}, Jacobi {y}"
+            );
+        }
+    }
 }
 
 /// Edge delays (docs/model.md section 7): chain4_direct with every edge delayed by 0.5.

@@ -129,3 +129,69 @@ fn continuous_hold_rejects_fewer_steps_at_the_same_accuracy() {
         "rejected: continuous {con_rej} vs linear {lin_rej}"
     );
 }
+
+/// Faults in the Jacobi scheme (docs/model.md section 6): a failed sensor (its own
+/// feedback and its out-edges silenced, in its neighbours' subsystems) and a weakened
+/// actuator (in its own subsystem and its tail neighbour's, whose head mass it pushes),
+/// each starting and ending between communication points. The wave in every phase has
+/// the coupled solver's period and crawl speed to the scheme's accuracy, and halving h
+/// brings the faulted phase's period closer.
+#[test]
+fn jacobi_faults_between_communication_points_match_the_coupled_solver() {
+    use coordinator::analysis::faults::analyse;
+    use segment::model::{Fault, FaultKind};
+    let cases = [
+        (FaultKind::Sensor, 3, 100.003, 170.0071),
+        (FaultKind::Actuator { factor: 0.3 }, 5, 90.0047, 200.0),
+    ];
+    for (kind, segment, at, until) in cases {
+        let with = |h: f64| {
+            bundled("chain8_fault.toml")
+                .modify(|d| {
+                    d.time.t_end = 260.0;
+                    d.time.h = h;
+                    d.faults = vec![Fault {
+                        segment,
+                        kind,
+                        at,
+                        until,
+                    }];
+                })
+                .unwrap()
+        };
+        let phases = |r: &coordinator::run::RunResult, t: &Topology| {
+            assert!(r.complete(), "{kind:?}: {:?}", r.stop);
+            analyse(&r.record, t.faults(), r.t).unwrap().phases
+        };
+        let t = with(0.01);
+        let c = phases(&coupled::simulate(&t, false), &t);
+        let l = phases(&lockstep::simulate(&t, false), &t);
+        assert_eq!(c.len(), 3, "{kind:?}: {c:?}");
+        for (a, b) in c.iter().zip(&l) {
+            assert_eq!(a.span, b.span);
+            let rel = |x: Option<f64>, y: Option<f64>| (y.unwrap() / x.unwrap() - 1.0).abs();
+            let (dp, dc) = (rel(a.period, b.period), rel(a.crawl_speed, b.crawl_speed));
+            println!(
+                "{kind:?} {:?}: period {dp:.2e}, crawl speed {dc:.2e}",
+                a.span
+            );
+            assert!(dp < 1e-3, "{kind:?} {:?}: period off by {dp:e}", a.span);
+            assert!(
+                dc < 5e-3,
+                "{kind:?} {:?}: crawl speed off by {dc:e}",
+                a.span
+            );
+        }
+        let t = with(0.005);
+        let finer = phases(&lockstep::simulate(&t, false), &t);
+        let err = |p: &[coordinator::analysis::faults::Phase]| {
+            (p[1].period.unwrap() / c[1].period.unwrap() - 1.0).abs()
+        };
+        assert!(
+            err(&finer) < err(&l),
+            "{kind:?}: h = 0.005 {:e}, h = 0.01 {:e}",
+            err(&finer),
+            err(&l)
+        );
+    }
+}

@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::energy::{self, IntervalEnergy, Power};
-use crate::model::{fhn, Edge, Friction, Params, Signal, Stimulus};
+use crate::model::{fhn, Edge, Fault, Friction, Params, Signal, Stimulus};
 use crate::solver::{
     DenseStep, FixedLu, Flow, JacobianWriter, Method, OdeSystem, Options, Rodas, SignTracker,
     SolveError, Stats,
@@ -100,6 +100,11 @@ pub struct SegmentSpec {
     pub method: Method,
     /// How neighbours' values are held.
     pub hold: Hold,
+    /// The injected faults that act on this segment's subsystem (`crate::model::fault`):
+    /// its own, those of segment `id + 1` (whose force acts on the head mass) and those
+    /// of its in-edges' sources (a failed sensor silences its out-edges).
+    #[serde(default)]
+    pub faults: Vec<Fault>,
 }
 
 impl SegmentSpec {
@@ -414,6 +419,8 @@ struct LocalSystem {
     /// Sum of the diffusive gains: `C_i = coupling - diffusive * V_i`.
     diffusive: f64,
     current: f64,
+    /// The FHN circuit works (a controller fault: `V' = -V`).
+    controller: bool,
 }
 
 impl LocalSystem {
@@ -491,8 +498,11 @@ impl OdeSystem for LocalSystem {
             dy[0] = y[1];
             dy[1] = -own - self.fric_tail.force(y[1]);
         }
-        dy[iv] =
-            fhn::current(p, volt, s) + self.coupling.at(tau) - self.diffusive * volt + self.current;
+        dy[iv] = if self.controller {
+            fhn::current(p, volt, s) + self.coupling.at(tau) - self.diffusive * volt + self.current
+        } else {
+            -volt
+        };
         dy[it] = 1.0;
     }
 
@@ -512,10 +522,14 @@ impl OdeSystem for LocalSystem {
             jac.add(1, iv, -p.pi_v);
             jac.add(vh, 0, 0.5);
             jac.add(vh, 1, p.zeta);
-            jac.add(iv, 0, p.pi_s);
+            if self.controller {
+                jac.add(iv, 0, p.pi_s);
+            }
         } else {
             d_own_tau = 0.5 * self.tail_x.slope + p.zeta * self.tail_v.slope;
-            jac.add(iv, it, p.pi_s * self.tail_x.slope);
+            if self.controller {
+                jac.add(iv, it, p.pi_s * self.tail_x.slope);
+            }
         }
         let (_, slope) = self.fric_head.force_and_slope(y[vh]);
         jac.add(xh, vh, 1.0);
@@ -530,9 +544,13 @@ impl OdeSystem for LocalSystem {
         jac.add(vh, vh, d_v - slope);
         jac.add(vh, iv, p.pi_v);
         jac.add(vh, it, d_tau);
-        jac.add(iv, iv, fhn::d_current_dv(p, y[iv]) - self.diffusive);
-        jac.add(iv, xh, -p.pi_s);
-        jac.add(iv, it, self.coupling.slope);
+        if self.controller {
+            jac.add(iv, iv, fhn::d_current_dv(p, y[iv]) - self.diffusive);
+            jac.add(iv, xh, -p.pi_s);
+            jac.add(iv, it, self.coupling.slope);
+        } else {
+            jac.add(iv, iv, -1.0);
+        }
     }
 }
 
@@ -570,9 +588,14 @@ pub struct LocalSegment {
     /// One per delayed in-edge: the signal its source published at every communication
     /// point a delay can reach.
     delay_lines: Vec<DelayLine>,
-    /// The held coupling of the instantaneous edges alone (the continuous hold continues
-    /// from it; `sys.coupling` adds the delayed edges).
+    /// The held coupling of the instantaneous edges from sources without sensor faults
+    /// (the continuous hold continues from it; `sys.coupling` adds the other edges).
     instant: Held,
+    /// The in-edges held one by one (index into `edges_in`, ascending): the delayed ones
+    /// and those whose source has a sensor fault, each weighted per piece.
+    apart: Vec<(usize, Held)>,
+    /// The diffusive gains of the edges not held apart.
+    diffusive_together: f64,
     /// Free-running ([`LocalSegment::run_free`]): inputs of any step, held constant.
     free: bool,
     probe: Probe,
@@ -583,6 +606,26 @@ impl LocalSegment {
     /// A segment at rest with voltage `spec.v0` at `t = 0`.
     pub fn new(spec: SegmentSpec) -> Self {
         let first = spec.id == 1;
+        // Edges whose source's sensor can fail are weighted per piece of time.
+        let silenced = |e: &Edge| {
+            spec.faults
+                .iter()
+                .any(|f| f.segment == e.from && f.kind == crate::model::FaultKind::Sensor)
+        };
+        let apart: Vec<(usize, Held)> = spec
+            .edges_in
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.delay > 0.0 || silenced(e))
+            .map(|(k, _)| (k, Held::default()))
+            .collect();
+        let diffusive_together: f64 = spec
+            .edges_in
+            .iter()
+            .enumerate()
+            .filter(|(k, e)| e.signal == Signal::Diffusive && !apart.iter().any(|a| a.0 == *k))
+            .map(|(_, e)| e.gain)
+            .sum();
         let sys = LocalSystem {
             first,
             p: spec.params,
@@ -595,13 +638,9 @@ impl LocalSegment {
             ahead_v: Held::default(),
             ahead_volt: Held::default(),
             coupling: Held::default(),
-            diffusive: spec
-                .edges_in
-                .iter()
-                .filter(|e| e.signal == Signal::Diffusive)
-                .map(|e| e.gain)
-                .sum(),
+            diffusive: diffusive_together,
             current: 0.0,
+            controller: true,
         };
         let opts = Options {
             rtol: spec.rtol,
@@ -638,6 +677,8 @@ impl LocalSegment {
             previous_own: Boundary::default(),
             delay_lines,
             instant: Held::default(),
+            apart,
+            diffusive_together,
             free: false,
             sources,
             sys,
@@ -646,7 +687,7 @@ impl LocalSegment {
             y,
             k: 0,
             probe,
-            pieces: Vec::with_capacity(2 * spec.stimuli.len() + 1),
+            pieces: Vec::with_capacity(2 * (spec.stimuli.len() + spec.faults.len()) + 1),
             spec,
         }
     }
@@ -740,17 +781,21 @@ impl LocalSegment {
             stale_steps: stale,
             ..IntervalReport::default()
         };
-        // Pieces: own stimulus edges inside the interval.
+        // Pieces: own stimulus edges and the edges of the faults that act on the
+        // subsystem inside the interval.
         Stimulus::pieces(self.spec.stimuli.iter(), t0, t1, &mut self.pieces);
+        Fault::cut(self.spec.faults.iter(), t0, t1, &mut self.pieces);
         let mut t = t0;
         let tau_index = self.sys.idx().3;
         self.y[tau_index] = 0.0;
+        self.set_piece(0.5 * (t0 + self.pieces[0]));
         report.energy.start = self.sys.power(&self.y);
         let mut result = Ok(());
         for piece in 0..self.pieces.len() {
             let end = self.pieces[piece];
             let mid = 0.5 * (t + end);
             self.sys.current = Stimulus::current_at(self.spec.stimuli.iter(), id, mid);
+            self.set_piece(mid);
             let sys = &self.sys;
             let probe = &mut self.probe;
             let scratch = &mut self.y_tmp;
@@ -873,7 +918,7 @@ impl LocalSegment {
         let mut c = Held::default();
         let (mut c_now, mut c_before) = (0.0, 0.0);
         let mut lines = self.delay_lines.iter_mut();
-        for e in &self.spec.edges_in {
+        for (n, e) in self.spec.edges_in.iter().enumerate() {
             let (now, before) = match e.signal {
                 Signal::Strain => {
                     let (head, head_before) = position(e.from);
@@ -892,6 +937,10 @@ impl LocalSegment {
                     .record(self.k, now);
                 continue;
             }
+            if let Some(slot) = self.apart.iter_mut().find(|a| a.0 == n) {
+                slot.1 = held(now, before, slot.1);
+                continue;
+            }
             if hold == Hold::Continuous {
                 c_now += e.gain * now;
                 c_before += e.gain * before;
@@ -906,7 +955,6 @@ impl LocalSegment {
         } else {
             c
         };
-        self.sys.coupling = self.instant;
         let (t0, t1) = (self.spec.time_of(self.k), self.spec.time_of(self.k + 1));
         for line in &self.delay_lines {
             let e = &self.spec.edges_in[line.edge];
@@ -917,10 +965,44 @@ impl LocalSegment {
                     (line.at(t1 - e.delay, h, self.k) - from) / (t1 - t0)
                 }
             };
-            self.sys.coupling.value += e.gain * from;
-            self.sys.coupling.slope += e.gain * slope;
+            let slot = self
+                .apart
+                .iter_mut()
+                .find(|a| a.0 == line.edge)
+                .expect("every delayed edge is held apart");
+            slot.1 = Held { value: from, slope };
         }
         self.previous_own = own_now;
+    }
+
+    /// The subsystem in the piece of time around `t` (stimuli aside): the health of this
+    /// segment, of segment `id + 1` and of the sources of the edges held apart, and the
+    /// coupling from the instantaneous edges and the edges held apart, each weighted by
+    /// its source's sensing. Without faults every factor is 1 (the same bits).
+    fn set_piece(&mut self, t: f64) {
+        let faults = &self.spec.faults;
+        let own = Fault::health_at(faults.iter(), self.spec.id, t);
+        self.sys.p = self.spec.params;
+        self.sys.p.pi_v *= own.actuator;
+        self.sys.p.pi_s *= own.sensing();
+        self.sys.controller = own.controller;
+        if let (Some(q), Some(base)) = (self.sys.ahead.as_mut(), self.spec.ahead_params) {
+            *q = base;
+            q.pi_v *= Fault::health_at(faults.iter(), self.spec.id + 1, t).actuator;
+        }
+        let mut c = self.instant;
+        let mut diffusive = self.diffusive_together;
+        for &(n, held) in &self.apart {
+            let e = &self.spec.edges_in[n];
+            let gain = e.gain * Fault::health_at(faults.iter(), e.from, t).sensing();
+            c.value += gain * held.value;
+            c.slope += gain * held.slope;
+            if e.signal == Signal::Diffusive {
+                diffusive += gain;
+            }
+        }
+        self.sys.coupling = c;
+        self.sys.diffusive = diffusive;
     }
 }
 
@@ -1039,13 +1121,18 @@ mod tests {
             },
             diffusive: 300.0,
             current: 20.0,
+            controller: true,
         }
     }
 
     #[test]
     fn local_jacobian_matches_finite_differences() {
-        for (first, ahead) in [(true, true), (true, false), (false, true), (false, false)] {
-            let sys = system(first, ahead);
+        let cases = [(true, true), (true, false), (false, true), (false, false)];
+        for ((first, ahead), controller) in cases.into_iter().flat_map(|c| [(c, true), (c, false)])
+        {
+            // A controller fault leaves V' = -V.
+            let mut sys = system(first, ahead);
+            sys.controller = controller;
             let n = sys.dim();
             let y: Vec<f64> = (0..n)
                 .map(|k| [0.3, 2e-4, 0.8, -1e-4, 1.1, 0.004][k % 6])
@@ -1057,7 +1144,8 @@ mod tests {
                     let row: f64 = (0..n).map(|cc| an.get(r, cc).abs()).fold(1.0, f64::max);
                     assert!(
                         (fd - an.get(r, c)).abs() <= 1e-6 * row,
-                        "first={first} ahead={ahead}: d f{r}/d y{c}: analytic {} fd {fd}",
+                        "first={first} ahead={ahead} controller={controller}: d f{r}/d y{c}: \
+                         analytic {} fd {fd}",
                         an.get(r, c)
                     );
                 }
@@ -1082,6 +1170,7 @@ mod tests {
             atol: 1e-9,
             method: Method::Rodas4,
             hold: Hold::Zoh,
+            faults: vec![],
         };
         assert_eq!(spec.steps(), 100);
         assert_eq!(spec.time_of(100), 1.0);

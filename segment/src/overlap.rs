@@ -2883,6 +2883,7 @@ mod tests {
             atol: 1e-9,
             method: Method::Rodas4,
             hold: Hold::Zoh,
+            faults: vec![],
         });
         let mut o = Overlap::new(spec, cfg).unwrap();
         assert_eq!(o.windows(), local.spec().steps());

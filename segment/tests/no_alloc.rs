@@ -94,14 +94,14 @@ fn an_overlap_segment_allocates_nothing_per_window() {
 
 /// Delayed edges allocate nothing once under way: the coupled solver's history recycles
 /// the steps no delay reaches any more, and a Jacobi segment's delay lines are rings made
-/// at construction.
+/// at construction (with faults acting: their pieces reuse the stimuli's buffer).
 #[test]
 fn delays_allocate_nothing_once_under_way() {
     use std::cell::RefCell;
 
     use segment::exchange::in_process::InProcess;
     use segment::local::{Hold, SegmentSpec};
-    use segment::model::{Delayed, Edge};
+    use segment::model::{Delayed, Edge, Fault, FaultKind};
     use segment::solver::{BandedLu, History, Method};
     let edges: Vec<Edge> = Edge::direct_wave(4, 2e4)
         .into_iter()
@@ -134,6 +134,19 @@ fn delays_allocate_nothing_once_under_way() {
     go(&mut t, &mut y, 90.0);
     assert_eq!(common::allocations() - before, 0, "coupled, 60 time units");
 
+    // With faults of every kind acting between the communication points, too (each
+    // segment's own faults, its head neighbour's and its sources').
+    let fault = |segment, kind, at, until| Fault {
+        segment,
+        kind,
+        at,
+        until,
+    };
+    let faults = vec![
+        fault(2, FaultKind::Sensor, 12.003, 20.0071),
+        fault(3, FaultKind::Controller, 15.0041, 25.0),
+        fault(4, FaultKind::Actuator { factor: 0.5 }, 11.0, 28.0033),
+    ];
     let specs: Vec<SegmentSpec> = (1..=4)
         .map(|i| SegmentSpec {
             id: i,
@@ -150,6 +163,7 @@ fn delays_allocate_nothing_once_under_way() {
             atol: 1e-9,
             method: Method::Rodas4,
             hold: Hold::Linear,
+            faults: faults.clone(),
         })
         .collect();
     let mut chain = InProcess::new(specs);
@@ -160,5 +174,9 @@ fn delays_allocate_nothing_once_under_way() {
     for _ in 1000..3000 {
         chain.round(|_| {}).unwrap();
     }
-    assert_eq!(common::allocations() - before, 0, "jacobi, 2000 rounds");
+    assert_eq!(
+        common::allocations() - before,
+        0,
+        "jacobi with faults, 2000 rounds"
+    );
 }

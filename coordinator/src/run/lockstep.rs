@@ -36,14 +36,6 @@ pub enum LockstepCheckError {
         /// Its sampling interval.
         sample_every: f64,
     },
-    /// Faults need the overlap scheme (or the coupled solver).
-    #[error(
-        "{file}: [[fault]] runs with the coupled solver and the overlap scheme; [time] scheme = \"jacobi\" does not take faults (use scheme = \"overlap\", or crawler simulate)"
-    )]
-    FaultsNeedOverlap {
-        /// The topology's file.
-        file: String,
-    },
     /// The overlap scheme does not represent edge delays.
     #[error(
         "{file}: edge {edge}: delay = {delay}: the overlap scheme does not take edge delays; set [time] scheme = \"jacobi\" (delays of at least h) or use crawler simulate (the coupled solver takes any delay)"
@@ -81,11 +73,6 @@ pub fn check(topo: &Topology) -> Result<(), LockstepCheckError> {
             file: topo.source().clone(),
             h: t.h,
             sample_every: t.sample_every,
-        });
-    }
-    if !topo.faults().is_empty() && t.scheme == CosimScheme::Jacobi {
-        return Err(LockstepCheckError::FaultsNeedOverlap {
-            file: topo.source().clone(),
         });
     }
     let delayed = topo
@@ -136,6 +123,19 @@ pub fn specs(topo: &Topology) -> Vec<SegmentSpec> {
             atol: topo.solver().atol,
             method: topo.solver().method,
             hold: topo.time().hold,
+            faults: topo
+                .faults()
+                .iter()
+                .filter(|f| {
+                    f.segment == i
+                        || f.segment == i + 1
+                        || topo
+                            .edges()
+                            .iter()
+                            .any(|e| e.to == i && e.from == f.segment)
+                })
+                .copied()
+                .collect(),
         })
         .collect()
 }
