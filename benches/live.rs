@@ -58,6 +58,27 @@ fn main() {
         topo = dir.path().join("chain8_direct.toml");
         std::fs::write(&topo, longer).unwrap();
     }
+    // LIVE_BROWSER_PREFIX="nice -n 19" or "chrt --idle 0": the browser (and every process
+    // it starts) run under that prefix, as a watcher that should take only the cores' idle
+    // time is run.
+    let browser_path = match std::env::var("LIVE_BROWSER_PREFIX") {
+        Ok(prefix) => {
+            let wrapper = dir.path().join("chromium-prefixed");
+            std::fs::write(
+                &wrapper,
+                format!(
+                    "#!/bin/sh\nexec {prefix} {} \"$@\"\n",
+                    browser_path.display()
+                ),
+            )
+            .unwrap();
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&wrapper, std::fs::Permissions::from_mode(0o755)).unwrap();
+            println!("browser under: {prefix}");
+            wrapper
+        }
+        Err(_) => browser_path,
+    };
     let browser = browser::launch(&browser_path, (1200, 900));
     let (mut wall_ratio, mut step_ratio) = (Vec::new(), Vec::new());
     for pair in 0..PAIRS {
@@ -92,16 +113,19 @@ fn main() {
         assert!(child.wait().unwrap().success());
         let live_wall = start.elapsed().as_secs_f64();
         let cpu = browser_cpu() - cpu0;
-        let frames = tab
-            .evaluate("window.crawlerView.state().received", false)
-            .unwrap()
-            .value
-            .and_then(|v| v.as_f64())
-            .unwrap_or(0.0);
+        let read = |what: &str| {
+            tab.evaluate(&format!("window.crawlerView.state().{what}"), false)
+                .unwrap()
+                .value
+                .and_then(|v| v.as_f64())
+                .unwrap_or(0.0)
+        };
+        let (frames, drawn) = (read("received"), read("drawn"));
         tab.close(false).unwrap();
         let (a, b) = (stepping(&watched), stepping(&plain));
         println!(
-            "pair {pair}: whole command {live_wall:.3} s watched / {plain_wall:.3} s plain, stepping {a:.3} / {b:.3} s, {frames} frames received, browser CPU {cpu:.2} s ({:.0} % of a core)",
+            "pair {pair}: whole command {live_wall:.3} s watched / {plain_wall:.3} s plain, stepping {a:.3} / {b:.3} s, {frames} frames received, {drawn} drawn ({:.1}/s of the stepping time), browser CPU {cpu:.2} s ({:.0} % of a core)",
+            drawn / a,
             100.0 * cpu / live_wall
         );
         wall_ratio.push(live_wall / plain_wall);

@@ -292,7 +292,8 @@ fn live_run(dir: &Path, topology: &Path, out: &Path) -> (std::process::Child, St
     (child, url)
 }
 
-/// The live page of a real `crawler run` (chain4_direct, t_end 300: a few seconds): it
+/// The live page of a real `crawler run` (chain4_direct, t_end 800: several seconds, so a
+/// page slow to start on a loaded machine still joins while the run goes): it
 /// receives frames while the run goes (progress, latency), a second page closed mid-run
 /// does not disturb the run, and when the run ends the page shows its final state: every
 /// sample of trajectory.csv, the last one the run's end, marked complete.
@@ -307,7 +308,7 @@ fn the_live_page_follows_a_real_run_to_its_end() {
     let topo = d.join("chain4_direct.toml");
     std::fs::write(
         &topo,
-        text.replace("\nt_end = 400.0\n", "\nt_end = 300.0\n"),
+        text.replace("\nt_end = 400.0\n", "\nt_end = 800.0\n"),
     )
     .unwrap();
     let out = d.join("run");
