@@ -48,6 +48,8 @@ per_scheme!(
     the_files_of_crashed_runs_are_removed_and_live_run_ids_refused,
     four_concurrent_runs_succeed_with_the_in_process_results,
     segments_stop_when_the_coordinator_is_killed,
+    killed_segments_are_respawned_and_the_run_is_byte_identical,
+    two_kills_at_once_and_a_kill_during_respawn_change_nothing,
 );
 
 /// A bundled topology `name` with `t_end` in place of its own and `scheme = "<scheme>"`
@@ -136,8 +138,7 @@ fn start_long_run_with(
     (crawler, kids)
 }
 
-/// Without fail-over (`--max-restarts 0`; the Jacobi scheme never has it) a killed segment
-/// ends the run.
+/// Without fail-over (`--max-restarts 0`) a killed segment ends the run.
 fn a_killed_segment_stops_the_run_with_what_was_computed(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
@@ -847,10 +848,10 @@ fn wait_segments(pid: u32, n: usize) -> Vec<(usize, u32)> {
     }
 }
 
-/// chain4_direct (overlap scheme, t_end 150) in `tmp`, and its undisturbed run's output
+/// chain4_direct (`scheme`, t_end 150) in `tmp`, and its undisturbed run's output
 /// directory.
-fn undisturbed(tmp: &Path) -> (PathBuf, PathBuf) {
-    let topo = with_t_end(tmp, "chain4_direct", "overlap", 150.0, "c4.toml");
+fn undisturbed(tmp: &Path, scheme: &str) -> (PathBuf, PathBuf) {
+    let topo = with_t_end(tmp, "chain4_direct", scheme, 150.0, "c4.toml");
     let reference = tmp.join("reference");
     assert!(crawler("run", &topo, &reference)
         .arg("--quiet")
@@ -861,15 +862,15 @@ fn undisturbed(tmp: &Path) -> (PathBuf, PathBuf) {
     (topo, reference)
 }
 
-/// Fail-over that changes nothing: chain4_direct (overlap scheme, t_end 150), one
-/// segment process killed with SIGKILL at a seeded random moment, 20 times: every run
-/// completes with trajectory.csv and events.csv byte-identical to the undisturbed run,
-/// its summary lists the restart (segment, pid, signal 9, step, time, wall seconds lost),
-/// and nothing of it is left (processes, shared-memory files).
-#[test]
-fn killed_segments_are_respawned_and_the_run_is_byte_identical() {
+/// Fail-over that changes nothing: chain4_direct (t_end 150), one segment process killed
+/// with SIGKILL at a seeded random moment, 20 times (overlap scheme; 12 times, Jacobi):
+/// every run completes with trajectory.csv and events.csv byte-identical to the
+/// undisturbed run, its summary lists the restart (segment, pid, signal 9, step, time,
+/// wall seconds lost), and nothing of it is left (processes, shared-memory files).
+fn killed_segments_are_respawned_and_the_run_is_byte_identical(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let (topo, reference) = undisturbed(tmp.path());
+    let (topo, reference) = undisturbed(tmp.path(), scheme);
+    let runs = if scheme == "jacobi" { 12 } else { 20 };
     let files = ["trajectory.csv", "events.csv"];
     let want: Vec<Vec<u8>> = files
         .iter()
@@ -877,9 +878,9 @@ fn killed_segments_are_respawned_and_the_run_is_byte_identical() {
         .collect();
     let mut rng = Seeded(0x5eed_f00d);
     let mut restarted = 0;
-    for i in 0..20 {
+    for i in 0..runs {
         let out = tmp.path().join(format!("killed{i}"));
-        let run_id = format!("fo-{}-{i}", std::process::id());
+        let run_id = format!("fo-{scheme}-{}-{i}", std::process::id());
         let (victim, delay) = (rng.below(1, 5) as usize, rng.below(30, 400));
         let (status, stderr, killed) = killed_run(&topo, &out, &run_id, &[], |pid, killed| {
             let segs = wait_segments(pid, 4);
@@ -899,7 +900,7 @@ fn killed_segments_are_respawned_and_the_run_is_byte_identical() {
                 "run {i} (segment {victim} killed after {delay} ms): {f} differs\n{stderr}"
             );
         }
-        let s = summary_of(&out, "overlap");
+        let s = summary_of(&out, scheme);
         let restarts = s["distributed"]["restarts"].as_array().unwrap();
         if !restarts.is_empty() {
             restarted += 1;
@@ -921,8 +922,8 @@ fn killed_segments_are_respawned_and_the_run_is_byte_identical() {
     }
     // A kill that comes after the run has ended restarts nothing; most must not.
     assert!(
-        restarted >= 15,
-        "only {restarted} of 20 kills hit a running segment"
+        restarted >= runs * 3 / 4,
+        "only {restarted} of {runs} kills hit a running segment"
     );
 }
 
@@ -930,10 +931,9 @@ fn killed_segments_are_respawned_and_the_run_is_byte_identical() {
 /// its own respawn): the run still completes with the undisturbed run's bytes; with
 /// `--max-restarts 1`, a segment that dies twice at the same checkpoint ends the run as a
 /// dead segment does, naming the restarts.
-#[test]
-fn two_kills_at_once_and_a_kill_during_respawn_change_nothing() {
+fn two_kills_at_once_and_a_kill_during_respawn_change_nothing(scheme: &str) {
     let tmp = tempfile::tempdir().unwrap();
-    let (topo, reference) = undisturbed(tmp.path());
+    let (topo, reference) = undisturbed(tmp.path(), scheme);
     // The run completed with the undisturbed run's bytes after `restarts` restarts, and
     // nothing of it is left.
     let survived = |out: &Path,
@@ -949,7 +949,7 @@ fn two_kills_at_once_and_a_kill_during_respawn_change_nothing() {
                 "{f} differs from the undisturbed run's"
             );
         }
-        let s = summary_of(out, "overlap");
+        let s = summary_of(out, scheme);
         assert_eq!(
             s["distributed"]["restarts"].as_array().unwrap().len(),
             restarts
@@ -958,7 +958,7 @@ fn two_kills_at_once_and_a_kill_during_respawn_change_nothing() {
     };
     // Segments 2 and 3 at once.
     let out = tmp.path().join("two");
-    let id = format!("fo2-{}", std::process::id());
+    let id = format!("fo2-{scheme}-{}", std::process::id());
     let (status, stderr, killed) = killed_run(&topo, &out, &id, &[], |pid, killed| {
         let segs = wait_segments(pid, 4);
         std::thread::sleep(Duration::from_millis(150));
@@ -990,12 +990,12 @@ fn two_kills_at_once_and_a_kill_during_respawn_change_nothing() {
         panic!("segment 2 was not respawned");
     };
     let out = tmp.path().join("respawn");
-    let id = format!("fo3-{}", std::process::id());
+    let id = format!("fo3-{scheme}-{}", std::process::id());
     let (status, stderr, killed) = killed_run(&topo, &out, &id, &[], kill_twice);
     survived(&out, &id, status, &stderr, &killed, 2);
     // The same with at most one restart at one checkpoint: the second death ends the run.
     let out = tmp.path().join("limit");
-    let id = format!("fo4-{}", std::process::id());
+    let id = format!("fo4-{scheme}-{}", std::process::id());
     let (status, stderr, killed) =
         killed_run(&topo, &out, &id, &["--max-restarts", "1"], kill_twice);
     assert_eq!(status.code(), Some(1), "{stderr}");
@@ -1004,6 +1004,6 @@ fn two_kills_at_once_and_a_kill_during_respawn_change_nothing() {
             && stderr.contains("after 1 restarts from the same checkpoint"),
         "{stderr}"
     );
-    assert_eq!(summary_of(&out, "overlap")["complete"], false);
+    assert_eq!(summary_of(&out, scheme)["complete"], false);
     nothing_left_of(&id, &killed);
 }

@@ -160,7 +160,7 @@ pub fn owner_of_mass(j: usize) -> usize {
 
 /// What a segment publishes at every communication point `t_k`: the state it owns.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 pub struct Boundary {
     /// Communication step `k`.
     pub step: u64,
@@ -174,7 +174,7 @@ pub struct Boundary {
 
 /// The state a segment owns: head mass, voltage, and (segment 1 only) mass 0.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 pub struct OwnState {
     /// Position of the head mass `i`.
     pub x: f64,
@@ -385,7 +385,7 @@ impl DelayLine {
 }
 
 /// A held input: `value + slope * tau`, `tau = t - t_k`.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 struct Held {
     value: f64,
     slope: f64,
@@ -569,6 +569,78 @@ struct Probe {
     sample_every: f64,
     t_end: f64,
     overflow: Option<&'static str>,
+}
+
+/// Everything that decides a Jacobi segment's future between two communication steps
+/// (fail-over, docs/transport.md): restored into a segment made from the same spec, it
+/// continues with the very bits of the one checkpointed. Its first two fields are those
+/// of the overlap scheme's checkpoint (segment, progress), so the coordinator reads both
+/// alike.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JacobiCheckpoint {
+    /// The segment (1-based).
+    pub segment: u64,
+    /// Communication steps done.
+    pub steps: u64,
+    solver: crate::solver::Controller,
+    y: Vec<f64>,
+    previous: Vec<Boundary>,
+    previous_own: Boundary,
+    delay_lines: Vec<Vec<f64>>,
+    /// `tail_x, tail_v, ahead_x, ahead_v, ahead_volt`, then the instantaneous coupling.
+    held: [Held; 6],
+    apart: Vec<Held>,
+    tracker: SignTracker,
+    next_sample: u64,
+    stimuli: Vec<Stimulus>,
+}
+
+/// [`JacobiCheckpoint`]'s fields borrowed from a running segment: the same bytes,
+/// written into a reused buffer ([`LocalSegment::checkpoint_into`]).
+#[derive(Serialize)]
+struct CheckpointRef<'a> {
+    segment: u64,
+    steps: u64,
+    solver: crate::solver::Controller,
+    y: &'a [f64],
+    previous: &'a [Boundary],
+    previous_own: Boundary,
+    delay_lines: LinesRef<'a>,
+    held: [Held; 6],
+    apart: ApartRef<'a>,
+    tracker: SignTracker,
+    next_sample: u64,
+    stimuli: &'a [Stimulus],
+}
+
+/// The delay lines' samples, as a sequence of sequences.
+struct LinesRef<'a>(&'a [DelayLine]);
+
+impl Serialize for LinesRef<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.0.iter().map(|l| &l.samples))
+    }
+}
+
+/// The held edges' values, as a sequence.
+struct ApartRef<'a>(&'a [(usize, Held)]);
+
+impl Serialize for ApartRef<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.0.iter().map(|a| &a.1))
+    }
+}
+
+impl JacobiCheckpoint {
+    /// The checkpoint as bytes (postcard: lossless, every `f64` its 8 bytes).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        postcard::to_allocvec(self).expect("a checkpoint always serialises")
+    }
+
+    /// A checkpoint from [`to_bytes`](Self::to_bytes).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, postcard::Error> {
+        postcard::from_bytes(bytes)
+    }
 }
 
 /// One segment of the co-simulation, stepping one communication interval at a time.
@@ -850,6 +922,92 @@ impl LocalSegment {
             LocalSolver::Head(s) => s.stats(),
             LocalSolver::First(s) => s.stats(),
         }
+    }
+
+    /// Its checkpoint's bytes into `out` (cleared first; no allocation once `out` has
+    /// grown to a checkpoint's size): those of [`checkpoint`](Self::checkpoint)'s
+    /// [`JacobiCheckpoint::to_bytes`].
+    pub fn checkpoint_into(&self, out: &mut Vec<u8>) {
+        let sys = &self.sys;
+        out.clear();
+        let c = CheckpointRef {
+            segment: self.spec.id as u64,
+            steps: self.k,
+            solver: match &self.solver {
+                LocalSolver::Head(s) => s.controller(),
+                LocalSolver::First(s) => s.controller(),
+            },
+            y: &self.y,
+            previous: &self.previous,
+            previous_own: self.previous_own,
+            delay_lines: LinesRef(&self.delay_lines),
+            held: [
+                sys.tail_x,
+                sys.tail_v,
+                sys.ahead_x,
+                sys.ahead_v,
+                sys.ahead_volt,
+                self.instant,
+            ],
+            apart: ApartRef(&self.apart),
+            tracker: self.probe.tracker,
+            next_sample: self.probe.next_sample,
+            stimuli: &self.spec.stimuli,
+        };
+        let bytes = std::mem::take(out);
+        *out = postcard::to_extend(&c, bytes).expect("a checkpoint always serialises");
+    }
+
+    /// Its checkpoint between two communication steps ([`JacobiCheckpoint`]).
+    pub fn checkpoint(&self) -> JacobiCheckpoint {
+        let mut bytes = Vec::new();
+        self.checkpoint_into(&mut bytes);
+        JacobiCheckpoint::from_bytes(&bytes).expect("a checkpoint reads back")
+    }
+
+    /// Continue from `c`, a checkpoint of this segment of this run (`Err` says why not).
+    pub fn restore(&mut self, c: &JacobiCheckpoint) -> Result<(), &'static str> {
+        let fits = c.segment == self.spec.id as u64
+            && c.steps <= self.spec.steps()
+            && c.y.len() == self.y.len()
+            && c.previous.len() == self.previous.len()
+            && c.apart.len() == self.apart.len()
+            && c.delay_lines.len() == self.delay_lines.len()
+            && c.delay_lines
+                .iter()
+                .zip(&self.delay_lines)
+                .all(|(a, b)| a.len() == b.samples.len());
+        if !fits {
+            return Err("the checkpoint is not one of this segment of this run");
+        }
+        match &mut self.solver {
+            LocalSolver::Head(s) => s.set_controller(c.solver),
+            LocalSolver::First(s) => s.set_controller(c.solver),
+        }
+        self.y.clone_from(&c.y);
+        self.previous.clone_from(&c.previous);
+        self.previous_own = c.previous_own;
+        for (line, samples) in self.delay_lines.iter_mut().zip(&c.delay_lines) {
+            line.samples.clone_from(samples);
+        }
+        let [tx, tv, ax, av, avolt, instant] = c.held;
+        let sys = &mut self.sys;
+        (
+            sys.tail_x,
+            sys.tail_v,
+            sys.ahead_x,
+            sys.ahead_v,
+            sys.ahead_volt,
+        ) = (tx, tv, ax, av, avolt);
+        self.instant = instant;
+        for (slot, h) in self.apart.iter_mut().zip(&c.apart) {
+            slot.1 = *h;
+        }
+        self.probe.tracker = c.tracker;
+        self.probe.next_sample = c.next_sample;
+        self.spec.stimuli.clone_from(&c.stimuli);
+        self.k = c.steps;
+        Ok(())
     }
 
     /// Set the held inputs of interval `k` from the step-`k` boundaries (and, for
@@ -1187,5 +1345,93 @@ mod tests {
         let unknown = json.replace("rodas5p", "rodas9");
         let err = serde_json::from_str::<SegmentSpec>(&unknown).unwrap_err();
         assert!(err.to_string().contains("rodas9"), "{err}");
+    }
+}
+
+#[cfg(test)]
+mod checkpoint_tests {
+    use super::*;
+    use crate::model::{FaultKind, Signal};
+
+    /// Three segments with every kind of state a checkpoint carries: a delayed edge (its
+    /// delay line), a source whose sensor fails (an edge held apart), the continuous hold
+    /// (held values carried from interval to interval).
+    fn specs() -> Vec<SegmentSpec> {
+        let mut edges = Edge::direct_wave(3, 2e4);
+        edges[0].delay = 0.05;
+        edges.push(Edge::new(2, 1, Signal::Diffusive, 40.0));
+        let faults = vec![Fault {
+            segment: 2,
+            kind: FaultKind::Sensor,
+            at: 0.3037,
+            until: 0.52,
+        }];
+        let v0 = [0.3, -1.2, 1.5];
+        (1..=3)
+            .map(|i| SegmentSpec {
+                id: i,
+                segments: 3,
+                params: Params::PAPER_FIG2,
+                ahead_params: (i < 3).then_some(Params::PAPER_FIG2),
+                edges_in: edges.iter().filter(|e| e.to == i).copied().collect(),
+                stimuli: vec![],
+                v0: v0[i - 1],
+                t_end: 1.0,
+                h: 0.01,
+                sample_every: 0.05,
+                rtol: 1e-6,
+                atol: 1e-9,
+                method: crate::solver::Method::Rodas4,
+                hold: Hold::Continuous,
+                faults: faults.clone(),
+            })
+            .collect()
+    }
+
+    /// Step every segment from its current step to `until`, as the lockstep does; the
+    /// reports of every step.
+    fn run(segs: &mut [LocalSegment], until: u64) -> Vec<IntervalReport> {
+        let mut out = Vec::new();
+        while segs[0].next_step() < until {
+            let bounds: Vec<Boundary> = segs.iter().map(|s| s.boundary()).collect();
+            for s in segs.iter_mut() {
+                let inputs: Vec<Boundary> = s.sources().iter().map(|&j| bounds[j - 1]).collect();
+                let mut r = IntervalReport::default();
+                s.step(&inputs, &mut r).unwrap();
+                out.push(r);
+            }
+        }
+        out
+    }
+
+    /// A segment restored from a checkpoint into a fresh segment of the same spec goes on
+    /// with the bits of the one that was not interrupted; the borrowed and the owned
+    /// checkpoint are the same bytes; a checkpoint of another segment is refused.
+    #[test]
+    fn a_restored_segment_continues_with_the_same_bits() {
+        let mut whole: Vec<LocalSegment> = specs().into_iter().map(LocalSegment::new).collect();
+        let all = run(&mut whole, 100);
+        let mut first: Vec<LocalSegment> = specs().into_iter().map(LocalSegment::new).collect();
+        let before = run(&mut first, 37);
+        assert_eq!(before[..], all[..before.len()]);
+        let mut resumed: Vec<LocalSegment> = Vec::new();
+        let mut bytes = Vec::new();
+        for (s, spec) in first.iter().zip(specs()) {
+            s.checkpoint_into(&mut bytes);
+            assert_eq!(bytes, s.checkpoint().to_bytes());
+            let c = JacobiCheckpoint::from_bytes(&bytes).unwrap();
+            assert_eq!(c.steps, 37);
+            let mut fresh = LocalSegment::new(spec);
+            fresh.restore(&c).unwrap();
+            resumed.push(fresh);
+        }
+        let after = run(&mut resumed, 100);
+        assert_eq!(after[..], all[before.len()..]);
+        for (a, b) in resumed.iter().zip(&whole) {
+            assert_eq!(a.own_state(), b.own_state());
+        }
+        let other = first[0].checkpoint();
+        let mut wrong = LocalSegment::new(specs().remove(1));
+        assert!(wrong.restore(&other).is_err());
     }
 }

@@ -83,8 +83,8 @@ pub struct Options {
     pub open: bool,
     /// `crawler run --max-restarts N`: fail-over ([`super::failover`]): a dead segment
     /// process is respawned from its checkpoint, at most this many times at one
-    /// checkpoint (0: a dead segment ends the run). Overlap scheme on one host only, not
-    /// with `open`.
+    /// checkpoint (0: a dead segment ends the run). One host only, not with `open` or
+    /// `wall_rate`.
     pub max_restarts: u32,
     /// `crawler run --clock wall --rate R`: the segments run free at `R` time units per
     /// wall second ([`super::clock`]; the Jacobi scheme on one host).
@@ -191,8 +191,8 @@ pub struct DistributedInfo {
     /// A run open to other programs (`crawler run --open`): what it did with their inputs.
     #[serde(skip)]
     pub open: Option<OpenRecord>,
-    /// Whether fail-over was on (`--max-restarts` > 0, the overlap scheme, one host, not
-    /// open), and every restart ([`super::failover`]).
+    /// Whether fail-over was on (`--max-restarts` > 0, one host, not open, not free
+    /// running), and every restart ([`super::failover`]).
     pub failover: bool,
     /// See `failover`.
     pub restarts: Vec<Restart>,
@@ -364,6 +364,8 @@ struct Session<'t, T: Transport> {
     opening: Option<Opening>,
     /// A run with fail-over.
     failover: Option<Failover>,
+    /// What a checkpoint counts: windows (overlap scheme) or communication steps (Jacobi).
+    checkpoint_unit: &'static str,
     /// Every segment's config text (index `i - 1`), for respawns.
     configs: Vec<String>,
     /// A free run: the staleness of every report.
@@ -388,10 +390,8 @@ impl<'t, T: Transport> Session<'t, T> {
         let steps = specs[0].steps();
         let dir = RunDir::create(&run)?;
         let step_timeout = segment_step_timeout(opts.stall_timeout);
-        let failover = opts.max_restarts > 0
-            && topo.time().scheme == CosimScheme::Overlap
-            && placement.is_none()
-            && !opts.open;
+        let failover =
+            opts.max_restarts > 0 && placement.is_none() && !opts.open && opts.wall_rate.is_none();
         // The overlap scheme: the whole chain's spec once, for every segment to read.
         let (job, receivers, chain_text) = match topo.time().scheme {
             CosimScheme::Jacobi => (
@@ -508,6 +508,10 @@ impl<'t, T: Transport> Session<'t, T> {
             stopped_at_start: None,
             opening,
             failover: failover.then(|| Failover::new(n, opts.max_restarts)),
+            checkpoint_unit: match topo.time().scheme {
+                CosimScheme::Jacobi => "step",
+                CosimScheme::Overlap => "window",
+            },
             configs: all_configs,
             exe: exe.to_path_buf(),
             staleness: opts.wall_rate.map(|_| super::clock::Staleness::default()),
@@ -957,13 +961,15 @@ impl<'t, T: Transport> Session<'t, T> {
                 new_pid = pid;
             } else {
                 eprintln!(
-                    "crawler: segment process {j} restarted from window {from_window} too (pid {pid}), with segment {id}"
+                    "crawler: segment process {j} restarted from {} {from_window} too (pid {pid}), with segment {id}",
+                    self.checkpoint_unit
                 );
             }
         }
         eprintln!(
-            "crawler: segment process {id} (pid {old}) {status} at step {step} of {}; respawned from its checkpoint after window {from_window} (pid {new_pid})",
-            self.steps
+            "crawler: segment process {id} (pid {old}) {status} at step {step} of {}; respawned from its checkpoint after {} {from_window} (pid {new_pid})",
+            self.steps,
+            self.checkpoint_unit
         );
         if let Some(f) = &mut self.failover {
             f.record(

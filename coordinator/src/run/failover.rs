@@ -2,8 +2,10 @@
 //! "Fail-over"): a segment process that dies is respawned from its last checkpoint and the
 //! run goes on, computing the very bits of an undisturbed run.
 //!
-//! Every segment of the overlap scheme publishes its checkpoint after every window, after
-//! that window's telemetry; the coordinator keeps the newest of each. When a segment
+//! Every segment publishes its checkpoint after every window (overlap scheme) or every
+//! `segment::exchange::CHECKPOINT_EVERY` communication steps (Jacobi), after their
+//! telemetry; the coordinator keeps the newest of each (both kinds begin with the segment
+//! and its progress, which is all the coordinator reads). When a segment
 //! process dies, the coordinator takes in what it sent, writes its newest checkpoint to a
 //! file and starts the segment again from it (from the start when it died before its first
 //! window). The respawned segment repeats the windows after its checkpoint: its sources
@@ -42,7 +44,8 @@ pub struct Restart {
     pub step: u64,
     /// Their time.
     pub t: f64,
-    /// The windows of its checkpoint it was respawned from (0: from the start).
+    /// The windows (overlap scheme) or communication steps (Jacobi) of its checkpoint it
+    /// was respawned from (0: from the start).
     pub from_window: u64,
     /// The pid of the respawned process.
     pub new_pid: u32,

@@ -105,7 +105,8 @@ pub trait SegmentPort<M = Boundary> {
         false
     }
 
-    /// Take the segment's checkpoint (`overlap::Checkpoint` bytes) after `window` windows.
+    /// Take the segment's checkpoint (`overlap::Checkpoint` bytes after `window` windows,
+    /// or `local::JacobiCheckpoint` bytes after `window` communication steps).
     fn checkpoint(&mut self, _bytes: &[u8], _window: u64) -> Result<(), Self::Error> {
         Ok(())
     }
@@ -158,11 +159,20 @@ pub fn run_segment<P: SegmentPort>(
     port: &mut P,
 ) -> Result<(), SegmentLoopError<P::Error>> {
     let mut report = IntervalReport::default();
+    let mut checkpoint = Vec::new();
     let mut steps = || {
         for k in seg.next_step()..seg.spec().steps() {
             port.check(k).map_err(SegmentLoopError::Port)?;
             publish(seg, port).map_err(SegmentLoopError::Port)?;
             advance(seg, port, &mut report)?;
+            // Fail-over: a checkpoint every few steps, after their telemetry (a checkpoint
+            // never runs ahead of the reports it implies).
+            if port.wants_checkpoints() && seg.next_step().is_multiple_of(CHECKPOINT_EVERY) {
+                port.flush().map_err(SegmentLoopError::Port)?;
+                seg.checkpoint_into(&mut checkpoint);
+                port.checkpoint(&checkpoint, seg.next_step())
+                    .map_err(SegmentLoopError::Port)?;
+            }
         }
         Ok(())
     };
@@ -170,6 +180,12 @@ pub fn run_segment<P: SegmentPort>(
     let flushed = port.flush().map_err(SegmentLoopError::Port);
     result.and(flushed)
 }
+
+/// Communication steps between two checkpoints of a Jacobi segment with fail-over. A
+/// respawned segment repeats the steps after its checkpoint with its sources' messages of
+/// those steps, which their services keep as history (`ipc::BUFFER`, 8): a source is at
+/// most one step ahead of the segment that died, so it needs at most this many plus 2.
+pub const CHECKPOINT_EVERY: u64 = 4;
 
 /// One segment's whole run free, paced by the wall clock (`crawler run --clock wall
 /// --rate R`): step `k` starts at `start + t_k / rate` (at once when it is late), takes the

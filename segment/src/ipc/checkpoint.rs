@@ -1,5 +1,6 @@
-//! Checkpoints of a run with fail-over: every segment process publishes its overlap
-//! segment's checkpoint (`overlap::Checkpoint`, as bytes) after every window on
+//! Checkpoints of a run with fail-over: every segment process publishes its segment's
+//! checkpoint (`overlap::Checkpoint` after every window, or `local::JacobiCheckpoint`
+//! every `exchange::CHECKPOINT_EVERY` steps, as bytes) on
 //! `crawler/<run>/checkpoint/<segment>`, a publish-subscribe service of `[u8]` whose only
 //! subscriber is the coordinator. Safe overflow: the coordinator keeps the newest few,
 //! and a segment never waits for it to read.

@@ -114,7 +114,7 @@ impl Transport for Shm {
             step_timeout_ms: setup.step_timeout.as_millis() as u64,
             coordinator_pid: std::process::id(),
             open: setup.open,
-            failover: setup.failover && overlap.is_some(),
+            failover: setup.failover,
             resume: None,
             wall_rate: setup.wall_rate.filter(|_| overlap.is_none()),
         };

@@ -71,12 +71,13 @@ pub struct ProcessConfig {
     /// service and integrate only as far as their clearance (`crate::inputs`).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub open: bool,
-    /// A run with fail-over (overlap scheme): publish a checkpoint after every window, and
-    /// wait for a source that died (the coordinator respawns it) instead of failing.
+    /// A run with fail-over: publish a checkpoint after every window (overlap scheme) or
+    /// every `exchange::CHECKPOINT_EVERY` steps (Jacobi), and wait for a source that died
+    /// (the coordinator respawns it) instead of failing.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub failover: bool,
-    /// A respawned segment: the checkpoint file (`overlap::Checkpoint` bytes) to continue
-    /// from.
+    /// A respawned segment: the checkpoint file (`overlap::Checkpoint` or
+    /// `local::JacobiCheckpoint` bytes) to continue from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resume: Option<String>,
     /// Run free, paced by the wall clock at this many time units per second
@@ -416,6 +417,13 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
     match &cfg.overlap {
         None => {
             let mut seg = LocalSegment::new(cfg.spec.clone());
+            if let Some(path) = &cfg.resume {
+                resume(id, path, |bytes| {
+                    let c = crate::local::JacobiCheckpoint::from_bytes(bytes)
+                        .map_err(|e| e.to_string())?;
+                    seg.restore(&c).map_err(str::to_string)
+                })?;
+            }
             let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
             let mut port = connect::<Boundary>(cfg, Kind::Boundary, &sources)?;
             let result = match cfg.wall_rate {
@@ -436,14 +444,10 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
             let chain: ChainSpec = read_json(Path::new(&job.chain_file))?;
             let mut seg = OverlapSegment::new(chain, job.config, id)?;
             if let Some(path) = &cfg.resume {
-                let why = |why: String| ProcessError::Resume {
-                    segment: id,
-                    path: path.clone(),
-                    why,
-                };
-                let bytes = std::fs::read(path).map_err(|e| why(e.to_string()))?;
-                let c = Checkpoint::from_bytes(&bytes).map_err(|e| why(e.to_string()))?;
-                seg.restore(&c).map_err(|e| why(e.to_string()))?;
+                resume(id, path, |bytes| {
+                    let c = Checkpoint::from_bytes(bytes).map_err(|e| e.to_string())?;
+                    seg.restore(&c).map_err(|e| e.to_string())
+                })?;
             }
             let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
             let mut port = connect::<WaveMessage>(cfg, Kind::Wave, &sources)?;
@@ -456,6 +460,22 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
             })
         }
     }
+}
+
+/// A respawned segment `id` continues from the checkpoint file `path`: `restore` parses
+/// its bytes and restores the segment from them; either failure is located.
+fn resume(
+    id: usize,
+    path: &str,
+    restore: impl FnOnce(&[u8]) -> Result<(), String>,
+) -> Result<(), ProcessError> {
+    let why = |why: String| ProcessError::Resume {
+        segment: id,
+        path: path.to_string(),
+        why,
+    };
+    let bytes = std::fs::read(path).map_err(|e| why(e.to_string()))?;
+    restore(&bytes).map_err(why)
 }
 
 /// Join the run: the round messages' outbox and peers (`kind`, from `sources`), the
