@@ -9,14 +9,15 @@ use std::path::PathBuf;
 
 use anyhow::anyhow;
 use rayon::prelude::*;
-use serde::Serialize;
 
 use segment::solver::{DenseLu, Flow, Options, Rodas, SignTracker};
 
 use super::{check_open, config, failed, CommandError};
 use crate::dynamics::orbits;
 use crate::dynamics::phase;
-use crate::dynamics::phase_model::{lag_distance, Isolated, LockedState, PhaseModel, SAMPLES};
+use crate::dynamics::phase_model::{
+    lag_distance, Comparison, Isolated, LockedState, Measured, PhaseModel, SAMPLES,
+};
 use crate::dynamics::Family;
 use crate::sweep::{self, Target};
 use crate::topology::{self, Topology};
@@ -63,44 +64,6 @@ pub enum System {
     Isolated,
     /// The topology's chain (shared masses and the edges).
     Chain,
-}
-
-/// What one simulation shows over its last quarter.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct Measured {
-    /// Segment 1's mean period.
-    pub period: Option<f64>,
-    /// Lags of segment i+1 behind segment i (periods, `[-0.5, 0.5)`).
-    pub lags: Vec<Option<f64>>,
-    /// Every segment has segment 1's period within 1e-3.
-    pub locked: bool,
-    /// The pattern word (`unlocked`, `not oscillating`, or the lags' word).
-    pub pattern: String,
-    /// The nearest stable locked state of the model (index into `locked_states`).
-    pub nearest_state: Option<usize>,
-    /// Its largest lag difference (periods).
-    pub lag_error: Option<f64>,
-    /// The model's period for that state at this scale, `T / (1 + s delta)`.
-    pub predicted_period: Option<f64>,
-    /// `(period - predicted) / predicted`.
-    pub period_error: Option<f64>,
-    /// Whether this system was simulated (`--systems`).
-    pub simulated: bool,
-    /// The simulation reached `t_end`.
-    pub complete: bool,
-    /// Why not, when it did not.
-    pub reason: Option<String>,
-}
-
-/// One scale of the comparison.
-#[derive(Clone, Debug, Serialize)]
-pub struct Comparison {
-    /// The edges' common scale.
-    pub scale: f64,
-    /// Segments coupled by the edges alone (the model's own system).
-    pub isolated: Measured,
-    /// The topology's chain (shared masses and the edges).
-    pub chain: Measured,
 }
 
 /// Check the topology, build the model, simulate, write, report.

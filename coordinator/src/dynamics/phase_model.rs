@@ -496,6 +496,44 @@ pub fn lag_distance(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// What one simulation shows over its last quarter.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Measured {
+    /// Segment 1's mean period.
+    pub period: Option<f64>,
+    /// Lags of segment i+1 behind segment i (periods, `[-0.5, 0.5)`).
+    pub lags: Vec<Option<f64>>,
+    /// Every segment has segment 1's period within 1e-3.
+    pub locked: bool,
+    /// The pattern word (`unlocked`, `not oscillating`, or the lags' word).
+    pub pattern: String,
+    /// The nearest stable locked state of the model (index into `locked_states`).
+    pub nearest_state: Option<usize>,
+    /// Its largest lag difference (periods).
+    pub lag_error: Option<f64>,
+    /// The model's period for that state at this scale, `T / (1 + s delta)`.
+    pub predicted_period: Option<f64>,
+    /// `(period - predicted) / predicted`.
+    pub period_error: Option<f64>,
+    /// Whether this system was simulated (`--systems`).
+    pub simulated: bool,
+    /// The simulation reached `t_end`.
+    pub complete: bool,
+    /// Why not, when it did not.
+    pub reason: Option<String>,
+}
+
+/// One scale of the comparison.
+#[derive(Clone, Debug, Serialize)]
+pub struct Comparison {
+    /// The edges' common scale.
+    pub scale: f64,
+    /// Segments coupled by the edges alone (the model's own system).
+    pub isolated: Measured,
+    /// The topology's chain (shared masses and the edges).
+    pub chain: Measured,
+}
+
 /// Segments that do not share masses: `N` copies of the single segment in relative
 /// coordinates (`S, v_0, v_1, V` each), coupled by the edges alone (scaled by `scale`).
 /// The system the phase model describes.

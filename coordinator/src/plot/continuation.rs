@@ -205,7 +205,7 @@ pub fn phase_model_figure(
     topology: &str,
     model: &crate::dynamics::phase_model::PhaseModel,
     states: &[crate::dynamics::phase_model::LockedState],
-    rows: &[crate::command::phase_model::Comparison],
+    rows: &[crate::dynamics::phase_model::Comparison],
 ) -> Result<PathBuf, PlotError> {
     let n = model.segments;
     let lags = n.saturating_sub(1);
@@ -229,7 +229,7 @@ pub fn phase_model_figure(
     );
     for k in 0..lags {
         let colour = palette(k, lags.max(1));
-        let pick = |m: &crate::command::phase_model::Measured| m.lags.get(k).copied().flatten();
+        let pick = |m: &crate::dynamics::phase_model::Measured| m.lags.get(k).copied().flatten();
         let dots: Vec<(f64, f64)> = rows
             .iter()
             .filter_map(|r| pick(&r.isolated).map(|l| (r.scale, l)))
