@@ -867,7 +867,10 @@ impl LocalSegment {
             let end = self.pieces[piece];
             let mid = 0.5 * (t + end);
             self.sys.current = Stimulus::current_at(self.spec.stimuli.iter(), id, mid);
-            self.set_piece(mid);
+            // The first piece's subsystem is set already (for the energy at t0).
+            if piece > 0 {
+                self.set_piece(mid);
+            }
             let sys = &self.sys;
             let probe = &mut self.probe;
             let scratch = &mut self.y_tmp;
