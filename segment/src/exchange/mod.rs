@@ -183,9 +183,12 @@ pub fn run_segment<P: SegmentPort>(
 
 /// Communication steps between two checkpoints of a Jacobi segment with fail-over. A
 /// respawned segment repeats the steps after its checkpoint with its sources' messages of
-/// those steps, which their services keep as history (`ipc::BUFFER`, 8): a source is at
-/// most one step ahead of the segment that died, so it needs at most this many plus 2.
-pub const CHECKPOINT_EVERY: u64 = 4;
+/// those steps, which their services keep as history (`ipc::BOUNDARY_HISTORY`, twice
+/// this): a source is at most one step ahead of the segment that died, so it needs at most
+/// this many plus 2 (one checkpoint more when segments restart together). As many steps as
+/// a telemetry batch (`ipc::wire::TELEMETRY_BATCH`): the flush before a checkpoint is then
+/// the batch's own, and fail-over adds one message every 16 steps.
+pub const CHECKPOINT_EVERY: u64 = 16;
 
 /// One segment's whole run free, paced by the wall clock (`crawler run --clock wall
 /// --rate R`): step `k` starts at `start + t_k / rate` (at once when it is late), takes the

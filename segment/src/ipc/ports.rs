@@ -30,12 +30,22 @@ use iceoryx2::service::Service;
 use super::error::{LinkCreateError, LinkError};
 use super::housekeeping::retry_transient;
 use super::names::{self, Kind, RunId};
-use crate::exchange::{ExchangeError, Feed, StepMatcher, Stepped};
+use crate::exchange::{ExchangeError, Feed, StepMatcher, Stepped, CHECKPOINT_EVERY};
 
 /// Samples a subscriber can hold (and a late subscriber gets replayed as history). In
 /// lockstep a source is at most about one step ahead of its receiver, so at most 2 of its
 /// messages are ever unread; 8 leaves room for telemetry readers that lag a little.
 pub const BUFFER: usize = 8;
+
+/// Samples a boundary subscriber can hold and a late one gets replayed (the Jacobi
+/// scheme's round messages). A Jacobi segment respawned by fail-over repeats the steps
+/// after its checkpoint with its sources' messages of those steps, from this history: a
+/// checkpoint comes every [`CHECKPOINT_EVERY`] steps, and a source is at most one step
+/// ahead of the segment that died, so at most that many plus 2 are needed; segments
+/// restarted together may go back one checkpoint more (twice that plus 2), and 6 more
+/// are margin.
+pub const BOUNDARY_HISTORY: usize = 2 * CHECKPOINT_EVERY as usize + 8;
+const _: () = assert!(BOUNDARY_HISTORY >= 2 * CHECKPOINT_EVERY as usize + 2);
 
 /// Receive buffer of a telemetry subscriber (the coordinator), per segment, in batches
 /// (`wire::TelemetryBatch`: up to 16 reports each, an overlap window's 10 at the default
@@ -57,6 +67,15 @@ fn buffer_of(kind: Kind) -> usize {
     match kind {
         Kind::Telemetry => TELEMETRY_BUFFER,
         Kind::Steer => STEER_BUFFER,
+        Kind::Boundary => BOUNDARY_HISTORY,
+        _ => BUFFER,
+    }
+}
+
+/// The history a data service of `kind` keeps for late subscribers.
+fn history_of(kind: Kind) -> usize {
+    match kind {
+        Kind::Boundary => BOUNDARY_HISTORY,
         _ => BUFFER,
     }
 }
@@ -176,7 +195,7 @@ where
                 .max_subscribers(receivers)
                 .max_nodes(receivers + 4)
                 .subscriber_max_buffer_size(buffer_of(kind))
-                .history_size(BUFFER)
+                .history_size(history_of(kind))
                 .subscriber_max_borrowed_samples(2)
                 // Telemetry and steering are lossless (backpressure); boundary messages of a
                 // lockstep never pile up beyond two per source.

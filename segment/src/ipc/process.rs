@@ -34,6 +34,9 @@ use crate::overlap::{ChainSpec, Checkpoint, OverlapError, OverlapSegment};
 /// How often a segment checks that its coordinator is alive.
 pub const COORDINATOR_CHECK: Duration = Duration::from_millis(100);
 
+// A Jacobi checkpoint follows a full telemetry batch, so its flush sends nothing more.
+const _: () = assert!(super::wire::TELEMETRY_BATCH as u64 == exchange::CHECKPOINT_EVERY);
+
 /// The longest a segment holds a report back to send it with later ones.
 pub const TELEMETRY_HOLD: Duration = Duration::from_millis(50);
 
