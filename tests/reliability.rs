@@ -1007,3 +1007,46 @@ fn two_kills_at_once_and_a_kill_during_respawn_change_nothing(scheme: &str) {
     assert_eq!(summary_of(&out, scheme)["complete"], false);
     nothing_left_of(&id, &killed);
 }
+
+/// Fail-over of a free run (`--clock wall`, Jacobi scheme): a segment killed with SIGKILL
+/// mid-run is respawned from its checkpoint while its neighbours go on with the newest
+/// inputs they have; being late, it steps at once until it has caught up with the run's
+/// clock. Not deterministic, so what must hold whatever the scheduler did is asserted:
+/// the run completes with every interval, lists the restart, and the delays are back to
+/// those of an undisturbed free run for most intervals (a respawned segment that paced
+/// itself from its own start stayed behind for the rest of the run: half the intervals
+/// then saw a delay of over 5 time units); nothing is left.
+#[test]
+fn a_killed_segment_of_a_free_run_is_respawned_and_catches_up() {
+    let tmp = tempfile::tempdir().unwrap();
+    let topo = with_t_end(tmp.path(), "chain4_direct", "jacobi", 60.0, "free.toml");
+    let out = tmp.path().join("free");
+    let run_id = format!("fo-free-{}", std::process::id());
+    let extra = ["--clock", "wall", "--rate", "20"];
+    let (status, stderr, killed) = killed_run(&topo, &out, &run_id, &extra, |pid, killed| {
+        let segs = wait_segments(pid, 4);
+        std::thread::sleep(Duration::from_millis(1000));
+        if let Some(&(_, k)) = segs.iter().find(|(id, _)| *id == 2) {
+            signal(k, "KILL");
+            killed.push(k);
+        }
+    });
+    assert!(status.success(), "{stderr}");
+    assert!(stderr.contains("respawned from its checkpoint"), "{stderr}");
+    let s = summary_of(&out, "jacobi");
+    assert_eq!(s["complete"], true);
+    let restarts = s["distributed"]["restarts"].as_array().unwrap();
+    assert_eq!(restarts.len(), 1, "{restarts:?}");
+    assert_eq!(restarts[0]["segment"], 2);
+    assert_eq!(restarts[0]["pid"], killed[0]);
+    assert_eq!(restarts[0]["signal"], 9);
+    let c = &s["distributed"]["clock"];
+    assert_eq!(c["deterministic"], false);
+    let d = &c["delay"];
+    assert_eq!(d["intervals"], 4 * 6_000, "every interval of every segment");
+    let p50 = d["p50"].as_f64().unwrap();
+    assert!(p50 <= 0.05, "median delay {p50} time units: {d}");
+    let rows = read(&out.join("trajectory.csv")).lines().count();
+    assert_eq!(rows, 1 + 1_201, "a sample every 0.05 up to t = 60");
+    nothing_left_of(&run_id, &killed);
+}

@@ -191,8 +191,8 @@ pub struct DistributedInfo {
     /// A run open to other programs (`crawler run --open`): what it did with their inputs.
     #[serde(skip)]
     pub open: Option<OpenRecord>,
-    /// Whether fail-over was on (`--max-restarts` > 0, one host, not open, not free
-    /// running), and every restart ([`super::failover`]).
+    /// Whether fail-over was on (`--max-restarts` > 0, one host, not open), and every
+    /// restart ([`super::failover`]).
     pub failover: bool,
     /// See `failover`.
     pub restarts: Vec<Restart>,
@@ -390,8 +390,9 @@ impl<'t, T: Transport> Session<'t, T> {
         let steps = specs[0].steps();
         let dir = RunDir::create(&run)?;
         let step_timeout = segment_step_timeout(opts.stall_timeout);
-        let failover =
-            opts.max_restarts > 0 && placement.is_none() && !opts.open && opts.wall_rate.is_none();
+        // A free run fails over too: its respawned segment continues from its checkpoint,
+        // late, and its neighbours meanwhile go on with the newest inputs they have.
+        let failover = opts.max_restarts > 0 && placement.is_none() && !opts.open;
         // The overlap scheme: the whole chain's spec once, for every segment to read.
         let (job, receivers, chain_text) = match topo.time().scheme {
             CosimScheme::Jacobi => (

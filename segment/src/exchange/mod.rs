@@ -165,20 +165,29 @@ pub fn run_segment<P: SegmentPort>(
             port.check(k).map_err(SegmentLoopError::Port)?;
             publish(seg, port).map_err(SegmentLoopError::Port)?;
             advance(seg, port, &mut report)?;
-            // Fail-over: a checkpoint every few steps, after their telemetry (a checkpoint
-            // never runs ahead of the reports it implies).
-            if port.wants_checkpoints() && seg.next_step().is_multiple_of(CHECKPOINT_EVERY) {
-                port.flush().map_err(SegmentLoopError::Port)?;
-                seg.checkpoint_into(&mut checkpoint);
-                port.checkpoint(&checkpoint, seg.next_step())
-                    .map_err(SegmentLoopError::Port)?;
-            }
+            checkpoint_if_due(seg, port, &mut checkpoint)?;
         }
         Ok(())
     };
     let result = steps();
     let flushed = port.flush().map_err(SegmentLoopError::Port);
     result.and(flushed)
+}
+
+/// Fail-over: a checkpoint every [`CHECKPOINT_EVERY`] steps, after their telemetry (a
+/// checkpoint never runs ahead of the reports it implies), written into `buffer`.
+fn checkpoint_if_due<P: SegmentPort>(
+    seg: &LocalSegment,
+    port: &mut P,
+    buffer: &mut Vec<u8>,
+) -> Result<(), SegmentLoopError<P::Error>> {
+    if port.wants_checkpoints() && seg.next_step().is_multiple_of(CHECKPOINT_EVERY) {
+        port.flush().map_err(SegmentLoopError::Port)?;
+        seg.checkpoint_into(buffer);
+        port.checkpoint(buffer, seg.next_step())
+            .map_err(SegmentLoopError::Port)?;
+    }
+    Ok(())
 }
 
 /// Communication steps between two checkpoints of a Jacobi segment with fail-over. A
@@ -202,6 +211,7 @@ pub fn run_segment_paced<P: SegmentPort>(
 ) -> Result<(), SegmentLoopError<P::Error>> {
     seg.run_free();
     let mut report = IntervalReport::default();
+    let mut checkpoint = Vec::new();
     let mut steps = || {
         for k in seg.next_step()..seg.spec().steps() {
             let tick = start + std::time::Duration::from_secs_f64(seg.spec().time_of(k) / rate);
@@ -211,6 +221,9 @@ pub fn run_segment_paced<P: SegmentPort>(
             port.check(k).map_err(SegmentLoopError::Port)?;
             publish(seg, port).map_err(SegmentLoopError::Port)?;
             advance(seg, port, &mut report)?;
+            // A respawned segment continues from its checkpoint, late: it steps at once
+            // until it has caught up with the clock.
+            checkpoint_if_due(seg, port, &mut checkpoint)?;
         }
         Ok(())
     };

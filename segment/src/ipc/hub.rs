@@ -160,8 +160,10 @@ struct HubPorts {
     inboxes: Vec<Inbox<ipc::Service, TelemetryBatch>>,
     starter: Outbox<ipc::Service, Start>,
     start_subscribers: usize,
-    /// Whether the start was published once.
-    started: bool,
+    /// The free runs' common epoch (Unix ns), fixed when the start is first published:
+    /// every repeat carries it, so a segment that starts late (or is respawned) paces
+    /// itself by the same clock as the others and catches up.
+    epoch_ns: Option<u64>,
     connected: Vec<bool>,
     /// A run open to other programs: its services, the steer outbox, and the first
     /// steer message (sent with the start).
@@ -190,7 +192,7 @@ impl ShmHub {
             inboxes,
             starter,
             start_subscribers: n,
-            started: false,
+            epoch_ns: None,
             connected: vec![false; n],
             open: None,
             checkpoints: None,
@@ -236,11 +238,19 @@ impl Hub for ShmHub {
     /// they never block, and a segment that started ignores them.
     fn start(&mut self) -> Result<(), ShmError> {
         let p = self.ports();
-        if !p.started {
-            p.starter
-                .wait_for_subscribers(p.start_subscribers, CONNECT_TIMEOUT)?;
-            p.started = true;
-        }
+        let epoch_ns = match p.epoch_ns {
+            Some(epoch_ns) => epoch_ns,
+            None => {
+                p.starter
+                    .wait_for_subscribers(p.start_subscribers, CONNECT_TIMEOUT)?;
+                let epoch = std::time::SystemTime::now() + FREE_START_LEAD;
+                *p.epoch_ns.insert(
+                    epoch
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map_or(0, |d| d.as_nanos() as u64),
+                )
+            }
+        };
         if let Some((_, steer, first @ Some(_))) = &mut p.open {
             // Every segment takes it before its first step (lossless, from its history
             // if it subscribed late): the first clearance.
@@ -249,10 +259,6 @@ impl Hub for ShmHub {
                 steer.publish(&m)?;
             }
         }
-        let epoch = std::time::SystemTime::now() + FREE_START_LEAD;
-        let epoch_ns = epoch
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64);
         p.starter.publish(&Start { step: 0, epoch_ns })?;
         Ok(())
     }

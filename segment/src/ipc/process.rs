@@ -432,9 +432,7 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
             let result = match cfg.wall_rate {
                 None => exchange::run_segment(&mut seg, &mut port),
                 Some(rate) => {
-                    // The common epoch as this process's instant.
-                    let ahead = Duration::from_nanos(port.epoch_ns.saturating_sub(wall_ns()));
-                    let start = std::time::Instant::now() + ahead;
+                    let start = epoch_instant(port.epoch_ns, wall_ns());
                     exchange::run_segment_paced(&mut seg, &mut port, rate, start)
                 }
             };
@@ -575,10 +573,48 @@ fn connect<M: Message>(
     })
 }
 
+/// The common epoch `epoch_ns` as this process's instant, the wall clock reading
+/// `now_ns`: ahead of now at the run's start, behind it for a segment respawned (or
+/// started late) in a free run, which then steps at once until it has caught up.
+fn epoch_instant(epoch_ns: u64, now_ns: u64) -> std::time::Instant {
+    let now = std::time::Instant::now();
+    if epoch_ns >= now_ns {
+        now + Duration::from_nanos(epoch_ns - now_ns)
+    } else {
+        let behind = Duration::from_nanos(now_ns - epoch_ns);
+        now.checked_sub(behind).unwrap_or(now)
+    }
+}
+
 /// The wall clock in ns since the Unix epoch (one clock for every process of the machine,
 /// so the coordinator can subtract one segment's times from another's).
 fn wall_ns() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A free run's epoch in the past (a respawned segment) lies behind now, so the
+    /// segment is late and catches up, rather than pacing itself from its own start.
+    #[test]
+    fn a_past_epoch_is_behind_now_and_a_future_one_ahead() {
+        let now_ns = wall_ns();
+        let before = std::time::Instant::now();
+        let ahead = epoch_instant(now_ns + 1_500_000_000, now_ns);
+        let behind = epoch_instant(now_ns - 2_000_000_000, now_ns);
+        let after = std::time::Instant::now();
+        let s = |d: Duration| d.as_secs_f64();
+        assert!(
+            s(ahead - before) >= 1.5 && s(ahead - after) <= 1.5,
+            "{ahead:?}"
+        );
+        assert!(
+            s(before - behind) <= 2.0 && s(after - behind) >= 2.0,
+            "{behind:?}"
+        );
+    }
 }
