@@ -11,38 +11,10 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
-use common::{crawler, read, repo};
-
-/// `python3` with iceoryx2 0.10, or a failure that says how to get it.
-fn python() -> &'static str {
-    let ok = Command::new("python3")
-        .args(["-c", "import iceoryx2, importlib.metadata as m; assert m.version('iceoryx2').startswith('0.10')"])
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(
-        ok,
-        "these tests run the Python clients of examples/python: they need python3 with \
-         iceoryx2 0.10 (pip install iceoryx2==0.10.0; .ci/run installs it)"
-    );
-    "python3"
-}
-
-/// A Python client of examples/python with `args`, its stdout and stderr to files in `dir`.
-fn client(dir: &Path, script: &str, args: &[&str]) -> (Child, PathBuf) {
-    let out = dir.join(format!("{script}.out"));
-    let child = Command::new(python())
-        .arg(repo().join("examples/python").join(script))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(std::fs::File::create(&out).unwrap())
-        .stderr(std::fs::File::create(dir.join(format!("{script}.err"))).unwrap())
-        .spawn()
-        .expect("python3 runs");
-    (child, out)
-}
+use common::{client, crawler, read, repo, PULSE_INTO_2};
 
 /// Wait for a client, at most a minute; its stdout.
 fn finish(mut child: Child, out: &Path) -> String {
@@ -107,19 +79,8 @@ fn steered_run(dir: &Path, topo: &Path, tag: &str, raw: &[(&str, &str)]) -> Path
             )
         });
         let (watch, watch_out) = client(dir, "watch_voltages.py", &[&id, "--every", "400"]);
-        let mut steer_args = vec![
-            id.as_str(),
-            "--segment",
-            "2",
-            "--current",
-            "-1.5",
-            "--duration",
-            "4",
-            "--after",
-            "40",
-            "--margin",
-            "30",
-        ];
+        let mut steer_args = vec![id.as_str()];
+        steer_args.extend(PULSE_INTO_2);
         for (r, _) in raw {
             steer_args.extend(["--raw", r]);
         }

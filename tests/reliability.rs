@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 mod common;
-use common::{children, read, repo};
+use common::{children, client, read, repo, PULSE_INTO_2};
 
 /// `crawler <cmd> <input> --out <out>`, more arguments to follow.
 fn crawler(cmd: &str, input: &Path, out: &Path) -> Command {
@@ -50,6 +50,7 @@ per_scheme!(
     segments_stop_when_the_coordinator_is_killed,
     killed_segments_are_respawned_and_the_run_is_byte_identical,
     two_kills_at_once_and_a_kill_during_respawn_change_nothing,
+    a_steered_open_run_survives_kills_with_the_bits_of_its_replay,
 );
 
 /// A bundled topology `name` with `t_end` in place of its own and `scheme = "<scheme>"`
@@ -1048,5 +1049,66 @@ fn a_killed_segment_of_a_free_run_is_respawned_and_catches_up() {
     assert!(p50 <= 0.05, "median delay {p50} time units: {d}");
     let rows = read(&out.join("trajectory.csv")).lines().count();
     assert_eq!(rows, 1 + 1_201, "a sample every 0.05 up to t = 60");
+    nothing_left_of(&run_id, &killed);
+}
+
+/// Fail-over of a run open to other programs (`--open`): a Python client of
+/// examples/python steers a pulse into segment 2 of chain4_direct, and segment 2 is killed
+/// (SIGKILL) twice after the pulse was sent. Each respawned segment is handed the pulses
+/// sent so far and the clearance (it skips the steer messages its history replays), so
+/// the run completes with the very bits of the undisturbed replay of its recorded inputs
+/// (`crawler run --inputs inputs.csv`), and nothing is left.
+fn a_steered_open_run_survives_kills_with_the_bits_of_its_replay(scheme: &str) {
+    let tmp = tempfile::tempdir().unwrap();
+    let topo = with_t_end(tmp.path(), "chain4_direct", scheme, 500.0, "open.toml");
+    let out = tmp.path().join("open");
+    let run_id = format!("fo-open-{scheme}-{}", std::process::id());
+    let (status, stderr, killed) = killed_run(&topo, &out, &run_id, &["--open"], |pid, killed| {
+        wait_segments(pid, 4);
+        let mut args = vec![run_id.as_str()];
+        args.extend(PULSE_INTO_2);
+        let (mut steer, steer_out) = client(tmp.path(), "steer_pulse.py", &args);
+        let start = Instant::now();
+        while !read(&steer_out).contains("sent ") {
+            assert!(
+                start.elapsed() < Duration::from_secs(30),
+                "the steerer sent nothing"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let _ = steer.wait();
+        for pause in [300, 500] {
+            std::thread::sleep(Duration::from_millis(pause));
+            if let Some(&(_, k)) = segments_by_id(pid).iter().find(|(id, _)| *id == 2) {
+                signal(k, "KILL");
+                killed.push(k);
+            }
+        }
+    });
+    assert!(status.success(), "{stderr}");
+    let s = summary_of(&out, scheme);
+    assert_eq!(s["inputs"]["open"]["accepted"], 1, "{}", s["inputs"]);
+    let restarts = s["distributed"]["restarts"].as_array().unwrap();
+    assert!(
+        killed.len() == 2
+            && restarts.len() == killed.len()
+            && restarts.iter().all(|r| r["segment"] == 2),
+        "killed {killed:?}, restarts {restarts:?}\n{stderr}"
+    );
+    let replay = tmp.path().join("replay");
+    let inputs = out.join("inputs.csv");
+    assert!(crawler("run", &topo, &replay)
+        .args(["--quiet", "--inputs"])
+        .arg(&inputs)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap()
+        .success());
+    for f in ["trajectory.csv", "events.csv"] {
+        assert!(
+            std::fs::read(out.join(f)).unwrap() == std::fs::read(replay.join(f)).unwrap(),
+            "{f} differs from the undisturbed replay of the inputs\n{stderr}"
+        );
+    }
     nothing_left_of(&run_id, &killed);
 }

@@ -784,6 +784,12 @@ impl LocalSegment {
         }
     }
 
+    /// Replace the stimuli (a segment respawned in an open run: its own, then every pulse
+    /// sent so far through [`add_stimulus`](Self::add_stimulus)).
+    pub fn replace_stimuli(&mut self, stimuli: Vec<Stimulus>) {
+        self.spec.stimuli = stimuli;
+    }
+
     /// Run free, as a controller paced by a wall clock does (`crawler run --clock wall`):
     /// [`step`](Self::step) then takes its sources' newest boundaries whatever their step
     /// and holds them constant over the interval (a zero-order hold of the newest data),

@@ -1852,6 +1852,12 @@ impl OverlapSegment {
         self.spec.stimuli.push(pulse);
     }
 
+    /// Replace the stimuli (a segment respawned in an open run: the chain's, then every
+    /// pulse sent so far through [`add_stimulus`](Self::add_stimulus)).
+    pub fn replace_stimuli(&mut self, stimuli: Vec<Stimulus>) {
+        self.spec.stimuli = stimuli;
+    }
+
     /// The next sweep of the current window: integrate the sub-chain from the window's
     /// start with the inputs held and return this segment's waveform to publish.
     pub fn sweep(&mut self) -> Result<&Wave, OverlapError> {

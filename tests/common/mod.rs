@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The repository root.
@@ -153,3 +153,46 @@ pub fn corpus(dir: &str, min: usize) -> Vec<(PathBuf, Vec<String>)> {
         })
         .collect()
 }
+
+/// `python3` with iceoryx2 0.10, or a failure that says how to get it.
+pub fn python() -> &'static str {
+    let ok = Command::new("python3")
+        .args(["-c", "import iceoryx2, importlib.metadata as m; assert m.version('iceoryx2').startswith('0.10')"])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "these tests run the Python clients of examples/python: they need python3 with \
+         iceoryx2 0.10 (pip install iceoryx2==0.10.0; .ci/run installs it)"
+    );
+    "python3"
+}
+
+/// A Python client of examples/python with `args`, its stdout and stderr to files in `dir`.
+pub fn client(dir: &Path, script: &str, args: &[&str]) -> (Child, PathBuf) {
+    let out = dir.join(format!("{script}.out"));
+    let child = Command::new(python())
+        .arg(repo().join("examples/python").join(script))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&out).unwrap())
+        .stderr(std::fs::File::create(dir.join(format!("{script}.err"))).unwrap())
+        .spawn()
+        .expect("python3 runs");
+    (child, out)
+}
+
+/// The arguments of examples/python/steer_pulse.py (after the run id) that steer one
+/// pulse into segment 2 once the run has passed t = 40.
+pub const PULSE_INTO_2: [&str; 10] = [
+    "--segment",
+    "2",
+    "--current",
+    "-1.5",
+    "--duration",
+    "4",
+    "--after",
+    "40",
+    "--margin",
+    "30",
+];

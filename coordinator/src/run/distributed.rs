@@ -191,8 +191,8 @@ pub struct DistributedInfo {
     /// A run open to other programs (`crawler run --open`): what it did with their inputs.
     #[serde(skip)]
     pub open: Option<OpenRecord>,
-    /// Whether fail-over was on (`--max-restarts` > 0, one host, not open), and every
-    /// restart ([`super::failover`]).
+    /// Whether fail-over was on (`--max-restarts` > 0, one host), and every restart
+    /// ([`super::failover`]).
     pub failover: bool,
     /// See `failover`.
     pub restarts: Vec<Restart>,
@@ -391,8 +391,9 @@ impl<'t, T: Transport> Session<'t, T> {
         let dir = RunDir::create(&run)?;
         let step_timeout = segment_step_timeout(opts.stall_timeout);
         // A free run fails over too: its respawned segment continues from its checkpoint,
-        // late, and its neighbours meanwhile go on with the newest inputs they have.
-        let failover = opts.max_restarts > 0 && placement.is_none() && !opts.open;
+        // late, and its neighbours meanwhile go on with the newest inputs they have. So
+        // does an open run: a respawned segment is handed the pulses sent so far.
+        let failover = opts.max_restarts > 0 && placement.is_none();
         // The overlap scheme: the whole chain's spec once, for every segment to read.
         let (job, receivers, chain_text) = match topo.time().scheme {
             CosimScheme::Jacobi => (
@@ -994,13 +995,21 @@ impl<'t, T: Transport> Session<'t, T> {
     /// Respawn segment `id` from `checkpoint` (its bytes; `None`: from the start): its
     /// config file rewritten to resume from it. Returns the new pid.
     fn respawn(&mut self, id: usize, checkpoint: Option<Vec<u8>>) -> anyhow::Result<u32> {
-        let text = match checkpoint {
+        let path = match checkpoint {
             Some(bytes) => {
                 let path = self.dir.0.join(format!("segment-{id}.checkpoint"));
                 std::fs::write(&path, bytes)?;
-                self.transport.resumed(&self.configs[id - 1], &path)?
+                Some(path)
             }
-            None => self.configs[id - 1].clone(),
+            None => None,
+        };
+        // An open run's segment is handed the pulses sent so far, from the start too.
+        let steer = self.opening.as_ref().map(Opening::resume);
+        let text = if path.is_some() || steer.is_some() {
+            self.transport
+                .resumed(&self.configs[id - 1], path.as_deref(), steer.as_ref())?
+        } else {
+            self.configs[id - 1].clone()
         };
         let config = self.dir.0.join(format!("segment-{id}.json"));
         std::fs::write(&config, text)?;

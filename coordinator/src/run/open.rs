@@ -16,7 +16,7 @@
 //! an interval some segment has already integrated, and replaying the accepted inputs
 //! from the start (`--inputs inputs.csv`) gives the same bits.
 
-use segment::exchange::{Hub, StateHeader, Steer, STEER_PULSES};
+use segment::exchange::{Hub, StateHeader, Steer, SteerResume, STEER_PULSES};
 use segment::inputs::{ExternalInput, MAX_INPUTS};
 use segment::model::Stimulus;
 use serde::Serialize;
@@ -78,6 +78,10 @@ pub struct Opening {
     seq: u64,
     /// Accepted, not yet sent.
     pending: Vec<Stimulus>,
+    /// Sent, in the order sent, and the clearance of the last message (fail-over hands
+    /// them to a respawned segment: [`Opening::resume`]).
+    sent: Vec<Stimulus>,
+    until: f64,
     record: OpenRecord,
 }
 
@@ -100,6 +104,8 @@ impl Opening {
             granted: 0,
             seq: 0,
             pending: Vec::new(),
+            sent: Vec::new(),
+            until: f64::NEG_INFINITY,
             record: OpenRecord {
                 lead_steps: lead,
                 ..OpenRecord::default()
@@ -179,6 +185,17 @@ impl Opening {
         Ok(())
     }
 
+    /// The steering a segment respawned now starts from: every pulse sent so far, the
+    /// last clearance and the next message's number. (Messages made are sent in the same
+    /// pass, and the first one with the start.)
+    pub fn resume(&self) -> SteerResume {
+        SteerResume {
+            next_seq: self.seq,
+            until: self.until,
+            pulses: self.sent.clone(),
+        }
+    }
+
     /// What was done, for the outputs.
     pub fn finish(self) -> OpenRecord {
         self.record
@@ -230,6 +247,8 @@ impl Opening {
         };
         m.pulses[..pulses.len()].copy_from_slice(&pulses);
         self.seq += 1;
+        self.sent.extend_from_slice(&pulses);
+        self.until = until;
         m
     }
 }

@@ -31,7 +31,7 @@ pub mod wave;
 pub use matcher::{
     ExchangeError, Feed, StepMatcher, Stepped, WaitClock, LIVENESS_PERIOD, MAX_TICK, WAIT_SLICE,
 };
-pub use open::{StateHeader, Steer, STEER_PULSES};
+pub use open::{StateHeader, Steer, SteerResume, STEER_PULSES};
 pub use run_id::{RunId, RunIdError};
 pub use wave::{WaveMessage, WaveTooLong, WAVE_NODES};
 
@@ -438,7 +438,13 @@ pub trait Transport {
     /// to join the transport's domain (one line, for the terminal).
     fn describe_open(&self, run: &RunId) -> String;
 
-    /// The config text of a segment respawned from `checkpoint` (a file), from the text
-    /// [`segment_config`](Self::segment_config) gave it.
-    fn resumed(&self, config: &str, checkpoint: &std::path::Path) -> Result<String, Self::Error>;
+    /// The config text of a segment respawned from `checkpoint` (a file; `None`: from the
+    /// start), from the text [`segment_config`](Self::segment_config) gave it; in an open
+    /// run, with the steering it starts from.
+    fn resumed(
+        &self,
+        config: &str,
+        checkpoint: Option<&std::path::Path>,
+        steer: Option<&SteerResume>,
+    ) -> Result<String, Self::Error>;
 }

@@ -11,6 +11,7 @@
 //! same), copied whole.
 
 use crate::model::Stimulus;
+use serde::{Deserialize, Serialize};
 
 /// Pulses one [`Steer`] message carries.
 pub const STEER_PULSES: usize = 8;
@@ -36,6 +37,52 @@ impl Steer {
     /// The valid pulses.
     pub fn pulses(&self) -> &[Stimulus] {
         &self.pulses[..(self.n as usize).min(STEER_PULSES)]
+    }
+}
+
+/// What a segment respawned by fail-over in an open run starts its steering from, in
+/// place of the steer messages it took before it died (the coordinator keeps them): every
+/// pulse sent so far, in the order sent, the clearance of the last message, and the next
+/// message number. The segment sets its stimuli to its own plus these (a checkpoint's
+/// stimuli are a prefix of them) and takes only the messages from `next_seq` on.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+pub struct SteerResume {
+    /// The number of the next steer message.
+    pub next_seq: u64,
+    /// The clearance of the last message sent (`f64::INFINITY`: no more pulses).
+    #[serde(with = "until_text")]
+    pub until: f64,
+    /// Every pulse sent so far, in the order sent.
+    pub pulses: Vec<Stimulus>,
+}
+
+/// `until` as JSON (which has no infinity): a number, or `"inf"` / `"-inf"`.
+mod until_text {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(untagged)]
+    enum Until {
+        Finite(f64),
+        Text(String),
+    }
+
+    pub fn serialize<S: Serializer>(until: &f64, s: S) -> Result<S::Ok, S::Error> {
+        match *until {
+            u if u == f64::INFINITY => Until::Text("inf".into()),
+            u if u == f64::NEG_INFINITY => Until::Text("-inf".into()),
+            u => Until::Finite(u),
+        }
+        .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        match Until::deserialize(d)? {
+            Until::Finite(u) => Ok(u),
+            Until::Text(t) if t == "inf" => Ok(f64::INFINITY),
+            Until::Text(t) if t == "-inf" => Ok(f64::NEG_INFINITY),
+            Until::Text(t) => Err(serde::de::Error::custom(format!("not a clearance: {t}"))),
+        }
     }
 }
 
@@ -68,6 +115,30 @@ pub struct StateHeader {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// JSON has no infinity: a steer resumption's clearance survives the config file as
+    /// text, and anything else is refused.
+    #[test]
+    fn a_steer_resumption_round_trips_through_json_with_any_clearance() {
+        for until in [f64::INFINITY, f64::NEG_INFINITY, 12.34, 0.0] {
+            let r = SteerResume {
+                next_seq: 7,
+                until,
+                pulses: vec![Stimulus::default()],
+            };
+            let text = serde_json::to_string(&r).unwrap();
+            assert_eq!(
+                serde_json::from_str::<SteerResume>(&text).unwrap(),
+                r,
+                "{text}"
+            );
+        }
+        let bad = r#"{"next_seq":1,"until":"soon","pulses":[]}"#;
+        let e = serde_json::from_str::<SteerResume>(bad)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a clearance: soon"), "{e}");
+    }
 
     #[test]
     fn the_header_layout_is_the_documented_one() {

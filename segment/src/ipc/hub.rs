@@ -15,7 +15,7 @@ use super::ports::{Inbox, Outbox, WaitStrategy, MAX_RUN_SEGMENTS};
 use super::process::{ProcessConfig, Strategy};
 use super::stale::{self, RunState};
 use super::wire::{ExternalInput, Start, StateHeader, Steer, TelemetryBatch, COORDINATOR};
-use crate::exchange::{Hub, OverlapJob, RunIdInUse, Setup, Stamps, Transport};
+use crate::exchange::{Hub, OverlapJob, RunIdInUse, Setup, Stamps, SteerResume, Transport};
 use crate::local::{IntervalReport, SegmentSpec};
 
 /// How long after the start signal free-running segments take their step 0 (their common
@@ -116,6 +116,7 @@ impl Transport for Shm {
             open: setup.open,
             failover: setup.failover,
             resume: None,
+            resume_steer: None,
             wall_rate: setup.wall_rate.filter(|_| overlap.is_none()),
         };
         Ok(serde_json::to_string(&cfg)?)
@@ -132,9 +133,15 @@ impl Transport for Shm {
             .collect()
     }
 
-    fn resumed(&self, config: &str, checkpoint: &std::path::Path) -> Result<String, ShmError> {
+    fn resumed(
+        &self,
+        config: &str,
+        checkpoint: Option<&std::path::Path>,
+        steer: Option<&SteerResume>,
+    ) -> Result<String, ShmError> {
         let mut cfg: ProcessConfig = serde_json::from_str(config)?;
-        cfg.resume = Some(checkpoint.display().to_string());
+        cfg.resume = checkpoint.map(|p| p.display().to_string());
+        cfg.resume_steer = steer.cloned();
         Ok(serde_json::to_string(&cfg)?)
     }
 

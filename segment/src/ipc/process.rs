@@ -25,7 +25,9 @@ use super::ports::{Inbox, Outbox, Peers, Receive, WaitStrategy};
 use super::wire::{
     Boundary, IntervalReport, Start, Steer, Telemetry, TelemetryBatch, WaveMessage, COORDINATOR,
 };
-use crate::exchange::{self, OverlapJob, OverlapLoopError, SegmentLoopError, SegmentPort, Stepped};
+use crate::exchange::{
+    self, OverlapJob, OverlapLoopError, SegmentLoopError, SegmentPort, SteerResume, Stepped,
+};
 use crate::inputs::Clearance;
 use crate::local::{LocalSegment, SegmentSpec, StepError};
 use crate::model::Stimulus;
@@ -83,6 +85,10 @@ pub struct ProcessConfig {
     /// `local::JacobiCheckpoint` bytes) to continue from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resume: Option<String>,
+    /// A respawned segment of an open run: the steering it starts from (every pulse sent
+    /// so far, the clearance, the next message), in place of the messages it took before.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resume_steer: Option<SteerResume>,
     /// Run free, paced by the wall clock at this many time units per second
     /// (`crawler run --clock wall --rate R`; the Jacobi scheme only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -195,6 +201,18 @@ pub enum ProcessError {
         /// How long it waited.
         waited: Duration,
     },
+    /// A run open to other programs: a steer message is missing (the service is lossless
+    /// and in order, so only a respawned segment whose history did not reach back could
+    /// see this).
+    #[error("segment {segment}: steer message {expected} is missing (got {got} next)")]
+    SteerGap {
+        /// Segment id.
+        segment: usize,
+        /// The message it needed.
+        expected: u64,
+        /// The message that came.
+        got: u64,
+    },
     /// The checkpoint to resume from cannot be read or is not this segment's.
     #[error("segment {segment}: cannot resume from {path}: {why}")]
     Resume {
@@ -262,8 +280,9 @@ pub struct ShmPort<M: Message = Boundary> {
     coordinator_pid: u32,
     last_check: std::time::Instant,
     stamps: Telemetry,
-    /// A run open to other programs: the steer inbox and the clearance so far.
-    steer: Option<(Inbox<ipc::Service, Steer>, Clearance)>,
+    /// A run open to other programs: the steer inbox, the clearance so far and the number
+    /// of the next message to take (a respawned segment skips those it was given).
+    steer: Option<(Inbox<ipc::Service, Steer>, Clearance, u64)>,
     /// A run with fail-over: where the checkpoints go.
     checkpoints: Option<CheckpointOutbox>,
     _start: Inbox<ipc::Service, Start>,
@@ -327,12 +346,12 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
     fn steer(&mut self, t1: f64, take: &mut dyn FnMut(Stimulus)) -> Result<(), ProcessError> {
         match &self.steer {
             None => return Ok(()),
-            Some((_, clear)) if clear.covers(t1) => return Ok(()),
+            Some((_, clear, _)) if clear.covers(t1) => return Ok(()),
             Some(_) => {}
         }
         // The coordinator clears as far as the reports it has: send them first.
         self.flush()?;
-        let Some((inbox, clear)) = &mut self.steer else {
+        let Some((inbox, clear, next)) = &mut self.steer else {
             return Ok(());
         };
         let segment = self.segment;
@@ -342,6 +361,18 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
                 .try_recv()
                 .map_err(|source| ProcessError::Link { segment, source })?
             {
+                // A respawned segment's history replays messages it was given already.
+                if m.seq < *next {
+                    continue;
+                }
+                if m.seq > *next {
+                    return Err(ProcessError::SteerGap {
+                        segment,
+                        expected: *next,
+                        got: m.seq,
+                    });
+                }
+                *next += 1;
                 for &pulse in m.pulses() {
                     take(pulse);
                 }
@@ -427,6 +458,12 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
                     seg.restore(&c).map_err(str::to_string)
                 })?;
             }
+            if let Some(r) = &cfg.resume_steer {
+                seg.replace_stimuli(cfg.spec.stimuli.clone());
+                for &pulse in &r.pulses {
+                    seg.add_stimulus(pulse);
+                }
+            }
             let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
             let mut port = connect::<Boundary>(cfg, Kind::Boundary, &sources)?;
             let result = match cfg.wall_rate {
@@ -443,12 +480,19 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
         }
         Some(job) => {
             let chain: ChainSpec = read_json(Path::new(&job.chain_file))?;
+            let stimuli = chain.stimuli.clone();
             let mut seg = OverlapSegment::new(chain, job.config, id)?;
             if let Some(path) = &cfg.resume {
                 resume(id, path, |bytes| {
                     let c = Checkpoint::from_bytes(bytes).map_err(|e| e.to_string())?;
                     seg.restore(&c).map_err(|e| e.to_string())
                 })?;
+            }
+            if let Some(r) = &cfg.resume_steer {
+                seg.replace_stimuli(stimuli);
+                for &pulse in &r.pulses {
+                    seg.add_stimulus(pulse);
+                }
             }
             let sources: Vec<u32> = seg.sources().iter().map(|&s| s as u32).collect();
             let mut port = connect::<WaveMessage>(cfg, Kind::Wave, &sources)?;
@@ -525,7 +569,11 @@ fn connect<M: Message>(
     let steer = if cfg.open {
         let inbox = Inbox::<ipc::Service, Steer>::create(&node, &run, Kind::Steer, me, COORDINATOR)
             .map_err(create)?;
-        Some((inbox, Clearance::none()))
+        let (clear, next) = match &cfg.resume_steer {
+            Some(r) => (Clearance { until: r.until }, r.next_seq),
+            None => (Clearance::none(), 0),
+        };
+        Some((inbox, clear, next))
     } else {
         None
     };
