@@ -552,7 +552,7 @@ impl<'t, T: Transport> Session<'t, T> {
                 Some(e) => e.ready()?,
                 None => true,
             };
-            if missing.is_empty() && others_ready {
+            if missing.is_empty() && others_ready && self.hub.start_ready()? {
                 break;
             }
             if let Some((id, status, stderr)) = self.children.failed() {
@@ -585,8 +585,12 @@ impl<'t, T: Transport> Session<'t, T> {
                         "segment {id} did not connect within {} s",
                         CONNECT_TIMEOUT.as_secs()
                     ),
-                    None => anyhow::bail!(
+                    None if !others_ready => anyhow::bail!(
                         "the hosts did not pass the start barrier within {} s",
+                        CONNECT_TIMEOUT.as_secs()
+                    ),
+                    None => anyhow::bail!(
+                        "the segments did not all subscribe to the start signal within {} s",
                         CONNECT_TIMEOUT.as_secs()
                     ),
                 }

@@ -326,6 +326,14 @@ pub trait Hub {
     /// segment.
     fn expect_start_subscribers(&mut self, _subscribers: usize) {}
 
+    /// Whether every segment subscribed to the start signal (the coordinator checks this
+    /// while it watches its children, so a segment that dies before it subscribed is
+    /// respawned or reported instead of making [`start`](Self::start) wait). By default,
+    /// yes.
+    fn start_ready(&mut self) -> Result<bool, Self::Error> {
+        Ok(true)
+    }
+
     /// Tell every segment to start stepping (once all are connected). Called again while
     /// some segment has reported nothing: a repeat must be harmless to the segments that
     /// started, and reaches one that missed the first.

@@ -237,6 +237,11 @@ impl Hub for ShmHub {
         Ok(missing)
     }
 
+    fn start_ready(&mut self) -> Result<bool, ShmError> {
+        let p = self.ports();
+        Ok(p.starter.subscribers() >= p.start_subscribers)
+    }
+
     /// A message reaches only subscribers that exist when it is sent: the first call waits
     /// (bounded by [`CONNECT_TIMEOUT`]) for every segment's subscription. That count can
     /// include a subscriber still registering, which the send then misses (docs/transport.md
