@@ -1009,12 +1009,9 @@ impl<'t, T: Transport> Session<'t, T> {
         };
         // An open run's segment is handed the pulses sent so far, from the start too.
         let steer = self.opening.as_ref().map(Opening::resume);
-        let text = if path.is_some() || steer.is_some() {
+        let text =
             self.transport
-                .resumed(&self.configs[id - 1], path.as_deref(), steer.as_ref())?
-        } else {
-            self.configs[id - 1].clone()
-        };
+                .resumed(&self.configs[id - 1], path.as_deref(), steer.as_ref())?;
         let config = self.dir.0.join(format!("segment-{id}.json"));
         std::fs::write(&config, text)?;
         let pid = self.children.respawn(
