@@ -833,6 +833,7 @@ impl<'t, T: Transport> Session<'t, T> {
             if let Some((id, status, stderr)) = self.children.failed() {
                 // Take in what it sent before it died, then respawn it or stop.
                 let failover = &self.failover;
+                let staleness = &mut self.staleness;
                 self.hub.drain(&mut |report, stamps| {
                     let due = received[report.segment as usize - 1];
                     if failover
@@ -843,6 +844,9 @@ impl<'t, T: Transport> Session<'t, T> {
                     }
                     asm.push(report);
                     latency.push(report, stamps);
+                    if let Some(s) = staleness.as_mut() {
+                        s.push(report);
+                    }
                     received[report.segment as usize - 1] = report.step + 1;
                 })?;
                 let step = received[id - 1];
