@@ -40,6 +40,12 @@ impl Agent {
     /// `tls`) and an optional `--zenoh-config`; returns once it listens.
     fn start_on(name: &str, protocol: &str, zenoh_config: Option<&Path>) -> Agent {
         let endpoint = format!("{protocol}/127.0.0.1:{}", free_port());
+        Agent::start_at(name, &endpoint, zenoh_config)
+    }
+
+    /// Start agent `name` listening on `endpoint`; returns once it listens.
+    fn start_at(name: &str, endpoint: &str, zenoh_config: Option<&Path>) -> Agent {
+        let endpoint = endpoint.to_string();
         let mut args = vec!["host", "--listen", &endpoint, "--name", name];
         if let Some(file) = zenoh_config {
             args.extend(["--zenoh-config", file.to_str().unwrap()]);
@@ -372,6 +378,196 @@ fn the_jacobi_scheme_runs_across_hosts_too() {
     );
 }
 
+/// The pid of the one live process of `run` whose command line names `config`, once
+/// there is one other than `not` (within 30 s).
+fn segment_process(run: &str, config: &str, not: Option<u32>) -> u32 {
+    let started = Instant::now();
+    loop {
+        let found: Vec<u32> = processes_of(run, config)
+            .into_iter()
+            .filter(|&p| Some(p) != not)
+            .collect();
+        if let [pid] = found[..] {
+            return pid;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "no process of {config} besides {not:?}: {found:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// `crawler run TOPO --hosts HOSTS --out OUT --quiet --run-id RUN EXTRA...` in `dir`,
+/// started (stdout and stderr piped).
+fn start_placed(
+    dir: &Path,
+    topo: &Path,
+    hosts: &Path,
+    (out, run_id): (&str, &str),
+    extra: &[&str],
+) -> Child {
+    let mut args = vec![
+        "run",
+        topo.to_str().unwrap(),
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--out",
+        out,
+        "--quiet",
+        "--run-id",
+        run_id,
+    ];
+    args.extend(extra);
+    Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(args)
+        .current_dir(dir)
+        .env("IOX2_LOG_LEVEL", "Error")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// The placed run `run` completed with the bytes of the one-host run of `topo`; its
+/// restarts (`distributed.restarts`) and stderr.
+fn completed_as_one_host(dir: &Path, topo: &Path, run: Child) -> (Vec<serde_json::Value>, String) {
+    let out = run.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{stderr}");
+    crawler(
+        dir,
+        &["run", topo.to_str().unwrap(), "--out", "one", "--quiet"],
+    )
+    .expect_code(0);
+    for f in ["trajectory.csv", "events.csv"] {
+        let placed = std::fs::read(dir.join("placed").join(f)).unwrap();
+        let one = std::fs::read(dir.join("one").join(f)).unwrap();
+        assert!(
+            placed == one,
+            "{f} differs from the one-host run's\n{stderr}"
+        );
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&read(&dir.join("placed/summary.json"))).unwrap();
+    assert!(summary["distributed"]["leftovers"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+    let restarts = summary["distributed"]["restarts"]
+        .as_array()
+        .unwrap()
+        .clone();
+    (restarts, stderr)
+}
+
+/// (segment, pid) of every restart.
+fn restarted(restarts: &[serde_json::Value]) -> Vec<(u64, u64)> {
+    restarts
+        .iter()
+        .map(|r| (r["segment"].as_u64().unwrap(), r["pid"].as_u64().unwrap()))
+        .collect()
+}
+
+/// Fail-over across hosts, for `scheme`: chain4_direct split 2+2 (segments 3 and 4 on
+/// agent b). Segment 3 is killed with SIGKILL on b, and once b respawned it, segment 2
+/// here (whose receiver 3 is on b). The run completes with the one-host run's bytes, its
+/// summary lists both restarts, the agent stays up, and nothing of the run is left.
+fn killed_segments_fail_over_across_hosts(scheme: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let b = Agent::start("b");
+    let topo = topology(dir.path(), "chain4_direct", 150.0);
+    if scheme == "jacobi" {
+        let text = read(&topo).replace("[time]", "[time]\nscheme = \"jacobi\"");
+        std::fs::write(&topo, text).unwrap();
+    }
+    let hosts = hosts_file(dir.path(), &[&b], &[&[3, 4]]);
+    let run_id = format!("fo-hosts-{scheme}-{}", std::process::id());
+    let run = start_placed(dir.path(), &topo, &hosts, ("placed", &run_id), &[]);
+    let kill = |pid: u32| {
+        // SAFETY: kill(2) on a segment process of this test's run.
+        unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    };
+    let third = segment_process(&run_id, "segment-3.json", None);
+    std::thread::sleep(Duration::from_millis(700));
+    kill(third);
+    let respawned = segment_process(&run_id, "segment-3.json", Some(third));
+    std::thread::sleep(Duration::from_millis(300));
+    let second = segment_process(&run_id, "segment-2.json", None);
+    kill(second);
+    let (restarts, stderr) = completed_as_one_host(dir.path(), &topo, run);
+    assert_eq!(
+        restarted(&restarts),
+        [(3, third as u64), (2, second as u64)],
+        "{restarts:?}\n{stderr}"
+    );
+    assert_eq!(restarts[0]["new_pid"], respawned);
+    assert_eq!(restarts[0]["signal"], 9);
+    assert!(
+        stderr.contains("on host \"b\"") && stderr.contains("respawned from its checkpoint"),
+        "{stderr}"
+    );
+    assert!(alive(b.pid()), "the agent ended with the run");
+    nothing_left_of(&run_id);
+}
+
+#[test]
+fn killed_segments_fail_over_across_hosts_overlap() {
+    killed_segments_fail_over_across_hosts("overlap");
+}
+
+#[test]
+fn killed_segments_fail_over_across_hosts_jacobi() {
+    killed_segments_fail_over_across_hosts("jacobi");
+}
+
+/// Fail-over of a host whose agent is restarted (as a service manager does): chain4_direct
+/// split 2+2, agent b killed with SIGKILL part-way (its segments 3 and 4 exit when they
+/// see it gone), and started again on the same endpoint. The coordinator finds the host
+/// lost, asks until its agent answers again, and starts b's segments there from their
+/// checkpoints: the run completes with the one-host run's bytes, both restarts listed.
+#[test]
+fn a_restarted_agent_rejoins_the_run_and_the_run_is_byte_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let b = Agent::start("b");
+    let endpoint = b.endpoint.clone();
+    let topo = topology(dir.path(), "chain4_direct", 150.0);
+    let hosts = hosts_file(dir.path(), &[&b], &[&[3, 4]]);
+    let run_id = format!("rejoin-{}", std::process::id());
+    let run = start_placed(dir.path(), &topo, &hosts, ("placed", &run_id), &[]);
+    let third = segment_process(&run_id, "segment-3.json", None);
+    let fourth = segment_process(&run_id, "segment-4.json", None);
+    std::thread::sleep(Duration::from_millis(700));
+    drop(b); // SIGKILL, reaped
+    let gone = Instant::now();
+    while [third, fourth].iter().any(|&p| alive(p)) {
+        assert!(
+            gone.elapsed() < Duration::from_secs(5),
+            "b's segments outlived their agent"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let again = Agent::start_at("b", &endpoint, None);
+    let (restarts, stderr) = completed_as_one_host(dir.path(), &topo, run);
+    assert_eq!(
+        restarted(&restarts),
+        [(3, third as u64), (4, fourth as u64)],
+        "{restarts:?}\n{stderr}"
+    );
+    for r in &restarts {
+        assert!(
+            r["status"]
+                .as_str()
+                .unwrap()
+                .contains("lost with host \"b\"")
+                && r["wall_seconds_lost"].as_f64().is_some_and(|w| w > 0.0),
+            "{r}"
+        );
+    }
+    assert!(alive(again.pid()), "the restarted agent ended with the run");
+    nothing_left_of(&run_id);
+}
+
 /// A run whose agent is killed (`SIGKILL`) or stopped (`SIGSTOP`: alive, but silent as
 /// a cut link) part-way, `settle` after its segments' configs arrived: exit 1 within the
 /// stall deadline, the host and its segments named, the outputs written incomplete,
@@ -382,26 +578,13 @@ fn lost_agent(signal: i32, what: &str, says: &str, settle: Duration) {
     let topo = topology(dir.path(), "chain4_direct", 400.0);
     let hosts = hosts_file(dir.path(), &[&b], &[&[3, 4]]);
     let run_id = format!("lost-{what}-{}", std::process::id());
-    let mut run = Command::new(env!("CARGO_BIN_EXE_crawler"))
-        .args([
-            "run",
-            topo.to_str().unwrap(),
-            "--hosts",
-            hosts.to_str().unwrap(),
-            "--out",
-            "out",
-            "--quiet",
-            "--run-id",
-            &run_id,
-            "--stall-timeout",
-            "8",
-        ])
-        .current_dir(dir.path())
-        .env("IOX2_LOG_LEVEL", "Error")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut run = start_placed(
+        dir.path(),
+        &topo,
+        &hosts,
+        ("out", &run_id),
+        &["--stall-timeout", "8"],
+    );
     // Until the agent's segments run: their config files exist on "host" b.
     let agent_dir = std::env::temp_dir().join(format!("crawler-host-b-{run_id}"));
     let started = Instant::now();
@@ -440,7 +623,11 @@ fn lost_agent(signal: i32, what: &str, says: &str, settle: Duration) {
         stderr.contains("host \"b\"") && stderr.contains(says),
         "the host is named and {says:?} said: {stderr}"
     );
-    assert!(took < Duration::from_secs(8), "stopped after {took:?}");
+    // Fail-over waits for the agent to come back until the stall deadline (8 s).
+    assert!(
+        took < Duration::from_secs(11),
+        "stopped after {took:?}: {stderr}"
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&read(&dir.path().join("out/summary.json"))).unwrap();
     assert_eq!(summary["complete"], false);
@@ -675,6 +862,8 @@ fn an_agent_refuses_configs_of_another_run_and_stops_of_unknown_runs() {
         chain: None,
         relay: plan(run),
         peers: vec![None],
+        resume: Vec::new(),
+        steer: None,
     };
     let refused = |reply: Reply, want: &str| match reply {
         Reply::Refused(why) => assert!(why.contains(want), "refused for {why:?}, not {want:?}"),

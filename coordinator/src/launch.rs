@@ -122,16 +122,33 @@ impl Children {
             .ok_or_else(|| io::Error::other(format!("no child {id}")))?;
         let stderr = std::fs::OpenOptions::new().append(true).open(&r.stderr)?;
         let group = CHILD_GROUP.load(Ordering::SeqCst);
-        let child = Command::new(exe)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(stderr)
-            .process_group(group)
-            .spawn()?;
+        let spawn = |group: i32| {
+            Command::new(exe)
+                .args(&args)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(stderr.try_clone()?)
+                .process_group(group)
+                .spawn()
+        };
+        let child = match spawn(group) {
+            // Every process of the group has died (setpgid: EPERM): a group of its own,
+            // which the others respawned after it join.
+            Err(e) if group != 0 && e.kind() == io::ErrorKind::PermissionDenied => {
+                let child = spawn(0)?;
+                CHILD_GROUP.store(child.id() as i32, Ordering::SeqCst);
+                child
+            }
+            other => other?,
+        };
         r.child = child;
         r.status = None;
         Ok(r.child.id())
+    }
+
+    /// Whether child `id` is one of these.
+    pub fn has(&self, id: usize) -> bool {
+        self.running.iter().any(|r| r.id == id)
     }
 
     /// Kill and reap child `id` (fail-over restarts it).
@@ -167,9 +184,9 @@ impl Children {
         None
     }
 
-    /// Every child that has exited: its id, status, and the end of its stderr (`ids` and
-    /// order as spawned).
-    pub fn exited(&mut self) -> Vec<(usize, ExitStatus, String)> {
+    /// Every child that has exited: its id, pid, status, and the end of its stderr (`ids`
+    /// and order as spawned).
+    pub fn exited(&mut self) -> Vec<(usize, u32, ExitStatus, String)> {
         let mut out = Vec::new();
         for r in &mut self.running {
             if r.status.is_none() {
@@ -179,7 +196,7 @@ impl Children {
             }
             if let Some(s) = r.status {
                 let text = r.stderr_text();
-                out.push((r.id, s, tail(&text, 20)));
+                out.push((r.id, r.child.id(), s, tail(&text, 20)));
             }
         }
         out

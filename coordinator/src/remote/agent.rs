@@ -1,9 +1,10 @@
 //! `crawler host --listen ENDPOINT [--name NAME]`: the agent a user starts on every machine
 //! of a multi-host run (by hand, over ssh, or as a systemd service).
 //!
-//! The agent listens on its endpoint (loopback unless told otherwise) and answers three
+//! The agent listens on its endpoint (loopback unless told otherwise) and answers four
 //! queries under `crawler/host/<name>/`: `hello` (who it is, whether it is busy), `start`
-//! (a run's segment configs: it starts their relay and processes) and `stop`. It runs one
+//! (a run's segment configs: it starts their relay and processes), `respawn` (fail-over:
+//! one segment again, from a checkpoint the coordinator kept) and `stop`. It runs one
 //! run at a time and refuses another coordinator's while one is active; a stop for a run
 //! it does not run is refused too. While a run is active it publishes its status every
 //! [`STATUS_PERIOD`], and it ends the run by itself (kills its segments, removes the run's
@@ -21,7 +22,7 @@ use segment::exchange::RunId;
 use segment::ipc::relay::{self, Relay};
 
 use super::placement::agent_run_dir;
-use super::protocol::{Exited, Hello, Reply, StartRequest, Status, StopRequest};
+use super::protocol::{Exited, Hello, Reply, RespawnRequest, StartRequest, Status, StopRequest};
 use super::{agent_key, heartbeat_key, status_key, zenoh_config, Barrier, Role};
 use super::{LEASE, STATUS_PERIOD};
 use crate::launch::Children;
@@ -85,6 +86,7 @@ pub fn serve(
     let hello_q = declare("hello")?;
     let start_q = declare("start")?;
     let stop_q = declare("stop")?;
+    let respawn_q = declare("respawn")?;
     // What agents or segments killed here left in this host's domains.
     let swept = segment::ipc::stale::sweep_host(&name);
     println!("crawler host {name} listening on {listen}");
@@ -141,6 +143,27 @@ pub fn serve(
                     }
                     Err(e) => Reply::Refused(format!("{e:#}")),
                 },
+            };
+            answer(&q, &name, &reply);
+        }
+        while let Ok(Some(q)) = respawn_q.try_recv() {
+            let reply = match (&mut active, parse::<RespawnRequest>(&q)) {
+                (_, Err(e)) => Reply::Refused(e),
+                (Some(a), Ok(r)) if r.run == a.run.as_str() => match respawn(&exe, &name, a, r) {
+                    Ok(pid) => Reply::Done {
+                        pids: vec![pid],
+                        leftovers: Vec::new(),
+                    },
+                    Err(e) => Reply::Refused(format!("{e:#}")),
+                },
+                (a, Ok(r)) => Reply::Refused(match a {
+                    Some(a) => format!(
+                        "host {name} runs {}, not the run {} of the respawn",
+                        a.run.as_str(),
+                        r.run
+                    ),
+                    None => format!("host {name} runs nothing (asked to respawn in {})", r.run),
+                }),
             };
             answer(&q, &name, &reply);
         }
@@ -221,10 +244,19 @@ fn begin(
         if let Some(job) = &mut c.overlap {
             job.chain_file = chain_file.display().to_string();
         }
+        // A host rejoining a run after its agent restarted: from the checkpoints.
+        if let Some((_, bytes)) = request.resume.iter().find(|(id, _)| *id == c.spec.id) {
+            let path = dir.join(format!("segment-{}.checkpoint", c.spec.id));
+            std::fs::write(&path, bytes)?;
+            c.resume = Some(path.display().to_string());
+            c.resume_steer = request.steer.clone();
+        }
         let p = dir.join(format!("segment-{}.json", c.spec.id));
         std::fs::write(&p, serde_json::to_string(c)?)?;
         paths.push(p);
     }
+    // What an earlier agent's segments of this run left (a host rejoining a run).
+    let _ = relay::clean_domain(&run, Some(name));
     let relay = Relay::start(request.relay.clone(), session.clone())?;
     let ids: Vec<usize> = request.segments.iter().map(|c| c.spec.id).collect();
     let children = Children::spawn(exe, &dir, ids.iter().copied(), |id| {
@@ -267,6 +299,48 @@ fn begin(
     })
 }
 
+/// Fail-over: start segment `r.segment` again from its checkpoint (its process killed
+/// first if it still runs, what the dead one left in the domain removed); its pid.
+fn respawn(
+    exe: &Path,
+    name: &str,
+    a: &mut Active,
+    r: RespawnRequest,
+) -> anyhow::Result<(usize, u32)> {
+    let id = r.segment;
+    let mut config = a
+        .request
+        .segments
+        .iter()
+        .find(|c| c.spec.id == id)
+        .cloned()
+        .ok_or_else(|| anyhow::anyhow!("segment {id} does not run on host {name}"))?;
+    a.children.kill_one(id);
+    // The port of the process that died would hold a place of the respawned one's.
+    let _ = relay::clean_domain(&a.run, Some(name));
+    config.resume = match &r.checkpoint {
+        Some(bytes) => {
+            let path = a.dir.join(format!("segment-{id}.checkpoint"));
+            std::fs::write(&path, bytes)?;
+            Some(path.display().to_string())
+        }
+        None => None,
+    };
+    config.resume_steer = r.steer;
+    let path = a.dir.join(format!("segment-{id}.json"));
+    std::fs::write(&path, serde_json::to_string(&config)?)?;
+    let pid = a.children.respawn(
+        id,
+        exe,
+        vec![
+            OsString::from("segment"),
+            OsString::from("--config"),
+            path.into_os_string(),
+        ],
+    )?;
+    Ok((id, pid))
+}
+
 /// Advance the start barrier and publish the status when due; true when the coordinator
 /// is lost.
 fn tend(session: &zenoh::Session, a: &mut Active) -> bool {
@@ -288,8 +362,10 @@ fn tend(session: &zenoh::Session, a: &mut Active) -> bool {
             .children
             .exited()
             .into_iter()
-            .map(|(segment, status, stderr)| Exited {
+            .map(|(segment, pid, status, stderr)| Exited {
                 segment,
+                pid,
+                signal: std::os::unix::process::ExitStatusExt::signal(&status),
                 success: status.success(),
                 status: status.to_string(),
                 stderr,

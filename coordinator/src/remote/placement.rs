@@ -13,13 +13,13 @@ use segment::exchange::RunId;
 use segment::ipc::process::ProcessConfig;
 use segment::ipc::relay::{Relay, RelayPlan, RelayedKind};
 
-use super::protocol::{Exited, Hello, Reply, StartRequest, Status, StopRequest};
+use super::protocol::{Exited, Hello, Reply, RespawnRequest, StartRequest, Status, StopRequest};
 use super::Barrier;
 use super::{
     agent_key, heartbeat_key, status_key, zenoh_config, Role, LEASE, QUERY_TIMEOUT, STATUS_PERIOD,
 };
 use crate::hosts::HostsFile;
-use crate::run::distributed::{Elsewhere, HostInfo, Launched, Placement};
+use crate::run::distributed::{Death, Elsewhere, HostInfo, Launched, Placement};
 
 /// What one host (the coordinator's or an agent's) does in a run.
 #[derive(Clone, Debug, PartialEq)]
@@ -43,6 +43,7 @@ pub fn plan(
     hosts: &HostsFile,
     round: RelayedKind,
     receivers: &[Vec<u32>],
+    failover: bool,
 ) -> Vec<HostPlan> {
     let n = receivers.len();
     let where_is = |segment: usize| hosts.host_of(segment);
@@ -74,6 +75,10 @@ pub fn plan(
                 // Telemetry crosses between a segment's host and the coordinator's.
                 if here(i) != host.is_none() {
                     services.push((RelayedKind::Telemetry, i as u32));
+                    if failover {
+                        // So do its checkpoints: the coordinator keeps them.
+                        services.push((RelayedKind::Checkpoint, i as u32));
+                    }
                 }
             }
             services.push((RelayedKind::Control, 0));
@@ -156,6 +161,8 @@ struct Agent {
     pids: Vec<(usize, u32)>,
     started: Option<Instant>,
     stopped: bool,
+    /// What it was asked to run (to ask again when it rejoins).
+    request: Option<StartRequest>,
 }
 
 /// The coordinator's connection to the agents of a hosts file.
@@ -165,6 +172,8 @@ pub struct Remote {
     agents: Vec<Agent>,
     heartbeat: Option<(Arc<AtomicBool>, JoinHandle<()>)>,
     run: Option<String>,
+    /// Whether a lost host's agent answers again, being asked ([`Remote::returned`]).
+    probe: Mutex<Option<(String, JoinHandle<bool>)>>,
 }
 
 impl std::fmt::Debug for Remote {
@@ -240,6 +249,7 @@ impl Remote {
                 pids: Vec::new(),
                 started: None,
                 stopped: false,
+                request: None,
             });
         }
         Ok(Remote {
@@ -248,6 +258,7 @@ impl Remote {
             agents,
             heartbeat: None,
             run: None,
+            probe: Mutex::new(None),
         })
     }
 
@@ -294,6 +305,7 @@ impl Remote {
                 .wait()
                 .map_err(|e| anyhow::anyhow!("cannot subscribe to host {}: {e}", agent.name))?;
             agent._subscriber = Some(subscriber);
+            agent.request = Some(request.clone());
             let reply: Reply = query(&self.session, &agent_key(&agent.name, "start"), &request)
                 .map_err(|e| {
                     anyhow::anyhow!(
@@ -347,6 +359,13 @@ impl Remote {
         f(agent.status.lock().expect("status lock").as_ref())
     }
 
+    /// Whether host `name` passed the start barrier (its last status says so).
+    pub fn host_synced(&self, name: &str) -> bool {
+        self.agents
+            .iter()
+            .any(|a| a.name == name && Self::with_last(a, |l| l.is_some_and(|(_, s)| s.synced)))
+    }
+
     /// Whether every agent passed the start barrier.
     pub fn synced(&self) -> bool {
         self.agents
@@ -375,12 +394,115 @@ impl Remote {
         self.agents.iter().find_map(|a| {
             Self::with_last(a, |l| {
                 let (_, s) = l?;
-                if let Some(e) = s.exited.iter().find(|e| !e.success) {
+                // A respawned segment's earlier process is not news.
+                let current = |e: &Exited| a.pids.contains(&(e.segment, e.pid));
+                if let Some(e) = s.exited.iter().find(|e| !e.success && current(e)) {
                     return Some((a.name.clone(), Ok(e.clone())));
                 }
                 s.error.clone().map(|e| (a.name.clone(), Err(e)))
             })
         })
+    }
+
+    /// Whether an agent answers as host `name` again, idle (quickly: a lost host's agent
+    /// restarted, or not yet).
+    ///
+    /// Asked from a thread of its own, so that the run's loop never waits: a query to a
+    /// stopped agent (SIGSTOP) can block on the full connection to it. `false` until that
+    /// thread's answer is in; then the next call asks again.
+    pub fn returned(&self, name: &str) -> bool {
+        let mut probe = self.probe.lock().expect("probe lock");
+        if let Some((host, thread)) = probe.take() {
+            if !thread.is_finished() && host == name {
+                *probe = Some((host, thread));
+                return false;
+            }
+            if host == name && thread.join().unwrap_or(false) {
+                return true;
+            }
+        }
+        let (session, key) = (self.session.clone(), agent_key(name, "hello"));
+        let thread = std::thread::spawn(move || {
+            let hello: anyhow::Result<Hello> =
+                query_within(&session, &key, &(), REJOIN_QUERY_TIMEOUT);
+            hello.is_ok_and(|h| h.busy_with.is_none() && h.version == env!("CARGO_PKG_VERSION"))
+        });
+        *probe = Some((name.to_string(), thread));
+        false
+    }
+
+    /// Fail-over of lost host `name` whose agent answers again: start its part of the run
+    /// anew, its segments from `resume` (segment, checkpoint bytes) with `steer`; the
+    /// segments' new pids.
+    pub fn rejoin(
+        &mut self,
+        name: &str,
+        resume: Vec<(usize, Vec<u8>)>,
+        steer: Option<segment::exchange::SteerResume>,
+    ) -> anyhow::Result<Vec<(usize, u32)>> {
+        let session = self.session.clone();
+        let agent = self
+            .agents
+            .iter_mut()
+            .find(|a| a.name == name)
+            .ok_or_else(|| anyhow::anyhow!("no host {name:?}"))?;
+        let mut request = agent
+            .request
+            .clone()
+            .ok_or_else(|| anyhow::anyhow!("host {name:?} never started"))?;
+        request.resume = resume;
+        request.steer = steer;
+        let reply: Reply = query(&session, &agent_key(name, "start"), &request).map_err(|e| {
+            anyhow::anyhow!(
+                "host {name:?} at {}: the restart of its segments was not answered: {e}",
+                agent.endpoint
+            )
+        })?;
+        match reply {
+            Reply::Done { pids, .. } => {
+                *agent.status.lock().expect("status lock") = None;
+                agent.started = Some(Instant::now());
+                agent.pids = pids.clone();
+                Ok(pids)
+            }
+            Reply::Refused(why) => {
+                anyhow::bail!("host {name:?} refused to restart its segments: {why}")
+            }
+        }
+    }
+
+    /// Fail-over: ask the host of `request.segment` to respawn it; its new pid.
+    pub fn respawn(&mut self, request: &RespawnRequest) -> anyhow::Result<u32> {
+        let id = request.segment;
+        let agent = self
+            .agents
+            .iter_mut()
+            .find(|a| a.segments.contains(&id))
+            .ok_or_else(|| anyhow::anyhow!("segment {id} is on no host"))?;
+        let reply: Reply = query(&self.session, &agent_key(&agent.name, "respawn"), request)
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "host {:?} at {}: the respawn of segment {id} was not answered: {e}",
+                    agent.name,
+                    agent.endpoint
+                )
+            })?;
+        match reply {
+            Reply::Done { pids, .. } => {
+                let &(_, pid) = pids
+                    .iter()
+                    .find(|(s, _)| *s == id)
+                    .ok_or_else(|| anyhow::anyhow!("host {:?} sent no pid", agent.name))?;
+                for p in agent.pids.iter_mut().filter(|(s, _)| *s == id) {
+                    p.1 = pid;
+                }
+                Ok(pid)
+            }
+            Reply::Refused(why) => anyhow::bail!(
+                "host {:?} refused to respawn segment {id}: {why}",
+                agent.name
+            ),
+        }
     }
 
     /// The remote segments that are stopped (SIGSTOP).
@@ -469,14 +591,28 @@ pub(super) fn query<Q: serde::Serialize, R: serde::de::DeserializeOwned>(
     key: &str,
     request: &Q,
 ) -> anyhow::Result<R> {
+    query_within(session, key, request, QUERY_TIMEOUT)
+}
+
+/// How long the coordinator waits for a lost host's agent to answer, each time it asks
+/// whether it is back.
+const REJOIN_QUERY_TIMEOUT: std::time::Duration = std::time::Duration::from_millis(200);
+
+/// [`query`] with its own `timeout`.
+fn query_within<Q: serde::Serialize, R: serde::de::DeserializeOwned>(
+    session: &zenoh::Session,
+    key: &str,
+    request: &Q,
+    timeout: std::time::Duration,
+) -> anyhow::Result<R> {
     let payload = serde_json::to_vec(request)?;
     let replies = session
         .get(key)
         .payload(payload)
-        .timeout(QUERY_TIMEOUT)
+        .timeout(timeout)
         .wait()
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let deadline = Instant::now() + QUERY_TIMEOUT;
+    let deadline = Instant::now() + timeout;
     if let Ok(Some(reply)) =
         replies.recv_timeout(deadline.saturating_duration_since(Instant::now()))
     {
@@ -515,6 +651,7 @@ impl Placement for Hosted {
         chain: Option<String>,
         receivers: &[Vec<u32>],
         overlap: bool,
+        failover: bool,
     ) -> anyhow::Result<Launched> {
         let Hosted { hosts, mut remote } = *self;
         let mut configs = configs
@@ -526,7 +663,7 @@ impl Placement for Hosted {
         } else {
             RelayedKind::Boundary
         };
-        let plans = plan(run.as_str(), &hosts, round, receivers);
+        let plans = plan(run.as_str(), &hosts, round, receivers, failover);
         for p in &plans {
             for (&id, &subscribers) in p.segments.iter().zip(&p.subscribers) {
                 configs[id - 1].subscribers = Some(subscribers);
@@ -551,6 +688,8 @@ impl Placement for Hosted {
                 chain: chain.clone(),
                 relay: p.relay.clone(),
                 peers: others(&p.relay.host),
+                resume: Vec::new(),
+                steer: None,
             })
             .collect();
         remote.start(run.as_str(), requests)?;
@@ -603,22 +742,61 @@ impl Elsewhere for HostsRun {
         Ok(self.barrier.as_ref().is_some_and(Barrier::passed) && self.remote.synced())
     }
 
-    fn failed(&self) -> Option<(usize, String, String)> {
+    fn failed(&self) -> Option<Death> {
         match self.remote.failed()? {
-            (host, Ok(e)) => Some((
-                e.segment,
-                format!("{} on host {host:?}", e.status),
-                e.stderr,
-            )),
+            (host, Ok(e)) => Some(Death {
+                segment: e.segment,
+                status: format!("{} on host {host:?}", e.status),
+                signal: e.signal,
+                stderr: e.stderr,
+                process: true,
+            }),
             (host, Err(why)) => {
                 let segment = self
                     .info
                     .iter()
                     .find(|h| h.name == host)
                     .and_then(|h| h.segments.first().copied())?;
-                Some((segment, format!("host {host:?} gave up the run"), why))
+                Some(Death {
+                    segment,
+                    status: format!("host {host:?} gave up the run"),
+                    signal: None,
+                    stderr: why,
+                    process: false,
+                })
             }
         }
+    }
+
+    fn returned(&self, host: &str) -> bool {
+        self.remote.returned(host)
+    }
+
+    fn synced(&self, host: &str) -> bool {
+        self.remote.host_synced(host)
+    }
+
+    fn rejoin(
+        &mut self,
+        host: &str,
+        resume: Vec<(usize, Vec<u8>)>,
+        steer: Option<segment::exchange::SteerResume>,
+    ) -> anyhow::Result<Vec<(usize, u32)>> {
+        self.remote.rejoin(host, resume, steer)
+    }
+
+    fn respawn(
+        &mut self,
+        id: usize,
+        checkpoint: Option<Vec<u8>>,
+        steer: Option<segment::exchange::SteerResume>,
+    ) -> anyhow::Result<u32> {
+        self.remote.respawn(&RespawnRequest {
+            run: self.run.clone(),
+            segment: id,
+            checkpoint,
+            steer,
+        })
     }
 
     fn lost(&self) -> Option<(String, Vec<usize>, f64)> {

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use segment::exchange::SteerResume;
 use segment::ipc::process::ProcessConfig;
 use segment::ipc::relay::RelayPlan;
 
@@ -32,6 +33,13 @@ pub struct StartRequest {
     pub relay: RelayPlan,
     /// The other participants of the start barrier (`None`: the coordinator).
     pub peers: Vec<Option<String>>,
+    /// Fail-over of a host whose agent was restarted: the checkpoint each segment
+    /// continues from (segment, bytes; a segment not listed starts from the beginning).
+    #[serde(default)]
+    pub resume: Vec<(usize, Vec<u8>)>,
+    /// With `resume`, an open run's steering so far.
+    #[serde(default)]
+    pub steer: Option<SteerResume>,
 }
 
 /// The answer to `start` or `stop`.
@@ -56,11 +64,29 @@ pub struct StopRequest {
     pub run: String,
 }
 
+/// `respawn` (a run with fail-over): start segment `segment` of the run again, from
+/// `checkpoint`, in place of its process (killed first if it still runs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RespawnRequest {
+    /// The run id.
+    pub run: String,
+    /// The segment.
+    pub segment: usize,
+    /// Its checkpoint's bytes (`None`: from the start).
+    pub checkpoint: Option<Vec<u8>>,
+    /// An open run's steering so far.
+    pub steer: Option<SteerResume>,
+}
+
 /// How a segment process on a host ended.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Exited {
     /// The segment.
     pub segment: usize,
+    /// Its process id (a respawned segment's earlier processes are not it).
+    pub pid: u32,
+    /// The signal that ended it, if one did.
+    pub signal: Option<i32>,
     /// Whether it exited with success.
     pub success: bool,
     /// Its exit status (or signal).

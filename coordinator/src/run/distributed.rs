@@ -25,7 +25,9 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use segment::exchange::{Hub, OverlapJob, RunId, RunIdInUse, Setup, Transport, WaitClock};
+use segment::exchange::{
+    Hub, OverlapJob, RunId, RunIdInUse, Setup, SteerResume, Transport, WaitClock,
+};
 use segment::ipc::Shm;
 use segment::local::SegmentSpec;
 
@@ -43,6 +45,19 @@ use crate::topology::{CosimScheme, Topology};
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// How often the start signal is repeated while some segment has reported nothing.
 const START_REPEAT: Duration = Duration::from_millis(50);
+
+/// How often the coordinator asks whether a lost host's agent is back (fail-over).
+const REJOIN_EVERY: Duration = Duration::from_millis(250);
+
+/// What [`Session::rejoin`] did.
+enum Rejoin {
+    /// The host's agent does not answer (yet).
+    Waiting,
+    /// Its segments run again there, from their checkpoints.
+    Done,
+    /// Fail-over cannot bring them back (it is off, or they died too often there).
+    GaveUp,
+}
 
 /// The default of [`Options::stall_timeout`]: generous, since a shared machine stalls a
 /// process for 100 ms now and then, and a run on a loaded laptop for seconds.
@@ -217,6 +232,7 @@ pub trait Placement {
         chain: Option<String>,
         receivers: &[Vec<u32>],
         overlap: bool,
+        failover: bool,
     ) -> anyhow::Result<Launched>;
 }
 
@@ -228,11 +244,34 @@ pub type Launched = (Box<dyn Elsewhere>, Vec<(usize, String)>);
 pub trait Elsewhere {
     /// Whether every host is ready for the start signal (the start barrier).
     fn ready(&mut self) -> anyhow::Result<bool>;
-    /// A remote segment that exited with a failure, or a host that gave up: (segment,
-    /// status, stderr), the host named in the status.
-    fn failed(&self) -> Option<(usize, String, String)>;
+    /// A remote segment that exited with a failure, or a host that gave up (the host
+    /// named in the status).
+    fn failed(&self) -> Option<Death>;
+    /// Fail-over: start remote segment `id` again from `checkpoint` (its bytes; `None`:
+    /// from the start) on its host, killing its process first if it still runs; an open
+    /// run's segment gets `steer`. Returns the new pid.
+    fn respawn(
+        &mut self,
+        id: usize,
+        checkpoint: Option<Vec<u8>>,
+        steer: Option<SteerResume>,
+    ) -> anyhow::Result<u32>;
     /// A host not heard of within its lease: (host, its segments, seconds since).
     fn lost(&self) -> Option<(String, Vec<usize>, f64)>;
+    /// Whether lost `host`'s agent answers again (restarted), idle.
+    fn returned(&self, host: &str) -> bool;
+    /// Whether `host` passed the start barrier (its relay bridged everything, and it sees
+    /// every other participant).
+    fn synced(&self, host: &str) -> bool;
+    /// Fail-over of lost `host` whose agent answers again: start its segments there anew,
+    /// from `resume` (segment, checkpoint bytes; the others from the start), an open run's
+    /// with `steer`. Returns (segment, pid) of the new processes.
+    fn rejoin(
+        &mut self,
+        host: &str,
+        resume: Vec<(usize, Vec<u8>)>,
+        steer: Option<SteerResume>,
+    ) -> anyhow::Result<Vec<(usize, u32)>>;
     /// Remote segments that are stopped (SIGSTOP).
     fn stopped(&self) -> Vec<usize>;
     /// Whether every remote segment exited successfully.
@@ -243,6 +282,35 @@ pub trait Elsewhere {
     fn info(&self) -> Vec<HostInfo>;
     /// End every host's part (kill, remove files); the files the hosts still report.
     fn stop(&mut self) -> Vec<String>;
+}
+
+/// A segment process that ended with a failure (on this host or another), or a host that
+/// gave up the run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Death {
+    /// The segment (a host that gave up: its first).
+    pub segment: usize,
+    /// How it ended (`signal: 9 (SIGKILL)`, `exit status: 1`; on another host with `on
+    /// host "b"`).
+    pub status: String,
+    /// The signal that ended it, if one did.
+    pub signal: Option<i32>,
+    /// The end of its stderr (or why the host gave up).
+    pub stderr: String,
+    /// A segment process died (fail-over may respawn it), not a host.
+    pub process: bool,
+}
+
+impl Death {
+    fn local((segment, status, stderr): (usize, std::process::ExitStatus, String)) -> Death {
+        Death {
+            segment,
+            status: status.to_string(),
+            signal: std::os::unix::process::ExitStatusExt::signal(&status),
+            stderr,
+            process: true,
+        }
+    }
 }
 
 /// One host of a multi-host run, in `summary.json` `distributed.hosts`.
@@ -392,8 +460,9 @@ impl<'t, T: Transport> Session<'t, T> {
         let step_timeout = segment_step_timeout(opts.stall_timeout);
         // A free run fails over too: its respawned segment continues from its checkpoint,
         // late, and its neighbours meanwhile go on with the newest inputs they have. So
-        // does an open run: a respawned segment is handed the pulses sent so far.
-        let failover = opts.max_restarts > 0 && placement.is_none();
+        // does an open run: a respawned segment is handed the pulses sent so far. And a
+        // multi-host run: the relays carry the checkpoints here, and an agent respawns.
+        let failover = opts.max_restarts > 0;
         // The overlap scheme: the whole chain's spec once, for every segment to read.
         let (job, receivers, chain_text) = match topo.time().scheme {
             CosimScheme::Jacobi => (
@@ -449,7 +518,7 @@ impl<'t, T: Transport> Session<'t, T> {
             None
         };
         // The segments this host runs, and the other hosts' parts.
-        let all_configs = configs.clone();
+        let mut all_configs = configs.clone();
         let (elsewhere, local) = match placement {
             None => (
                 None,
@@ -460,7 +529,18 @@ impl<'t, T: Transport> Session<'t, T> {
                     .collect(),
             ),
             Some(p) => {
-                let (e, local) = p.launch(&run, configs, chain_text, &receivers, job.is_some())?;
+                let (e, local) = p.launch(
+                    &run,
+                    configs,
+                    chain_text,
+                    &receivers,
+                    job.is_some(),
+                    failover,
+                )?;
+                // The segments here respawn with the configs adjusted for the crossing.
+                for (id, text) in &local {
+                    all_configs[id - 1] = text.clone();
+                }
                 (Some(e), local)
             }
         };
@@ -555,16 +635,18 @@ impl<'t, T: Transport> Session<'t, T> {
             if missing.is_empty() && others_ready && self.hub.start_ready()? {
                 break;
             }
-            if let Some((id, status, stderr)) = self.children.failed() {
-                if self.fail_over(id, status, 0, 0.0)? {
+            if let Some(d) = self.died() {
+                if d.process && self.fail_over(&d, 0, 0.0)? {
                     continue;
                 }
-                return Ok(died(id, self.pids[id - 1], status.to_string(), stderr));
+                return Ok(died(
+                    d.segment,
+                    self.pids[d.segment - 1],
+                    d.status,
+                    d.stderr,
+                ));
             }
             if let Some(e) = &self.elsewhere {
-                if let Some((id, status, stderr)) = e.failed() {
-                    return Ok(died(id, self.pids[id - 1], status, stderr));
-                }
                 if let Some((host, segments, seconds)) = e.lost() {
                     return Ok(Some(Stop::HostLost {
                         host,
@@ -651,12 +733,19 @@ impl<'t, T: Transport> Session<'t, T> {
                 }
                 std::thread::sleep(Duration::from_millis(5));
             }
-            if let Some((id, status, stderr)) = e.failed() {
-                stop = Some(Stop::SegmentExited {
-                    segment: id,
-                    status,
-                    stderr,
-                });
+            if let Some(d) = e.failed() {
+                if self.failover.is_some() && d.process {
+                    eprintln!(
+                        "crawler: segment process {} {} after its last step; the run is complete",
+                        d.segment, d.status
+                    );
+                } else {
+                    stop = Some(Stop::SegmentExited {
+                        segment: d.segment,
+                        status: d.status,
+                        stderr: d.stderr,
+                    });
+                }
             } else if !e.all_succeeded() {
                 stop = Some(Stop::NoExit);
             }
@@ -748,6 +837,7 @@ impl<'t, T: Transport> Session<'t, T> {
         // Time without progress, not counting time this process spent stopped (Ctrl-Z).
         let mut silence = WaitClock::new();
         let mut last_start = Instant::now();
+        let mut last_rejoin = Instant::now();
         // Trajectory rows already sent to live pages.
         let mut live_rows = 0;
         let stop = loop {
@@ -830,7 +920,8 @@ impl<'t, T: Transport> Session<'t, T> {
             if received.iter().all(|&r| r >= steps) {
                 break None;
             }
-            if let Some((id, status, stderr)) = self.children.failed() {
+            if let Some(d) = self.died() {
+                let id = d.segment;
                 // Take in what it sent before it died, then respawn it or stop.
                 let failover = &self.failover;
                 let staleness = &mut self.staleness;
@@ -853,15 +944,18 @@ impl<'t, T: Transport> Session<'t, T> {
                 if let Some(f) = &mut self.failover {
                     f.pass(&mut self.hub, &received)?;
                 }
-                if self.fail_over(id, status, step, time_of(step))? {
+                if d.process && self.fail_over(&d, step, time_of(step))? {
                     silence.reset();
                     continue;
                 }
                 let restarts = self.failover.as_ref().map_or(0, |f| f.attempts(id));
                 let status = if restarts > 0 {
-                    format!("{status} (after {restarts} restarts from the same checkpoint)")
+                    format!(
+                        "{} (after {restarts} restarts from the same checkpoint)",
+                        d.status
+                    )
                 } else {
-                    status.to_string()
+                    d.status
                 };
                 break Some(Stop::SegmentDied {
                     segment: id,
@@ -870,36 +964,46 @@ impl<'t, T: Transport> Session<'t, T> {
                     step,
                     steps,
                     t: time_of(step),
-                    stderr,
+                    stderr: d.stderr,
                 });
             }
-            if let Some(e) = &self.elsewhere {
-                if let Some((id, status, stderr)) = e.failed() {
-                    let step = received[id - 1];
-                    break Some(Stop::SegmentDied {
-                        segment: id,
-                        pid: self.pids[id - 1],
-                        status,
-                        step,
-                        steps,
-                        t: time_of(step),
-                        stderr,
-                    });
-                }
-                if let Some((host, segments, seconds)) = e.lost() {
-                    let step = segments
-                        .iter()
-                        .map(|&id| received[id - 1])
-                        .min()
-                        .unwrap_or(0);
-                    break Some(Stop::HostLost {
-                        host,
-                        segments,
-                        seconds,
-                        step,
-                        steps,
-                        t: time_of(step),
-                    });
+            if let Some((host, segments, seconds)) = self.elsewhere.as_ref().and_then(|e| e.lost())
+            {
+                // With fail-over a lost host's agent may come back (restarted): its
+                // segments then start there again from their checkpoints. It is waited
+                // for until it has been silent for the stall deadline.
+                let rejoined = match &self.failover {
+                    Some(_) if seconds <= opts.stall_timeout.as_secs_f64() => {
+                        if last_rejoin.elapsed() >= REJOIN_EVERY {
+                            last_rejoin = Instant::now();
+                            self.rejoin(&host, &segments, seconds, &received)?
+                        } else {
+                            Rejoin::Waiting
+                        }
+                    }
+                    _ => Rejoin::GaveUp,
+                };
+                match rejoined {
+                    Rejoin::Done => {
+                        silence.reset();
+                        continue;
+                    }
+                    Rejoin::Waiting => {}
+                    Rejoin::GaveUp => {
+                        let step = segments
+                            .iter()
+                            .map(|&id| received[id - 1])
+                            .min()
+                            .unwrap_or(0);
+                        break Some(Stop::HostLost {
+                            host,
+                            segments,
+                            seconds,
+                            step,
+                            steps,
+                            t: time_of(step),
+                        });
+                    }
                 }
             }
             if let Some(signal) = interrupt::requested() {
@@ -947,13 +1051,8 @@ impl<'t, T: Transport> Session<'t, T> {
     /// Fail-over of segment `id`, which died with `status` after reporting `step` steps
     /// (time `t`): respawn it from its newest checkpoint and record the restart (`true`),
     /// or `false` without fail-over or when it died too often at that checkpoint.
-    fn fail_over(
-        &mut self,
-        id: usize,
-        status: std::process::ExitStatus,
-        step: u64,
-        t: f64,
-    ) -> anyhow::Result<bool> {
+    fn fail_over(&mut self, death: &Death, step: u64, t: f64) -> anyhow::Result<bool> {
+        let (id, status) = (death.segment, &death.status);
         let seen = Instant::now();
         let Some((from_window, plan)) = self.failover.as_mut().and_then(|f| f.plan(id)) else {
             return Ok(false);
@@ -963,10 +1062,18 @@ impl<'t, T: Transport> Session<'t, T> {
         for (j, checkpoint) in plan {
             if j != id {
                 // Respawned from a later window than the dead one's: it would wait for
-                // round messages the dead one will not send again.
+                // round messages the dead one will not send again. (An agent kills a
+                // segment of its host itself before it respawns it.)
                 self.children.kill_one(j);
             }
-            let pid = self.respawn(j, checkpoint)?;
+            let pid = match self.respawn(j, checkpoint) {
+                Ok(pid) => pid,
+                Err(e) => {
+                    // The run stops as without fail-over, with what it computed.
+                    eprintln!("crawler: cannot respawn segment {j}: {e:#}");
+                    return Ok(false);
+                }
+            };
             if j == id {
                 new_pid = pid;
             } else {
@@ -986,8 +1093,8 @@ impl<'t, T: Transport> Session<'t, T> {
                 Restart {
                     segment: id,
                     pid: old,
-                    signal: std::os::unix::process::ExitStatusExt::signal(&status),
-                    status: status.to_string(),
+                    signal: death.signal,
+                    status: status.clone(),
                     step,
                     t,
                     from_window,
@@ -1003,6 +1110,17 @@ impl<'t, T: Transport> Session<'t, T> {
     /// Respawn segment `id` from `checkpoint` (its bytes; `None`: from the start): its
     /// config file rewritten to resume from it. Returns the new pid.
     fn respawn(&mut self, id: usize, checkpoint: Option<Vec<u8>>) -> anyhow::Result<u32> {
+        // An open run's segment is handed the pulses sent so far, from the start too.
+        let steer = self.opening.as_ref().map(Opening::resume);
+        if !self.children.has(id) {
+            let e = self
+                .elsewhere
+                .as_mut()
+                .ok_or_else(|| anyhow::anyhow!("segment {id} runs nowhere"))?;
+            let pid = e.respawn(id, checkpoint, steer)?;
+            self.pids[id - 1] = pid;
+            return Ok(pid);
+        }
         let path = match checkpoint {
             Some(bytes) => {
                 let path = self.dir.0.join(format!("segment-{id}.checkpoint"));
@@ -1011,8 +1129,6 @@ impl<'t, T: Transport> Session<'t, T> {
             }
             None => None,
         };
-        // An open run's segment is handed the pulses sent so far, from the start too.
-        let steer = self.opening.as_ref().map(Opening::resume);
         let text =
             self.transport
                 .resumed(&self.configs[id - 1], path.as_deref(), steer.as_ref())?;
@@ -1029,6 +1145,127 @@ impl<'t, T: Transport> Session<'t, T> {
         )?;
         self.pids[id - 1] = pid;
         Ok(pid)
+    }
+
+    /// Fail-over of lost `host` (its `segments` died with its agent, not heard of for
+    /// `seconds`): once an agent answers there again, start them there from their newest
+    /// checkpoints, and once that host passed the start barrier, restart every other
+    /// segment from the same window: the host's new relay has none of the round messages
+    /// sent before it existed, so they are sent again (the same bits). Records a restart
+    /// for each of the host's segments.
+    fn rejoin(
+        &mut self,
+        host: &str,
+        segments: &[usize],
+        seconds: f64,
+        received: &[u64],
+    ) -> anyhow::Result<Rejoin> {
+        let seen = Instant::now();
+        if !self.elsewhere.as_ref().is_some_and(|e| e.returned(host)) {
+            return Ok(Rejoin::Waiting);
+        }
+        let Some(f) = self.failover.as_mut() else {
+            return Ok(Rejoin::GaveUp);
+        };
+        // Every segment of the host died, and every other one goes back with them: planned
+        // one by one (the host's first), a later plan may take an earlier one further back
+        // (segment, window, checkpoint).
+        let mut from: Vec<(usize, u64, Option<Vec<u8>>)> = Vec::new();
+        let n = self.specs.len();
+        let order = segments
+            .iter()
+            .copied()
+            .chain((1..=n).filter(|j| !segments.contains(j)));
+        for id in order {
+            let Some((window, plan)) = f.plan(id) else {
+                return Ok(Rejoin::GaveUp);
+            };
+            for (j, checkpoint) in plan {
+                from.retain(|(k, ..)| *k != j);
+                from.push((j, window, checkpoint));
+            }
+        }
+        let (theirs, others): (Vec<_>, Vec<_>) =
+            from.into_iter().partition(|(j, ..)| segments.contains(j));
+        // Those here stop now: nothing of theirs reaches the host's new relay before the
+        // messages they will send again.
+        for (j, ..) in &others {
+            self.children.kill_one(*j);
+        }
+        let steer = self.opening.as_ref().map(Opening::resume);
+        let resume = theirs
+            .iter()
+            .filter_map(|(j, _, c)| c.clone().map(|c| (*j, c)))
+            .collect();
+        let e = self.elsewhere.as_mut().expect("a lost host is elsewhere");
+        let pids = match e.rejoin(host, resume, steer) {
+            Ok(pids) => pids,
+            Err(e) => {
+                eprintln!("crawler: cannot restart the segments of host {host:?}: {e:#}");
+                return Ok(Rejoin::GaveUp);
+            }
+        };
+        // The others' messages must not go out before the host's relay takes them.
+        let asked = Instant::now();
+        while !e.synced(host) {
+            if asked.elapsed() > CONNECT_TIMEOUT || e.failed().is_some() {
+                eprintln!("crawler: host {host:?} did not pass the start barrier again");
+                return Ok(Rejoin::GaveUp);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        for (j, window, checkpoint) in others {
+            let pid = match self.respawn(j, checkpoint) {
+                Ok(pid) => pid,
+                Err(e) => {
+                    eprintln!("crawler: cannot respawn segment {j}: {e:#}");
+                    return Ok(Rejoin::GaveUp);
+                }
+            };
+            eprintln!(
+                "crawler: segment process {j} restarted from {} {window} too (pid {pid}), with host {host:?}",
+                self.checkpoint_unit
+            );
+        }
+        let time_of = |k: u64| self.specs[0].time_of(k);
+        for (j, window, _) in theirs {
+            let new_pid = pids.iter().find(|(s, _)| *s == j).map_or(0, |p| p.1);
+            let (old, step) = (self.pids[j - 1], received[j - 1]);
+            let status = format!(
+                "lost with host {host:?} (no status for {seconds:.1} s; its agent answered again)"
+            );
+            eprintln!(
+                "crawler: segment process {j} (pid {old}) {status} at step {step} of {}; restarted there from its checkpoint after {} {window} (pid {new_pid})",
+                self.steps, self.checkpoint_unit
+            );
+            self.pids[j - 1] = new_pid;
+            if let Some(f) = &mut self.failover {
+                f.record(
+                    Restart {
+                        segment: j,
+                        pid: old,
+                        signal: None,
+                        status,
+                        step,
+                        t: time_of(step),
+                        from_window: window,
+                        new_pid,
+                        wall_seconds_lost: None,
+                    },
+                    seen,
+                );
+            }
+        }
+        Ok(Rejoin::Done)
+    }
+
+    /// A segment process here or on another host that ended with a failure, or a host that
+    /// gave up.
+    fn died(&mut self) -> Option<Death> {
+        if let Some(d) = self.children.failed() {
+            return Some(Death::local(d));
+        }
+        self.elsewhere.as_ref().and_then(|e| e.failed())
     }
 
     /// The stopped segments (SIGSTOP), or else the ones that completed the fewest steps,

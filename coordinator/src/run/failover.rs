@@ -175,6 +175,8 @@ impl Failover {
         }
         *n += 1;
         for (j, _) in &plan {
+            // It repeats the windows after its checkpoint (`repeat`).
+            self.respawned[j - 1] = true;
             self.restarted_at[j - 1] = Some(window);
         }
         Some((window, plan))

@@ -123,6 +123,9 @@ pub struct StepMatcher<T> {
     slots: Vec<Option<T>>,
     missing: Vec<bool>,
     out: Vec<T>,
+    /// A later step before step `k` is not a loss: the source's messages may come again
+    /// ([`StepMatcher::tolerate_repeats`]).
+    repeats: bool,
 }
 
 impl<T: Copy + Stepped> StepMatcher<T> {
@@ -135,7 +138,17 @@ impl<T: Copy + Stepped> StepMatcher<T> {
             slots: vec![None; sources.len()],
             missing: vec![false; sources.len()],
             out: Vec::with_capacity(sources.len()),
+            repeats: false,
         }
+    }
+
+    /// From now on a message of a later step seen while step `k` is missing is kept, not
+    /// an [`ExchangeError::StepSkipped`], and the wait goes on (bounded by its deadline):
+    /// in a multi-host run with fail-over a source's messages may come again (a source
+    /// restarted from a checkpoint, a repeat of the last message by a waiting source), so
+    /// a receiver may see a later step before the one it needs.
+    pub fn tolerate_repeats(&mut self) {
+        self.repeats = true;
     }
 
     /// The receiving segment.
@@ -179,6 +192,7 @@ impl<T: Copy + Stepped> StepMatcher<T> {
                         self.slots[i] = Some(message);
                         self.pending[i] = None;
                     }
+                    std::cmp::Ordering::Greater if self.repeats => {}
                     std::cmp::Ordering::Greater => return Err(self.skipped(i, k, message).into()),
                 }
             }
@@ -270,6 +284,10 @@ impl<T: Copy + Stepped> StepMatcher<T> {
                     }
                     std::cmp::Ordering::Greater => {
                         self.pending[i] = Some(message);
+                        if self.repeats {
+                            // Step k may still come (again): read on.
+                            continue;
+                        }
                         return Err(self.skipped(i, k, message).into());
                     }
                 }
@@ -459,6 +477,30 @@ mod tests {
             m.recv_step(&mut f, 3, Duration::from_secs(1)),
             Ok(&[M(3)][..])
         );
+    }
+
+    #[test]
+    fn tolerating_repeats_a_later_step_before_the_one_needed_is_kept_not_a_skip() {
+        // Source 7 sends 5 (an old repeat), then 3, 4, 5 again: what a receiver restarted
+        // at step 3 may see across hosts.
+        let sent = || queues(vec![vec![5, 3, 4, 5, 6]]);
+        let mut strict = StepMatcher::<M>::new(1, &[7]);
+        assert!(matches!(
+            strict.recv_step(&mut sent(), 3, Duration::from_millis(50)),
+            Err(ExchangeError::StepSkipped { found: 5, .. })
+        ));
+        let mut q = sent();
+        let mut m = StepMatcher::<M>::new(1, &[7]);
+        m.tolerate_repeats();
+        for k in 3..=6 {
+            let got = m.recv_step(&mut q, k, Duration::from_millis(50)).unwrap();
+            assert_eq!(got.iter().map(|g| g.step()).collect::<Vec<_>>(), [k]);
+        }
+        // A step that never comes is still a timeout.
+        assert!(matches!(
+            m.recv_step(&mut q, 7, Duration::from_millis(30)),
+            Err(ExchangeError::Timeout { .. })
+        ));
     }
 
     #[test]

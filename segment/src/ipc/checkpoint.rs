@@ -32,9 +32,12 @@ fn service(
         || {
             node.service_builder(&name)
                 .publish_subscribe::<[u8]>()
-                .max_publishers(2)
-                .max_subscribers(2)
-                .max_nodes(6)
+                // The segment, the relay of a multi-host run (iceoryx2-link bridges with a
+                // publisher and a subscriber on each side), and a respawned segment while
+                // the port of the one that died is not removed yet.
+                .max_publishers(3)
+                .max_subscribers(3)
+                .max_nodes(8)
                 .subscriber_max_buffer_size(BUFFER)
                 .history_size(1)
                 .enable_safe_overflow(true)
@@ -48,6 +51,24 @@ fn service(
         source,
     })?;
     Ok((name, factory))
+}
+
+/// A segment's checkpoint service held open (by the relay of a multi-host run, which
+/// carries the checkpoints of the segments on other hosts to the coordinator's).
+pub struct CheckpointService {
+    _factory: Factory,
+}
+
+impl CheckpointService {
+    /// Open (or create) `segment`'s checkpoint service in `run` with its settings.
+    pub fn hold(
+        node: &Node<ipc::Service>,
+        run: &RunId,
+        segment: u32,
+    ) -> Result<Self, LinkCreateError> {
+        let (_, factory) = service(node, run, segment)?;
+        Ok(CheckpointService { _factory: factory })
+    }
 }
 
 /// A segment's end: publishes its checkpoints.

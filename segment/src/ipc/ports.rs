@@ -42,10 +42,20 @@ pub const BUFFER: usize = 8;
 /// after its checkpoint with its sources' messages of those steps, from this history: a
 /// checkpoint comes every [`CHECKPOINT_EVERY`] steps, and a source is at most one step
 /// ahead of the segment that died, so at most that many plus 2 are needed; segments
-/// restarted together may go back one checkpoint more (twice that plus 2), and 6 more
-/// are margin.
-pub const BOUNDARY_HISTORY: usize = 2 * CHECKPOINT_EVERY as usize + 8;
-const _: () = assert!(BOUNDARY_HISTORY >= 2 * CHECKPOINT_EVERY as usize + 2);
+/// restarted together may go back one checkpoint more (twice that plus 2). A source on
+/// another host repeats its last message up to [`MAX_REPUBLISH`] times while it waits
+/// (see [`Peers::survive_peers`]), each repeat a place in the history; 6 more are margin.
+pub const BOUNDARY_HISTORY: usize = 2 * CHECKPOINT_EVERY as usize + 8 + MAX_REPUBLISH;
+const _: () = assert!(BOUNDARY_HISTORY >= 2 * CHECKPOINT_EVERY as usize + 2 + MAX_REPUBLISH);
+
+/// Samples a waveform subscriber can hold and a late one gets replayed (the overlap
+/// scheme's round messages): [`BUFFER`], and room for the repeats of a source on another
+/// host ([`MAX_REPUBLISH`]).
+pub const WAVE_HISTORY: usize = BUFFER + MAX_REPUBLISH;
+
+/// How often, at most, a waiting segment of a multi-host run with fail-over repeats its
+/// last round message during one wait ([`Peers::survive_peers`]).
+pub const MAX_REPUBLISH: usize = 6;
 
 /// Receive buffer of a telemetry subscriber (the coordinator), per segment, in batches
 /// (`wire::TelemetryBatch`: up to 16 reports each, an overlap window's 10 at the default
@@ -68,6 +78,7 @@ fn buffer_of(kind: Kind) -> usize {
         Kind::Telemetry => TELEMETRY_BUFFER,
         Kind::Steer => STEER_BUFFER,
         Kind::Boundary => BOUNDARY_HISTORY,
+        Kind::Wave => WAVE_HISTORY,
         _ => BUFFER,
     }
 }
@@ -76,6 +87,7 @@ fn buffer_of(kind: Kind) -> usize {
 fn history_of(kind: Kind) -> usize {
     match kind {
         Kind::Boundary => BOUNDARY_HISTORY,
+        Kind::Wave => WAVE_HISTORY,
         _ => BUFFER,
     }
 }
@@ -190,8 +202,9 @@ where
                 .publish_subscribe::<T>()
                 // The owner, and the relay of a multi-host run that mirrors the service
                 // on the other hosts (`relay`): iceoryx2-link bridges a service that
-                // exists on both sides with a publisher on each.
-                .max_publishers(2)
+                // exists on both sides with a publisher on each. And a respawned owner
+                // while the port of the one that died is not removed yet.
+                .max_publishers(3)
                 .max_subscribers(receivers)
                 .max_nodes(receivers + 4)
                 .subscriber_max_buffer_size(buffer_of(kind))
@@ -299,6 +312,8 @@ pub struct Outbox<S: Service, T: Copy + ZeroCopySend + Debug + 'static> {
     factory: PubSub<S, T>,
     publisher: Publisher<S, T, ()>,
     wakers: Vec<(u32, ServiceName, Notifier<S>)>,
+    /// The last message published (for [`Outbox::republish`]).
+    last: std::cell::Cell<Option<T>>,
 }
 
 impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T> {
@@ -375,6 +390,7 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T
             factory,
             publisher,
             wakers,
+            last: std::cell::Cell::new(None),
         })
     }
 
@@ -383,6 +399,23 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Outbox<S, T
     /// Allocates one small object per message inside iceoryx2 0.10 (the loaned sample's
     /// shared state); nothing else.
     pub fn publish(&self, message: &T) -> Result<(), LinkError> {
+        self.last.set(Some(*message));
+        self.send(message)
+    }
+
+    /// Publish the last message again (nothing before the first): receivers drop a step
+    /// they have, and a subscriber that came since gets the history first. Used across
+    /// hosts, where a receiver respawned on another host gets this segment's history from
+    /// the relay's publisher there, which hands it over only when it sends
+    /// ([`Peers::survive_peers`]).
+    pub fn republish(&self) -> Result<(), LinkError> {
+        match self.last.get() {
+            Some(message) => self.send(&message),
+            None => Ok(()),
+        }
+    }
+
+    fn send(&self, message: &T) -> Result<(), LinkError> {
         let step = message.step();
         self.publisher
             .send_copy(*message)
@@ -632,7 +665,17 @@ struct PeersFeed<S: Service, T: Copy + ZeroCopySend + Debug + 'static> {
     /// A run with fail-over: a dead or vanished source is being respawned by the
     /// coordinator, so the liveness check only cleans up after it and hands a respawned
     /// source the history of this segment's own messages (see [`Peers::survive_peers`]).
-    survive: Option<std::rc::Rc<Outbox<S, T>>>,
+    survive: Option<Survive<S, T>>,
+}
+
+/// What the liveness check of a run with fail-over does besides cleaning up.
+struct Survive<S: Service, T: Copy + ZeroCopySend + Debug + 'static> {
+    /// This segment's outbox of the same messages.
+    own: std::rc::Rc<Outbox<S, T>>,
+    /// Some receivers may be on other hosts: repeat the last message now and then.
+    across_hosts: bool,
+    /// The step waited for, and how many liveness checks that wait has had.
+    checks: (u64, u32),
 }
 
 impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T> {
@@ -670,8 +713,25 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T>
     /// instead of failing with `PeerDied` / `PeerGone`; and every liveness check of a wait
     /// updates the connections of `own` (this segment's outbox of the same messages), so
     /// a respawned receiver gets the history of what this segment sent while it waits.
-    pub fn survive_peers(&mut self, own: std::rc::Rc<Outbox<S, T>>) {
-        self.feed.survive = Some(own);
+    ///
+    /// `across_hosts` (a multi-host run): a receiver respawned on another host gets this
+    /// segment's history from the relay's publisher on its host, which hands it over only
+    /// when it sends. So a wait also publishes the last message again
+    /// ([`Outbox::republish`]) at its 1st, 2nd, 4th, ... 32nd liveness check (0.2 s to
+    /// 6.4 s), at most [`MAX_REPUBLISH`] times; receivers drop the repeats, and the
+    /// histories have room for them.
+    /// Across hosts a receiver also tolerates a later step seen before the one it needs
+    /// ([`StepMatcher::tolerate_repeats`]): a source restarted with a rejoining host
+    /// sends its messages again after its last one may have reached the host's new relay.
+    pub fn survive_peers(&mut self, own: std::rc::Rc<Outbox<S, T>>, across_hosts: bool) {
+        if across_hosts {
+            self.matcher.tolerate_repeats();
+        }
+        self.feed.survive = Some(Survive {
+            own,
+            across_hosts,
+            checks: (u64::MAX, 0),
+        });
     }
 
     /// From now on a wait that lasts fails once this process's parent is no longer
@@ -802,8 +862,18 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Feed<T> for
             step: k,
             source,
         })?;
-        if let Some(own) = &self.survive {
-            return own.update_connections();
+        if let Some(s) = &mut self.survive {
+            if s.across_hosts {
+                if s.checks.0 != k {
+                    s.checks = (k, 0);
+                }
+                s.checks.1 += 1;
+                let n = s.checks.1;
+                if n.is_power_of_two() && n.trailing_zeros() < MAX_REPUBLISH as u32 {
+                    return s.own.republish();
+                }
+            }
+            return s.own.update_connections();
         }
         if !dead.is_empty() {
             return Err(ExchangeError::PeerDied {

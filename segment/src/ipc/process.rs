@@ -551,7 +551,8 @@ fn connect<M: Message>(
         Outbox::<ipc::Service, M>::create(&node, &run, kind, me, &cfg.receivers).map_err(create)?,
     );
     if cfg.failover {
-        peers.survive_peers(outbox.clone());
+        // A multi-host run (its configs say how many subscribers to wait for).
+        peers.survive_peers(outbox.clone(), cfg.subscribers.is_some());
     }
     // Telemetry wakes nobody: the coordinator drains it in short sleeps, so a step costs
     // no extra wake-up of a third process (waking it every step made a 4-chain much

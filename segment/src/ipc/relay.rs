@@ -11,8 +11,9 @@
 //!
 //! # What is relayed
 //! Only the data services of [`RelayPlan::services`] (the link's name filter): round
-//! messages of segments with receivers on other hosts, telemetry of the segments not on
-//! the coordinator's host, and the coordinator's start signal. Event services are not
+//! messages of segments with receivers on other hosts, telemetry (and, in a run with
+//! fail-over, checkpoints) of the segments not on the coordinator's host, and the
+//! coordinator's start signal. Event services are not
 //! relayed: wake-ups stay in their domain.
 //! - Out: a segment whose receiver is on another host notifies that receiver's wake-up
 //!   service in its own domain, where nobody but the relay listens
@@ -92,6 +93,8 @@ pub enum RelayedKind {
     Telemetry,
     /// The coordinator's start signal.
     Control,
+    /// A segment's checkpoints (a run with fail-over), to the coordinator.
+    Checkpoint,
 }
 
 impl From<RelayedKind> for Kind {
@@ -101,6 +104,7 @@ impl From<RelayedKind> for Kind {
             RelayedKind::Wave => Kind::Wave,
             RelayedKind::Telemetry => Kind::Telemetry,
             RelayedKind::Control => Kind::Control,
+            RelayedKind::Checkpoint => Kind::Checkpoint,
         }
     }
 }
@@ -225,6 +229,7 @@ enum Held {
     Wave(PubSub<ipc::Service, WaveMessage>),
     Telemetry(PubSub<ipc::Service, TelemetryBatch>),
     Control(PubSub<ipc::Service, Start>),
+    Checkpoint(super::checkpoint::CheckpointService),
 }
 
 /// The hash iceoryx2 gives the publish-subscribe service `name` (what the link's bridges
@@ -276,6 +281,9 @@ fn relay_thread(
             RelayedKind::Wave => Held::Wave(open_data(node, &run, k, owner, 0)?.1),
             RelayedKind::Telemetry => Held::Telemetry(open_data(node, &run, k, owner, 0)?.1),
             RelayedKind::Control => Held::Control(open_data(node, &run, k, owner, 0)?.1),
+            RelayedKind::Checkpoint => Held::Checkpoint(
+                super::checkpoint::CheckpointService::hold(node, &run, owner)?,
+            ),
         })
     };
     let services = plan
