@@ -1185,6 +1185,8 @@ impl<'t, T: Transport> Session<'t, T> {
                 from.push((j, window, checkpoint));
             }
         }
+        // In segment order (a later plan may have moved an earlier segment to the end).
+        from.sort_by_key(|(j, ..)| *j);
         let (theirs, others): (Vec<_>, Vec<_>) =
             from.into_iter().partition(|(j, ..)| segments.contains(j));
         // Those here stop now: nothing of theirs reaches the host's new relay before the
