@@ -863,7 +863,6 @@ fn an_agent_refuses_configs_of_another_run_and_stops_of_unknown_runs() {
         relay: plan(run),
         peers: vec![None],
         resume: Vec::new(),
-        steer: None,
     };
     let refused = |reply: Reply, want: &str| match reply {
         Reply::Refused(why) => assert!(why.contains(want), "refused for {why:?}, not {want:?}"),

@@ -246,10 +246,7 @@ fn begin(
         }
         // A host rejoining a run after its agent restarted: from the checkpoints.
         if let Some((_, bytes)) = request.resume.iter().find(|(id, _)| *id == c.spec.id) {
-            let path = dir.join(format!("segment-{}.checkpoint", c.spec.id));
-            std::fs::write(&path, bytes)?;
-            c.resume = Some(path.display().to_string());
-            c.resume_steer = request.steer.clone();
+            c.resume = Some(write_checkpoint(&dir, c.spec.id, bytes)?);
         }
         let p = dir.join(format!("segment-{}.json", c.spec.id));
         std::fs::write(&p, serde_json::to_string(c)?)?;
@@ -319,14 +316,9 @@ fn respawn(
     // The port of the process that died would hold a place of the respawned one's.
     let _ = relay::clean_domain(&a.run, Some(name));
     config.resume = match &r.checkpoint {
-        Some(bytes) => {
-            let path = a.dir.join(format!("segment-{id}.checkpoint"));
-            std::fs::write(&path, bytes)?;
-            Some(path.display().to_string())
-        }
+        Some(bytes) => Some(write_checkpoint(&a.dir, id, bytes)?),
         None => None,
     };
-    config.resume_steer = r.steer;
     let path = a.dir.join(format!("segment-{id}.json"));
     std::fs::write(&path, serde_json::to_string(&config)?)?;
     let pid = a.children.respawn(
@@ -339,6 +331,14 @@ fn respawn(
         ],
     )?;
     Ok((id, pid))
+}
+
+/// Write segment `id`'s checkpoint `bytes` into the run's directory `dir`; its path (a
+/// config's `resume`).
+fn write_checkpoint(dir: &Path, id: usize, bytes: &[u8]) -> std::io::Result<String> {
+    let path = dir.join(format!("segment-{id}.checkpoint"));
+    std::fs::write(&path, bytes)?;
+    Ok(path.display().to_string())
 }
 
 /// Advance the start barrier and publish the status when due; true when the coordinator

@@ -432,13 +432,12 @@ impl Remote {
     }
 
     /// Fail-over of lost host `name` whose agent answers again: start its part of the run
-    /// anew, its segments from `resume` (segment, checkpoint bytes) with `steer`; the
-    /// segments' new pids.
+    /// anew, its segments from `resume` (segment, checkpoint bytes); the segments' new
+    /// pids.
     pub fn rejoin(
         &mut self,
         name: &str,
         resume: Vec<(usize, Vec<u8>)>,
-        steer: Option<segment::exchange::SteerResume>,
     ) -> anyhow::Result<Vec<(usize, u32)>> {
         let session = self.session.clone();
         let agent = self
@@ -451,7 +450,6 @@ impl Remote {
             .clone()
             .ok_or_else(|| anyhow::anyhow!("host {name:?} never started"))?;
         request.resume = resume;
-        request.steer = steer;
         let reply: Reply = query(&session, &agent_key(name, "start"), &request).map_err(|e| {
             anyhow::anyhow!(
                 "host {name:?} at {}: the restart of its segments was not answered: {e}",
@@ -689,7 +687,6 @@ impl Placement for Hosted {
                 relay: p.relay.clone(),
                 peers: others(&p.relay.host),
                 resume: Vec::new(),
-                steer: None,
             })
             .collect();
         remote.start(run.as_str(), requests)?;
@@ -780,22 +777,15 @@ impl Elsewhere for HostsRun {
         &mut self,
         host: &str,
         resume: Vec<(usize, Vec<u8>)>,
-        steer: Option<segment::exchange::SteerResume>,
     ) -> anyhow::Result<Vec<(usize, u32)>> {
-        self.remote.rejoin(host, resume, steer)
+        self.remote.rejoin(host, resume)
     }
 
-    fn respawn(
-        &mut self,
-        id: usize,
-        checkpoint: Option<Vec<u8>>,
-        steer: Option<segment::exchange::SteerResume>,
-    ) -> anyhow::Result<u32> {
+    fn respawn(&mut self, id: usize, checkpoint: Option<Vec<u8>>) -> anyhow::Result<u32> {
         self.remote.respawn(&RespawnRequest {
             run: self.run.clone(),
             segment: id,
             checkpoint,
-            steer,
         })
     }
 

@@ -3,7 +3,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use segment::exchange::SteerResume;
 use segment::ipc::process::ProcessConfig;
 use segment::ipc::relay::RelayPlan;
 
@@ -37,9 +36,6 @@ pub struct StartRequest {
     /// continues from (segment, bytes; a segment not listed starts from the beginning).
     #[serde(default)]
     pub resume: Vec<(usize, Vec<u8>)>,
-    /// With `resume`, an open run's steering so far.
-    #[serde(default)]
-    pub steer: Option<SteerResume>,
 }
 
 /// The answer to `start` or `stop`.
@@ -74,8 +70,6 @@ pub struct RespawnRequest {
     pub segment: usize,
     /// Its checkpoint's bytes (`None`: from the start).
     pub checkpoint: Option<Vec<u8>>,
-    /// An open run's steering so far.
-    pub steer: Option<SteerResume>,
 }
 
 /// How a segment process on a host ended.

@@ -25,9 +25,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use segment::exchange::{
-    Hub, OverlapJob, RunId, RunIdInUse, Setup, SteerResume, Transport, WaitClock,
-};
+use segment::exchange::{Hub, OverlapJob, RunId, RunIdInUse, Setup, Transport, WaitClock};
 use segment::ipc::Shm;
 use segment::local::SegmentSpec;
 
@@ -248,14 +246,10 @@ pub trait Elsewhere {
     /// named in the status).
     fn failed(&self) -> Option<Death>;
     /// Fail-over: start remote segment `id` again from `checkpoint` (its bytes; `None`:
-    /// from the start) on its host, killing its process first if it still runs; an open
-    /// run's segment gets `steer`. Returns the new pid.
-    fn respawn(
-        &mut self,
-        id: usize,
-        checkpoint: Option<Vec<u8>>,
-        steer: Option<SteerResume>,
-    ) -> anyhow::Result<u32>;
+    /// from the start) on its host, killing its process first if it still runs. Returns
+    /// the new pid. (Open runs, whose segments would need their steering, run on one
+    /// host.)
+    fn respawn(&mut self, id: usize, checkpoint: Option<Vec<u8>>) -> anyhow::Result<u32>;
     /// A host not heard of within its lease: (host, its segments, seconds since).
     fn lost(&self) -> Option<(String, Vec<usize>, f64)>;
     /// Whether lost `host`'s agent answers again (restarted), idle.
@@ -264,13 +258,12 @@ pub trait Elsewhere {
     /// every other participant).
     fn synced(&self, host: &str) -> bool;
     /// Fail-over of lost `host` whose agent answers again: start its segments there anew,
-    /// from `resume` (segment, checkpoint bytes; the others from the start), an open run's
-    /// with `steer`. Returns (segment, pid) of the new processes.
+    /// from `resume` (segment, checkpoint bytes; the others from the start). Returns
+    /// (segment, pid) of the new processes.
     fn rejoin(
         &mut self,
         host: &str,
         resume: Vec<(usize, Vec<u8>)>,
-        steer: Option<SteerResume>,
     ) -> anyhow::Result<Vec<(usize, u32)>>;
     /// Remote segments that are stopped (SIGSTOP).
     fn stopped(&self) -> Vec<usize>;
@@ -1110,17 +1103,17 @@ impl<'t, T: Transport> Session<'t, T> {
     /// Respawn segment `id` from `checkpoint` (its bytes; `None`: from the start): its
     /// config file rewritten to resume from it. Returns the new pid.
     fn respawn(&mut self, id: usize, checkpoint: Option<Vec<u8>>) -> anyhow::Result<u32> {
-        // An open run's segment is handed the pulses sent so far, from the start too.
-        let steer = self.opening.as_ref().map(Opening::resume);
         if !self.children.has(id) {
             let e = self
                 .elsewhere
                 .as_mut()
                 .ok_or_else(|| anyhow::anyhow!("segment {id} runs nowhere"))?;
-            let pid = e.respawn(id, checkpoint, steer)?;
+            let pid = e.respawn(id, checkpoint)?;
             self.pids[id - 1] = pid;
             return Ok(pid);
         }
+        // An open run's segment is handed the pulses sent so far, from the start too.
+        let steer = self.opening.as_ref().map(Opening::resume);
         let path = match checkpoint {
             Some(bytes) => {
                 let path = self.dir.0.join(format!("segment-{id}.checkpoint"));
@@ -1194,13 +1187,12 @@ impl<'t, T: Transport> Session<'t, T> {
         for (j, ..) in &others {
             self.children.kill_one(*j);
         }
-        let steer = self.opening.as_ref().map(Opening::resume);
         let resume = theirs
             .iter()
             .filter_map(|(j, _, c)| c.clone().map(|c| (*j, c)))
             .collect();
         let e = self.elsewhere.as_mut().expect("a lost host is elsewhere");
-        let pids = match e.rejoin(host, resume, steer) {
+        let pids = match e.rejoin(host, resume) {
             Ok(pids) => pids,
             Err(e) => {
                 eprintln!("crawler: cannot restart the segments of host {host:?}: {e:#}");
