@@ -679,6 +679,13 @@ fn bench_hosts_json_has_both_placements_and_the_same_gait() {
             assert!(p[key].as_f64().unwrap() > 0.0, "{key}: {p}");
         }
         assert!(p["extra_us_per_round"].is_number());
+        for (outside, wall) in [
+            ("one_host_outside_seconds", "one_host_seconds"),
+            ("two_host_outside_seconds", "two_host_seconds"),
+        ] {
+            let (o, w) = (p[outside].as_f64().unwrap(), p[wall].as_f64().unwrap());
+            assert!(o > 0.0 && o < w, "{outside} {o} of {wall} {w}: {p}");
+        }
         let n = p["segments"].as_u64().unwrap() as usize;
         let remote: Vec<usize> = serde_json::from_value(p["remote_segments"].clone()).unwrap();
         assert_eq!(remote, (n / 2 + 1..=n).collect::<Vec<_>>());

@@ -392,6 +392,12 @@ fn lockstep_and_run(dir: &Path, topo: &str, lock: &Path, dist: &Path) -> (Value,
 /// Nothing of a finished distributed run is left: no process, no shared-memory file.
 fn nothing_left(summary: &Value) {
     let d = &summary["distributed"];
+    // The run's wall time outside its stepping, both sides of it.
+    for key in ["setup_seconds", "teardown_seconds"] {
+        let x = d[key].as_f64().unwrap_or(-1.0);
+        let wall = summary["stats"]["wall_seconds"].as_f64().unwrap();
+        assert!(x > 0.0 && x < wall, "{key} {x} of wall {wall}: {d}");
+    }
     assert_eq!(
         d["leftovers"].as_array().unwrap().len(),
         0,

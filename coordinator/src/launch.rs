@@ -184,6 +184,21 @@ impl Children {
         None
     }
 
+    /// How many children have exited (reaping those that just did), without reading
+    /// their stderr as [`Children::exited`] does.
+    pub fn exited_count(&mut self) -> usize {
+        let mut count = 0;
+        for r in &mut self.running {
+            if r.status.is_none() {
+                if let Ok(Some(s)) = r.child.try_wait() {
+                    r.status = Some(s);
+                }
+            }
+            count += usize::from(r.status.is_some());
+        }
+        count
+    }
+
     /// Every child that has exited: its id, pid, status, and the end of its stderr (`ids`
     /// and order as spawned).
     pub fn exited(&mut self) -> Vec<(usize, u32, ExitStatus, String)> {

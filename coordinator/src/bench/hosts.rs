@@ -49,6 +49,11 @@ pub struct Point {
     pub two_host_rounds_per_s: f64,
     /// Extra microseconds per round on two hosts: (stepping time two hosts - one) / rounds.
     pub extra_us_per_round: f64,
+    /// Median seconds of a whole run outside its stepping (wall - `stepping_seconds`:
+    /// connecting to the agents, launching, the start barrier, the tear-down), one host.
+    pub one_host_outside_seconds: f64,
+    /// The same, two hosts.
+    pub two_host_outside_seconds: f64,
     /// Median neighbour-update latency, one host (microseconds).
     pub one_host_latency_p50_us: Option<f64>,
     /// The same, two hosts.
@@ -165,6 +170,13 @@ pub fn run(
             (!xs.is_empty()).then(|| super::median(&xs))
         };
         let (s1, s2) = (stepping(&one), stepping(&two));
+        let outside = |v: &[(f64, DistributedInfo, String, u64)]| {
+            super::median(
+                &v.iter()
+                    .map(|x| x.0 - x.1.stepping_seconds)
+                    .collect::<Vec<_>>(),
+            )
+        };
         out.push(Point {
             topology: t.name().clone(),
             segments: n,
@@ -178,6 +190,8 @@ pub fn run(
             one_host_rounds_per_s: rounds as f64 / s1,
             two_host_rounds_per_s: rounds as f64 / s2,
             extra_us_per_round: (s2 - s1) / rounds.max(1) as f64 * 1e6,
+            one_host_outside_seconds: outside(&one),
+            two_host_outside_seconds: outside(&two),
             one_host_latency_p50_us: latency(&one),
             two_host_latency_p50_us: latency(&two),
             identical: two.iter().all(|x| x.2 == one[0].2 && x.3 == rounds),
@@ -199,6 +213,7 @@ fn rows(points: &[Point]) -> super::Table {
         "ratio",
         "rounds/s one / two",
         "extra us per round",
+        "outside stepping s one / two",
         "neighbour p50 us one / two",
         "same gait",
     ]);
@@ -216,6 +231,10 @@ fn rows(points: &[Point]) -> super::Table {
                 p.one_host_rounds_per_s, p.two_host_rounds_per_s
             ),
             format!("{:.1}", p.extra_us_per_round),
+            format!(
+                "{:.3} / {:.3}",
+                p.one_host_outside_seconds, p.two_host_outside_seconds
+            ),
             format!(
                 "{} / {}",
                 us(p.one_host_latency_p50_us),

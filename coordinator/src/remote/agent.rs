@@ -40,6 +40,10 @@ struct Active {
     synced: bool,
     status: zenoh::pubsub::Publisher<'static>,
     last_status: Instant,
+    /// What the last status said in short (segments exited, synced): a change is
+    /// published at once, not at the next period, so the coordinator does not wait for
+    /// it at the start barrier or at the end of the run.
+    published: (usize, bool),
     coordinator_seen: Arc<Mutex<Instant>>,
     _heartbeat: zenoh::pubsub::Subscriber<()>,
     error: Option<String>,
@@ -289,6 +293,7 @@ fn begin(
         synced: false,
         status,
         last_status: Instant::now() - STATUS_PERIOD,
+        published: (0, false),
         coordinator_seen: seen,
         _heartbeat: heartbeat,
         error: None,
@@ -356,8 +361,10 @@ fn tend(session: &zenoh::Session, a: &mut Active) -> bool {
     if !a.relay.running() && a.error.is_none() {
         a.error = Some("its relay stopped".into());
     }
-    if a.last_status.elapsed() >= STATUS_PERIOD {
+    let now = (a.children.exited_count(), a.synced);
+    if a.last_status.elapsed() >= STATUS_PERIOD || now != a.published {
         a.last_status = Instant::now();
+        a.published = now;
         let exited = a
             .children
             .exited()

@@ -116,6 +116,17 @@ pub fn zenoh_config(
         // Keep trying an endpoint that is not up yet; `Remote::connect` says which one
         // does not answer.
         set(&mut config, "connect/exit_on_failure", "false")?;
+        // A router's session sleeps `scouting/delay` (500 ms by default) before it returns
+        // from `open`, scouting or not. The coordinator scouts nothing (explicit endpoints)
+        // and asks each agent who it is until it answers (`hello`), so it need not wait:
+        // half a second of every multi-host run (BENCHMARKS.md, "Several hosts"). A base
+        // config's own delay is kept.
+        let delay_given = config
+            .get_json("scouting/delay")
+            .is_ok_and(|v| v.trim() != "null");
+        if !delay_given {
+            set(&mut config, "scouting/delay", "0")?;
+        }
     }
     Ok(config)
 }
@@ -190,5 +201,22 @@ mod tests {
             theirs.get_json("scouting/multicast/enabled").unwrap(),
             "false"
         );
+    }
+
+    #[test]
+    fn the_coordinator_does_not_sleep_in_open_unless_the_base_config_says_so() {
+        let ours = zenoh_config(Role::Coordinator, &["tcp/127.0.0.1:7000".into()], None).unwrap();
+        assert_eq!(ours.get_json("scouting/delay").unwrap(), "0");
+        // The agent's peer session returns as soon as it has connected: left alone.
+        let agent = zenoh_config(Role::Agent, &["tcp/127.0.0.1:7000".into()], None).unwrap();
+        assert_eq!(
+            agent.get_json("scouting/delay").unwrap(),
+            zenoh::Config::default().get_json("scouting/delay").unwrap()
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let base = dir.path().join("z.json5");
+        std::fs::write(&base, "{ scouting: { delay: 250 } }").unwrap();
+        let theirs = zenoh_config(Role::Coordinator, &[], Some(&base)).unwrap();
+        assert_eq!(theirs.get_json("scouting/delay").unwrap(), "250");
     }
 }

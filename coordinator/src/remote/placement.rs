@@ -287,7 +287,8 @@ impl Remote {
             std::thread::spawn(move || {
                 while !stop.load(Ordering::Acquire) {
                     let _ = publisher.put(Vec::<u8>::new()).wait();
-                    std::thread::sleep(STATUS_PERIOD);
+                    // Unparked by `stop`, which then need not wait out the period.
+                    std::thread::park_timeout(STATUS_PERIOD);
                 }
             })
         };
@@ -546,6 +547,7 @@ impl Remote {
         }
         if let Some((stop, thread)) = self.heartbeat.take() {
             stop.store(true, Ordering::Release);
+            thread.thread().unpark();
             let _ = thread.join();
         }
         leftovers
@@ -579,9 +581,14 @@ fn hello(session: &zenoh::Session, name: &str) -> Option<Hello> {
         if Instant::now() >= deadline {
             return None;
         }
-        std::thread::sleep(std::time::Duration::from_millis(50));
+        std::thread::sleep(HELLO_RETRY);
     }
 }
+
+/// How long [`hello`] waits before it asks again: a query that no agent answers yet
+/// (the session still connecting) returns at once, so this is most of the time a run's
+/// connection takes.
+const HELLO_RETRY: std::time::Duration = std::time::Duration::from_millis(5);
 
 /// Send `request` (JSON) to the queryable `key` and parse the first reply.
 pub(super) fn query<Q: serde::Serialize, R: serde::de::DeserializeOwned>(

@@ -189,6 +189,12 @@ pub struct DistributedInfo {
     pub leftovers: Vec<String>,
     /// Seconds from the start signal to the last telemetry report.
     pub stepping_seconds: f64,
+    /// Seconds before the start signal: configs written, ports created, the segments (and
+    /// the other hosts' parts) launched and connected.
+    pub setup_seconds: f64,
+    /// Seconds after the last telemetry report: the segments' exit, the other hosts'
+    /// parts stopped, the run's files removed.
+    pub teardown_seconds: f64,
     /// The stall deadline in seconds.
     pub stall_timeout_seconds: f64,
     /// Dead earlier runs whose files this run removed before it started (with the files
@@ -421,6 +427,8 @@ struct Session<'t, T: Transport> {
     /// What stopped the run before its segments started (an interrupt, a segment that
     /// died, a host lost): the outputs say so, with nothing computed.
     stopped_at_start: Option<Stop>,
+    /// Seconds from `started` to the start signal.
+    setup_seconds: f64,
     /// A run open to other programs.
     opening: Option<Opening>,
     /// A run with fail-over.
@@ -581,6 +589,7 @@ impl<'t, T: Transport> Session<'t, T> {
             pids,
             started,
             stopped_at_start: None,
+            setup_seconds: 0.0,
             opening,
             failover: failover.then(|| Failover::new(n, opts.max_restarts)),
             checkpoint_unit: match topo.time().scheme {
@@ -593,6 +602,7 @@ impl<'t, T: Transport> Session<'t, T> {
         };
         // On an error the session drops: nothing was computed, and nothing is left behind.
         session.stopped_at_start = session.start_barrier()?;
+        session.setup_seconds = session.started.elapsed().as_secs_f64();
         Ok(session)
     }
 
@@ -698,6 +708,7 @@ impl<'t, T: Transport> Session<'t, T> {
             None => self.watch(topo, &mut asm, &mut latency, opts)?,
         };
         let stepping_seconds = stepping.elapsed().as_secs_f64();
+        let stepped = Instant::now();
         if stop.is_none() && !self.children.wait_all(Duration::from_secs(10)) {
             stop = Some(Stop::NoExit);
         }
@@ -760,6 +771,7 @@ impl<'t, T: Transport> Session<'t, T> {
             opening,
             failover,
             staleness,
+            setup_seconds,
             ..
         } = self;
         drop(children);
@@ -771,6 +783,7 @@ impl<'t, T: Transport> Session<'t, T> {
         let mut leftovers = transport.leftovers(&run);
         leftovers.extend(remote_leftovers);
         drop(dir);
+        let teardown_seconds = stepped.elapsed().as_secs_f64();
         let result = lockstep::finish(
             topo,
             Runner::Distributed,
@@ -784,6 +797,8 @@ impl<'t, T: Transport> Session<'t, T> {
             pids,
             leftovers,
             stepping_seconds,
+            setup_seconds,
+            teardown_seconds,
             stall_timeout_seconds: opts.stall_timeout.as_secs_f64(),
             stale_runs_removed: Vec::new(),
             neighbour_latency: latency.summary(),
