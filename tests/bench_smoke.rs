@@ -733,3 +733,72 @@ fn bench_json(args: &[&str]) -> serde_json::Value {
     );
     serde_json::from_slice(&out.stdout).expect("one JSON object")
 }
+
+/// `crawler bench hosts --pin`: each host on a core of its own (the JSON says which), the
+/// same gait as unpinned; a process that may use one core only is refused (exit 2).
+#[cfg(feature = "hosts")]
+#[test]
+fn bench_hosts_pins_each_host_to_a_core_of_its_own() {
+    use std::os::unix::process::CommandExt as _;
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let bench = |one_core: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_crawler"));
+        c.args([
+            "bench",
+            "hosts",
+            "--json",
+            "--t-end",
+            "2",
+            "--repeats",
+            "1",
+            "--pin",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("IOX2_LOG_LEVEL", "Error");
+        if one_core {
+            // SAFETY: only sched_getaffinity / sched_setaffinity between fork and exec.
+            unsafe {
+                c.pre_exec(|| {
+                    let mut set: libc::cpu_set_t = std::mem::zeroed();
+                    let size = std::mem::size_of::<libc::cpu_set_t>();
+                    if libc::sched_getaffinity(0, size, &mut set) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    let first = (0..libc::CPU_SETSIZE as usize)
+                        .find(|&c| libc::CPU_ISSET(c, &set))
+                        .unwrap_or(0);
+                    let mut one: libc::cpu_set_t = std::mem::zeroed();
+                    libc::CPU_SET(first, &mut one);
+                    if libc::sched_setaffinity(0, size, &one) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    Ok(())
+                });
+            }
+        }
+        c.output().expect("crawler runs")
+    };
+    let refused = bench(true);
+    assert_eq!(refused.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("--pin: needs two cores"), "{stderr}");
+
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let out = bench(false);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if cores < 2 {
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        return;
+    }
+    assert!(
+        out.status.success(),
+        "crawler bench hosts --pin failed: {stderr}"
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    for p in v["points"].as_array().unwrap() {
+        assert_eq!(p["identical"], true, "{p}");
+        let pinned: (usize, usize) = serde_json::from_value(p["pinned"].clone()).unwrap();
+        assert_ne!(pinned.0, pinned.1, "{p}");
+        assert!(p["ratio"].as_f64().unwrap() > 0.0, "{p}");
+    }
+}

@@ -9,6 +9,11 @@
 //! of each, their ratio, the neighbour-update latency of each (the two-host figure mixes
 //! updates within a host and across), and the extra cost per round across the link:
 //! (stepping time on two hosts - on one) / rounds.
+//!
+//! With `--pin` each host gets a core of its own, as separate machines would have: the
+//! agent (and the segments it spawns) on one core, this process (its segments, relay and
+//! zenoh threads, and the whole one-host run) on another. The one-host run then has one
+//! core, as each of the two hosts has.
 
 use std::io::{BufRead as _, BufReader};
 use std::path::Path;
@@ -60,6 +65,8 @@ pub struct Point {
     pub two_host_latency_p50_us: Option<f64>,
     /// Whether every two-host run gave the one-host run's gait, bit for bit.
     pub identical: bool,
+    /// The cores of `--pin` (this process's, the agent's), or `None`.
+    pub pinned: Option<(usize, usize)>,
 }
 
 /// A `crawler host` child on a free loopback port, killed on drop.
@@ -69,17 +76,27 @@ struct Agent {
 }
 
 impl Agent {
-    fn start(exe: &Path, name: &str) -> anyhow::Result<Agent> {
+    /// On `core` alone, if given (its children inherit it).
+    fn start(exe: &Path, name: &str, core: Option<usize>) -> anyhow::Result<Agent> {
         let port = std::net::TcpListener::bind("127.0.0.1:0")?
             .local_addr()?
             .port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
-        let mut child = Command::new(exe)
+        let mut command = Command::new(exe);
+        command
             .args(["host", "--listen", &endpoint, "--name", name])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()?;
+            .stderr(Stdio::null());
+        if let Some(core) = core {
+            use std::os::unix::process::CommandExt as _;
+            // SAFETY: between fork and exec only sched_setaffinity(2) runs, which is
+            // async-signal-safe.
+            unsafe {
+                command.pre_exec(move || pin_to(core));
+            }
+        }
+        let mut child = command.spawn()?;
         let mut line = String::new();
         if let Some(out) = child.stdout.take() {
             BufReader::new(out).read_line(&mut line)?;
@@ -99,14 +116,69 @@ impl Drop for Agent {
     }
 }
 
-/// Measure each topology (at `t_end`) `repeats` times on one host and on two.
+/// The cores this process may run on (sched_getaffinity(2)), in order.
+pub fn allowed_cores() -> std::io::Result<Vec<usize>> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity writes at most
+    // its size.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok((0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect())
+    }
+}
+
+/// Run the calling thread (and what it spawns from now on) on `core` alone.
+fn pin_to(core: usize) -> std::io::Result<()> {
+    set_affinity(&[core])
+}
+
+fn set_affinity(cores: &[usize]) -> std::io::Result<()> {
+    // SAFETY: as in `allowed_cores`; CPU_SET is given core numbers below CPU_SETSIZE.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for &c in cores {
+            libc::CPU_SET(c, &mut set);
+        }
+        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// Puts the calling thread's cores back when dropped.
+struct Pinned(Vec<usize>);
+
+impl Drop for Pinned {
+    fn drop(&mut self) {
+        let _ = set_affinity(&self.0);
+    }
+}
+
+/// Measure each topology (at `t_end`) `repeats` times on one host and on two; with
+/// `cores` (this process's, the agent's) each host on its core alone.
 pub fn run(
     exe: &Path,
     topologies: &[Topology],
     t_end: f64,
     repeats: usize,
+    cores: Option<(usize, usize)>,
 ) -> anyhow::Result<Vec<Point>> {
-    let agent = Agent::start(exe, "bench-b")?;
+    let agent = Agent::start(exe, "bench-b", cores.map(|c| c.1))?;
+    // This thread runs every timed run: its segments, its relay and zenoh's threads (made
+    // by the first multi-host run) inherit its core.
+    let _restore = match cores {
+        Some((own, _)) => {
+            let before = allowed_cores()?;
+            pin_to(own)?;
+            Some(Pinned(before))
+        }
+        None => None,
+    };
     let mut out = Vec::new();
     for base in topologies {
         let t = base.modify(|d| d.time.t_end = t_end)?;
@@ -195,6 +267,7 @@ pub fn run(
             one_host_latency_p50_us: latency(&one),
             two_host_latency_p50_us: latency(&two),
             identical: two.iter().all(|x| x.2 == one[0].2 && x.3 == rounds),
+            pinned: cores,
         });
     }
     Ok(out)
@@ -248,5 +321,11 @@ fn rows(points: &[Point]) -> super::Table {
 
 /// The terminal table.
 pub fn table(points: &[Point]) -> String {
-    rows(points).text()
+    let mut text = rows(points).text();
+    if let Some((own, agent)) = points.first().and_then(|p| p.pinned) {
+        text.push_str(&format!(
+            "each host on a core of its own: this process and the one-host run on core {own}, the agent on core {agent}\n"
+        ));
+    }
+    text
 }

@@ -21,6 +21,11 @@ pub struct Args {
     /// Directory of the topologies (chain4_direct and chain8_direct are run).
     #[arg(long, default_value = "topologies")]
     topologies: PathBuf,
+    /// Each host on a core of its own, as separate machines would be: the agent and its
+    /// segments on the second core this process may use, this process and its segments
+    /// (and the whole one-host run) on the first. Linux; needs two cores.
+    #[arg(long)]
+    pin: bool,
 }
 
 /// Check, run, print.
@@ -37,10 +42,25 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         .map(|n| crate::topology::load(&args.topologies.join(format!("{n}.toml"))))
         .collect::<Result<Vec<_>, _>>()
         .map_err(config)?;
+    let cores = if args.pin {
+        let allowed = bench::hosts::allowed_cores().map_err(failed)?;
+        match allowed[..] {
+            [a, b, ..] => Some((a, b)),
+            _ => {
+                return Err(config(anyhow::anyhow!(
+                    "--pin: needs two cores, this process may use {}",
+                    allowed.len()
+                )))
+            }
+        }
+    } else {
+        None
+    };
     let exe = exe()?;
     let r = bench::Points {
         bench: "hosts",
-        points: bench::hosts::run(&exe, &topologies, args.t_end, args.repeats).map_err(failed)?,
+        points: bench::hosts::run(&exe, &topologies, args.t_end, args.repeats, cores)
+            .map_err(failed)?,
     };
     print(args.json, &r, || bench::hosts::table(&r.points));
     Ok(())
