@@ -25,6 +25,11 @@ use std::time::{Duration, Instant};
 /// The process group of the running children (0: none).
 static CHILD_GROUP: AtomicI32 = AtomicI32::new(0);
 
+/// The arguments of a segment process reading its config from `config`.
+pub fn segment_args(config: impl Into<OsString>) -> Vec<OsString> {
+    vec!["segment".into(), "--config".into(), config.into()]
+}
+
 /// From now on, SIGTSTP stops the children's process group and then this process, and
 /// SIGCONT continues the group (idempotent).
 pub fn forward_job_control() -> io::Result<()> {
@@ -166,14 +171,21 @@ impl Children {
         self.running.iter().map(|r| r.child.id()).collect()
     }
 
-    /// The first child found to have exited unsuccessfully: its id, status and stderr.
-    pub fn failed(&mut self) -> Option<(usize, ExitStatus, String)> {
+    /// Note the exit status of every child that has exited since the last look.
+    fn reap(&mut self) {
         for r in &mut self.running {
             if r.status.is_none() {
                 if let Ok(Some(s)) = r.child.try_wait() {
                     r.status = Some(s);
                 }
             }
+        }
+    }
+
+    /// The first child found to have exited unsuccessfully: its id, status and stderr.
+    pub fn failed(&mut self) -> Option<(usize, ExitStatus, String)> {
+        self.reap();
+        for r in &self.running {
             if let Some(s) = r.status {
                 if !s.success() {
                     let text = r.stderr_text();
@@ -187,28 +199,16 @@ impl Children {
     /// How many children have exited (reaping those that just did), without reading
     /// their stderr as [`Children::exited`] does.
     pub fn exited_count(&mut self) -> usize {
-        let mut count = 0;
-        for r in &mut self.running {
-            if r.status.is_none() {
-                if let Ok(Some(s)) = r.child.try_wait() {
-                    r.status = Some(s);
-                }
-            }
-            count += usize::from(r.status.is_some());
-        }
-        count
+        self.reap();
+        self.running.iter().filter(|r| r.status.is_some()).count()
     }
 
     /// Every child that has exited: its id, pid, status, and the end of its stderr (`ids`
     /// and order as spawned).
     pub fn exited(&mut self) -> Vec<(usize, u32, ExitStatus, String)> {
+        self.reap();
         let mut out = Vec::new();
-        for r in &mut self.running {
-            if r.status.is_none() {
-                if let Ok(Some(s)) = r.child.try_wait() {
-                    r.status = Some(s);
-                }
-            }
+        for r in &self.running {
             if let Some(s) = r.status {
                 let text = r.stderr_text();
                 out.push((r.id, r.child.id(), s, tail(&text, 20)));
@@ -245,16 +245,8 @@ impl Children {
     pub fn wait_all(&mut self, timeout: Duration) -> bool {
         let deadline = Instant::now() + timeout;
         loop {
-            let mut all = true;
-            for r in &mut self.running {
-                if r.status.is_none() {
-                    match r.child.try_wait() {
-                        Ok(Some(s)) => r.status = Some(s),
-                        _ => all = false,
-                    }
-                }
-            }
-            if all {
+            self.reap();
+            if self.running.iter().all(|r| r.status.is_some()) {
                 return true;
             }
             if Instant::now() >= deadline {

@@ -10,7 +10,6 @@
 //! [`STATUS_PERIOD`], and it ends the run by itself (kills its segments, removes the run's
 //! files) when the coordinator's heartbeat stops for [`LEASE`].
 
-use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -265,11 +264,7 @@ fn begin(
             .iter()
             .position(|&i| i == id)
             .expect("a planned segment");
-        vec![
-            OsString::from("segment"),
-            OsString::from("--config"),
-            paths[k].clone().into_os_string(),
-        ]
+        crate::launch::segment_args(&paths[k])
     })?;
     let status = session
         .declare_publisher(status_key(run.as_str(), name))
@@ -326,15 +321,9 @@ fn respawn(
     };
     let path = a.dir.join(format!("segment-{id}.json"));
     std::fs::write(&path, serde_json::to_string(&config)?)?;
-    let pid = a.children.respawn(
-        id,
-        exe,
-        vec![
-            OsString::from("segment"),
-            OsString::from("--config"),
-            path.into_os_string(),
-        ],
-    )?;
+    let pid = a
+        .children
+        .respawn(id, exe, crate::launch::segment_args(path))?;
     Ok((id, pid))
 }
 

@@ -19,7 +19,6 @@
 //! Before it starts, a run removes the files of dead earlier runs; a given run id that a
 //! live run is using is refused.
 
-use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -561,11 +560,7 @@ impl<'t, T: Transport> Session<'t, T> {
                 .iter()
                 .find(|(id, _)| *id == i)
                 .expect("a local segment");
-            vec![
-                OsString::from("segment"),
-                OsString::from("--config"),
-                path.clone().into_os_string(),
-            ]
+            crate::launch::segment_args(path)
         })?;
         // Every segment's pid, by id.
         let mut pids = vec![0u32; n];
@@ -1142,15 +1137,9 @@ impl<'t, T: Transport> Session<'t, T> {
                 .resumed(&self.configs[id - 1], path.as_deref(), steer.as_ref())?;
         let config = self.dir.0.join(format!("segment-{id}.json"));
         std::fs::write(&config, text)?;
-        let pid = self.children.respawn(
-            id,
-            &self.exe,
-            vec![
-                OsString::from("segment"),
-                OsString::from("--config"),
-                config.into_os_string(),
-            ],
-        )?;
+        let pid = self
+            .children
+            .respawn(id, &self.exe, crate::launch::segment_args(config))?;
         self.pids[id - 1] = pid;
         Ok(pid)
     }
