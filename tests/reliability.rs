@@ -51,6 +51,7 @@ per_scheme!(
     killed_segments_are_respawned_and_the_run_is_byte_identical,
     two_kills_at_once_and_a_kill_during_respawn_change_nothing,
     a_steered_open_run_survives_kills_with_the_bits_of_its_replay,
+    a_segment_dead_in_its_last_window_finds_its_finished_neighbours,
 );
 
 /// A bundled topology `name` with `t_end` in place of its own and `scheme = "<scheme>"`
@@ -852,7 +853,12 @@ fn wait_segments(pid: u32, n: usize) -> Vec<(usize, u32)> {
 /// chain4_direct (`scheme`, t_end 150) in `tmp`, and its undisturbed run's output
 /// directory.
 fn undisturbed(tmp: &Path, scheme: &str) -> (PathBuf, PathBuf) {
-    let topo = with_t_end(tmp, "chain4_direct", scheme, 150.0, "c4.toml");
+    undisturbed_until(tmp, scheme, 150.0)
+}
+
+/// [`undisturbed`] with `t_end`.
+fn undisturbed_until(tmp: &Path, scheme: &str, t_end: f64) -> (PathBuf, PathBuf) {
+    let topo = with_t_end(tmp, "chain4_direct", scheme, t_end, "c4.toml");
     let reference = tmp.join("reference");
     assert!(crawler("run", &topo, &reference)
         .arg("--quiet")
@@ -926,6 +932,47 @@ fn killed_segments_are_respawned_and_the_run_is_byte_identical(scheme: &str) {
         restarted >= runs * 3 / 4,
         "only {restarted} of {runs} kills hit a running segment"
     );
+}
+
+/// Fail-over at the very end: segment 2 of chain4_direct (t_end 2, 200 steps) aborts just
+/// before it reports its last step, after it published its last round messages, so its
+/// neighbours finish their last step before it is respawned (the fault hook
+/// `CRAWLER_FAULT_ABORT_AT`). The respawned one repeats its last window with its
+/// neighbours' messages of it, which only neighbours still there (waiting for the finish
+/// signal) hand over: the run completes with the undisturbed run's bytes and one restart.
+/// (Neighbours that exited after their last step left it waiting until the stall
+/// deadline: a CI run of `bench soak --kill-every` failed so.)
+fn a_segment_dead_in_its_last_window_finds_its_finished_neighbours(scheme: &str) {
+    let tmp = tempfile::tempdir().unwrap();
+    let (topo, reference) = undisturbed_until(tmp.path(), scheme, 2.0);
+    let out = tmp.path().join("out");
+    let run_id = format!("fo-end-{scheme}-{}", std::process::id());
+    let output = crawler("run", &topo, &out)
+        .args(["--quiet", "--run-id", &run_id])
+        .env("CRAWLER_FAULT_ABORT_AT", "2:199")
+        .stdout(Stdio::null())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    for f in ["trajectory.csv", "events.csv"] {
+        assert!(
+            std::fs::read(out.join(f)).unwrap() == std::fs::read(reference.join(f)).unwrap(),
+            "{f} differs\n{stderr}"
+        );
+    }
+    let s = summary_of(&out, scheme);
+    assert_eq!(s["complete"], true);
+    let restarts = s["distributed"]["restarts"].as_array().unwrap();
+    assert_eq!(restarts.len(), 1, "{restarts:?}");
+    assert_eq!(restarts[0]["segment"], 2);
+    assert_eq!(restarts[0]["signal"], 6, "aborted: {restarts:?}");
+    let step = restarts[0]["step"].as_u64().unwrap();
+    assert!(
+        (180..200).contains(&step),
+        "reported before it died: {step}"
+    );
+    nothing_left_of(&run_id, &[]);
 }
 
 /// Two segment processes killed at once, then a respawned one killed again at once (during

@@ -46,6 +46,13 @@ const START_REPEAT: Duration = Duration::from_millis(50);
 /// How often the coordinator asks whether a lost host's agent is back (fail-over).
 const REJOIN_EVERY: Duration = Duration::from_millis(250);
 
+/// How long the segment processes have to exit after the last report.
+const EXIT_WAIT: Duration = Duration::from_secs(10);
+
+/// How often the finish signal is repeated while the segments exit (a run with
+/// fail-over: they wait for it after their last step).
+const FINISH_REPEAT: Duration = Duration::from_millis(50);
+
 /// What [`Session::rejoin`] did.
 enum Rejoin {
     /// The host's agent does not answer (yet).
@@ -704,7 +711,7 @@ impl<'t, T: Transport> Session<'t, T> {
         };
         let stepping_seconds = stepping.elapsed().as_secs_f64();
         let stepped = Instant::now();
-        if stop.is_none() && !self.children.wait_all(Duration::from_secs(10)) {
+        if stop.is_none() && !self.finish(EXIT_WAIT)? {
             stop = Some(Stop::NoExit);
         }
         if stop.is_none() && !self.children.all_succeeded() {
@@ -725,10 +732,14 @@ impl<'t, T: Transport> Session<'t, T> {
             }
         }
         if let (None, Some(e)) = (&stop, &self.elsewhere) {
-            let waited = Instant::now();
+            let (waited, mut finished) = (Instant::now(), Instant::now());
             while !e.all_succeeded() && e.failed().is_none() && e.lost().is_none() {
-                if waited.elapsed() > Duration::from_secs(10) {
+                if waited.elapsed() > EXIT_WAIT {
                     break;
+                }
+                if self.failover.is_some() && finished.elapsed() >= FINISH_REPEAT {
+                    finished = Instant::now();
+                    self.hub.finish()?;
                 }
                 std::thread::sleep(Duration::from_millis(5));
             }
@@ -1049,6 +1060,25 @@ impl<'t, T: Transport> Session<'t, T> {
             o.publish_rows(&mut self.hub, asm)?;
         }
         Ok(stop)
+    }
+
+    /// After the last report: with fail-over, the finish signal, which the segments wait
+    /// for after their last step (repeated every [`FINISH_REPEAT`] until they exited);
+    /// then wait at most `timeout` for the children here to exit (`false`: some did not).
+    fn finish(&mut self, timeout: Duration) -> anyhow::Result<bool> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if self.failover.is_some() {
+                self.hub.finish()?;
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if self.children.wait_all(left.min(FINISH_REPEAT)) {
+                return Ok(true);
+            }
+            if Instant::now() >= deadline {
+                return Ok(false);
+            }
+        }
     }
 
     /// Fail-over of segment `id`, which died with `status` after reporting `step` steps

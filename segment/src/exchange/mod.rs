@@ -339,6 +339,10 @@ pub trait Hub {
     /// started, and reaches one that missed the first.
     fn start(&mut self) -> Result<(), Self::Error>;
 
+    /// A run with fail-over, once every segment reported its last step: tell the segments
+    /// waiting after theirs to exit. A repeat is harmless.
+    fn finish(&mut self) -> Result<(), Self::Error>;
+
     /// Hand every report that has arrived, in arrival order per segment, to `sink`; returns
     /// how many there were. Never blocks.
     fn drain(

@@ -14,7 +14,9 @@ use super::open::OpenPorts;
 use super::ports::{Inbox, Outbox, WaitStrategy, MAX_RUN_SEGMENTS};
 use super::process::{ProcessConfig, Strategy};
 use super::stale::{self, RunState};
-use super::wire::{ExternalInput, Start, StateHeader, Steer, TelemetryBatch, COORDINATOR};
+use super::wire::{
+    ExternalInput, Start, StateHeader, Steer, TelemetryBatch, COORDINATOR, FINISH_STEP,
+};
 use crate::exchange::{Hub, OverlapJob, RunIdInUse, Setup, Stamps, SteerResume, Transport};
 use crate::local::{IntervalReport, SegmentSpec};
 
@@ -272,6 +274,16 @@ impl Hub for ShmHub {
             }
         }
         p.starter.publish(&Start { step: 0, epoch_ns })?;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), ShmError> {
+        let p = self.ports();
+        let epoch_ns = p.epoch_ns.unwrap_or(0);
+        p.starter.publish(&Start {
+            step: FINISH_STEP,
+            epoch_ns,
+        })?;
         Ok(())
     }
 

@@ -742,6 +742,15 @@ impl<S: Service, T: Copy + ZeroCopySend + Debug + Stepped + 'static> Peers<S, T>
         self.feed.parent = Some(pid);
     }
 
+    /// One liveness check outside a wait (a segment of a run with fail-over waiting after
+    /// its last step, `k`, for the finish signal): cleans up after dead nodes, hands a
+    /// respawned receiver this segment's history ([`survive_peers`](Self::survive_peers)),
+    /// and fails once the parent is gone ([`watch_parent`](Self::watch_parent)).
+    pub fn check_liveness(&mut self, k: u64) -> Result<(), LinkError> {
+        let waits_for_none = vec![false; self.feed.inboxes.len()];
+        self.feed.check_liveness(k, &waits_for_none)
+    }
+
     /// The source segments, in result order.
     pub fn sources(&self) -> &[u32] {
         self.matcher.sources()

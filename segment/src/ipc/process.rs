@@ -24,6 +24,7 @@ use super::names::{Kind, RunId, RunIdError};
 use super::ports::{Inbox, Outbox, Peers, Receive, WaitStrategy};
 use super::wire::{
     Boundary, IntervalReport, Start, Steer, Telemetry, TelemetryBatch, WaveMessage, COORDINATOR,
+    FINISH_STEP,
 };
 use crate::exchange::{
     self, OverlapJob, OverlapLoopError, SegmentLoopError, SegmentPort, SteerResume, Stepped,
@@ -35,6 +36,27 @@ use crate::overlap::{ChainSpec, Checkpoint, OverlapError, OverlapSegment};
 
 /// How often a segment checks that its coordinator is alive.
 pub const COORDINATOR_CHECK: Duration = Duration::from_millis(100);
+
+/// Fault injection for the reliability tests: `SEGMENT:STEP` in this environment variable
+/// (inherited from `crawler run`) makes the first process of segment `SEGMENT` abort just
+/// before it reports step `STEP`, after it published the round messages of that step's
+/// window (a respawned process ignores it).
+pub const FAULT_ENV: &str = "CRAWLER_FAULT_ABORT_AT";
+
+/// The step of `SEGMENT:STEP` when `SEGMENT` is `id` ([`FAULT_ENV`]).
+fn abort_step(value: &str, id: usize) -> Option<u64> {
+    let (segment, step) = value.split_once(':')?;
+    (segment.trim().parse::<usize>().ok()? == id).then_some(())?;
+    step.trim().parse().ok()
+}
+
+/// How often a segment waiting after its last step for the finish signal looks for it.
+const LINGER_POLL: Duration = Duration::from_millis(2);
+
+/// How often a segment waiting for the finish signal runs a liveness check
+/// ([`Peers::check_liveness`]): a respawned receiver waits at most this long for its
+/// history.
+const LINGER_CHECK: Duration = Duration::from_millis(20);
 
 // A Jacobi checkpoint follows a full telemetry batch, so its flush sends nothing more.
 const _: () = assert!(super::wire::TELEMETRY_BATCH as u64 == exchange::CHECKPOINT_EVERY);
@@ -285,9 +307,13 @@ pub struct ShmPort<M: Message = Boundary> {
     steer: Option<(Inbox<ipc::Service, Steer>, Clearance, u64)>,
     /// A run with fail-over: where the checkpoints go.
     checkpoints: Option<CheckpointOutbox>,
-    _start: Inbox<ipc::Service, Start>,
+    /// The start signal's inbox, which also brings the finish signal.
+    start: Inbox<ipc::Service, Start>,
     /// The free runs' common epoch (Unix ns, [`Start::epoch_ns`]).
     epoch_ns: u64,
+    /// Fault injection for the reliability tests ([`FAULT_ENV`]): abort before reporting
+    /// this step.
+    abort_at: Option<u64>,
     // Ports before the node: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
 }
@@ -320,6 +346,9 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
     /// Held back until [`TELEMETRY_BATCH`](super::wire::TELEMETRY_BATCH) reports or
     /// [`TELEMETRY_HOLD`] have gathered (or the loop flushes).
     fn report(&mut self, report: &IntervalReport) -> Result<(), ProcessError> {
+        if self.abort_at == Some(report.step) {
+            std::process::abort();
+        }
         self.stamps.report = *report;
         if self.batch.n == 0 {
             self.batch_since = std::time::Instant::now();
@@ -427,6 +456,37 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
 }
 
 impl<M: Message> ShmPort<M> {
+    /// A run with fail-over, after the last step: wait for the coordinator's finish signal
+    /// (every segment reported its last step) before exiting. A neighbour respawned
+    /// meanwhile from a checkpoint before this segment's end repeats its last windows with
+    /// this segment's messages of them: only a publisher that is still there hands them
+    /// over as history (and each [`LINGER_CHECK`] hands them to a receiver that came). A
+    /// segment that exited instead left that neighbour waiting for its deadline. Gives up
+    /// (and exits) after the step deadline, or with an error once its parent is gone.
+    fn linger(&mut self, cfg: &ProcessConfig) -> Result<(), ProcessError> {
+        if !cfg.failover {
+            return Ok(());
+        }
+        let began = std::time::Instant::now();
+        let mut checked = began;
+        loop {
+            while let Some(signal) = self.start.try_recv().map_err(|e| self.comm(e))? {
+                if signal.step == FINISH_STEP {
+                    return Ok(());
+                }
+            }
+            if began.elapsed() > self.deadline {
+                return Ok(());
+            }
+            if checked.elapsed() >= LINGER_CHECK {
+                checked = std::time::Instant::now();
+                let k = cfg.spec.steps();
+                self.peers.check_liveness(k).map_err(|e| self.comm(e))?;
+            }
+            std::thread::sleep(LINGER_POLL);
+        }
+    }
+
     fn receive(&mut self, k: u64, how: Receive) -> Result<&[M], ProcessError> {
         let segment = self.segment;
         let inputs = self
@@ -476,7 +536,8 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
             result.map_err(|e| match e {
                 SegmentLoopError::Port(e) => e,
                 SegmentLoopError::Step(e) => ProcessError::Step(e),
-            })
+            })?;
+            port.linger(cfg)
         }
         Some(job) => {
             let chain: ChainSpec = read_json(Path::new(&job.chain_file))?;
@@ -502,7 +563,8 @@ fn run_inner(cfg: &ProcessConfig) -> Result<(), ProcessError> {
                 OverlapLoopError::TooLong { segment, source } => {
                     ProcessError::WaveTooLong { segment, source }
                 }
-            })
+            })?;
+            port.linger(cfg)
         }
     }
 }
@@ -616,8 +678,15 @@ fn connect<M: Message>(
         batch_since: std::time::Instant::now(),
         steer,
         checkpoints,
-        _start: start,
+        start,
         epoch_ns: signal.epoch_ns,
+        abort_at: if cfg.resume.is_none() {
+            std::env::var(FAULT_ENV)
+                .ok()
+                .and_then(|v| abort_step(&v, id))
+        } else {
+            None
+        },
         _node: node,
     })
 }
@@ -649,6 +718,16 @@ mod tests {
 
     /// A free run's epoch in the past (a respawned segment) lies behind now, so the
     /// segment is late and catches up, rather than pacing itself from its own start.
+    #[test]
+    fn the_fault_variable_names_one_segment_and_step() {
+        assert_eq!(abort_step("2:190", 2), Some(190));
+        assert_eq!(abort_step(" 2 : 190 ", 2), Some(190));
+        assert_eq!(abort_step("2:190", 3), None);
+        assert_eq!(abort_step("2", 2), None);
+        assert_eq!(abort_step("x:190", 2), None);
+        assert_eq!(abort_step("2:-1", 2), None);
+    }
+
     #[test]
     fn a_past_epoch_is_behind_now_and_a_future_one_ahead() {
         let now_ns = wall_ns();

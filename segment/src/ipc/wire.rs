@@ -114,19 +114,23 @@ pub const COORDINATOR: u32 = 0;
 
 /// Coordinator -> segments: start stepping (sent once every segment's telemetry publisher
 /// is connected to the coordinator, so no telemetry can be dropped before the coordinator
-/// listens).
+/// listens), and, in a run with fail-over, finish ([`FINISH_STEP`]): every segment has
+/// reported its last step, so the segments waiting after theirs may exit.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Start {
-    /// Always 0.
+    /// 0: start; [`FINISH_STEP`]: finish.
     pub step: u64,
     /// When segments that run free (`crawler run --clock wall`) take their step 0: Unix
     /// time in ns, shortly after the signal, one epoch for all.
     pub epoch_ns: u64,
 }
 
-// SAFETY: #[repr(C)], one u64 field.
+// SAFETY: #[repr(C)], two u64 fields.
 unsafe impl ZeroCopySend for Start {}
+
+/// [`Start::step`] of the finish signal.
+pub const FINISH_STEP: u64 = u64::MAX;
 
 impl Stepped for Start {
     fn step(&self) -> u64 {
