@@ -21,7 +21,7 @@ use std::time::Instant;
 use coordinator::analysis::Metrics;
 use coordinator::assemble::Assembler;
 use coordinator::run::{coupled, lockstep};
-use coordinator::topology::Topology;
+use coordinator::topology::{CosimScheme, Topology};
 use segment::overlap::{Extrapolation, Overlap, OverlapConfig, Waveform};
 
 struct Row {
@@ -212,8 +212,13 @@ fn main() {
             wall: s.elapsed().as_secs_f64(),
             note: String::new(),
         });
+        // The Jacobi lockstep, whatever scheme the file would default to (the overlap
+        // scheme, whose window fits the bundled chains).
+        let jacobi = topo
+            .modify(|d| d.time.scheme = CosimScheme::Jacobi)
+            .expect("the scheme alone changed");
         let s = Instant::now();
-        let l = lockstep::simulate(&topo, false);
+        let l = lockstep::simulate(&jacobi, false);
         rows.push(Row {
             scheme: format!("lockstep {:?}", topo.time().hold).to_lowercase(),
             h: topo.time().h,
