@@ -816,11 +816,13 @@ impl Elsewhere for HostsRun {
         self.info.clone()
     }
 
-    fn stop(&mut self) -> Vec<String> {
+    fn stop(&mut self, pump: &mut dyn FnMut()) -> Vec<String> {
         let leftovers = self.remote.stop();
         self.barrier = None;
         if let Some(relay) = self.relay.take() {
-            let _ = relay.stop();
+            if let Err(e) = relay.stop_pumping(pump) {
+                eprintln!("crawler: {e}");
+            }
         }
         leftovers
     }

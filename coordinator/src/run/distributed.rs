@@ -286,7 +286,9 @@ pub trait Elsewhere {
     /// What the summary says of the hosts.
     fn info(&self) -> Vec<HostInfo>;
     /// End every host's part (kill, remove files); the files the hosts still report.
-    fn stop(&mut self) -> Vec<String>;
+    /// `pump` reads this host's hub meanwhile: what the relay still delivers to it must
+    /// not block the relay's end ([`segment::ipc::relay::Relay::stop_pumping`]).
+    fn stop(&mut self, pump: &mut dyn FnMut()) -> Vec<String>;
 }
 
 /// A segment process that ended with a failure (on this host or another), or a host that
@@ -768,7 +770,7 @@ impl<'t, T: Transport> Session<'t, T> {
         let Session {
             children,
             elsewhere,
-            hub,
+            mut hub,
             dir,
             transport,
             run,
@@ -783,7 +785,14 @@ impl<'t, T: Transport> Session<'t, T> {
         drop(children);
         let mut remote_leftovers = Vec::new();
         if let Some(mut e) = elsewhere {
-            remote_leftovers = e.stop();
+            // The run is over: what still arrives is read and dropped.
+            let mut pump = || {
+                let _ = hub.drain(&mut |_, _| {});
+                if failover.is_some() {
+                    let _ = hub.checkpoints(&mut |_, _| {});
+                }
+            };
+            remote_leftovers = e.stop(&mut pump);
         }
         drop(hub);
         let mut leftovers = transport.leftovers(&run);

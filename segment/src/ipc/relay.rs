@@ -197,28 +197,55 @@ impl Relay {
         self.thread.as_ref().is_some_and(|t| !t.is_finished())
     }
 
-    /// Stop the relay and wait for its thread; its ports and node are gone afterwards.
+    /// Stop the relay and wait for its thread; its ports and node are gone afterwards
+    /// (see [`stop_pumping`](Self::stop_pumping)).
     pub fn stop(mut self) -> Result<(), RelayError> {
-        self.shut()
+        self.shut(&mut || {})
     }
 
-    fn shut(&mut self) -> Result<(), RelayError> {
+    /// Stop the relay and wait for its thread, at most [`STOP_WAIT`], calling `pump`
+    /// meanwhile. A relay delivering into an inbox of this host that nobody reads any
+    /// more (the coordinator's telemetry after its run stopped) blocks while that inbox is
+    /// full; `pump` reads it, so the relay can end. A thread still running after
+    /// [`STOP_WAIT`] is left behind, and the error says so.
+    pub fn stop_pumping(mut self, pump: &mut dyn FnMut()) -> Result<(), RelayError> {
+        self.shut(pump)
+    }
+
+    fn shut(&mut self, pump: &mut dyn FnMut()) -> Result<(), RelayError> {
         self.stop.store(true, Ordering::Release);
-        match self.thread.take() {
-            Some(t) => t.join().unwrap_or_else(|_| {
-                Err(RelayError::Failed {
+        let Some(t) = self.thread.take() else {
+            return Ok(());
+        };
+        let began = Instant::now();
+        while !t.is_finished() {
+            if began.elapsed() > STOP_WAIT {
+                return Err(RelayError::Failed {
                     host: self.host.clone(),
-                    detail: "its thread panicked".into(),
-                })
-            }),
-            None => Ok(()),
+                    detail: format!(
+                        "its thread did not stop within {} s (left behind)",
+                        STOP_WAIT.as_secs()
+                    ),
+                });
+            }
+            pump();
+            std::thread::sleep(Duration::from_millis(1));
         }
+        t.join().unwrap_or_else(|_| {
+            Err(RelayError::Failed {
+                host: self.host.clone(),
+                detail: "its thread panicked".into(),
+            })
+        })
     }
 }
 
+/// How long stopping a relay waits for its thread ([`Relay::stop_pumping`]).
+pub const STOP_WAIT: Duration = Duration::from_secs(5);
+
 impl Drop for Relay {
     fn drop(&mut self) {
-        let _ = self.shut();
+        let _ = self.shut(&mut || {});
     }
 }
 
