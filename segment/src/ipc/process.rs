@@ -716,8 +716,8 @@ fn wall_ns() -> u64 {
 mod tests {
     use super::*;
 
-    /// A free run's epoch in the past (a respawned segment) lies behind now, so the
-    /// segment is late and catches up, rather than pacing itself from its own start.
+    /// `CRAWLER_FAULT_ABORT_AT` names one segment and one step; anything else arms
+    /// nothing.
     #[test]
     fn the_fault_variable_names_one_segment_and_step() {
         assert_eq!(abort_step("2:190", 2), Some(190));
@@ -728,6 +728,8 @@ mod tests {
         assert_eq!(abort_step("2:-1", 2), None);
     }
 
+    /// A free run's epoch in the past (a respawned segment) lies behind now, so the
+    /// segment is late and catches up, rather than pacing itself from its own start.
     #[test]
     fn a_past_epoch_is_behind_now_and_a_future_one_ahead() {
         let now_ns = wall_ns();
