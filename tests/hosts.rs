@@ -511,6 +511,36 @@ fn killed_segments_fail_over_across_hosts(scheme: &str) {
     nothing_left_of(&run_id);
 }
 
+/// Flow control of telemetry across the link: every segment of chain4_direct (t_end 300)
+/// on agent b, and the coordinator stopped (SIGSTOP) for 1.2 s once they step. Before,
+/// the segments ran on meanwhile; the burst that reached the coordinator when it went on
+/// overflowed the zenoh carrier's inbox (64 frames), and 3 of 3 runs by hand stalled
+/// with about 9,000 arrivals dropped. A segment on another host now sends a telemetry
+/// batch only once the coordinator acknowledged the one `TELEMETRY_LEAD` (32) batches
+/// before it, so it waits while the coordinator is stopped: the run completes with the
+/// one-host run's bytes.
+#[test]
+fn a_stopped_coordinator_holds_the_segments_of_other_hosts_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let b = Agent::start("b");
+    let topo = topology(dir.path(), "chain4_direct", 300.0);
+    let hosts = hosts_file(dir.path(), &[&b], &[&[1, 2, 3, 4]]);
+    let run_id = format!("h-flow-{}", std::process::id());
+    let run = start_placed(dir.path(), &topo, &hosts, ("placed", &run_id), &[]);
+    let coordinator = run.id() as i32;
+    segment_process(&run_id, "segment-4.json", None);
+    std::thread::sleep(Duration::from_millis(400));
+    // SAFETY: kill(2) on this test's own child, stopped and continued.
+    unsafe { libc::kill(coordinator, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(1200));
+    // SAFETY: as above.
+    unsafe { libc::kill(coordinator, libc::SIGCONT) };
+    let (restarts, stderr) = completed_as_one_host(dir.path(), &topo, run);
+    assert!(restarts.is_empty(), "{restarts:?}\n{stderr}");
+    assert!(alive(b.pid()), "the agent ended with the run");
+    nothing_left_of(&run_id);
+}
+
 #[test]
 fn killed_segments_fail_over_across_hosts_overlap() {
     killed_segments_fail_over_across_hosts("overlap");

@@ -46,6 +46,12 @@ const START_REPEAT: Duration = Duration::from_millis(50);
 /// How often the coordinator asks whether a lost host's agent is back (fail-over).
 const REJOIN_EVERY: Duration = Duration::from_millis(250);
 
+/// A multi-host run: the coordinator acknowledges the telemetry it took in whenever every
+/// segment's advanced this many steps (a fraction of the segments' lead,
+/// `segment::ipc::process::TELEMETRY_LEAD` batches), and at least this often.
+const ACK_EVERY: u64 = 160;
+const ACK_REPEAT: Duration = Duration::from_millis(100);
+
 /// How long the segment processes have to exit after the last report.
 const EXIT_WAIT: Duration = Duration::from_secs(10);
 
@@ -859,6 +865,7 @@ impl<'t, T: Transport> Session<'t, T> {
         let time_of = |k: u64| spec0.time_of(k);
         // Time without progress, not counting time this process spent stopped (Ctrl-Z).
         let mut silence = WaitClock::new();
+        let mut acked = (0u64, Instant::now());
         let mut last_start = Instant::now();
         let mut last_rejoin = Instant::now();
         // Trajectory rows already sent to live pages.
@@ -928,6 +935,14 @@ impl<'t, T: Transport> Session<'t, T> {
             }
             if let Some(f) = &mut self.failover {
                 f.pass(&mut self.hub, &received)?;
+            }
+            if self.elsewhere.is_some() {
+                // Segments on other hosts run at most TELEMETRY_LEAD batches ahead of this.
+                let done = received.iter().copied().min().unwrap_or(0);
+                if done > 0 && (done >= acked.0 + ACK_EVERY || acked.1.elapsed() >= ACK_REPEAT) {
+                    self.hub.acknowledge(done)?;
+                    acked = (done, Instant::now());
+                }
             }
             if news > 0 {
                 silence.reset();

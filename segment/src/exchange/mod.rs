@@ -339,6 +339,11 @@ pub trait Hub {
     /// started, and reaches one that missed the first.
     fn start(&mut self) -> Result<(), Self::Error>;
 
+    /// A multi-host run: tell the segments that every segment's telemetry up to `step`
+    /// steps has been taken in (segments on other hosts wait for it before they run too
+    /// far ahead of the coordinator). A repeat is harmless.
+    fn acknowledge(&mut self, step: u64) -> Result<(), Self::Error>;
+
     /// A run with fail-over, once every segment reported its last step: tell the segments
     /// waiting after theirs to exit. A repeat is harmless.
     fn finish(&mut self) -> Result<(), Self::Error>;

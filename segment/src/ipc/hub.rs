@@ -277,6 +277,16 @@ impl Hub for ShmHub {
         Ok(())
     }
 
+    fn acknowledge(&mut self, step: u64) -> Result<(), ShmError> {
+        let p = self.ports();
+        let epoch_ns = p.epoch_ns.unwrap_or(0);
+        p.starter.publish(&Start {
+            step: step.min(FINISH_STEP - 1),
+            epoch_ns,
+        })?;
+        Ok(())
+    }
+
     fn finish(&mut self) -> Result<(), ShmError> {
         let p = self.ports();
         let epoch_ns = p.epoch_ns.unwrap_or(0);

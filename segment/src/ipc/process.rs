@@ -50,6 +50,17 @@ fn abort_step(value: &str, id: usize) -> Option<u64> {
     step.trim().parse().ok()
 }
 
+/// Telemetry batches a segment on another host than the coordinator's may have sent
+/// beyond the ones the coordinator has taken in (its acknowledgements on the start
+/// service: [`Hub::acknowledge`](crate::exchange::Hub::acknowledge)). The link's carrier
+/// drops arrivals beyond 64 frames a service that its relay has not taken yet, and a
+/// segment that ran far ahead of a coordinator kept off the cores sent a burst that did
+/// so. Half of it, so the acknowledgements' lag fits too.
+pub const TELEMETRY_LEAD: usize = 32;
+
+/// How often a segment waiting for the coordinator's acknowledgement looks for it.
+const ACK_POLL: Duration = Duration::from_micros(200);
+
 /// How often a segment waiting after its last step for the finish signal looks for it.
 const LINGER_POLL: Duration = Duration::from_millis(2);
 
@@ -253,6 +264,17 @@ pub enum ProcessError {
         /// How long it waited.
         waited: Duration,
     },
+    /// A segment on another host than the coordinator's: the coordinator did not take in
+    /// its telemetry up to `step` in time ([`TELEMETRY_LEAD`]).
+    #[error("segment {segment}: the coordinator took in no telemetry up to step {step} within {waited:?}")]
+    NoAck {
+        /// Segment id.
+        segment: usize,
+        /// The steps it waited to be taken in.
+        step: u64,
+        /// How long it waited.
+        waited: Duration,
+    },
 }
 
 /// Read a config file.
@@ -314,6 +336,13 @@ pub struct ShmPort<M: Message = Boundary> {
     /// Fault injection for the reliability tests ([`FAULT_ENV`]): abort before reporting
     /// this step.
     abort_at: Option<u64>,
+    /// On another host than the coordinator's (lockstep): the step counts reached by the
+    /// last [`TELEMETRY_LEAD`] batches sent, oldest first.
+    unacked: Option<std::collections::VecDeque<u64>>,
+    /// The most steps the coordinator acknowledged having taken in.
+    acked: u64,
+    /// The finish signal came (while waiting for an acknowledgement).
+    finished: bool,
     // Ports before the node: a port keeps the node's resources alive.
     _node: Node<ipc::Service>,
 }
@@ -360,9 +389,22 @@ impl<M: Message> SegmentPort<M> for ShmPort<M> {
         Ok(())
     }
 
+    /// On another host than the coordinator's, a batch is sent only once the coordinator
+    /// acknowledged the one [`TELEMETRY_LEAD`] batches before it.
     fn flush(&mut self) -> Result<(), ProcessError> {
         if self.batch.n == 0 {
             return Ok(());
+        }
+        let upto = self.batch.reports().last().map_or(0, |t| t.report.step + 1);
+        let due = match &mut self.unacked {
+            Some(q) if q.len() == TELEMETRY_LEAD => q.pop_front(),
+            _ => None,
+        };
+        if let Some(step) = due {
+            self.await_ack(step)?;
+        }
+        if let Some(q) = &mut self.unacked {
+            q.push_back(upto);
         }
         let sent = self.telemetry.publish(&self.batch);
         self.batch.n = 0;
@@ -464,7 +506,7 @@ impl<M: Message> ShmPort<M> {
     /// segment that exited instead left that neighbour waiting for its deadline. Gives up
     /// (and exits) after the step deadline, or with an error once its parent is gone.
     fn linger(&mut self, cfg: &ProcessConfig) -> Result<(), ProcessError> {
-        if !cfg.failover {
+        if !cfg.failover || self.finished {
             return Ok(());
         }
         let began = std::time::Instant::now();
@@ -484,6 +526,34 @@ impl<M: Message> ShmPort<M> {
                 self.peers.check_liveness(k).map_err(|e| self.comm(e))?;
             }
             std::thread::sleep(LINGER_POLL);
+        }
+    }
+
+    /// Wait until the coordinator acknowledged having taken in `step` steps of every
+    /// segment (bounded by the step deadline; the coordinator's liveness is checked).
+    fn await_ack(&mut self, step: u64) -> Result<(), ProcessError> {
+        let began = std::time::Instant::now();
+        loop {
+            while let Some(signal) = self.start.try_recv().map_err(|e| self.comm(e))? {
+                if signal.step == FINISH_STEP {
+                    self.finished = true;
+                    self.acked = u64::MAX;
+                } else {
+                    self.acked = self.acked.max(signal.step);
+                }
+            }
+            if self.acked >= step {
+                return Ok(());
+            }
+            if began.elapsed() > self.deadline {
+                return Err(ProcessError::NoAck {
+                    segment: self.segment,
+                    step,
+                    waited: began.elapsed(),
+                });
+            }
+            self.check(step)?;
+            std::thread::sleep(ACK_POLL);
         }
     }
 
@@ -687,6 +757,10 @@ fn connect<M: Message>(
         } else {
             None
         },
+        unacked: (cfg.host.is_some() && cfg.wall_rate.is_none())
+            .then(|| std::collections::VecDeque::with_capacity(TELEMETRY_LEAD)),
+        acked: 0,
+        finished: false,
         _node: node,
     })
 }

@@ -114,12 +114,15 @@ pub const COORDINATOR: u32 = 0;
 
 /// Coordinator -> segments: start stepping (sent once every segment's telemetry publisher
 /// is connected to the coordinator, so no telemetry can be dropped before the coordinator
-/// listens), and, in a run with fail-over, finish ([`FINISH_STEP`]): every segment has
-/// reported its last step, so the segments waiting after theirs may exit.
+/// listens); in a multi-host run, how far the coordinator took in every segment's
+/// telemetry (an acknowledgement); and, in a run with fail-over, finish ([`FINISH_STEP`]):
+/// every segment has reported its last step, so the segments waiting after theirs may
+/// exit.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Start {
-    /// 0: start; [`FINISH_STEP`]: finish.
+    /// 0: start; [`FINISH_STEP`]: finish; else: the steps of every segment the
+    /// coordinator has taken in (also a start, for a segment that missed the first).
     pub step: u64,
     /// When segments that run free (`crawler run --clock wall`) take their step 0: Unix
     /// time in ns, shortly after the signal, one epoch for all.
