@@ -210,6 +210,15 @@ impl ShmHub {
         Ok(hub)
     }
 
+    /// Publish a [`Start`] with `step` after the start (an acknowledgement, the finish),
+    /// carrying the start's epoch.
+    fn signal(&mut self, step: u64) -> Result<(), ShmError> {
+        let p = self.ports();
+        let epoch_ns = p.epoch_ns.unwrap_or(0);
+        p.starter.publish(&Start { step, epoch_ns })?;
+        Ok(())
+    }
+
     fn ports(&mut self) -> &mut HubPorts {
         self.ports
             .as_mut()
@@ -278,23 +287,11 @@ impl Hub for ShmHub {
     }
 
     fn acknowledge(&mut self, step: u64) -> Result<(), ShmError> {
-        let p = self.ports();
-        let epoch_ns = p.epoch_ns.unwrap_or(0);
-        p.starter.publish(&Start {
-            step: step.min(FINISH_STEP - 1),
-            epoch_ns,
-        })?;
-        Ok(())
+        self.signal(step.min(FINISH_STEP - 1))
     }
 
     fn finish(&mut self) -> Result<(), ShmError> {
-        let p = self.ports();
-        let epoch_ns = p.epoch_ns.unwrap_or(0);
-        p.starter.publish(&Start {
-            step: FINISH_STEP,
-            epoch_ns,
-        })?;
-        Ok(())
+        self.signal(FINISH_STEP)
     }
 
     fn expect_start_subscribers(&mut self, subscribers: usize) {

@@ -512,10 +512,9 @@ impl<M: Message> ShmPort<M> {
         let began = std::time::Instant::now();
         let mut checked = began;
         loop {
-            while let Some(signal) = self.start.try_recv().map_err(|e| self.comm(e))? {
-                if signal.step == FINISH_STEP {
-                    return Ok(());
-                }
+            self.take_signals()?;
+            if self.finished {
+                return Ok(());
             }
             if began.elapsed() > self.deadline {
                 return Ok(());
@@ -529,19 +528,27 @@ impl<M: Message> ShmPort<M> {
         }
     }
 
+    /// Take in what came on the start service since the start: acknowledgements (the most
+    /// steps taken in, `acked`) and the finish signal, which acknowledges
+    /// everything.
+    fn take_signals(&mut self) -> Result<(), ProcessError> {
+        while let Some(signal) = self.start.try_recv().map_err(|e| self.comm(e))? {
+            if signal.step == FINISH_STEP {
+                self.finished = true;
+                self.acked = u64::MAX;
+            } else {
+                self.acked = self.acked.max(signal.step);
+            }
+        }
+        Ok(())
+    }
+
     /// Wait until the coordinator acknowledged having taken in `step` steps of every
     /// segment (bounded by the step deadline; the coordinator's liveness is checked).
     fn await_ack(&mut self, step: u64) -> Result<(), ProcessError> {
         let began = std::time::Instant::now();
         loop {
-            while let Some(signal) = self.start.try_recv().map_err(|e| self.comm(e))? {
-                if signal.step == FINISH_STEP {
-                    self.finished = true;
-                    self.acked = u64::MAX;
-                } else {
-                    self.acked = self.acked.max(signal.step);
-                }
-            }
+            self.take_signals()?;
             if self.acked >= step {
                 return Ok(());
             }
