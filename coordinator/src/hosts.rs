@@ -27,8 +27,10 @@ use toml::Spanned;
 
 use crate::topology::{line_col, Problem, Table, Tables};
 
-/// The protocols a host's `connect` endpoint may use.
-pub const PROTOCOLS: [&str; 6] = ["tcp", "tls", "udp", "quic", "ws", "unixsock-stream"];
+/// The protocols a host's `connect` endpoint may use: the zenoh transports this build has
+/// (the `zenoh` features of the root Cargo.toml). Not udp (zenoh's UDP links are not
+/// reliable, and a run's messages must not be lost), nor quic or ws (not built in).
+pub const PROTOCOLS: [&str; 3] = ["tcp", "tls", "unixsock-stream"];
 
 /// The longest host name, in bytes.
 pub const MAX_NAME_LEN: usize = 32;
@@ -529,9 +531,8 @@ mod tests {
             "tcp/127.0.0.1:7447",
             "tcp/localhost:1",
             "tls/my-host.example.org:65535",
-            "udp/[::1]:7447",
-            "quic/[fe80::1]:7447",
-            "ws/10.0.0.2:80",
+            "tcp/[::1]:7447",
+            "tls/[fe80::1]:7447",
             "unixsock-stream//tmp/crawler.sock",
         ] {
             assert_eq!(check_endpoint(ep), Ok(()), "{ep}");
@@ -539,6 +540,11 @@ mod tests {
         for (ep, want) in [
             ("127.0.0.1:7447", "expected <protocol>/<address>"),
             ("http/127.0.0.1:80", "unknown protocol \"http\""),
+            ("udp/[::1]:7447", "unknown protocol \"udp\""),
+            (
+                "quic/10.0.0.2:7447",
+                "expected one of tcp, tls, unixsock-stream",
+            ),
             ("tcp/", "address after tcp/ is empty"),
             ("tcp/127.0.0.1", "has no port"),
             ("tcp/:7447", "no host"),

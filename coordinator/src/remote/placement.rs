@@ -62,11 +62,11 @@ pub fn plan(
                 services.push((round, i as u32));
                 wake_out.extend(remote_receivers);
             }
-            if !here(i) && out.iter().any(|&j| here(j as usize)) {
+            let local_receivers: Vec<u32> =
+                out.iter().copied().filter(|&j| here(j as usize)).collect();
+            if !here(i) && !local_receivers.is_empty() {
                 services.push((round, i as u32));
-            }
-            if here(i) && (1..=n).any(|s| !here(s) && receivers[s - 1].contains(&(i as u32))) {
-                wake_in.push(i as u32);
+                wake_in.push((i as u32, local_receivers));
             }
         }
         let remote_segments = (1..=n).any(|i| !here(i));

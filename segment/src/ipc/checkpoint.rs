@@ -9,6 +9,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{ipc, AllocationStrategy, Node, PortFactory as _, ServiceName};
 use iceoryx2::service::port_factory::publish_subscribe;
+use iceoryx2::service::Service;
 
 use super::error::{LinkCreateError, LinkError};
 use super::names::{self, Kind, RunId};
@@ -20,21 +21,21 @@ pub const INITIAL_BYTES: usize = 16 * 1024;
 /// its loop and keeps the newest few).
 const BUFFER: usize = 16;
 
-type Factory = publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
+type Factory<S> = publish_subscribe::PortFactory<S, [u8], ()>;
 
-fn service(
-    node: &Node<ipc::Service>,
+fn service<S: Service>(
+    node: &Node<S>,
     run: &RunId,
     segment: u32,
-) -> Result<(ServiceName, Factory), LinkCreateError> {
+) -> Result<(ServiceName, Factory<S>), LinkCreateError> {
     let name = names::service(run, Kind::Checkpoint, segment);
     let factory = super::housekeeping::retry_transient(
         || {
             node.service_builder(&name)
                 .publish_subscribe::<[u8]>()
-                // The segment, the relay of a multi-host run (iceoryx2-link bridges with a
-                // publisher and a subscriber on each side), and a respawned segment while
-                // the port of the one that died is not removed yet.
+                // The segment (or, on the coordinator's host of a multi-host run, the relay
+                // that publishes the checkpoints of a segment elsewhere), and a respawned
+                // segment while the port of the one that died is not removed yet.
                 .max_publishers(3)
                 .max_subscribers(3)
                 .max_nodes(8)
@@ -53,39 +54,18 @@ fn service(
     Ok((name, factory))
 }
 
-/// A segment's checkpoint service held open (by the relay of a multi-host run, which
-/// carries the checkpoints of the segments on other hosts to the coordinator's).
-pub struct CheckpointService {
-    _factory: Factory,
-}
-
-impl CheckpointService {
-    /// Open (or create) `segment`'s checkpoint service in `run` with its settings.
-    pub fn hold(
-        node: &Node<ipc::Service>,
-        run: &RunId,
-        segment: u32,
-    ) -> Result<Self, LinkCreateError> {
-        let (_, factory) = service(node, run, segment)?;
-        Ok(CheckpointService { _factory: factory })
-    }
-}
-
-/// A segment's end: publishes its checkpoints.
-pub struct CheckpointOutbox {
+/// A segment's end: publishes its checkpoints (and the relay's on the coordinator's host
+/// of a multi-host run: those of a segment elsewhere).
+pub struct CheckpointOutbox<S: Service = ipc::Service> {
     segment: u32,
     name: ServiceName,
-    factory: Factory,
-    publisher: Publisher<ipc::Service, [u8], ()>,
+    factory: Factory<S>,
+    publisher: Publisher<S, [u8], ()>,
 }
 
-impl CheckpointOutbox {
+impl<S: Service> CheckpointOutbox<S> {
     /// The checkpoint publisher of `segment` in `run`.
-    pub fn create(
-        node: &Node<ipc::Service>,
-        run: &RunId,
-        segment: u32,
-    ) -> Result<Self, LinkCreateError> {
+    pub fn create(node: &Node<S>, run: &RunId, segment: u32) -> Result<Self, LinkCreateError> {
         let (name, factory) = service(node, run, segment)?;
         let publisher = factory
             .publisher_builder()

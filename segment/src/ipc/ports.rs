@@ -200,10 +200,9 @@ where
         || {
             node.service_builder(&name)
                 .publish_subscribe::<T>()
-                // The owner, and the relay of a multi-host run that mirrors the service
-                // on the other hosts (`relay`): iceoryx2-link bridges a service that
-                // exists on both sides with a publisher on each. And a respawned owner
-                // while the port of the one that died is not removed yet.
+                // The owner (or, on the other hosts of a multi-host run, the relay that
+                // publishes what the owner sent: `relay`), and a respawned owner while the
+                // port of the one that died is not removed yet.
                 .max_publishers(3)
                 .max_subscribers(receivers)
                 .max_nodes(receivers + 4)

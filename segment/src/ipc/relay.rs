@@ -1,7 +1,6 @@
 //! The relay of a multi-host run (cargo feature `hosts`): it carries the run's services
-//! between the iceoryx2 domains of its hosts over zenoh, with iceoryx2's own link
-//! (`iceoryx2-link` with the tunnel backend and the zenoh carrier). Every host of a run
-//! (the coordinator's and every `crawler host` agent's) runs one relay in a thread.
+//! between the iceoryx2 domains of its hosts over zenoh. Every host of a run (the
+//! coordinator's and every `crawler host` agent's) runs one relay.
 //!
 //! The segments do not know they are distributed: a segment publishes and subscribes in
 //! its host's domain exactly as in a one-host run, and the relay mirrors the services that
@@ -10,61 +9,62 @@
 //! start (the relay counts as one, [`super::process::ProcessConfig::subscribers`]).
 //!
 //! # What is relayed
-//! Only the data services of [`RelayPlan::services`] (the link's name filter): round
-//! messages of segments with receivers on other hosts, telemetry (and, in a run with
-//! fail-over, checkpoints) of the segments not on the coordinator's host, and the
-//! coordinator's start signal. Event services are not
-//! relayed: wake-ups stay in their domain.
-//! - Out: a segment whose receiver is on another host notifies that receiver's wake-up
-//!   service in its own domain, where nobody but the relay listens
-//!   ([`RelayPlan::wake_out`]); the relay wakes up and sends the sample at once.
-//! - In: when the carrier brought something, the relay publishes it into the domain and
-//!   then notifies the wake-up services of the local segments with remote sources
-//!   ([`RelayPlan::wake_in`]), so a woken segment always finds its sample.
-//! - Everything else (telemetry, the start signal) goes out within [`TICK`].
+//! Only the data services of [`RelayPlan::services`]: round messages of segments with
+//! receivers on other hosts, telemetry (and, in a run with fail-over, checkpoints) of the
+//! segments not on the coordinator's host, and the coordinator's start signal. Each goes
+//! on a zenoh key of its own ([`channel_key`]) as the bytes of its `#[repr(C)]` message
+//! (a checkpoint: its bytes). Event services are not relayed: wake-ups stay in their
+//! domain.
+//! - Out (the owner is on this host): the relay's thread subscribes to the service here
+//!   and puts what arrives on zenoh. A segment whose receiver is on another host notifies
+//!   that receiver's wake-up service in its own domain, where nobody but the relay listens
+//!   ([`RelayPlan::wake_out`]); the relay wakes up and sends the message at once.
+//!   Telemetry, checkpoints and the start signal wake nobody and go out within [`TICK`].
+//! - In (the owner is elsewhere): a zenoh subscriber whose callback, on zenoh's receiving
+//!   thread, publishes the message into this domain with the service's own QoS and
+//!   history, then notifies the wake-up services of its receivers here
+//!   ([`RelayPlan::wake_in`]), so a woken segment always finds its message. No thread of
+//!   the relay stands between the network and the receiving segment.
+//!
+//! (Until 2026-12-18 the relay was iceoryx2's own link: `iceoryx2-link` with the tunnel
+//! backend and the zenoh carrier. It discovers and bridges every service by itself; this
+//! relay knows its services from the plan. Measured on the same runs, the link's relay
+//! threads took 210 ms of CPU each in a 0.8 s stepping of chain4_direct split 2+2, this
+//! relay 75-97 ms, and a crossing message went through one thread less: BENCHMARKS.md,
+//! "Several hosts".)
 //!
 //! # Readiness
-//! [`Relay::bridged`] says when every planned service has a bridge on this host: the
-//! service exists here and its zenoh channel is declared. A run starts only after every
-//! host's relay is bridged and every host has seen every other's declarations (the
-//! coordinator's start barrier), because zenoh does not keep samples for subscribers that
-//! are not known yet.
+//! [`Relay::bridged`] says when every planned service exists here and its zenoh side is
+//! declared. A run starts only after every host's relay is bridged and every host has seen
+//! every other's declarations (the coordinator's start barrier), because zenoh does not
+//! keep samples for subscribers that are not known yet.
 
-use std::collections::HashSet;
+use std::fmt::Debug;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{mpsc, Arc};
+use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::{
-    ipc, CallbackProgression, ServiceName, SignalHandlingMode, WaitSetBuilder,
+    ipc, ipc_threadsafe, CallbackProgression, Node, SignalHandlingMode, WaitSetBuilder,
+    ZeroCopySend,
 };
-use iceoryx2::service::messaging_pattern::MessagingPattern;
-use iceoryx2::service::service_hash::ServiceHash;
-use iceoryx2::service::Service;
-use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
-use iceoryx2_link::Link;
-use iceoryx2_link_tunnel::Tunnel;
 use serde::{Deserialize, Serialize};
+use zenoh::sample::Locality;
+use zenoh::Wait as _;
 
+use super::checkpoint::{CheckpointInbox, CheckpointOutbox};
 use super::error::LinkCreateError;
 use super::housekeeping;
 use super::names::{self, Kind, RunId};
-use super::ports::{open_data, open_wake, PubSub};
+use super::ports::{open_wake, Inbox, Outbox};
 use super::wire::{Boundary, Start, TelemetryBatch, WaveMessage};
+use crate::exchange::Stepped;
 
 /// The longest the relay sleeps: telemetry and the start signal wake nobody, so they go
 /// out at most this late.
 pub const TICK: Duration = Duration::from_millis(1);
-/// How often the relay looks for new services while some planned one is not bridged yet.
-/// Once every planned service is bridged it stops looking: a discovery cycle takes
-/// 60-125 ms on the 2-core machine (it scans the domain), no sample moves meanwhile, and
-/// the zenoh carrier's inbox of an incoming service holds only 64 frames (drops beyond,
-/// with a warning): with a discovery every 100 ms, a chain4 split 2+2 over two agents lost
-/// telemetry in about half its runs. A run's services exist from its start to its end.
-const DISCOVER_EARLY: Duration = Duration::from_millis(5);
 
 /// What one host's relay carries: which of the run's services, and which wake-ups.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -77,8 +77,9 @@ pub struct RelayPlan {
     pub services: Vec<(RelayedKind, u32)>,
     /// Segments on other hosts that segments of this host send round messages to.
     pub wake_out: Vec<u32>,
-    /// Segments of this host that receive round messages from other hosts.
-    pub wake_in: Vec<u32>,
+    /// The sources on other hosts of round messages to segments of this host, each with
+    /// its receivers here (woken when its message arrived).
+    pub wake_in: Vec<(u32, Vec<u32>)>,
 }
 
 /// The data kinds a relay carries.
@@ -249,23 +250,164 @@ impl Drop for Relay {
     }
 }
 
-/// A relayed service kept open by the relay (so it exists with the run's QoS).
-#[allow(dead_code)] // held for its lifetime only
-enum Held {
-    Boundary(PubSub<ipc::Service, Boundary>),
-    Wave(PubSub<ipc::Service, WaveMessage>),
-    Telemetry(PubSub<ipc::Service, TelemetryBatch>),
-    Control(PubSub<ipc::Service, Start>),
-    Checkpoint(super::checkpoint::CheckpointService),
+/// The service type of the relay's publishers on the receiving side: they publish from
+/// zenoh's callback threads, so their ports must be shareable between threads. The same
+/// shared-memory services as `ipc::Service` (only the ports' local locking differs).
+type Threaded = ipc_threadsafe::Service;
+
+/// The zenoh key that carries a relayed service of `run`.
+pub fn channel_key(run: &RunId, kind: RelayedKind, owner: u32) -> String {
+    format!(
+        "crawler/run/{run}/relay/{}/{owner}",
+        Kind::from(kind).as_str()
+    )
 }
 
-/// The hash iceoryx2 gives the publish-subscribe service `name` (what the link's bridges
-/// are keyed by).
-fn pubsub_hash(name: &ServiceName) -> ServiceHash {
-    ServiceHash::new::<<ipc::Service as Service>::ServiceNameHasher>(
-        name,
-        MessagingPattern::PublishSubscribe,
-    )
+/// A message's bytes as they travel: the plain `#[repr(C)]` value itself.
+fn bytes_of<T: Copy + ZeroCopySend>(value: &T) -> &[u8] {
+    // SAFETY: `T` is a shared-memory message type (`ZeroCopySend`, `Copy`: plain data
+    // without pointers), so its `size_of::<T>()` bytes are the whole value; they are read
+    // as they lie in memory, as iceoryx2 itself copies them into shared memory.
+    unsafe {
+        std::slice::from_raw_parts((value as *const T).cast::<u8>(), std::mem::size_of::<T>())
+    }
+}
+
+/// The message whose bytes `bytes_of` gave on the other host, if the length is right.
+fn from_bytes<T: Copy + ZeroCopySend>(bytes: &[u8]) -> Option<T> {
+    if bytes.len() != std::mem::size_of::<T>() {
+        return None;
+    }
+    let mut value = std::mem::MaybeUninit::<T>::uninit();
+    // SAFETY: exactly `size_of::<T>()` bytes are copied into the value; they are the bytes
+    // of a `T` of the same build (agents refuse a coordinator of another version) on a host
+    // of the same byte order, the peers an agent trusts (docs/hosts.md).
+    unsafe {
+        std::ptr::copy_nonoverlapping(bytes.as_ptr(), value.as_mut_ptr().cast::<u8>(), bytes.len());
+        Some(value.assume_init())
+    }
+}
+
+/// A service this host sends: reads what its owner published here and puts it on zenoh;
+/// returns how many messages it sent.
+type Forward = Box<dyn FnMut() -> Result<usize, String>>;
+
+fn sender<T: Copy + ZeroCopySend + Debug + 'static>(
+    node: &Node<ipc::Service>,
+    run: &RunId,
+    (kind, owner): (RelayedKind, u32),
+    publisher: zenoh::pubsub::Publisher<'static>,
+) -> Result<Forward, LinkCreateError> {
+    // Subscribed as the coordinator (0) to the owner's service.
+    let inbox = Inbox::<ipc::Service, T>::create(node, run, kind.into(), 0, owner)?;
+    Ok(Box::new(move || {
+        let mut sent = 0;
+        while let Some(message) = inbox.try_recv().map_err(|e| e.to_string())? {
+            publisher
+                .put(bytes_of(&message).to_vec())
+                .wait()
+                .map_err(|e| format!("{}: zenoh put: {e}", publisher.key_expr()))?;
+            sent += 1;
+        }
+        Ok(sent)
+    }))
+}
+
+fn checkpoint_sender(
+    node: &Node<ipc::Service>,
+    run: &RunId,
+    owner: u32,
+    publisher: zenoh::pubsub::Publisher<'static>,
+) -> Result<Forward, LinkCreateError> {
+    let inbox = CheckpointInbox::create(node, run, owner)?;
+    Ok(Box::new(move || {
+        let (mut sent, mut failed) = (0, None);
+        inbox
+            .drain(&mut |bytes| {
+                if let Err(e) = publisher.put(bytes.to_vec()).wait() {
+                    failed.get_or_insert(format!("{}: zenoh put: {e}", publisher.key_expr()));
+                }
+                sent += 1;
+            })
+            .map_err(|e| e.to_string())?;
+        failed.map_or(Ok(sent), Err)
+    }))
+}
+
+/// Where the zenoh callbacks of the receiving side report a failure to the relay's thread.
+type Failure = Arc<Mutex<Option<String>>>;
+
+fn report(failure: &Failure, what: String) {
+    if let Ok(mut f) = failure.lock() {
+        f.get_or_insert(what);
+    }
+}
+
+/// A service this host receives: a zenoh subscriber whose callback publishes every message
+/// into this host's domain (the relay's publisher of the service here) and wakes `wake`,
+/// the local receivers, from zenoh's own thread: no thread of the relay between the
+/// network and the receiving segment.
+fn receiver<T: Copy + ZeroCopySend + Debug + Stepped + Send + 'static>(
+    session: &zenoh::Session,
+    key: String,
+    node: &Node<Threaded>,
+    run: &RunId,
+    (kind, owner): (RelayedKind, u32),
+    wake: &[u32],
+    failure: Failure,
+) -> Result<Result<zenoh::pubsub::Subscriber<()>, zenoh::Error>, LinkCreateError> {
+    let outbox = Mutex::new(Outbox::<Threaded, T>::create(
+        node,
+        run,
+        kind.into(),
+        owner,
+        wake,
+    )?);
+    Ok(session
+        .declare_subscriber(key.clone())
+        .allowed_origin(Locality::Remote)
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            let Some(message) = from_bytes::<T>(&bytes) else {
+                return report(
+                    &failure,
+                    format!("{key}: a message of {} bytes", bytes.len()),
+                );
+            };
+            let sent = outbox
+                .lock()
+                .map_err(|_| "poisoned".to_string())
+                .and_then(|o| o.publish(&message).map_err(|e| e.to_string()));
+            if let Err(e) = sent {
+                report(&failure, e);
+            }
+        })
+        .wait())
+}
+
+fn checkpoint_receiver(
+    session: &zenoh::Session,
+    key: String,
+    node: &Node<Threaded>,
+    run: &RunId,
+    owner: u32,
+    failure: Failure,
+) -> Result<Result<zenoh::pubsub::Subscriber<()>, zenoh::Error>, LinkCreateError> {
+    let outbox = Mutex::new(CheckpointOutbox::<Threaded>::create(node, run, owner)?);
+    Ok(session
+        .declare_subscriber(key)
+        .allowed_origin(Locality::Remote)
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            let sent = outbox
+                .lock()
+                .map_err(|_| "poisoned".to_string())
+                .and_then(|o| o.publish(&bytes, 0).map_err(|e| e.to_string()));
+            if let Err(e) = sent {
+                report(&failure, e);
+            }
+        })
+        .wait())
 }
 
 fn relay_thread(
@@ -286,70 +428,84 @@ fn relay_thread(
     };
     let run = RunId::new(&plan.run)?;
     let host = plan.host.as_deref();
-    let config = housekeeping::config_on(&run, host);
-    let names: Vec<ServiceName> = plan
-        .services
-        .iter()
-        .map(|&(kind, owner)| names::service(&run, kind.into(), owner))
-        .collect();
-    let hashes: Vec<ServiceHash> = names.iter().map(pubsub_hash).collect();
-    let admitted: HashSet<String> = names.iter().map(|n| n.as_str().to_string()).collect();
-
-    // Every planned service exists here with the run's QoS before the link looks: the
-    // link would otherwise mirror a service it finds only on another host with iceoryx2's
-    // default settings (2-sample buffers, no history), which a segment cannot open and
-    // which drops samples. A service that exists on both sides is bridged both ways.
-    let services_node = housekeeping::node_on::<ipc::Service>(&run, host, "relay-services")
-        .map_err(|e| create("create its services node")(&e))?;
-    let hold = |kind: RelayedKind, owner: u32| -> Result<Held, LinkCreateError> {
-        let (node, k) = (&services_node, kind.into());
-        Ok(match kind {
-            RelayedKind::Boundary => Held::Boundary(open_data(node, &run, k, owner, 0)?.1),
-            RelayedKind::Wave => Held::Wave(open_data(node, &run, k, owner, 0)?.1),
-            RelayedKind::Telemetry => Held::Telemetry(open_data(node, &run, k, owner, 0)?.1),
-            RelayedKind::Control => Held::Control(open_data(node, &run, k, owner, 0)?.1),
-            RelayedKind::Checkpoint => Held::Checkpoint(
-                super::checkpoint::CheckpointService::hold(node, &run, owner)?,
-            ),
-        })
-    };
-    let services = plan
-        .services
-        .iter()
-        .map(|&(kind, owner)| hold(kind, owner))
-        .collect::<Result<Vec<Held>, _>>()
-        .map_err(|e| create("create a relayed service")(&e))?;
     let node = housekeeping::node_on::<ipc::Service>(&run, host, "relay")
         .map_err(|e| create("create its node")(&e))?;
-    let carrier = ZenohCarrier::open(session).map_err(|e| create("open the zenoh carrier")(&e))?;
-    let mut link = Link::new(node, Tunnel::new(carrier, &config))
-        .with_filter(move |name| admitted.contains(name.as_str()));
-    let arrivals = link
-        .listener()
-        .map_err(|e| create("create the link's wake-up listener")(&e))?;
-    // The wake-ups stay in this domain: their ports live on a node of their own.
-    let wake_node = housekeeping::node_on::<ipc::Service>(&run, host, "relay-wake")
-        .map_err(|e| create("create its wake-up node")(&e))?;
+    let threaded = housekeeping::node_on::<Threaded>(&run, host, "relay-in")
+        .map_err(|e| create("create its node")(&e))?;
+    let failure: Failure = Arc::new(Mutex::new(None));
+
+    // Which way each service goes: round messages of a source with receivers here come in,
+    // the others go out; telemetry and checkpoints go to the coordinator's host, the start
+    // signal comes from it.
+    let incoming = |kind: RelayedKind, owner: u32| match kind {
+        RelayedKind::Boundary | RelayedKind::Wave => {
+            plan.wake_in.iter().any(|(source, _)| *source == owner)
+        }
+        RelayedKind::Telemetry | RelayedKind::Checkpoint => plan.host.is_none(),
+        RelayedKind::Control => plan.host.is_some(),
+    };
+    let mut rounds: Vec<Forward> = Vec::new();
+    let mut others: Vec<Forward> = Vec::new();
+    let mut subscribers = Vec::new();
+    for &(kind, owner) in &plan.services {
+        let key = channel_key(&run, kind, owner);
+        let service = (kind, owner);
+        if incoming(kind, owner) {
+            let wake: &[u32] = plan
+                .wake_in
+                .iter()
+                .find(|(source, _)| *source == owner)
+                .map_or(&[], |(_, receivers)| receivers.as_slice());
+            let f = failure.clone();
+            let declared = match kind {
+                RelayedKind::Boundary => {
+                    receiver::<Boundary>(&session, key, &threaded, &run, service, wake, f)
+                }
+                RelayedKind::Wave => {
+                    receiver::<WaveMessage>(&session, key, &threaded, &run, service, wake, f)
+                }
+                RelayedKind::Telemetry => {
+                    receiver::<TelemetryBatch>(&session, key, &threaded, &run, service, wake, f)
+                }
+                RelayedKind::Control => {
+                    receiver::<Start>(&session, key, &threaded, &run, service, wake, f)
+                }
+                RelayedKind::Checkpoint => {
+                    checkpoint_receiver(&session, key, &threaded, &run, owner, f)
+                }
+            }
+            .map_err(|e| create("publish a relayed service")(&e))?
+            .map_err(|e| create("subscribe on zenoh")(&e))?;
+            subscribers.push(declared);
+        } else {
+            let publisher = session
+                .declare_publisher(key)
+                .allowed_destination(Locality::Remote)
+                .wait()
+                .map_err(|e| create("publish on zenoh")(&e))?;
+            let send = match kind {
+                RelayedKind::Boundary => sender::<Boundary>(&node, &run, service, publisher),
+                RelayedKind::Wave => sender::<WaveMessage>(&node, &run, service, publisher),
+                RelayedKind::Telemetry => sender::<TelemetryBatch>(&node, &run, service, publisher),
+                RelayedKind::Control => sender::<Start>(&node, &run, service, publisher),
+                RelayedKind::Checkpoint => checkpoint_sender(&node, &run, owner, publisher),
+            }
+            .map_err(|e| create("subscribe to a relayed service")(&e))?;
+            match kind {
+                RelayedKind::Boundary | RelayedKind::Wave => rounds.push(send),
+                _ => others.push(send),
+            }
+        }
+    }
     let mut outgoing: Vec<Listener<ipc::Service>> = Vec::new();
     for &j in &plan.wake_out {
         let (_, service) =
-            open_wake(&wake_node, &run, j, 0).map_err(|e| create("open a wake-up service")(&e))?;
+            open_wake(&node, &run, j, 0).map_err(|e| create("open a wake-up service")(&e))?;
         outgoing.push(
             service
                 .listener_builder()
                 .create()
                 .map_err(|e| create("listen to a wake-up service")(&e))?,
-        );
-    }
-    let mut incoming: Vec<Notifier<ipc::Service>> = Vec::new();
-    for &j in &plan.wake_in {
-        let (_, service) =
-            open_wake(&wake_node, &run, j, 0).map_err(|e| create("open a wake-up service")(&e))?;
-        incoming.push(
-            service
-                .notifier_builder()
-                .create()
-                .map_err(|e| create("notify a wake-up service")(&e))?,
         );
     }
     // The process owns its signal policy (the coordinator's and the agent's Ctrl-C
@@ -358,9 +514,6 @@ fn relay_thread(
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| create("create its wait set")(&e))?;
-    let _arrivals_guard = waitset
-        .attach_notification(&arrivals)
-        .map_err(|e| create("wait for arrivals")(&e))?;
     let mut guards = Vec::new();
     for l in &outgoing {
         guards.push(
@@ -369,39 +522,47 @@ fn relay_thread(
                 .map_err(|e| create("wait for outgoing wake-ups")(&e))?,
         );
     }
+    // Every service exists here with the run's QoS, its zenoh side is declared and the
+    // wake-ups are heard: what the start barrier waits for (zenoh delivers a session's
+    // declarations in order).
+    bridged.store(true, Ordering::Release);
     let _ = up.send(());
 
-    let failed = |e: &dyn std::fmt::Display| RelayError::Failed {
+    let failed = |detail: String| RelayError::Failed {
         host: host_name.clone(),
-        detail: e.to_string(),
+        detail,
     };
-    let mut last_discovery: Option<Instant> = None;
-    let mut all_bridged = false;
+    let mut last_others = Instant::now();
     while !stop.load(Ordering::Acquire) {
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK)
-            .map_err(|e| failed(&e))?;
-        let arrived = arrivals.try_wait(|_| {}).map_err(|e| failed(&e))? > 0;
-        for l in &outgoing {
-            l.try_wait(|_| {}).map_err(|e| failed(&e))?;
-        }
-        let due = last_discovery.is_none_or(|t| t.elapsed() >= DISCOVER_EARLY) || arrived;
-        if !all_bridged && due {
-            // A failed cycle leaves the link usable (it retries on the next one).
-            let _ = link.discover();
-            last_discovery = Some(Instant::now());
-            all_bridged = hashes.iter().all(|h| link.bridges().contains(h));
-            bridged.store(all_bridged, Ordering::Release);
-        }
-        let _ = link.propagate();
-        if arrived {
-            for n in &incoming {
-                n.notify().map_err(|e| failed(&e))?;
+        if outgoing.is_empty() {
+            std::thread::sleep(TICK);
+        } else {
+            waitset
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK)
+                .map_err(|e| failed(e.to_string()))?;
+            for l in &outgoing {
+                l.try_wait(|_| {}).map_err(|e| failed(e.to_string()))?;
             }
         }
+        for send in &mut rounds {
+            send().map_err(&failed)?;
+        }
+        if last_others.elapsed() >= TICK {
+            for send in &mut others {
+                send().map_err(&failed)?;
+            }
+            last_others = Instant::now();
+        }
+        if let Some(e) = failure.lock().ok().and_then(|mut f| f.take()) {
+            return Err(failed(e));
+        }
     }
-    drop(link);
-    drop(services);
+    // What is still here goes out before the ports close (the last telemetry).
+    for send in rounds.iter_mut().chain(others.iter_mut()) {
+        let _ = send();
+    }
+    drop(guards);
+    drop(subscribers);
     Ok(())
 }
 
@@ -413,4 +574,44 @@ pub fn clean_domain(run: &RunId, host: Option<&str>) -> Vec<String> {
         .into_iter()
         .map(|p| p.display().to_string())
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashSet;
+
+    #[test]
+    fn a_message_travels_as_its_bytes_and_a_wrong_length_is_refused() {
+        let start = Start {
+            step: 1234,
+            epoch_ns: 5678,
+        };
+        let bytes = bytes_of(&start);
+        assert_eq!(bytes.len(), 16);
+        assert_eq!(&bytes[..8], &1234u64.to_ne_bytes());
+        assert_eq!(from_bytes::<Start>(bytes), Some(start));
+        assert_eq!(from_bytes::<Start>(&bytes[..15]), None);
+        assert_eq!(from_bytes::<Start>(&[bytes, &[0]].concat()), None);
+    }
+
+    #[test]
+    fn every_relayed_service_has_a_key_of_its_run_kind_and_owner() {
+        let run = RunId::new("r1").unwrap();
+        let keys: HashSet<String> = [
+            (RelayedKind::Wave, 1),
+            (RelayedKind::Wave, 2),
+            (RelayedKind::Boundary, 1),
+            (RelayedKind::Telemetry, 1),
+            (RelayedKind::Checkpoint, 1),
+            (RelayedKind::Control, 0),
+        ]
+        .iter()
+        .map(|&(kind, owner)| channel_key(&run, kind, owner))
+        .collect();
+        assert_eq!(keys.len(), 6);
+        assert!(keys.contains("crawler/run/r1/relay/wave/2"), "{keys:?}");
+        let other = RunId::new("r2").unwrap();
+        assert!(!keys.contains(&channel_key(&other, RelayedKind::Wave, 2)));
+    }
 }
