@@ -270,6 +270,13 @@ fn chain4_split_2_2_is_byte_identical_to_one_host() {
 }
 
 #[test]
+fn chain4_split_2_2_over_zenoh_s_lowlatency_transport_is_byte_identical_to_one_host() {
+    let config = repo().join("examples/zenoh/lowlatency.json5");
+    let b = Agent::start_on("b", "tcp", Some(&config));
+    same_as_one_host("chain4_direct", 20.0, &[&b], &[&[3, 4]], Some(&config));
+}
+
+#[test]
 fn chain8_split_3_3_2_is_byte_identical_to_one_host() {
     let b = Agent::start("b");
     let c = Agent::start("c");
@@ -884,6 +891,7 @@ fn an_agent_refuses_configs_of_another_run_and_stops_of_unknown_runs() {
         services: Vec::new(),
         wake_out: Vec::new(),
         wake_in: Vec::new(),
+        max_message: None,
     };
     let start = |run: &str, host: &str| StartRequest {
         run: run.into(),

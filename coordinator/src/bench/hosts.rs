@@ -67,6 +67,9 @@ pub struct Point {
     pub identical: bool,
     /// The cores of `--pin` (this process's, the agent's), or `None`.
     pub pinned: Option<(usize, usize)>,
+    /// The zenoh config of both hosts' sessions (`--zenoh-config`), or `None`: zenoh's
+    /// defaults with the project's settings.
+    pub zenoh_config: Option<String>,
 }
 
 /// A `crawler host` child on a free loopback port, killed on drop.
@@ -77,7 +80,12 @@ struct Agent {
 
 impl Agent {
     /// On `core` alone, if given (its children inherit it).
-    fn start(exe: &Path, name: &str, core: Option<usize>) -> anyhow::Result<Agent> {
+    fn start(
+        exe: &Path,
+        name: &str,
+        core: Option<usize>,
+        zenoh_config: Option<&Path>,
+    ) -> anyhow::Result<Agent> {
         let port = std::net::TcpListener::bind("127.0.0.1:0")?
             .local_addr()?
             .port();
@@ -88,6 +96,9 @@ impl Agent {
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::null());
+        if let Some(file) = zenoh_config {
+            command.arg("--zenoh-config").arg(file);
+        }
         if let Some(core) = core {
             use std::os::unix::process::CommandExt as _;
             // SAFETY: between fork and exec only sched_setaffinity(2) runs, which is
@@ -160,15 +171,17 @@ impl Drop for Pinned {
 }
 
 /// Measure each topology (at `t_end`) `repeats` times on one host and on two; with
-/// `cores` (this process's, the agent's) each host on its core alone.
+/// `cores` (this process's, the agent's) each host on its core alone; with `zenoh_config`
+/// both hosts' zenoh sessions on that config.
 pub fn run(
     exe: &Path,
     topologies: &[Topology],
     t_end: f64,
     repeats: usize,
     cores: Option<(usize, usize)>,
+    zenoh_config: Option<&Path>,
 ) -> anyhow::Result<Vec<Point>> {
-    let agent = Agent::start(exe, "bench-b", cores.map(|c| c.1))?;
+    let agent = Agent::start(exe, "bench-b", cores.map(|c| c.1), zenoh_config)?;
     // This thread runs every timed run: its segments, its relay and zenoh's threads (made
     // by the first multi-host run) inherit its core.
     let _restore = match cores {
@@ -192,7 +205,7 @@ pub fn run(
                 segments: remote.clone(),
                 connect_at: None,
             }],
-            zenoh_config: None,
+            zenoh_config: zenoh_config.map(Path::to_path_buf),
         };
         let opts = distributed::Options::metrics_only();
         let timed = |placed: bool| -> anyhow::Result<(f64, DistributedInfo, String, u64)> {
@@ -268,6 +281,7 @@ pub fn run(
             two_host_latency_p50_us: latency(&two),
             identical: two.iter().all(|x| x.2 == one[0].2 && x.3 == rounds),
             pinned: cores,
+            zenoh_config: zenoh_config.map(|p| p.display().to_string()),
         });
     }
     Ok(out)
@@ -326,6 +340,9 @@ pub fn table(points: &[Point]) -> String {
         text.push_str(&format!(
             "each host on a core of its own: this process and the one-host run on core {own}, the agent on core {agent}\n"
         ));
+    }
+    if let Some(file) = points.first().and_then(|p| p.zenoh_config.as_deref()) {
+        text.push_str(&format!("both hosts' zenoh sessions on {file}\n"));
     }
     text
 }

@@ -131,6 +131,21 @@ pub fn zenoh_config(
     Ok(config)
 }
 
+/// The largest payload (bytes) of one zenoh message on a session that uses zenoh's
+/// `lowlatency` transport: that transport neither batches nor fragments, and its receiver
+/// drops the link on a message beyond its batch of 65,535 bytes (headers included).
+pub const LOWLATENCY_PAYLOAD: usize = 60_000;
+
+/// The largest payload a session of `config` carries in one message: `None` (zenoh
+/// fragments what is large), or [`LOWLATENCY_PAYLOAD`] with the `lowlatency` transport
+/// (`transport/unicast/lowlatency: true`, which every host of a run must set alike).
+pub fn payload_limit(config: &zenoh::Config) -> Option<usize> {
+    let on = config
+        .get_json("transport/unicast/lowlatency")
+        .is_ok_and(|v| v.trim() == "true");
+    on.then_some(LOWLATENCY_PAYLOAD)
+}
+
 /// The start barrier's probe of one participant: a subscriber on its own key, declared
 /// once its relay bridged everything, and a publisher to every other participant's key.
 /// Zenoh delivers a session's declarations in order, so once this participant's
@@ -181,6 +196,21 @@ impl Barrier {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_the_lowlatency_transport_limits_a_message() {
+        let dir = tempfile::tempdir().unwrap();
+        let plain = zenoh_config(Role::Coordinator, &[], None).unwrap();
+        assert_eq!(payload_limit(&plain), None);
+        let base = dir.path().join("z.json5");
+        std::fs::write(
+            &base,
+            "{ transport: { unicast: { lowlatency: true, qos: { enabled: false } } } }",
+        )
+        .unwrap();
+        let low = zenoh_config(Role::Agent, &["tcp/127.0.0.1:7000".into()], Some(&base)).unwrap();
+        assert_eq!(payload_limit(&low), Some(LOWLATENCY_PAYLOAD));
+    }
 
     #[test]
     fn the_run_s_puts_wait_for_room_unless_the_base_config_says_otherwise() {

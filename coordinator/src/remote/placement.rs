@@ -102,6 +102,7 @@ pub fn plan(
                 services,
                 wake_out,
                 wake_in,
+                max_message: None,
             },
             subscribers,
         });
@@ -174,6 +175,8 @@ pub struct Remote {
     run: Option<String>,
     /// Whether a lost host's agent answers again, being asked ([`Remote::returned`]).
     probe: Mutex<Option<(String, JoinHandle<bool>)>>,
+    /// The largest message the session carries ([`super::payload_limit`]).
+    max_message: Option<usize>,
 }
 
 impl std::fmt::Debug for Remote {
@@ -201,6 +204,7 @@ impl Remote {
         };
         let config = zenoh_config(Role::Coordinator, &endpoints, hosts.zenoh_config.as_deref())
             .map_err(session_error)?;
+        let max_message = super::payload_limit(&config);
         // The session writes to sockets its peers may close at any moment (an agent that
         // requires mutual TLS closes the connection of a coordinator whose certificate it
         // rejects right after the handshake, while zenoh writes its first message): like
@@ -259,6 +263,7 @@ impl Remote {
             heartbeat: None,
             run: None,
             probe: Mutex::new(None),
+            max_message,
         })
     }
 
@@ -307,15 +312,20 @@ impl Remote {
                 .map_err(|e| anyhow::anyhow!("cannot subscribe to host {}: {e}", agent.name))?;
             agent._subscriber = Some(subscriber);
             agent.request = Some(request.clone());
-            let reply: Reply = query(&self.session, &agent_key(&agent.name, "start"), &request)
-                .map_err(|e| {
-                    anyhow::anyhow!(
-                        "host {:?} at {} with segments {:?}: the start was not answered: {e}",
-                        agent.name,
-                        agent.endpoint,
-                        agent.segments
-                    )
-                })?;
+            let reply: Reply = query(
+                &self.session,
+                &agent_key(&agent.name, "start"),
+                &request,
+                self.max_message,
+            )
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "host {:?} at {} with segments {:?}: the start was not answered: {e}",
+                    agent.name,
+                    agent.endpoint,
+                    agent.segments
+                )
+            })?;
             match reply {
                 Reply::Done { pids, .. } => agent.pids = pids,
                 Reply::Refused(why) => {
@@ -346,6 +356,7 @@ impl Remote {
             &self.session,
             &agent_key(&self.agents[k].name, what),
             request,
+            self.max_message,
         )
     }
 
@@ -425,7 +436,7 @@ impl Remote {
         let (session, key) = (self.session.clone(), agent_key(name, "hello"));
         let thread = std::thread::spawn(move || {
             let hello: anyhow::Result<Hello> =
-                query_within(&session, &key, &(), REJOIN_QUERY_TIMEOUT);
+                query_within(&session, &key, &(), REJOIN_QUERY_TIMEOUT, None);
             hello.is_ok_and(|h| h.busy_with.is_none() && h.version == env!("CARGO_PKG_VERSION"))
         });
         *probe = Some((name.to_string(), thread));
@@ -440,7 +451,7 @@ impl Remote {
         name: &str,
         resume: Vec<(usize, Vec<u8>)>,
     ) -> anyhow::Result<Vec<(usize, u32)>> {
-        let session = self.session.clone();
+        let (session, limit) = (self.session.clone(), self.max_message);
         let agent = self
             .agents
             .iter_mut()
@@ -451,12 +462,13 @@ impl Remote {
             .clone()
             .ok_or_else(|| anyhow::anyhow!("host {name:?} never started"))?;
         request.resume = resume;
-        let reply: Reply = query(&session, &agent_key(name, "start"), &request).map_err(|e| {
-            anyhow::anyhow!(
-                "host {name:?} at {}: the restart of its segments was not answered: {e}",
-                agent.endpoint
-            )
-        })?;
+        let reply: Reply =
+            query(&session, &agent_key(name, "start"), &request, limit).map_err(|e| {
+                anyhow::anyhow!(
+                    "host {name:?} at {}: the restart of its segments was not answered: {e}",
+                    agent.endpoint
+                )
+            })?;
         match reply {
             Reply::Done { pids, .. } => {
                 *agent.status.lock().expect("status lock") = None;
@@ -478,14 +490,19 @@ impl Remote {
             .iter_mut()
             .find(|a| a.segments.contains(&id))
             .ok_or_else(|| anyhow::anyhow!("segment {id} is on no host"))?;
-        let reply: Reply = query(&self.session, &agent_key(&agent.name, "respawn"), request)
-            .map_err(|e| {
-                anyhow::anyhow!(
-                    "host {:?} at {}: the respawn of segment {id} was not answered: {e}",
-                    agent.name,
-                    agent.endpoint
-                )
-            })?;
+        let reply: Reply = query(
+            &self.session,
+            &agent_key(&agent.name, "respawn"),
+            request,
+            self.max_message,
+        )
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "host {:?} at {}: the respawn of segment {id} was not answered: {e}",
+                agent.name,
+                agent.endpoint
+            )
+        })?;
         match reply {
             Reply::Done { pids, .. } => {
                 let &(_, pid) = pids
@@ -538,9 +555,12 @@ impl Remote {
                 }
                 agent.stopped = true;
                 let request = StopRequest { run: run.clone() };
-                if let Ok(Reply::Done { leftovers: l, .. }) =
-                    query(&self.session, &agent_key(&agent.name, "stop"), &request)
-                {
+                if let Ok(Reply::Done { leftovers: l, .. }) = query(
+                    &self.session,
+                    &agent_key(&agent.name, "stop"),
+                    &request,
+                    None,
+                ) {
                     leftovers.extend(l.into_iter().map(|f| format!("{}:{f}", agent.name)));
                 }
             }
@@ -575,7 +595,7 @@ pub fn sessions_closed() {
 fn hello(session: &zenoh::Session, name: &str) -> Option<Hello> {
     let deadline = Instant::now() + QUERY_TIMEOUT;
     loop {
-        if let Ok(h) = query(session, &agent_key(name, "hello"), &()) {
+        if let Ok(h) = query(session, &agent_key(name, "hello"), &(), None) {
             return Some(h);
         }
         if Instant::now() >= deadline {
@@ -595,8 +615,9 @@ pub(super) fn query<Q: serde::Serialize, R: serde::de::DeserializeOwned>(
     session: &zenoh::Session,
     key: &str,
     request: &Q,
+    limit: Option<usize>,
 ) -> anyhow::Result<R> {
-    query_within(session, key, request, QUERY_TIMEOUT)
+    query_within(session, key, request, QUERY_TIMEOUT, limit)
 }
 
 /// How long the coordinator waits for a lost host's agent to answer, each time it asks
@@ -609,8 +630,16 @@ fn query_within<Q: serde::Serialize, R: serde::de::DeserializeOwned>(
     key: &str,
     request: &Q,
     timeout: std::time::Duration,
+    limit: Option<usize>,
 ) -> anyhow::Result<R> {
     let payload = serde_json::to_vec(request)?;
+    if let Some(max) = limit.filter(|&max| payload.len() > max) {
+        anyhow::bail!(
+            "{key}: the request has {} bytes, more than zenoh's lowlatency transport carries \
+             ({max}): run without `transport.unicast.lowlatency` in the hosts' zenoh configs",
+            payload.len()
+        );
+    }
     let replies = session
         .get(key)
         .payload(payload)
@@ -668,7 +697,10 @@ impl Placement for Hosted {
         } else {
             RelayedKind::Boundary
         };
-        let plans = plan(run.as_str(), &hosts, round, receivers, failover);
+        let mut plans = plan(run.as_str(), &hosts, round, receivers, failover);
+        for p in &mut plans {
+            p.relay.max_message = remote.max_message;
+        }
         for p in &plans {
             for (&id, &subscribers) in p.segments.iter().zip(&p.subscribers) {
                 configs[id - 1].subscribers = Some(subscribers);
@@ -825,5 +857,37 @@ impl Elsewhere for HostsRun {
             }
         }
         leftovers
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_request_larger_than_the_session_carries_is_refused_before_it_is_sent() {
+        let config = zenoh_config(Role::Agent, &[], None).unwrap();
+        let session = zenoh::open(config).wait().unwrap();
+        let big = vec![7u8; 100];
+        let err = query::<_, serde_json::Value>(&session, "crawler/host/x/start", &big, Some(64))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("more than zenoh's lowlatency transport carries (64)"),
+            "{err}"
+        );
+        assert!(err.contains("crawler/host/x/start"), "{err}");
+        // Without a limit the same request goes out (and, with nobody to answer, times
+        // out rather than being refused).
+        let err = query_within::<_, serde_json::Value>(
+            &session,
+            "crawler/host/x/start",
+            &big,
+            std::time::Duration::from_millis(50),
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(!err.contains("lowlatency"), "{err}");
     }
 }

@@ -80,7 +80,20 @@ pub struct RelayPlan {
     /// The sources on other hosts of round messages to segments of this host, each with
     /// its receivers here (woken when its message arrived).
     pub wake_in: Vec<(u32, Vec<u32>)>,
+    /// The largest message the run's zenoh sessions carry (`None`: no limit; zenoh's
+    /// `lowlatency` transport has one). Only a checkpoint can be larger: the relay then
+    /// stops with an error naming the setting, rather than sending what the receiver's
+    /// link would drop.
+    pub max_message: Option<usize>,
 }
+
+/// The largest fixed-size message a relay carries: every host's zenoh sessions carry it,
+/// whatever their transport (zenoh's `lowlatency` one takes up to 60,000 bytes of payload).
+pub const MAX_FIXED_MESSAGE: usize = 60_000;
+const _: () = assert!(std::mem::size_of::<Boundary>() <= MAX_FIXED_MESSAGE);
+const _: () = assert!(std::mem::size_of::<WaveMessage>() <= MAX_FIXED_MESSAGE);
+const _: () = assert!(std::mem::size_of::<TelemetryBatch>() <= MAX_FIXED_MESSAGE);
+const _: () = assert!(std::mem::size_of::<Start>() <= MAX_FIXED_MESSAGE);
 
 /// The data kinds a relay carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -318,13 +331,21 @@ fn checkpoint_sender(
     run: &RunId,
     owner: u32,
     publisher: zenoh::pubsub::Publisher<'static>,
+    max_message: Option<usize>,
 ) -> Result<Forward, LinkCreateError> {
     let inbox = CheckpointInbox::create(node, run, owner)?;
     Ok(Box::new(move || {
         let (mut sent, mut failed) = (0, None);
         inbox
             .drain(&mut |bytes| {
-                if let Err(e) = publisher.put(bytes.to_vec()).wait() {
+                if let Some(max) = max_message.filter(|&max| bytes.len() > max) {
+                    failed.get_or_insert(format!(
+                        "a checkpoint of segment {owner} has {} bytes, more than zenoh's \
+                         lowlatency transport carries ({max}): run without \
+                         `transport.unicast.lowlatency` in the hosts' zenoh configs",
+                        bytes.len()
+                    ));
+                } else if let Err(e) = publisher.put(bytes.to_vec()).wait() {
                     failed.get_or_insert(format!("{}: zenoh put: {e}", publisher.key_expr()));
                 }
                 sent += 1;
@@ -488,7 +509,9 @@ fn relay_thread(
                 RelayedKind::Wave => sender::<WaveMessage>(&node, &run, service, publisher),
                 RelayedKind::Telemetry => sender::<TelemetryBatch>(&node, &run, service, publisher),
                 RelayedKind::Control => sender::<Start>(&node, &run, service, publisher),
-                RelayedKind::Checkpoint => checkpoint_sender(&node, &run, owner, publisher),
+                RelayedKind::Checkpoint => {
+                    checkpoint_sender(&node, &run, owner, publisher, plan.max_message)
+                }
             }
             .map_err(|e| create("subscribe to a relayed service")(&e))?;
             match kind {

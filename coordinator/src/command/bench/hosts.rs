@@ -26,6 +26,10 @@ pub struct Args {
     /// (and the whole one-host run) on the first. Linux; needs two cores.
     #[arg(long)]
     pin: bool,
+    /// A zenoh JSON5 config for both hosts' sessions (the agent's `--zenoh-config` and the
+    /// hosts file's `zenoh_config`), e.g. examples/zenoh/lowlatency.json5.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
 }
 
 /// Check, run, print.
@@ -56,11 +60,26 @@ pub fn run(args: Args) -> Result<(), CommandError> {
     } else {
         None
     };
+    if let Some(file) = &args.zenoh_config {
+        zenoh::Config::from_file(file).map_err(|e| {
+            config(anyhow::anyhow!(
+                "--zenoh-config {}: not a zenoh config: {e}",
+                file.display()
+            ))
+        })?;
+    }
     let exe = exe()?;
     let r = bench::Points {
         bench: "hosts",
-        points: bench::hosts::run(&exe, &topologies, args.t_end, args.repeats, cores)
-            .map_err(failed)?,
+        points: bench::hosts::run(
+            &exe,
+            &topologies,
+            args.t_end,
+            args.repeats,
+            cores,
+            args.zenoh_config.as_deref(),
+        )
+        .map_err(failed)?,
     };
     print(args.json, &r, || bench::hosts::table(&r.points));
     Ok(())
