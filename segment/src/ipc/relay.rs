@@ -305,6 +305,14 @@ fn from_bytes<T: Copy + ZeroCopySend>(bytes: &[u8]) -> Option<T> {
 /// returns how many messages it sent.
 type Forward = Box<dyn FnMut() -> Result<usize, String>>;
 
+/// Put `bytes` on `publisher`'s key (a copy).
+fn put(publisher: &zenoh::pubsub::Publisher<'static>, bytes: &[u8]) -> Result<(), String> {
+    publisher
+        .put(bytes.to_vec())
+        .wait()
+        .map_err(|e| format!("{}: zenoh put: {e}", publisher.key_expr()))
+}
+
 fn sender<T: Copy + ZeroCopySend + Debug + 'static>(
     node: &Node<ipc::Service>,
     run: &RunId,
@@ -316,10 +324,7 @@ fn sender<T: Copy + ZeroCopySend + Debug + 'static>(
     Ok(Box::new(move || {
         let mut sent = 0;
         while let Some(message) = inbox.try_recv().map_err(|e| e.to_string())? {
-            publisher
-                .put(bytes_of(&message).to_vec())
-                .wait()
-                .map_err(|e| format!("{}: zenoh put: {e}", publisher.key_expr()))?;
+            put(&publisher, bytes_of(&message))?;
             sent += 1;
         }
         Ok(sent)
@@ -345,8 +350,8 @@ fn checkpoint_sender(
                          `transport.unicast.lowlatency` in the hosts' zenoh configs",
                         bytes.len()
                     ));
-                } else if let Err(e) = publisher.put(bytes.to_vec()).wait() {
-                    failed.get_or_insert(format!("{}: zenoh put: {e}", publisher.key_expr()));
+                } else if let Err(e) = put(&publisher, bytes) {
+                    failed.get_or_insert(e);
                 }
                 sent += 1;
             })
@@ -364,10 +369,30 @@ fn report(failure: &Failure, what: String) {
     }
 }
 
-/// A service this host receives: a zenoh subscriber whose callback publishes every message
-/// into this host's domain (the relay's publisher of the service here) and wakes `wake`,
-/// the local receivers, from zenoh's own thread: no thread of the relay between the
-/// network and the receiving segment.
+/// A service this host receives: a zenoh subscriber whose callback hands every message's
+/// bytes to `deliver` (which publishes it into this host's domain, and wakes its local
+/// receivers) from zenoh's own thread: no thread of the relay between the network and the
+/// receiving segment. A failure goes to `failure`.
+fn subscribe(
+    session: &zenoh::Session,
+    key: String,
+    failure: Failure,
+    deliver: impl Fn(&[u8]) -> Result<(), String> + Send + Sync + 'static,
+) -> Result<zenoh::pubsub::Subscriber<()>, String> {
+    session
+        .declare_subscriber(key.clone())
+        .allowed_origin(Locality::Remote)
+        .callback(move |sample| {
+            if let Err(e) = deliver(&sample.payload().to_bytes()) {
+                report(&failure, format!("{key}: {e}"));
+            }
+        })
+        .wait()
+        .map_err(|e| e.to_string())
+}
+
+/// [`subscribe`] for a fixed-size message: published by the relay's outbox of the service
+/// here, which wakes `wake`.
 fn receiver<T: Copy + ZeroCopySend + Debug + Stepped + Send + 'static>(
     session: &zenoh::Session,
     key: String,
@@ -376,36 +401,19 @@ fn receiver<T: Copy + ZeroCopySend + Debug + Stepped + Send + 'static>(
     (kind, owner): (RelayedKind, u32),
     wake: &[u32],
     failure: Failure,
-) -> Result<Result<zenoh::pubsub::Subscriber<()>, zenoh::Error>, LinkCreateError> {
-    let outbox = Mutex::new(Outbox::<Threaded, T>::create(
-        node,
-        run,
-        kind.into(),
-        owner,
-        wake,
-    )?);
-    Ok(session
-        .declare_subscriber(key.clone())
-        .allowed_origin(Locality::Remote)
-        .callback(move |sample| {
-            let bytes = sample.payload().to_bytes();
-            let Some(message) = from_bytes::<T>(&bytes) else {
-                return report(
-                    &failure,
-                    format!("{key}: a message of {} bytes", bytes.len()),
-                );
-            };
-            let sent = outbox
-                .lock()
-                .map_err(|_| "poisoned".to_string())
-                .and_then(|o| o.publish(&message).map_err(|e| e.to_string()));
-            if let Err(e) = sent {
-                report(&failure, e);
-            }
-        })
-        .wait())
+) -> Result<zenoh::pubsub::Subscriber<()>, String> {
+    let outbox = Outbox::<Threaded, T>::create(node, run, kind.into(), owner, wake)
+        .map_err(|e| e.to_string())?;
+    let outbox = Mutex::new(outbox);
+    subscribe(session, key, failure, move |bytes| {
+        let message =
+            from_bytes::<T>(bytes).ok_or_else(|| format!("a message of {} bytes", bytes.len()))?;
+        let outbox = outbox.lock().map_err(|_| "poisoned".to_string())?;
+        outbox.publish(&message).map_err(|e| e.to_string())
+    })
 }
 
+/// [`subscribe`] for checkpoints (bytes of any length).
 fn checkpoint_receiver(
     session: &zenoh::Session,
     key: String,
@@ -413,22 +421,14 @@ fn checkpoint_receiver(
     run: &RunId,
     owner: u32,
     failure: Failure,
-) -> Result<Result<zenoh::pubsub::Subscriber<()>, zenoh::Error>, LinkCreateError> {
-    let outbox = Mutex::new(CheckpointOutbox::<Threaded>::create(node, run, owner)?);
-    Ok(session
-        .declare_subscriber(key)
-        .allowed_origin(Locality::Remote)
-        .callback(move |sample| {
-            let bytes = sample.payload().to_bytes();
-            let sent = outbox
-                .lock()
-                .map_err(|_| "poisoned".to_string())
-                .and_then(|o| o.publish(&bytes, 0).map_err(|e| e.to_string()));
-            if let Err(e) = sent {
-                report(&failure, e);
-            }
-        })
-        .wait())
+) -> Result<zenoh::pubsub::Subscriber<()>, String> {
+    let outbox =
+        CheckpointOutbox::<Threaded>::create(node, run, owner).map_err(|e| e.to_string())?;
+    let outbox = Mutex::new(outbox);
+    subscribe(session, key, failure, move |bytes| {
+        let outbox = outbox.lock().map_err(|_| "poisoned".to_string())?;
+        outbox.publish(bytes, 0).map_err(|e| e.to_string())
+    })
 }
 
 fn relay_thread(
@@ -495,8 +495,7 @@ fn relay_thread(
                     checkpoint_receiver(&session, key, &threaded, &run, owner, f)
                 }
             }
-            .map_err(|e| create("publish a relayed service")(&e))?
-            .map_err(|e| create("subscribe on zenoh")(&e))?;
+            .map_err(|e| create("receive a relayed service")(&e))?;
             subscribers.push(declared);
         } else {
             let publisher = session
