@@ -45,11 +45,22 @@ impl Agent {
 
     /// Start agent `name` listening on `endpoint`; returns once it listens.
     fn start_at(name: &str, endpoint: &str, zenoh_config: Option<&Path>) -> Agent {
+        Agent::start_with(name, endpoint, zenoh_config, &[])
+    }
+
+    /// [`Agent::start_at`] with more arguments of `crawler host`.
+    fn start_with(
+        name: &str,
+        endpoint: &str,
+        zenoh_config: Option<&Path>,
+        extra: &[&str],
+    ) -> Agent {
         let endpoint = endpoint.to_string();
         let mut args = vec!["host", "--listen", &endpoint, "--name", name];
         if let Some(file) = zenoh_config {
             args.extend(["--zenoh-config", file.to_str().unwrap()]);
         }
+        args.extend(extra);
         let mut child = Command::new(env!("CARGO_BIN_EXE_crawler"))
             .args(args)
             .env("IOX2_LOG_LEVEL", "Error")
@@ -191,6 +202,21 @@ fn processes_of(run: &str, what: &str) -> Vec<u32> {
         .collect()
 }
 
+/// The arguments of `crawler run TOPO --hosts HOSTS` into `placed`, quiet, as run `run_id`.
+fn placed_run<'a>(topo: &'a Path, hosts: &'a Path, run_id: &'a str) -> [&'a str; 9] {
+    [
+        "run",
+        topo.to_str().unwrap(),
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--out",
+        "placed",
+        "--quiet",
+        "--run-id",
+        run_id,
+    ]
+}
+
 /// `crawler run` with and without the hosts file (whose coordinator session gets
 /// `zenoh_config`, if any): the same bytes.
 fn same_as_one_host(
@@ -207,20 +233,7 @@ fn same_as_one_host(
     static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let run_id = format!("h-{name}-{}-{call}", std::process::id());
-    let placed = crawler(
-        dir.path(),
-        &[
-            "run",
-            topo.to_str().unwrap(),
-            "--hosts",
-            hosts.to_str().unwrap(),
-            "--out",
-            "placed",
-            "--quiet",
-            "--run-id",
-            &run_id,
-        ],
-    );
+    let placed = crawler(dir.path(), &placed_run(&topo, &hosts, &run_id));
     placed.expect_code(0);
     crawler(
         dir.path(),
@@ -274,6 +287,66 @@ fn chain4_split_2_2_over_zenoh_s_lowlatency_transport_is_byte_identical_to_one_h
     let config = repo().join("examples/zenoh/lowlatency.json5");
     let b = Agent::start_on("b", "tcp", Some(&config));
     same_as_one_host("chain4_direct", 20.0, &[&b], &[&[3, 4]], Some(&config));
+}
+
+/// `crawler host --cpu-latency 0` asks the kernel to keep the CPUs awake only while a
+/// run's segments run on it (the coordinator here asks nothing), and the run's summary
+/// says what each host asked for. An agent that may not make the request does not start:
+/// exit 2 naming the device.
+#[test]
+fn an_agent_holds_its_cpu_latency_request_only_while_it_runs_segments() {
+    let dir = tempfile::tempdir().unwrap();
+    if !common::cpu_latency_writable() {
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        let run = crawler(
+            dir.path(),
+            &["host", "--listen", &endpoint, "--cpu-latency", "0"],
+        );
+        common::expect_cpu_latency_refused(&run);
+        return;
+    }
+    let before = common::cpu_latency_now().expect("a writable device is readable");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let b = Agent::start_with("b", &endpoint, None, &["--cpu-latency", "0"]);
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(
+        common::cpu_latency_now(),
+        Some(before),
+        "an idle agent asks nothing"
+    );
+    let topo = topology(dir.path(), "chain4_direct", 20.0);
+    let hosts = hosts_file(dir.path(), &[&b], &[&[3, 4]]);
+    let run_id = format!("h-cpu-{}", std::process::id());
+    let mut run = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(placed_run(&topo, &hosts, &run_id))
+        .current_dir(dir.path())
+        .env("IOX2_LOG_LEVEL", "Error")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let (least, ok) = common::cpu_latency_while(&mut run);
+    assert!(ok, "the placed run failed");
+    if before != 0 {
+        assert_eq!(least, Some(0), "the limit never went to 0 during the run");
+        // The agent ends its part of the run and drops the request.
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while common::cpu_latency_now() != Some(before) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert_eq!(
+            common::cpu_latency_now(),
+            Some(before),
+            "the agent still asks"
+        );
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&read(&dir.path().join("placed/summary.json"))).unwrap();
+    let d = &summary["distributed"];
+    assert_eq!(d["hosts"][0]["cpu_latency_us"], 0, "{d}");
+    assert!(d.get("cpu_latency_us").is_none(), "{d}");
+    assert!(alive(b.pid()));
+    nothing_left_of(&run_id);
 }
 
 #[test]

@@ -542,6 +542,86 @@ fn run_rejects_bad_input_with_exit_2() {
     );
 }
 
+/// `crawler run --cpu-latency 0` holds the kernel's CPU latency request while it runs and
+/// records it; the kernel's limit is back when it has exited. A process that may not make
+/// the request (here: the run as user nobody, when the tests run as root; otherwise
+/// this process's own user) gets a configuration error naming the device, exit 2.
+#[test]
+fn a_run_holds_its_cpu_latency_request_only_while_it_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Readable and writable by another user, for the refused case.
+    std::fs::set_permissions(
+        tmp.path(),
+        std::os::unix::fs::PermissionsExt::from_mode(0o777),
+    )
+    .unwrap();
+    let topo = shortened(tmp.path(), "chain4_direct.toml", 60.0);
+    std::fs::set_permissions(&topo, std::os::unix::fs::PermissionsExt::from_mode(0o644)).unwrap();
+    let args = |out: &str| -> Vec<String> {
+        ["run", &topo, "--cpu-latency", "0", "--quiet", "--out", out]
+            .map(String::from)
+            .to_vec()
+    };
+    if !common::cpu_latency_writable() {
+        let a = args("refused");
+        common::expect_cpu_latency_refused(&crawler(
+            tmp.path(),
+            &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        ));
+        assert!(!tmp.path().join("refused/summary.json").exists());
+        return;
+    }
+    let before = common::cpu_latency_now().expect("a writable device is readable");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        .args(args("held"))
+        .current_dir(tmp.path())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let (least, ok) = common::cpu_latency_while(&mut child);
+    assert!(ok, "the run failed");
+    assert_eq!(least, Some(0), "the limit never went to 0 during the run");
+    if before != 0 {
+        // The kernel drops the request with the process's file.
+        assert_eq!(common::cpu_latency_now(), Some(before));
+    }
+    let s: Value = serde_json::from_str(&read(&tmp.path().join("held/summary.json"))).unwrap();
+    assert_eq!(
+        s["distributed"]["cpu_latency_us"], 0,
+        "{}",
+        s["distributed"]
+    );
+    assert_eq!(s["complete"], true);
+    // Without the option nothing is asked and nothing recorded.
+    crawler(tmp.path(), &["run", &topo, "--quiet", "--out", "plain"]).expect_code(0);
+    let s: Value = serde_json::from_str(&read(&tmp.path().join("plain/summary.json"))).unwrap();
+    assert!(s["distributed"].get("cpu_latency_us").is_none());
+    // The same request by a user without access to the device.
+    let setpriv = Path::new("/usr/bin/setpriv");
+    let nobody = ["--reuid", "65534", "--regid", "65534", "--clear-groups"];
+    let can_switch = Command::new(setpriv)
+        .args(nobody)
+        .arg("/bin/true")
+        .status()
+        .is_ok_and(|s| s.success());
+    if can_switch {
+        let mut a = nobody.map(String::from).to_vec();
+        a.push(env!("CARGO_BIN_EXE_crawler").to_string());
+        a.extend(args("refused"));
+        let out = Command::new(setpriv)
+            .args(&a)
+            .current_dir(tmp.path())
+            .output()
+            .unwrap();
+        common::expect_cpu_latency_refused(&Run {
+            what: format!("setpriv {}", a.join(" ")),
+            code: out.status.code(),
+            stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        });
+    }
+}
+
 /// A chain of 24 segments with strain edges from every segment to the next, t_end 2.
 fn chain24() -> String {
     let mut text = String::from(

@@ -15,6 +15,7 @@
 //! - [`bench`]: `crawler bench`.
 //! - [`cli`], [`command`]: the command line, one module per subcommand.
 //! - [`interrupt`]: Ctrl-C / SIGTERM as a graceful stop.
+//! - [`cpu_latency`]: `--cpu-latency`, the kernel's CPU wake-up latency request during a run.
 #![warn(missing_docs)]
 
 pub mod analysis;
@@ -22,6 +23,7 @@ pub mod assemble;
 pub mod bench;
 pub mod cli;
 pub mod command;
+pub mod cpu_latency;
 pub mod dynamics;
 pub mod energy;
 pub mod format;

@@ -196,3 +196,58 @@ pub const PULSE_INTO_2: [&str; 10] = [
     "--margin",
     "30",
 ];
+
+/// The CPU latency request device (Linux PM QoS).
+pub const CPU_LATENCY: &str = "/dev/cpu_dma_latency";
+
+/// The machine's CPU latency limit now (the smallest request held; 2,000,000,000 when
+/// none is), if the device can be read.
+pub fn cpu_latency_now() -> Option<i32> {
+    use std::io::Read as _;
+    let mut bytes = [0u8; 4];
+    std::fs::File::open(CPU_LATENCY)
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .ok()?;
+    Some(i32::from_ne_bytes(bytes))
+}
+
+/// Whether this process could make a CPU latency request: the device opens for writing
+/// (opening alone requests nothing).
+pub fn cpu_latency_writable() -> bool {
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(CPU_LATENCY)
+        .is_ok()
+}
+
+/// Read the CPU latency limit every millisecond until `child` exits (killed after
+/// [`TIMEOUT`]); the smallest value seen meanwhile and whether it exited with 0.
+pub fn cpu_latency_while(child: &mut Child) -> (Option<i32>, bool) {
+    let start = Instant::now();
+    let mut least: Option<i32> = None;
+    loop {
+        if let Some(now) = cpu_latency_now() {
+            least = Some(least.map_or(now, |l| l.min(now)));
+        }
+        if let Some(status) = child.try_wait().expect("wait") {
+            return (least, status.success());
+        }
+        if start.elapsed() > TIMEOUT {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the child did not finish within {TIMEOUT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// `run` refused a CPU latency request it may not make: exit 2, naming the device.
+pub fn expect_cpu_latency_refused(run: &Run) {
+    run.expect_code(2);
+    assert!(
+        run.stderr
+            .contains("--cpu-latency 0: cannot open /dev/cpu_dma_latency"),
+        "{}",
+        run.explain()
+    );
+}

@@ -70,6 +70,9 @@ pub struct Point {
     /// The zenoh config of both hosts' sessions (`--zenoh-config`), or `None`: zenoh's
     /// defaults with the project's settings.
     pub zenoh_config: Option<String>,
+    /// The CPU latency both hosts asked the kernel for (`--cpu-latency`, microseconds;
+    /// one request of the machine's, held through the one-host runs too), or `None`.
+    pub cpu_latency_us: Option<u32>,
 }
 
 /// A `crawler host` child on a free loopback port, killed on drop.
@@ -85,6 +88,7 @@ impl Agent {
         name: &str,
         core: Option<usize>,
         zenoh_config: Option<&Path>,
+        cpu_latency: Option<u32>,
     ) -> anyhow::Result<Agent> {
         let port = std::net::TcpListener::bind("127.0.0.1:0")?
             .local_addr()?
@@ -98,6 +102,9 @@ impl Agent {
             .stderr(Stdio::null());
         if let Some(file) = zenoh_config {
             command.arg("--zenoh-config").arg(file);
+        }
+        if let Some(us) = cpu_latency {
+            command.arg("--cpu-latency").arg(us.to_string());
         }
         if let Some(core) = core {
             use std::os::unix::process::CommandExt as _;
@@ -172,7 +179,8 @@ impl Drop for Pinned {
 
 /// Measure each topology (at `t_end`) `repeats` times on one host and on two; with
 /// `cores` (this process's, the agent's) each host on its core alone; with `zenoh_config`
-/// both hosts' zenoh sessions on that config.
+/// both hosts' zenoh sessions on that config; with `cpu_latency` that CPU latency
+/// requested of the kernel by both hosts, for every run.
 pub fn run(
     exe: &Path,
     topologies: &[Topology],
@@ -180,8 +188,21 @@ pub fn run(
     repeats: usize,
     cores: Option<(usize, usize)>,
     zenoh_config: Option<&Path>,
+    cpu_latency: Option<u32>,
 ) -> anyhow::Result<Vec<Point>> {
-    let agent = Agent::start(exe, "bench-b", cores.map(|c| c.1), zenoh_config)?;
+    let agent = Agent::start(
+        exe,
+        "bench-b",
+        cores.map(|c| c.1),
+        zenoh_config,
+        cpu_latency,
+    )?;
+    // The agent asks only while it runs segments; this process for the whole benchmark,
+    // so that the one-host runs have it too.
+    let _cpu_latency = cpu_latency
+        .map(crate::cpu_latency::CpuLatency::request)
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
     // This thread runs every timed run: its segments, its relay and zenoh's threads (made
     // by the first multi-host run) inherit its core.
     let _restore = match cores {
@@ -282,6 +303,7 @@ pub fn run(
             identical: two.iter().all(|x| x.2 == one[0].2 && x.3 == rounds),
             pinned: cores,
             zenoh_config: zenoh_config.map(|p| p.display().to_string()),
+            cpu_latency_us: cpu_latency,
         });
     }
     Ok(out)
@@ -343,6 +365,11 @@ pub fn table(points: &[Point]) -> String {
     }
     if let Some(file) = points.first().and_then(|p| p.zenoh_config.as_deref()) {
         text.push_str(&format!("both hosts' zenoh sessions on {file}\n"));
+    }
+    if let Some(us) = points.first().and_then(|p| p.cpu_latency_us) {
+        text.push_str(&format!(
+            "CPU latency of at most {us} us requested of the kernel (--cpu-latency) for every run\n"
+        ));
     }
     text
 }

@@ -1,5 +1,5 @@
-//! `crawler host [--listen ENDPOINT] [--name NAME] [--zenoh-config FILE]`: the agent of
-//! multi-host runs (cargo feature `hosts`; docs/hosts.md).
+//! `crawler host [--listen ENDPOINT] [--name NAME] [--zenoh-config FILE] [--cpu-latency US]`:
+//! the agent of multi-host runs (cargo feature `hosts`; docs/hosts.md).
 
 use std::path::PathBuf;
 
@@ -21,11 +21,20 @@ pub struct Args {
     /// scouting are set on top of it.
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
+    // Requested only while a run's segments run here.
+    #[command(flatten)]
+    cpu: crate::cpu_latency::Args,
 }
 
 /// Serve until SIGINT or SIGTERM.
 pub fn run(args: Args) -> Result<(), CommandError> {
-    agent::serve(&args.listen, args.name, args.zenoh_config.as_deref()).map_err(|e| match e {
+    agent::serve(
+        &args.listen,
+        args.name,
+        args.zenoh_config.as_deref(),
+        args.cpu,
+    )
+    .map_err(|e| match e {
         AgentError::Config(m) => config(anyhow::anyhow!(m)),
         AgentError::Failed(m) => failed(anyhow::anyhow!(m)),
     })

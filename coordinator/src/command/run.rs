@@ -63,6 +63,8 @@ pub struct Args {
     /// With --clock wall: simulated time units per wall-clock second.
     #[arg(long, value_name = "R", value_parser = positive_rate)]
     rate: Option<f64>,
+    #[command(flatten)]
+    cpu: crate::cpu_latency::Args,
 }
 
 /// `crawler run --clock`.
@@ -146,6 +148,8 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         Some(addr) => Some(start_live(&topo, addr)?),
         None => None,
     };
+    // Held until the run's outputs are written.
+    let _cpu_latency = args.cpu.request().map_err(|e| config(anyhow::anyhow!(e)))?;
     let exe = std::env::current_exe()
         .context("cannot find the crawler executable to spawn the segment processes")
         .map_err(failed)?;
@@ -236,6 +240,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
         }
     }
     summary.inputs = replay.write(&dir, info.open.take())?;
+    info.cpu_latency_us = args.cpu.cpu_latency;
     summary.distributed = Some(info);
     simulate::finish(&topo, &dir, &summary, &result)
 }

@@ -47,6 +47,8 @@ struct Active {
     _heartbeat: zenoh::pubsub::Subscriber<()>,
     error: Option<String>,
     dir: PathBuf,
+    /// `--cpu-latency`, held while the run is active.
+    _cpu_latency: Option<crate::cpu_latency::CpuLatency>,
 }
 
 /// Why an agent could not serve.
@@ -65,9 +67,13 @@ pub fn serve(
     listen: &str,
     name: Option<String>,
     zenoh_file: Option<&Path>,
+    cpu: crate::cpu_latency::Args,
 ) -> Result<(), AgentError> {
     let config = AgentError::Config;
     crate::hosts::check_endpoint(listen).map_err(|e| config(format!("--listen {listen}: {e}")))?;
+    // Asked for while a run is active, from `begin`; a request this agent cannot make is
+    // its configuration error, not a run's.
+    cpu.check().map_err(config)?;
     let name = name.unwrap_or_else(hostname);
     crate::hosts::check_host_name(&name).map_err(|e| config(format!("--name {name}: {e}")))?;
     let zconfig = zenoh_config(Role::Agent, &[listen.to_string()], zenoh_file).map_err(config)?;
@@ -120,6 +126,7 @@ pub fn serve(
                 name: name.clone(),
                 busy_with: active.as_ref().map(|a| a.run.as_str().to_string()),
                 version: env!("CARGO_PKG_VERSION").to_string(),
+                cpu_latency_us: cpu.cpu_latency,
             };
             answer(&q, &name, &hello);
         }
@@ -129,7 +136,7 @@ pub fn serve(
                     Reply::Refused(format!("host {name} is busy with run {}", a.run.as_str()))
                 }
                 (None, Err(e)) => Reply::Refused(e),
-                (None, Ok(request)) => match begin(&session, &exe, &name, request) {
+                (None, Ok(request)) => match begin(&session, &exe, &name, cpu, request) {
                     Ok(a) => {
                         let pids = a
                             .request
@@ -212,6 +219,7 @@ fn begin(
     session: &zenoh::Session,
     exe: &Path,
     name: &str,
+    cpu: crate::cpu_latency::Args,
     mut request: StartRequest,
 ) -> anyhow::Result<Active> {
     anyhow::ensure!(
@@ -255,6 +263,7 @@ fn begin(
         std::fs::write(&p, serde_json::to_string(c)?)?;
         paths.push(p);
     }
+    let cpu_latency = cpu.request().map_err(|e| anyhow::anyhow!(e))?;
     // What an earlier agent's segments of this run left (a host rejoining a run).
     let _ = relay::clean_domain(&run, Some(name));
     let relay = Relay::start(request.relay.clone(), session.clone())?;
@@ -293,6 +302,7 @@ fn begin(
         _heartbeat: heartbeat,
         error: None,
         dir,
+        _cpu_latency: cpu_latency,
     })
 }
 

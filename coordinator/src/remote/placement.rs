@@ -164,6 +164,8 @@ struct Agent {
     stopped: bool,
     /// What it was asked to run (to ask again when it rejoins).
     request: Option<StartRequest>,
+    /// The CPU latency it asks for during a run (its `hello`).
+    cpu_latency_us: Option<u32>,
 }
 
 /// The coordinator's connection to the agents of a hosts file.
@@ -254,6 +256,7 @@ impl Remote {
                 started: None,
                 stopped: false,
                 request: None,
+                cpu_latency_us: hello.cpu_latency_us,
             });
         }
         Ok(Remote {
@@ -734,13 +737,14 @@ impl Placement for Hosted {
             .iter()
             .map(|&id| Ok((id, serde_json::to_string(&configs[id - 1])?)))
             .collect::<anyhow::Result<Vec<_>>>()?;
-        let info = hosts
-            .hosts
+        let info = remote
+            .agents
             .iter()
-            .map(|h| HostInfo {
-                name: h.name.clone(),
-                endpoint: h.connect.clone(),
-                segments: h.segments.clone(),
+            .map(|a| HostInfo {
+                name: a.name.clone(),
+                endpoint: a.endpoint.clone(),
+                segments: a.segments.clone(),
+                cpu_latency_us: a.cpu_latency_us,
             })
             .collect();
         let running = HostsRun {

@@ -15,6 +15,10 @@ pub struct Hello {
     pub busy_with: Option<String>,
     /// The agent's version of the project (a coordinator refuses a different one).
     pub version: String,
+    /// The CPU latency it asks the kernel for while it runs a run's segments (`crawler
+    /// host --cpu-latency`, microseconds), if any.
+    #[serde(default)]
+    pub cpu_latency_us: Option<u32>,
 }
 
 /// `start`: run these segments of this run on the agent's host.

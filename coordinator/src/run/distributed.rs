@@ -231,6 +231,10 @@ pub struct DistributedInfo {
     /// the lockstep run ([`super::clock`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub clock: Option<super::clock::ClockInfo>,
+    /// The CPU latency this host asked the kernel for during the run (`--cpu-latency`,
+    /// microseconds), if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu_latency_us: Option<u32>,
 }
 
 /// Where the segments of a run go when some run on other hosts (`crawler run --hosts`;
@@ -335,6 +339,10 @@ pub struct HostInfo {
     pub endpoint: String,
     /// Its segments.
     pub segments: Vec<usize>,
+    /// The CPU latency its agent asks the kernel for during a run (`crawler host
+    /// --cpu-latency`, microseconds), if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu_latency_us: Option<u32>,
 }
 
 /// Run `topo` with one process per segment over the default transport, spawning
@@ -836,6 +844,7 @@ impl<'t, T: Transport> Session<'t, T> {
                 delay: s.stats(topo.time().h),
                 drift: None,
             }),
+            cpu_latency_us: None,
         };
         Ok((result, info))
     }

@@ -30,6 +30,9 @@ pub struct Args {
     /// hosts file's `zenoh_config`), e.g. examples/zenoh/lowlatency.json5.
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
+    // Both hosts, for every run (the one-host runs too).
+    #[command(flatten)]
+    cpu: crate::cpu_latency::Args,
 }
 
 /// Check, run, print.
@@ -68,6 +71,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             ))
         })?;
     }
+    args.cpu.check().map_err(|e| config(anyhow::anyhow!(e)))?;
     let exe = exe()?;
     let r = bench::Points {
         bench: "hosts",
@@ -78,6 +82,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             args.repeats,
             cores,
             args.zenoh_config.as_deref(),
+            args.cpu.cpu_latency,
         )
         .map_err(failed)?,
     };
