@@ -599,9 +599,11 @@ fn a_run_holds_its_cpu_latency_request_only_while_it_runs() {
     // The same request by a user without access to the device.
     let setpriv = Path::new("/usr/bin/setpriv");
     let nobody = ["--reuid", "65534", "--regid", "65534", "--clear-groups"];
+    // (Not where nobody may not reach the binary, e.g. a checkout under /root.)
     let can_switch = Command::new(setpriv)
         .args(nobody)
-        .arg("/bin/true")
+        .args([env!("CARGO_BIN_EXE_crawler"), "--version"])
+        .stdout(std::process::Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
     if can_switch {
