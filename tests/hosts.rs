@@ -30,6 +30,78 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// A network namespace this test made, joined to this one by a veth pair: a "host" on a
+/// cable of its own that the test can cut. Deleted (with the pair) when dropped.
+struct NetNs {
+    name: String,
+    /// The pair's end in this namespace.
+    cable: String,
+    /// The address of the namespace's end.
+    address: String,
+}
+
+impl NetNs {
+    /// A namespace with the point-to-point subnet 10.213.K.0/30 on its cable (K from
+    /// `tag`), or why it cannot be made here (`ip netns` needs root).
+    fn create(tag: u8) -> Result<NetNs, String> {
+        let pid = std::process::id();
+        let ns = NetNs {
+            name: format!("crawler-test-{pid}-{tag}"),
+            cable: format!("crw{}h{tag}", pid % 100_000),
+            address: format!("10.213.{tag}.2"),
+        };
+        let peer = format!("crw{}n{tag}", pid % 100_000);
+        let host_address = format!("10.213.{tag}.1/30");
+        let ns_address = format!("{}/30", ns.address);
+        ip(&["netns", "add", &ns.name])?;
+        // From here on, dropping `ns` removes what was made.
+        for step in [
+            &[
+                "link", "add", &ns.cable, "type", "veth", "peer", "name", &peer,
+            ][..],
+            &["link", "set", &peer, "netns", &ns.name],
+            &["addr", "add", &host_address, "dev", &ns.cable],
+            &["link", "set", &ns.cable, "up"],
+            &["-n", &ns.name, "addr", "add", &ns_address, "dev", &peer],
+            &["-n", &ns.name, "link", "set", &peer, "up"],
+            &["-n", &ns.name, "link", "set", "lo", "up"],
+        ] {
+            ip(step)?;
+        }
+        Ok(ns)
+    }
+
+    /// Cut the cable: this namespace's end of the pair goes down.
+    fn cut(&self) {
+        ip(&["link", "set", &self.cable, "down"]).unwrap();
+    }
+}
+
+impl Drop for NetNs {
+    fn drop(&mut self) {
+        // Deleting the namespace deletes its end of the pair, and with it this one.
+        let _ = ip(&["netns", "del", &self.name]);
+        let _ = ip(&["link", "del", &self.cable]);
+    }
+}
+
+/// `ip ARGS`; its stderr when it fails.
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("ip: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
 impl Agent {
     /// Start agent `name` on a free loopback TCP port; returns once it listens.
     fn start(name: &str) -> Agent {
@@ -45,15 +117,17 @@ impl Agent {
 
     /// Start agent `name` listening on `endpoint`; returns once it listens.
     fn start_at(name: &str, endpoint: &str, zenoh_config: Option<&Path>) -> Agent {
-        Agent::start_with(name, endpoint, zenoh_config, &[])
+        Agent::start_with(name, endpoint, zenoh_config, &[], None)
     }
 
-    /// [`Agent::start_at`] with more arguments of `crawler host`.
+    /// [`Agent::start_at`] with more arguments of `crawler host`, in network namespace
+    /// `netns` if given.
     fn start_with(
         name: &str,
         endpoint: &str,
         zenoh_config: Option<&Path>,
         extra: &[&str],
+        netns: Option<&NetNs>,
     ) -> Agent {
         let endpoint = endpoint.to_string();
         let mut args = vec!["host", "--listen", &endpoint, "--name", name];
@@ -61,7 +135,16 @@ impl Agent {
             args.extend(["--zenoh-config", file.to_str().unwrap()]);
         }
         args.extend(extra);
-        let mut child = Command::new(env!("CARGO_BIN_EXE_crawler"))
+        let mut command = match netns {
+            // `ip netns exec` enters the namespace and execs the agent: same pid.
+            Some(ns) => {
+                let mut c = Command::new("ip");
+                c.args(["netns", "exec", &ns.name, env!("CARGO_BIN_EXE_crawler")]);
+                c
+            }
+            None => Command::new(env!("CARGO_BIN_EXE_crawler")),
+        };
+        let mut child = command
             .args(args)
             .env("IOX2_LOG_LEVEL", "Error")
             .stdin(Stdio::null())
@@ -307,7 +390,7 @@ fn an_agent_holds_its_cpu_latency_request_only_while_it_runs_segments() {
     }
     let before = common::cpu_latency_now().expect("a writable device is readable");
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let b = Agent::start_with("b", &endpoint, None, &["--cpu-latency", "0"]);
+    let b = Agent::start_with("b", &endpoint, None, &["--cpu-latency", "0"], None);
     std::thread::sleep(Duration::from_millis(100));
     assert_eq!(
         common::cpu_latency_now(),
@@ -682,9 +765,34 @@ fn a_restarted_agent_rejoins_the_run_and_the_run_is_byte_identical() {
 /// a cut link) part-way, `settle` after its segments' configs arrived: exit 1 within the
 /// stall deadline, the host and its segments named, the outputs written incomplete,
 /// nothing left running or on disk.
-fn lost_agent(signal: i32, what: &str, says: &str, settle: Duration) {
+/// How a test loses its agent.
+#[derive(Clone, Copy)]
+enum Loss {
+    /// This signal to the agent's process.
+    Signal(i32),
+    /// The agent in a network namespace of its own, its cable cut.
+    Cut,
+}
+
+fn lost_agent(loss: Loss, what: &str, says: &str, settle: Duration) {
     let dir = tempfile::tempdir().unwrap();
-    let b = Agent::start("b");
+    // SAFETY: geteuid(2) has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    let netns = match loss {
+        Loss::Cut if !root => {
+            eprintln!("skipped: a cable of its own needs a network namespace, i.e. root");
+            return;
+        }
+        Loss::Cut => Some(NetNs::create(1).unwrap()),
+        Loss::Signal(_) => None,
+    };
+    let b = match &netns {
+        Some(ns) => {
+            let endpoint = format!("tcp/{}:7447", ns.address);
+            Agent::start_with("b", &endpoint, None, &[], Some(ns))
+        }
+        None => Agent::start("b"),
+    };
     let topo = topology(dir.path(), "chain4_direct", 400.0);
     let hosts = hosts_file(dir.path(), &[&b], &[&[3, 4]]);
     let run_id = format!("lost-{what}-{}", std::process::id());
@@ -714,8 +822,14 @@ fn lost_agent(signal: i32, what: &str, says: &str, settle: Duration) {
         );
     }
     let signalled = Instant::now();
-    // SAFETY: kill(2) on the agent's pid, a child of this test.
-    unsafe { libc::kill(b.pid() as i32, signal) };
+    match (loss, &netns) {
+        // SAFETY: kill(2) on the agent's pid, a child of this test.
+        (Loss::Signal(signal), _) => unsafe {
+            libc::kill(b.pid() as i32, signal);
+        },
+        (Loss::Cut, Some(ns)) => ns.cut(),
+        (Loss::Cut, None) => unreachable!("a cut needs its namespace"),
+    }
     let out = loop {
         if let Some(_status) = run.try_wait().unwrap() {
             break run.wait_with_output().unwrap();
@@ -741,8 +855,9 @@ fn lost_agent(signal: i32, what: &str, says: &str, settle: Duration) {
     let summary: serde_json::Value =
         serde_json::from_str(&read(&dir.path().join("out/summary.json"))).unwrap();
     assert_eq!(summary["complete"], false);
-    // Unstop a stopped agent so that it notices its coordinator is gone.
-    if signal == libc::SIGSTOP {
+    // Unstop a stopped agent so that it notices its coordinator is gone (an agent behind
+    // a cut cable notices by itself: no heartbeat for the lease).
+    if let Loss::Signal(libc::SIGSTOP) = loss {
         // SAFETY: as above.
         unsafe { libc::kill(b.pid() as i32, libc::SIGCONT) };
     }
@@ -776,7 +891,7 @@ fn lost_agent(signal: i32, what: &str, says: &str, settle: Duration) {
 #[test]
 fn a_killed_agent_stops_the_run_naming_the_host() {
     lost_agent(
-        libc::SIGKILL,
+        Loss::Signal(libc::SIGKILL),
         "killed",
         "with segments [3, 4]",
         Duration::from_millis(700),
@@ -789,7 +904,7 @@ fn a_killed_agent_stops_the_run_naming_the_host() {
 #[test]
 fn an_agent_killed_at_the_start_stops_the_run_with_its_outputs() {
     lost_agent(
-        libc::SIGKILL,
+        Loss::Signal(libc::SIGKILL),
         "killed-at-start",
         "with segments [3, 4]",
         Duration::ZERO,
@@ -801,7 +916,7 @@ fn an_agent_killed_at_the_start_stops_the_run_with_its_outputs() {
 #[test]
 fn a_terminated_agent_says_so_and_the_run_stops() {
     lost_agent(
-        libc::SIGTERM,
+        Loss::Signal(libc::SIGTERM),
         "terminated",
         "stopped by SIGTERM",
         Duration::from_millis(700),
@@ -811,8 +926,21 @@ fn a_terminated_agent_says_so_and_the_run_stops() {
 #[test]
 fn a_silent_agent_stops_the_run_naming_the_host() {
     lost_agent(
-        libc::SIGSTOP,
+        Loss::Signal(libc::SIGSTOP),
         "stopped",
+        "with segments [3, 4]",
+        Duration::from_millis(700),
+    );
+}
+
+/// A real cut, not a silent process: the agent in a network namespace of its own, behind
+/// a veth pair that goes down mid-run. The coordinator stops the run naming the host;
+/// the agent, alive but cut off, ends its part when the coordinator's heartbeat stops.
+#[test]
+fn a_cut_cable_stops_the_run_naming_the_host_and_the_agent_cleans_up() {
+    lost_agent(
+        Loss::Cut,
+        "cut",
         "with segments [3, 4]",
         Duration::from_millis(700),
     );
