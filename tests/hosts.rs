@@ -339,10 +339,11 @@ fn same_as_one_host(
         let listed: Vec<usize> = serde_json::from_value(h["segments"].clone()).unwrap();
         assert_eq!(listed, s.to_vec());
     }
-    assert!(summary["distributed"]["leftovers"]
-        .as_array()
-        .unwrap()
-        .is_empty());
+    let leftovers = &summary["distributed"]["leftovers"];
+    assert!(
+        leftovers.as_array().unwrap().is_empty(),
+        "files of the run left after it: {leftovers}"
+    );
     // The agents stay up, idle, with nothing of the run left on disk.
     for a in agents {
         assert!(alive(a.pid()), "agent {} ended with the run", a.name);
@@ -786,16 +787,24 @@ fn lost_agent(loss: Loss, what: &str, says: &str, settle: Duration) {
         Loss::Cut => Some(NetNs::create(1).unwrap()),
         Loss::Signal(_) => None,
     };
+    // A name of its own: an agent that starts while no other of its name runs sweeps
+    // the dead runs of its domains, which is what the agent started again below must do
+    // while the other tests' agents "b" run.
+    let name = format!("lost-{what}");
     let b = match &netns {
         Some(ns) => {
             let endpoint = format!("tcp/{}:7447", ns.address);
-            Agent::start_with("b", &endpoint, None, &[], Some(ns))
+            Agent::start_with(&name, &endpoint, None, &[], Some(ns))
         }
-        None => Agent::start("b"),
+        None => Agent::start(&name),
     };
     let topo = topology(dir.path(), "chain4_direct", 400.0);
     let hosts = hosts_file(dir.path(), &[&b], &[&[3, 4]]);
     let run_id = format!("lost-{what}-{}", std::process::id());
+    // The agent's directory of the run: an earlier boot's test of the same pid may have
+    // left it (a killed agent does).
+    let agent_dir = std::env::temp_dir().join(format!("crawler-host-{name}-{run_id}"));
+    let _ = std::fs::remove_dir_all(&agent_dir);
     let mut run = start_placed(
         dir.path(),
         &topo,
@@ -803,8 +812,7 @@ fn lost_agent(loss: Loss, what: &str, says: &str, settle: Duration) {
         ("out", &run_id),
         &["--stall-timeout", "8"],
     );
-    // Until the agent's segments run: their config files exist on "host" b.
-    let agent_dir = std::env::temp_dir().join(format!("crawler-host-b-{run_id}"));
+    // Until the agent's segments run: their config files exist on its "host".
     let started = Instant::now();
     while !agent_dir.join("segment-4.json").exists() {
         assert!(
@@ -842,16 +850,25 @@ fn lost_agent(loss: Loss, what: &str, says: &str, settle: Duration) {
     };
     let took = signalled.elapsed();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{what} {took:?} after the loss: {stderr}\n{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     assert!(
-        stderr.contains("host \"b\"") && stderr.contains(says),
+        stderr.contains(&format!("host \"{name}\"")) && stderr.contains(says),
         "the host is named and {says:?} said: {stderr}"
     );
-    // Fail-over waits for the agent to come back until the stall deadline (8 s).
-    assert!(
-        took < Duration::from_secs(11),
-        "stopped after {took:?}: {stderr}"
-    );
+    // Fail-over waits for the agent to come back until the stall deadline (8 s). Behind a
+    // cut cable the coordinator's relay may be in a put that waits for room in zenoh's
+    // queue to the lost host, which zenoh gives up after 5 s (`wait_before_close`): its
+    // stop waits for that (seen under load: 13-14 s).
+    let bound = match loss {
+        Loss::Signal(_) => Duration::from_secs(11),
+        Loss::Cut => Duration::from_secs(16),
+    };
+    assert!(took < bound, "stopped after {took:?}: {stderr}");
     let summary: serde_json::Value =
         serde_json::from_str(&read(&dir.path().join("out/summary.json"))).unwrap();
     assert_eq!(summary["complete"], false);
@@ -874,10 +891,11 @@ fn lost_agent(loss: Loss, what: &str, says: &str, settle: Duration) {
         // host (nothing of that host is left to remove them): this host's are gone, and
         // the agent's go when it starts again.
         let left = files_of(&run_id);
-        let (theirs, ours): (Vec<String>, Vec<String>) =
-            left.into_iter().partition(|f| f.contains("crawler-b."));
+        let (theirs, ours): (Vec<String>, Vec<String>) = left
+            .into_iter()
+            .partition(|f| f.contains(&format!("crawler-{name}.")));
         assert_eq!(ours, Vec::<String>::new());
-        let again = Agent::start("b");
+        let again = Agent::start(&name);
         assert_eq!(
             files_of(&run_id),
             Vec::<String>::new(),

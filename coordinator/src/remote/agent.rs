@@ -51,6 +51,49 @@ struct Active {
     _cpu_latency: Option<crate::cpu_latency::CpuLatency>,
 }
 
+/// Every agent of host `name` on this machine holds a shared lock on one file for its
+/// lifetime: an agent that starts and gets the lock exclusively is the only one, so the
+/// runs left in the host's domains are dead ones, which it may sweep. Another agent of the
+/// same name (two on one machine, as the tests have) may be running or starting a run
+/// whose nodes do not all exist yet: its files are not swept.
+struct HostLock(std::fs::File);
+
+impl HostLock {
+    /// Open the host's lock file and try to lock it exclusively: the lock, and whether
+    /// that worked. An agent that did not get it waits for a sweeping one's
+    /// [`HostLock::share`] when it takes its own shared lock.
+    fn take(name: &str) -> std::io::Result<(HostLock, bool)> {
+        use std::os::fd::AsRawFd as _;
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(std::env::temp_dir().join(format!("crawler-host-{name}.lock")))?;
+        // SAFETY: flock(2) on the open file's descriptor.
+        let alone = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0;
+        let lock = HostLock(file);
+        if !alone {
+            lock.share_or_wait()?;
+        }
+        Ok((lock, alone))
+    }
+
+    /// After the sweep: share the lock with the agents that start from now on.
+    fn share(&self) {
+        let _ = self.share_or_wait();
+    }
+
+    fn share_or_wait(&self) -> std::io::Result<()> {
+        use std::os::fd::AsRawFd as _;
+        // SAFETY: as above; blocks while a sweeping agent holds the lock exclusively.
+        if unsafe { libc::flock(self.0.as_raw_fd(), libc::LOCK_SH) } == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::last_os_error())
+        }
+    }
+}
+
 /// Why an agent could not serve.
 #[derive(Debug, thiserror::Error)]
 pub enum AgentError {
@@ -96,8 +139,20 @@ pub fn serve(
     let start_q = declare("start")?;
     let stop_q = declare("stop")?;
     let respawn_q = declare("respawn")?;
-    // What agents or segments killed here left in this host's domains.
-    let swept = segment::ipc::stale::sweep_host(&name);
+    // What agents or segments killed here left in this host's domains, unless another
+    // agent of this name runs on this machine (its runs share the domains).
+    let (lock, alone) = HostLock::take(&name)
+        .map_err(|e| failed(format!("cannot lock the agents of host {name}: {e}")))?;
+    let swept = if alone {
+        let swept = segment::ipc::stale::sweep_host(&name);
+        for run in &swept {
+            let _ = std::fs::remove_dir_all(agent_run_dir(&name, run.as_str()));
+        }
+        swept
+    } else {
+        Vec::new()
+    };
+    lock.share();
     println!("crawler host {name} listening on {listen}");
     if !swept.is_empty() {
         // On stderr: whoever started the agent may read only its first line of stdout
