@@ -13,7 +13,7 @@
 //! Opening the device needs write access to it (root, or a udev rule for a group).
 
 use std::fs::{File, OpenOptions};
-use std::io::{Read as _, Write as _};
+use std::io::Write as _;
 use std::path::Path;
 
 /// The device of the CPU latency request.
@@ -105,14 +105,6 @@ fn open(path: &Path, us: u32) -> Result<File, String> {
             path.display()
         )
     })
-}
-
-/// The machine's CPU latency limit now (microseconds: the smallest request held, or the
-/// kernel's default of 2,000,000,000 when none is), read from the device.
-pub fn current() -> std::io::Result<i32> {
-    let mut bytes = [0u8; 4];
-    File::open(DEVICE)?.read_exact(&mut bytes)?;
-    Ok(i32::from_ne_bytes(bytes))
 }
 
 #[cfg(test)]

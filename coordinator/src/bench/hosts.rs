@@ -179,7 +179,7 @@ impl Drop for Pinned {
 
 /// Measure each topology (at `t_end`) `repeats` times on one host and on two; with
 /// `cores` (this process's, the agent's) each host on its core alone; with `zenoh_config`
-/// both hosts' zenoh sessions on that config; with `cpu_latency` that CPU latency
+/// both hosts' zenoh sessions on that config; with `cpu` (`--cpu-latency`) that CPU latency
 /// requested of the kernel by both hosts, for every run.
 pub fn run(
     exe: &Path,
@@ -188,8 +188,9 @@ pub fn run(
     repeats: usize,
     cores: Option<(usize, usize)>,
     zenoh_config: Option<&Path>,
-    cpu_latency: Option<u32>,
+    cpu: crate::cpu_latency::Args,
 ) -> anyhow::Result<Vec<Point>> {
+    let cpu_latency = cpu.cpu_latency;
     let agent = Agent::start(
         exe,
         "bench-b",
@@ -199,10 +200,7 @@ pub fn run(
     )?;
     // The agent asks only while it runs segments; this process for the whole benchmark,
     // so that the one-host runs have it too.
-    let _cpu_latency = cpu_latency
-        .map(crate::cpu_latency::CpuLatency::request)
-        .transpose()
-        .map_err(anyhow::Error::msg)?;
+    let _cpu_latency = cpu.request().map_err(anyhow::Error::msg)?;
     // This thread runs every timed run: its segments, its relay and zenoh's threads (made
     // by the first multi-host run) inherit its core.
     let _restore = match cores {

@@ -60,8 +60,7 @@ struct HostLock(std::fs::File);
 
 impl HostLock {
     /// Open the host's lock file and try to lock it exclusively: the lock, and whether
-    /// that worked. An agent that did not get it waits for a sweeping one's
-    /// [`HostLock::share`] when it takes its own shared lock.
+    /// that worked.
     fn take(name: &str) -> std::io::Result<(HostLock, bool)> {
         use std::os::fd::AsRawFd as _;
         let file = std::fs::OpenOptions::new()
@@ -71,21 +70,14 @@ impl HostLock {
             .open(std::env::temp_dir().join(format!("crawler-host-{name}.lock")))?;
         // SAFETY: flock(2) on the open file's descriptor.
         let alone = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0;
-        let lock = HostLock(file);
-        if !alone {
-            lock.share_or_wait()?;
-        }
-        Ok((lock, alone))
+        Ok((HostLock(file), alone))
     }
 
-    /// After the sweep: share the lock with the agents that start from now on.
-    fn share(&self) {
-        let _ = self.share_or_wait();
-    }
-
-    fn share_or_wait(&self) -> std::io::Result<()> {
+    /// After the sweep (if any): hold the lock shared, as every agent of the name does,
+    /// waiting while another agent that is sweeping holds it exclusively.
+    fn share(&self) -> std::io::Result<()> {
         use std::os::fd::AsRawFd as _;
-        // SAFETY: as above; blocks while a sweeping agent holds the lock exclusively.
+        // SAFETY: as above.
         if unsafe { libc::flock(self.0.as_raw_fd(), libc::LOCK_SH) } == 0 {
             Ok(())
         } else {
@@ -152,7 +144,8 @@ pub fn serve(
     } else {
         Vec::new()
     };
-    lock.share();
+    lock.share()
+        .map_err(|e| failed(format!("cannot lock the agents of host {name}: {e}")))?;
     println!("crawler host {name} listening on {listen}");
     if !swept.is_empty() {
         // On stderr: whoever started the agent may read only its first line of stdout

@@ -82,7 +82,7 @@ pub fn run(args: Args) -> Result<(), CommandError> {
             args.repeats,
             cores,
             args.zenoh_config.as_deref(),
-            args.cpu.cpu_latency,
+            args.cpu,
         )
         .map_err(failed)?,
     };
